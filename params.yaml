@@ -1,0 +1,54 @@
+# Every knob of the pipeline, validated on load by pipeline/config.py (unknown keys are errors).
+
+simulate:
+  camera:
+    width: 160
+    height: 120
+    fov_deg: 48.0          # vertical field of view of the head camera
+    near: 0.03
+    far: 2.0
+    shadows: true
+  physics:
+    physics_hz: 240        # physics steps per second
+    fps: 20                # recorded frames per second (physics_hz must be a multiple)
+    motor_force: 5.0       # max joint torque (N m)
+    position_gain: 0.3
+    settle_s: 0.5          # simulated after the last frame, before the outcome check
+  scene:
+    table_height: 0.34
+    object_x: 0.24         # objects' nominal distance in front of the robot (m)
+    object_y: 0.08         # offset of each object from the midline (m)
+    position_std: 0.004    # scene randomisation: Gaussian jitter of object x, y (m)
+    yaw_std_deg: 4.0       # ... and of object yaw (degrees)
+    object_mass: 0.05
+    friction: 0.5
+  trajectory:
+    steps_slow: 100        # time steps of a SLOWLY episode
+    steps_fast: 50         # ... of a FAST one
+    home: [0.0, 0.9, 0.25, 1.3, 0.0]   # start pose of the 5 arm joints (rad)
+    contact_gap: 0.015     # hand-object gap at the start point (m)
+    travel: 0.05           # distance travelled past first contact (m)
+    push_height: 0.022     # hand centre above the table while moving an object (m)
+    hover_height: 0.10     # approach height above the table (m)
+    waypoint_std: 0.004    # Gaussian deviation of start and end points per repetition (m)
+    approach_fraction: 0.35
+    descend_fraction: 0.15
+    stroke_fraction: 0.40
+  check:
+    min_displacement: 0.02        # target must move this far in the commanded direction (m)
+    max_other_displacement: 0.005 # the other object must stay within this (m)
+    max_redraws: 20
+
+datasets:
+  colours:                 # Experiments 1a (primary group only), 1b and 2
+    named_by: colour
+    groups: [[red, green, blue], [yellow, cyan, violet]]
+    shape: cube
+    repetitions: 6
+    seed: 1
+  shapes:                  # Experiment 1c: six yellow toys
+    named_by: shape
+    groups: [[house, cup, car], [duck, glass, lego]]
+    colour: yellow
+    repetitions: 6
+    seed: 2

@@ -1,0 +1,239 @@
+"""Typed, validated configuration loaded from ``params.yaml``.
+
+Every knob of the pipeline lives in ``params.yaml`` once. Loading rejects unknown keys, wrong
+types and out-of-range values with a :class:`ConfigError` that names the offending key, e.g.
+``datasets.colours.repetitions: must be greater than or equal to 1 (got -2)``.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from pathlib import Path
+from typing import Any, Literal
+
+import yaml
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, ValidationInfo, field_validator, model_validator
+
+from pipeline import language
+
+Speed = Literal["slow", "fast"]
+Verb = Literal["push", "pull", "slide"]
+Side = Literal["left", "right"]
+
+
+class ConfigError(ValueError):
+    """A problem with the params, with the key (or file) it is about in the message."""
+
+
+class _Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+class CameraConfig(_Strict):
+    """The egocentric head camera (mounted in the URDF's ``head_camera`` link)."""
+
+    width: int = Field(160, ge=16, le=1920, description="image width in pixels")
+    height: int = Field(120, ge=16, le=1080, description="image height in pixels")
+    fov_deg: float = Field(48.0, gt=10, lt=170, description="vertical field of view")
+    near: float = Field(0.03, gt=0, description="near clipping plane (m)")
+    far: float = Field(2.0, gt=0, description="far clipping plane (m)")
+    shadows: bool = Field(True, description="render shadows (TinyRenderer shadow map)")
+
+    @model_validator(mode="after")
+    def _planes(self) -> CameraConfig:
+        if self.far <= self.near:
+            raise ValueError("far must be greater than near")
+        return self
+
+
+class PhysicsConfig(_Strict):
+    """Simulation and recording rates and the arm's position controller."""
+
+    physics_hz: int = Field(240, ge=60, le=2000, description="physics steps per second")
+    fps: int = Field(20, ge=1, le=240, description="recorded frames per second")
+    motor_force: float = Field(5.0, gt=0, description="max joint torque of the position controller (N m)")
+    position_gain: float = Field(0.3, gt=0, le=1, description="position controller gain")
+    settle_s: float = Field(0.5, ge=0, description="seconds simulated after the last frame before the check")
+
+    @model_validator(mode="after")
+    def _whole_substeps(self) -> PhysicsConfig:
+        if self.physics_hz % self.fps:
+            raise ValueError(f"physics_hz ({self.physics_hz}) must be a multiple of fps ({self.fps})")
+        return self
+
+
+class SceneConfig(_Strict):
+    """The table and the two objects' nominal poses and their randomisation."""
+
+    table_height: float = Field(0.34, gt=0, description="height of the table top (m)")
+    object_x: float = Field(0.24, gt=0, description="nominal distance of both objects in front of the robot (m)")
+    object_y: float = Field(0.08, gt=0, description="nominal offset of each object from the midline (m)")
+    position_std: float = Field(0.004, ge=0, description="std of the Gaussian jitter of object x and y (m)")
+    yaw_std_deg: float = Field(4.0, ge=0, description="std of the Gaussian jitter of object yaw (degrees)")
+    object_mass: float = Field(0.05, gt=0, description="mass of each object (kg)")
+    friction: float = Field(0.5, ge=0, description="lateral friction of table and objects")
+
+
+class TrajectoryConfig(_Strict):
+    """Cartesian action primitives: where the hand starts and ends relative to the target."""
+
+    steps_slow: int = Field(100, ge=4, description="time steps of a SLOWLY episode")
+    steps_fast: int = Field(50, ge=4, description="time steps of a FAST episode")
+    home: list[float] = Field(
+        [0.0, 0.9, 0.25, 1.3, 0.0], min_length=5, max_length=5, description="start pose of the 5 arm joints (rad)"
+    )
+    contact_gap: float = Field(0.015, ge=0, description="gap between hand and object at the start point (m)")
+    travel: float = Field(0.05, gt=0, description="distance the hand travels past first contact (m)")
+    push_height: float = Field(0.022, gt=0, description="height of the hand centre above the table while moving an object (m)")
+    hover_height: float = Field(0.10, gt=0, description="height above the table at which the hand approaches (m)")
+    waypoint_std: float = Field(0.004, ge=0, description="std of the Gaussian deviation of start and end points (m)")
+    approach_fraction: float = Field(0.35, gt=0, lt=1, description="share of the episode spent reaching the hover point")
+    descend_fraction: float = Field(0.15, gt=0, lt=1, description="share spent descending to the start point")
+    stroke_fraction: float = Field(0.40, gt=0, lt=1, description="share spent moving the object (the rest holds still)")
+
+    @model_validator(mode="after")
+    def _fractions(self) -> TrajectoryConfig:
+        if self.approach_fraction + self.descend_fraction + self.stroke_fraction > 1:
+            raise ValueError("approach_fraction + descend_fraction + stroke_fraction must not exceed 1")
+        return self
+
+    def steps(self, speed: Speed) -> int:
+        """Time steps of an episode at ``speed``."""
+        return self.steps_slow if speed == "slow" else self.steps_fast
+
+
+class CheckConfig(_Strict):
+    """The outcome check every recorded episode must pass; a failed episode is re-drawn."""
+
+    min_displacement: float = Field(0.02, gt=0, description="target must move at least this far in the commanded direction (m)")
+    max_other_displacement: float = Field(0.005, gt=0, description="the other object must move less than this (m)")
+    max_redraws: int = Field(20, ge=0, description="re-draws allowed per episode before the run fails")
+
+
+class SimulateConfig(_Strict):
+    """Everything the ``simulate`` stage needs besides the dataset definition."""
+
+    camera: CameraConfig = CameraConfig()
+    physics: PhysicsConfig = PhysicsConfig()
+    scene: SceneConfig = SceneConfig()
+    trajectory: TrajectoryConfig = TrajectoryConfig()
+    check: CheckConfig = CheckConfig()
+
+
+class DatasetConfig(_Strict):
+    """One dataset: which objects, how they are grouped and arranged, and how often each pattern is recorded."""
+
+    named_by: language.NamedBy = Field("colour", description="whether descriptions name objects by colour or by shape")
+    groups: list[list[str]] = Field(description="object groups; arrangements pair different objects within a group")
+    arrangements: list[str] | None = Field(None, description="explicit 'left+right' arrangements instead of all pairs of each group")
+    colour: str = Field("yellow", description="colour of every object when named by shape")
+    shape: str = Field("cube", description="shape of every object when named by colour")
+    verbs: list[Verb] = Field(["push", "pull", "slide"], min_length=1, description="action types to record")
+    sides: list[Side] = Field(["left", "right"], min_length=1, description="target objects to record")
+    speeds: list[Speed] = Field(["slow", "fast"], min_length=1, description="speeds to record")
+    repetitions: int = Field(6, ge=1, description="recordings of each pattern")
+    seed: int = Field(0, ge=0, description="base seed of the dataset's random draws")
+
+    @field_validator("groups")
+    @classmethod
+    def _groups(cls, groups: list[list[str]], info: ValidationInfo) -> list[list[str]]:
+        named_by = info.data.get("named_by", "colour")
+        known = language.object_synonyms(named_by)
+        if not groups:
+            raise ValueError("at least one group of objects is needed")
+        for i, group in enumerate(groups):
+            if len(group) < 2:
+                raise ValueError(f"group {i} needs at least two objects (got {group})")
+            if len(set(group)) != len(group):
+                raise ValueError(f"group {i} names an object twice ({group})")
+            for word in group:
+                if word not in known:
+                    raise ValueError(f"unknown {named_by} {word!r}; known: {', '.join(sorted(known))}")
+        return groups
+
+    @model_validator(mode="after")
+    def _known_objects(self) -> DatasetConfig:
+        fixed_kind, fixed, known = (
+            ("shape", self.shape, language.SHAPES) if self.named_by == "colour" else ("colour", self.colour, language.COLOURS)
+        )
+        if fixed not in known:
+            raise ValueError(f"unknown {fixed_kind} {fixed!r}; known: {', '.join(sorted(known))}")
+        for arrangement in self.arrangements or []:
+            left, sep, right = arrangement.partition("+")
+            if not sep or left == right or not {left, right} <= set(self.object_words):
+                raise ValueError(
+                    f"arrangement {arrangement!r} must be 'left+right', two different objects of the groups"
+                )
+        return self
+
+    @property
+    def object_words(self) -> list[str]:
+        """Every object word of the dataset, in group order, once each."""
+        return list(dict.fromkeys(w for group in self.groups for w in group))
+
+
+class Params(_Strict):
+    """The whole ``params.yaml``."""
+
+    simulate: SimulateConfig = SimulateConfig()
+    datasets: dict[str, DatasetConfig] = Field(default_factory=dict)
+
+    def dataset(self, name: str) -> DatasetConfig:
+        """The dataset called ``name``, with a clear error listing the defined ones."""
+        if name not in self.datasets:
+            known = ", ".join(self.datasets) or "none"
+            raise ConfigError(f"datasets.{name}: no such dataset in the params (defined: {known})")
+        return self.datasets[name]
+
+
+def load_params(path: str | Path = "params.yaml", overrides: dict[str, Any] | None = None) -> Params:
+    """Load and validate ``path``; ``overrides`` maps dotted keys (``datasets.x.seed``) to values."""
+    path = Path(path)
+    try:
+        raw = yaml.safe_load(path.read_text()) if path.exists() else {}
+    except yaml.YAMLError as err:
+        raise ConfigError(f"{path}: not valid YAML: {err}") from None
+    if raw is None:
+        raw = {}
+    if not isinstance(raw, dict):
+        raise ConfigError(f"{path}: the top level must be a mapping of sections")
+    for key, value in (overrides or {}).items():
+        _set_dotted(raw, key, value)
+    return parse_params(raw, source=str(path))
+
+
+def parse_params(raw: dict[str, Any], source: str = "params") -> Params:
+    """Validate a params mapping, raising :class:`ConfigError` naming the first bad keys."""
+    try:
+        return Params.model_validate(raw)
+    except ValidationError as err:
+        raise ConfigError(f"{source}: " + "; ".join(_describe(e) for e in err.errors())) from None
+
+
+def fingerprint(*models: BaseModel) -> str:
+    """A short stable hash of configs, stored with outputs so stale ones can be recognised."""
+    blob = json.dumps([m.model_dump(mode="json") for m in models], sort_keys=True)
+    return hashlib.sha256(blob.encode()).hexdigest()[:16]
+
+
+def _set_dotted(raw: dict[str, Any], key: str, value: Any) -> None:
+    node = raw
+    *parents, leaf = key.split(".")
+    for part in parents:
+        node = node.setdefault(part, {})
+        if not isinstance(node, dict):
+            raise ConfigError(f"{key}: cannot set a field below a value that is not a mapping")
+    node[leaf] = value
+
+
+def _describe(error: dict[str, Any]) -> str:
+    loc = ".".join(str(p) for p in error["loc"] if not str(p).startswith("function-after"))
+    if error["type"] == "extra_forbidden":
+        return f"{loc}: unknown key"
+    message = error["msg"].removeprefix("Value error, ")
+    if error["type"] in {"missing"}:
+        return f"{loc}: required key is missing"
+    got = error.get("input")
+    shown = "" if isinstance(got, dict | list) or got is None else f" (got {got!r})"
+    return f"{loc}: {message[:1].lower()}{message[1:]}{shown}" if loc else message

@@ -1,0 +1,72 @@
+"""The in-memory episode: what the recorder produces, the MCAP log stores and later stages read."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+
+@dataclass
+class EpisodeRecord:
+    """Everything known about one episode besides its time series (the ``/episode`` message)."""
+
+    dataset: str
+    episode_index: int
+    pattern_index: int
+    repetition: int
+    named_by: str
+    left: str  # object word of the left object
+    right: str
+    objects: dict[str, dict[str, str]]  # side -> {"word", "shape", "colour"}
+    action: str  # e.g. PUSH-LEFT-SLOWLY
+    verb: str
+    side: str
+    speed: str
+    description: str
+    alternatives: list[str]
+    fps: int
+    num_frames: int
+    seed: int
+    attempt: int  # 0 for the first draw; re-draws count up
+    target_displacement: float  # along the commanded direction (m)
+    other_displacement: float  # norm (m)
+    config_hash: str
+
+    @property
+    def arrangement(self) -> str:
+        """``left+right``, e.g. ``red+blue``."""
+        return f"{self.left}+{self.right}"
+
+    def to_dict(self) -> dict[str, Any]:
+        """A JSON-ready dict (the field order is stable)."""
+        return dict(self.__dict__)
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> EpisodeRecord:
+        """The inverse of :meth:`to_dict`; unknown keys are an error."""
+        return cls(**data)
+
+
+@dataclass
+class Episode:
+    """One recorded episode: time series plus its record. ``T`` frames, 5 joints, ``L`` links."""
+
+    record: EpisodeRecord
+    times_ns: np.ndarray  # (T,) int64 simulation time of each frame
+    images: np.ndarray  # (T, H, W, 3) uint8 egocentric RGB
+    joint_positions: np.ndarray  # (T, 5) measured angles (rad)
+    joint_velocities: np.ndarray  # (T, 5) measured velocities (rad/s)
+    joint_commands: np.ndarray  # (T, 5) position targets sent after frame t (rad)
+    link_poses: np.ndarray  # (T, L, 7) world poses of the robot links (x, y, z, qx, qy, qz, qw)
+    object_poses: np.ndarray  # (T, 2, 7) world poses of the (left, right) objects
+    joint_names: list[str] = field(default_factory=list)
+    link_names: list[str] = field(default_factory=list)
+    link_parents: list[str | None] = field(default_factory=list)
+    urdf: str = ""
+
+    @property
+    def num_frames(self) -> int:
+        """Number of recorded time steps."""
+        return int(self.times_ns.shape[0])

@@ -1,0 +1,1 @@
+"""File formats: MCAP episode logs (and, later, the LeRobot Parquet dataset and Hub export)."""

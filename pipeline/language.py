@@ -1,0 +1,136 @@
+"""The study's language: words, synonyms, descriptions and vocabularies.
+
+A description is ``verb object speed`` (e.g. ``push red slowly``). Each of the three words has one
+synonym, so every description has 2**3 = 8 alternatives. Alternative ``k`` takes the synonym of
+the verb when bit 0 of ``k`` is set, of the object word for bit 1 and of the speed for bit 2, the
+order of the original corpus (alternative 0 is the canonical description).
+
+The vocabulary order is defined here and nowhere else; datasets export it.
+"""
+
+from __future__ import annotations
+
+from typing import Literal
+
+NamedBy = Literal["colour", "shape"]
+
+BOS_EOS = "<BOS/EOS>"
+"""Begin and end of sentence share one token, index 0."""
+
+VERBS: dict[str, str] = {"push": "move-up", "pull": "move-down", "slide": "move-sideways"}
+"""Action verb -> its synonym. Verbs are the action types PUSH, PULL, SLIDE."""
+
+SPEEDS: dict[str, str] = {"slowly": "unhurriedly", "fast": "quickly"}
+"""Speed adverb -> its synonym."""
+
+COLOURS: dict[str, str] = {
+    # The paper's six cube colours (Table 2).
+    "red": "scarlet",
+    "green": "harlequin",
+    "blue": "azure",
+    "yellow": "blonde",
+    "cyan": "greenish-blue",
+    "violet": "purple",
+    # Further colours for new datasets.
+    "orange": "amber",
+    "pink": "rose",
+    "white": "ivory",
+    "black": "ebony",
+    "brown": "chocolate",
+    "grey": "silver",
+}
+"""Colour word -> its synonym, for datasets whose objects are named by colour."""
+
+SHAPES: dict[str, str] = {
+    # The paper's six toys (Experiment 1c).
+    "car": "automobile",
+    "duck": "waterbird",
+    "cup": "mug",
+    "glass": "drinking-container",
+    "house": "home",
+    "lego": "brick",
+    # Further shapes for new datasets.
+    "cube": "block",
+    "can": "tin",
+}
+"""Shape word -> its synonym, for datasets whose objects are named by shape."""
+
+PAPER_COLOUR_VOCABULARY: tuple[str, ...] = (
+    BOS_EOS, "azure", "blonde", "blue", "cyan", "fast", "green", "greenish-blue", "harlequin",
+    "move-down", "move-sideways", "move-up", "pull", "purple", "push", "quickly", "red",
+    "scarlet", "slide", "slowly", "unhurriedly", "violet", "yellow",
+)  # fmt: skip
+"""The colour corpus's 23 tokens in its index order (alphabetical after BOS/EOS)."""
+
+PAPER_SHAPE_VOCABULARY: tuple[str, ...] = (
+    BOS_EOS, "automobile", "waterbird", "car", "glass", "fast", "cup", "drinking-container",
+    "mug", "move-down", "move-sideways", "move-up", "pull", "brick", "push", "quickly", "house",
+    "home", "slide", "slowly", "unhurriedly", "lego", "duck",
+)  # fmt: skip
+"""The shape corpus's 23 tokens: each shape word sits in a colour word's slot of the colour order."""
+
+SPEED_OF: dict[str, str] = {"slow": "slowly", "fast": "fast"}
+"""Action speed (as in PUSH-LEFT-SLOWLY / the params) -> the adverb that describes it."""
+
+
+class UnknownWordError(ValueError):
+    """A word that the vocabulary of the study does not know."""
+
+
+def object_synonyms(named_by: NamedBy) -> dict[str, str]:
+    """The object words (and their synonyms) for objects named by colour or by shape."""
+    return COLOURS if named_by == "colour" else SHAPES
+
+
+def synonym(word: str) -> str:
+    """The synonym of any verb, object word or speed adverb."""
+    for table in (VERBS, COLOURS, SHAPES, SPEEDS):
+        if word in table:
+            return table[word]
+    raise UnknownWordError(f"no synonym is known for the word {word!r}")
+
+
+def description(verb: str, object_word: str, speed: str) -> str:
+    """The canonical description, e.g. ``description("push", "red", "slow") == "push red slowly"``."""
+    return " ".join(_words(verb, object_word, speed))
+
+
+def alternatives(verb: str, object_word: str, speed: str) -> list[str]:
+    """All 8 descriptions of one action, alternative k as in the original corpus (see module doc)."""
+    words = _words(verb, object_word, speed)
+    out = []
+    for k in range(8):
+        out.append(" ".join(synonym(w) if k >> bit & 1 else w for bit, w in enumerate(words)))
+    return out
+
+
+def vocabulary(object_words: list[str], named_by: NamedBy) -> list[str]:
+    """The token list (index order) of a dataset whose objects are ``object_words``.
+
+    A dataset that uses only the paper's colours (shapes) gets the paper's 23-token vocabulary
+    verbatim, so its one-hot indices match the original corpus; any other gets ``<BOS/EOS>`` and
+    then all of its words sorted.
+    """
+    paper = PAPER_COLOUR_VOCABULARY if named_by == "colour" else PAPER_SHAPE_VOCABULARY
+    table = object_synonyms(named_by)
+    for word in object_words:
+        if word not in table:
+            raise UnknownWordError(
+                f"unknown {named_by} {word!r}; known {named_by}s: {', '.join(sorted(table))}"
+            )
+    if set(object_words) <= set(paper):
+        return list(paper)
+    words = {*VERBS, *VERBS.values(), *SPEEDS, *SPEEDS.values()}
+    words |= {*object_words, *(table[w] for w in object_words)}
+    return [BOS_EOS, *sorted(words)]
+
+
+def _words(verb: str, object_word: str, speed: str) -> tuple[str, str, str]:
+    if verb not in VERBS:
+        raise UnknownWordError(f"unknown verb {verb!r}; known: {', '.join(VERBS)}")
+    if object_word not in COLOURS and object_word not in SHAPES:
+        raise UnknownWordError(f"unknown object word {object_word!r}")
+    adverb = SPEED_OF.get(speed, speed)
+    if adverb not in SPEEDS:
+        raise UnknownWordError(f"unknown speed {speed!r}; known: {', '.join(SPEED_OF)}")
+    return verb, object_word, adverb

@@ -1,0 +1,101 @@
+"""The 12 actions and their Cartesian primitives: PUSH / PULL / SLIDE x LEFT / RIGHT x SLOWLY / FAST.
+
+Each action has a start point and an end point relative to its target object (the hand waits just
+off the object's near face and travels through it); every repetition draws a Gaussian deviation
+around both. The hand reaches the start through a hover point above it, so it never sweeps
+through an object on its way in.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from itertools import product
+
+import numpy as np
+
+from pipeline.config import Side, Speed, TrajectoryConfig, Verb
+from pipeline.language import SPEED_OF
+
+VERB_ORDER: tuple[Verb, ...] = ("push", "pull", "slide")
+SIDE_ORDER: tuple[Side, ...] = ("left", "right")
+SPEED_ORDER: tuple[Speed, ...] = ("slow", "fast")
+
+
+@dataclass(frozen=True)
+class ActionSpec:
+    """One of the 12 actions, e.g. ``ActionSpec("push", "left", "slow")`` = PUSH-LEFT-SLOWLY."""
+
+    verb: Verb
+    side: Side
+    speed: Speed
+
+    @property
+    def name(self) -> str:
+        """The action as the paper writes it, e.g. ``PUSH-LEFT-SLOWLY``."""
+        return f"{self.verb}-{self.side}-{SPEED_OF[self.speed]}".upper()
+
+    @property
+    def direction(self) -> np.ndarray:
+        """Unit vector (x, y) in which the target object must move.
+
+        PUSH moves it away from the robot (+x), PULL towards it (-x), SLIDE sideways, outwards
+        (the left object further left, the right object further right), never into the other.
+        """
+        if self.verb == "push":
+            return np.array([1.0, 0.0])
+        if self.verb == "pull":
+            return np.array([-1.0, 0.0])
+        return np.array([0.0, 1.0 if self.side == "left" else -1.0])
+
+
+def all_actions(verbs=VERB_ORDER, sides=SIDE_ORDER, speeds=SPEED_ORDER) -> list[ActionSpec]:
+    """Actions in the original corpus's order: speed, then side, then verb."""
+    return [ActionSpec(v, s, sp) for sp, s, v in product(speeds, sides, verbs)]
+
+
+@dataclass(frozen=True)
+class Stroke:
+    """The drawn Cartesian primitive of one repetition, in world coordinates (m)."""
+
+    hover: np.ndarray
+    start: np.ndarray
+    end: np.ndarray
+
+
+def draw_stroke(action: ActionSpec, target_xy: np.ndarray, half_extents: tuple[float, float, float],
+                hand_radius: float, table_height: float, config: TrajectoryConfig,
+                rng: np.random.Generator) -> Stroke:
+    """Start and end points for ``action`` on an object at ``target_xy``, with Gaussian deviation."""
+    d = action.direction
+    reach = abs(d[0]) * half_extents[0] + abs(d[1]) * half_extents[1] + hand_radius
+    start_xy = target_xy - d * (reach + config.contact_gap)
+    end_xy = start_xy + d * (config.contact_gap + config.travel)
+    z = table_height + config.push_height
+    start = np.array([*start_xy, z]) + rng.normal(0.0, config.waypoint_std, 3) * (1, 1, 0.5)
+    end = np.array([*end_xy, z]) + rng.normal(0.0, config.waypoint_std, 3) * (1, 1, 0.5)
+    hover = start + np.array([0.0, 0.0, config.hover_height - config.push_height])
+    return Stroke(hover=hover, start=start, end=end)
+
+
+def fingertip_path(stroke: Stroke, home: np.ndarray, steps: int, config: TrajectoryConfig) -> np.ndarray:
+    """Fingertip targets for the ``steps`` commands of an episode, shape (steps, 3).
+
+    Command t aims at the path point at time (t + 1) / steps: home -> hover -> start -> end, each
+    segment with smooth (minimum-jerk) timing, then holding still at the end.
+    """
+    knots = np.cumsum([0.0, config.approach_fraction, config.descend_fraction, config.stroke_fraction])
+    points = np.stack([home, stroke.hover, stroke.start, stroke.end])
+    s = np.arange(1, steps + 1) / steps
+    out = np.empty((steps, 3))
+    for i, si in enumerate(s):
+        seg = min(int(np.searchsorted(knots, si, side="right")) - 1, 2)
+        if si >= knots[-1]:
+            out[i] = points[-1]
+            continue
+        u = (si - knots[seg]) / (knots[seg + 1] - knots[seg])
+        out[i] = points[seg] + _min_jerk(u) * (points[seg + 1] - points[seg])
+    return out
+
+
+def _min_jerk(u: float) -> float:
+    return u**3 * (10 - 15 * u + 6 * u**2)

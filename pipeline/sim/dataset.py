@@ -1,0 +1,241 @@
+"""Generate a whole dataset of episodes: plan patterns, record in parallel, resume, write the manifest.
+
+Episode ``i`` is pattern ``i % P`` in repetition ``i // P`` (``P`` patterns), like the original
+corpus's recordings. Attempt ``a`` of episode ``i`` draws from the seed
+``SeedSequence([dataset.seed, i, a])``; an episode that fails the outcome check is re-drawn with
+the next attempt. Episodes are independent, so the files do not depend on the number of workers
+or on which episodes an earlier, interrupted run finished.
+"""
+
+from __future__ import annotations
+
+import json
+import multiprocessing
+import os
+from collections.abc import Callable
+from concurrent.futures import FIRST_EXCEPTION, ProcessPoolExecutor, wait
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from pipeline import language
+from pipeline.config import DatasetConfig, SimulateConfig, fingerprint
+from pipeline.formats.mcap_episode import EpisodeFileError, read_record, write_episode
+from pipeline.sim.actions import ActionSpec, all_actions
+from pipeline.sim.objects import ObjectSpec
+from pipeline.sim.recorder import EpisodeRecorder, EpisodeSpec
+from pipeline.sim.scene import Arrangement
+
+MANIFEST = "manifest.json"
+
+
+class SimulationError(RuntimeError):
+    """An episode that could not be recorded (e.g. it kept failing its outcome check)."""
+
+
+def episode_filename(index: int) -> str:
+    """``episode_000042.mcap``."""
+    return f"episode_{index:06d}.mcap"
+
+
+def episode_seed(dataset_seed: int, episode_index: int, attempt: int) -> int:
+    """The seed of one attempt at one episode (independent of every other episode)."""
+    return int(np.random.SeedSequence([dataset_seed, episode_index, attempt]).generate_state(1)[0])
+
+
+def group_arrangements(group: list[str]) -> list[tuple[str, str]]:
+    """All ordered (left, right) pairs of different objects of a group, in the original corpus's order.
+
+    For ``[red, green, blue]`` this is red+blue, green+red, blue+green, blue+red, red+green,
+    green+blue, as in ``arrangements.txt``: block k pairs each object with the one k places
+    before it, starting k - 1 places back, which extends to groups of any size.
+    """
+    n = len(group)
+    pairs = []
+    for k in range(1, n):
+        for i in range(n):
+            first = (i - (k - 1)) % n
+            pairs.append((group[first], group[(first - k) % n]))
+    return pairs
+
+
+def arrangements(config: DatasetConfig) -> list[Arrangement]:
+    """The dataset's arrangements: explicit ones, or every group's pairs, group by group."""
+    if config.arrangements:
+        pairs = [tuple(a.split("+")) for a in config.arrangements]
+    else:
+        pairs = [pair for group in config.groups for pair in group_arrangements(group)]
+    make = lambda word: ObjectSpec.named(word, config.named_by, shape=config.shape, colour=config.colour)  # noqa: E731
+    return [Arrangement(make(left), make(right)) for left, right in pairs]
+
+
+def plan(name: str, config: DatasetConfig) -> list[EpisodeSpec]:
+    """Every episode of the dataset, in episode-index order."""
+    actions = all_actions(config.verbs, config.sides, config.speeds)
+    patterns: list[tuple[Arrangement, ActionSpec]] = [
+        (arr, action)
+        for speed in config.speeds
+        for arr in arrangements(config)
+        for action in actions
+        if action.speed == speed
+    ]
+    specs = []
+    for repetition in range(config.repetitions):
+        for pattern_index, (arr, action) in enumerate(patterns):
+            target = arr.left if action.side == "left" else arr.right
+            words = (action.verb, target.word, action.speed)
+            specs.append(EpisodeSpec(
+                dataset=name, episode_index=len(specs), pattern_index=pattern_index, repetition=repetition,
+                named_by=config.named_by, arrangement=arr, action=action,
+                description=language.description(*words), alternatives=tuple(language.alternatives(*words)),
+            ))
+    return specs
+
+
+@dataclass(frozen=True)
+class SimulationSummary:
+    """What a run did: episodes recorded now vs kept from an earlier run, re-draws, frames."""
+
+    recorded: int
+    skipped: int
+    redraws: int
+    frames: int
+    manifest: Path
+
+
+ProgressFn = Callable[[dict[str, Any]], None]
+
+
+def simulate_dataset(name: str, dataset: DatasetConfig, sim: SimulateConfig, out_dir: str | Path,
+                     workers: int = 1, progress: ProgressFn | None = None) -> SimulationSummary:
+    """Record every episode of ``dataset`` into ``out_dir`` and write its ``manifest.json``.
+
+    Finished episodes of an earlier run with the same config are kept (resume); stale or foreign
+    episode files and leftover temporary files are removed.
+    """
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    config_hash = fingerprint(sim, dataset)
+    specs = plan(name, dataset)
+    done = _reusable(out, specs, config_hash)
+    todo = [s for s in specs if s.episode_index not in done]
+    results: dict[int, dict[str, Any]] = dict(done)
+    for summary in done.values():
+        progress and progress({**summary, "skipped": True})
+    tasks = [(spec, dataset.seed, sim, config_hash, str(out / episode_filename(spec.episode_index))) for spec in todo]
+    for summary in _run(tasks, workers):
+        results[summary["episode_index"]] = summary
+        progress and progress({**summary, "skipped": False})
+    manifest = _write_manifest(out, name, dataset, config_hash, [results[s.episode_index] for s in specs])
+    return SimulationSummary(
+        recorded=len(todo), skipped=len(done), redraws=sum(r["redraws"] for r in results.values()),
+        frames=sum(r["num_frames"] for r in results.values()), manifest=manifest,
+    )
+
+
+def _reusable(out: Path, specs: list[EpisodeSpec], config_hash: str) -> dict[int, dict[str, Any]]:
+    """Summaries of finished episodes that match the plan; everything else of ours is removed."""
+    for tmp in out.glob("*.tmp"):
+        tmp.unlink()
+    planned = {episode_filename(s.episode_index): s for s in specs}
+    done = {}
+    for path in sorted(out.glob("episode_*.mcap")):
+        spec = planned.get(path.name)
+        try:
+            record = read_record(path) if spec else None
+        except EpisodeFileError:
+            record = None
+        if record and record.config_hash == config_hash and record.episode_index == spec.episode_index:
+            done[spec.episode_index] = _summary(record, path.name)
+        else:
+            path.unlink()
+    return done
+
+
+def _run(tasks: list[tuple], workers: int):
+    """Yield episode summaries as they finish, in-process or in ``workers`` processes."""
+    if not tasks:
+        return
+    if workers <= 1:
+        with EpisodeRecorder(tasks[0][2], tasks[0][3]) as recorder:
+            for task in tasks:
+                yield _record_episode(recorder, *task)
+        return
+    context = multiprocessing.get_context("spawn")  # fresh interpreters: no pybullet state is inherited
+    with ProcessPoolExecutor(workers, mp_context=context, initializer=_init_worker,
+                             initargs=(tasks[0][2], tasks[0][3])) as pool:
+        pending = {pool.submit(_worker_task, *task) for task in tasks}
+        try:
+            while pending:
+                finished, pending = wait(pending, return_when=FIRST_EXCEPTION)
+                for future in finished:
+                    yield future.result()
+        except BaseException:
+            for future in pending:
+                future.cancel()
+            raise
+
+
+_WORKER_RECORDER: EpisodeRecorder | None = None
+
+
+def _init_worker(sim: SimulateConfig, config_hash: str) -> None:
+    global _WORKER_RECORDER
+    _WORKER_RECORDER = EpisodeRecorder(sim, config_hash)
+
+
+def _worker_task(*task) -> dict[str, Any]:
+    assert _WORKER_RECORDER is not None
+    return _record_episode(_WORKER_RECORDER, *task)
+
+
+def _record_episode(recorder: EpisodeRecorder, spec: EpisodeSpec, dataset_seed: int,
+                    sim: SimulateConfig, config_hash: str, path: str) -> dict[str, Any]:
+    """Record one episode, re-drawing until it passes its check, and write it atomically."""
+    check = None
+    for attempt in range(sim.check.max_redraws + 1):
+        seed = episode_seed(dataset_seed, spec.episode_index, attempt)
+        episode, check = recorder.record(spec, seed, attempt)
+        if check.passed:
+            write_episode(episode, path)
+            return _summary(episode.record, Path(path).name)
+    raise SimulationError(
+        f"episode {spec.episode_index} ({spec.action.name} on {spec.arrangement.name}) failed its check "
+        f"{sim.check.max_redraws + 1} times; last: target moved {check.target_displacement:.4f} m "
+        f"(need >= {sim.check.min_displacement}), other object {check.other_displacement:.4f} m "
+        f"(allowed <= {sim.check.max_other_displacement}). Check simulate.scene / simulate.trajectory."
+    )
+
+
+def _summary(record, filename: str) -> dict[str, Any]:
+    return {
+        "episode_index": record.episode_index, "file": filename, "pattern_index": record.pattern_index,
+        "repetition": record.repetition, "arrangement": record.arrangement, "action": record.action,
+        "description": record.description, "num_frames": record.num_frames, "seed": record.seed,
+        "redraws": record.attempt, "target_displacement": record.target_displacement,
+        "other_displacement": record.other_displacement,
+    }
+
+
+def _write_manifest(out: Path, name: str, dataset: DatasetConfig, config_hash: str,
+                    episodes: list[dict[str, Any]]) -> Path:
+    manifest = {
+        "dataset": name,
+        "config_hash": config_hash,
+        "named_by": dataset.named_by,
+        "objects": dataset.object_words,
+        "vocabulary": language.vocabulary(dataset.object_words, dataset.named_by),
+        "num_episodes": len(episodes),
+        "num_frames": sum(e["num_frames"] for e in episodes),
+        "num_patterns": len({e["pattern_index"] for e in episodes}),
+        "total_redraws": sum(e["redraws"] for e in episodes),
+        "dataset_config": dataset.model_dump(mode="json"),
+        "episodes": episodes,
+    }
+    path = out / MANIFEST
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(json.dumps(manifest, indent=1) + "\n")
+    os.replace(tmp, path)
+    return path

@@ -1,0 +1,149 @@
+"""Record one episode: build the scene, plan the IK trajectory, execute it with physics, check it."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import pybullet as p
+
+from pipeline.config import SimulateConfig
+from pipeline.episode import Episode, EpisodeRecord
+from pipeline.sim.actions import ActionSpec, draw_stroke, fingertip_path
+from pipeline.sim.robot import ARM_JOINTS, Robot, urdf_text
+from pipeline.sim.scene import Arrangement, HeadCamera, Scene, build_scene
+
+HAND_RADIUS = 0.017  # radius of the fingertip's collision sphere in the URDF
+
+
+@dataclass(frozen=True)
+class EpisodeSpec:
+    """What to record: one pattern (arrangement x action) in one repetition."""
+
+    dataset: str
+    episode_index: int
+    pattern_index: int
+    repetition: int
+    named_by: str
+    arrangement: Arrangement
+    action: ActionSpec
+    description: str
+    alternatives: tuple[str, ...]
+
+
+@dataclass(frozen=True)
+class CheckResult:
+    """The outcome check: did the target move as commanded while the other object stayed put?"""
+
+    target_displacement: float
+    other_displacement: float
+    passed: bool
+
+
+class EpisodeRecorder:
+    """Records episodes in its own headless pybullet client (one per process)."""
+
+    def __init__(self, config: SimulateConfig, config_hash: str = "") -> None:
+        self.config = config
+        self.config_hash = config_hash
+        self.client = p.connect(p.DIRECT)
+        self._urdf = urdf_text()
+
+    def close(self) -> None:
+        """Disconnect the physics client."""
+        if p.isConnected(self.client):
+            p.disconnect(self.client)
+
+    def __enter__(self) -> EpisodeRecorder:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    def record(self, spec: EpisodeSpec, seed: int, attempt: int = 0) -> tuple[Episode, CheckResult]:
+        """Simulate ``spec`` with the random draws of ``seed``; the caller decides on a failed check."""
+        cfg = self.config
+        rng = np.random.default_rng(seed)
+        scene = build_scene(self.client, spec.arrangement, cfg.scene, rng, cfg.physics.physics_hz)
+        robot = scene.robot
+        home = np.array(cfg.trajectory.home)
+        robot.reset(home)
+        camera = HeadCamera(scene, cfg.camera)
+        target = 0 if spec.action.side == "left" else 1
+        start_poses = scene.object_poses()
+        commands = self._plan(robot, spec, start_poses[target, :2], rng)
+        robot.reset(home)
+        frames = self._execute(scene, camera, commands)
+        end_poses = scene.object_poses()
+        check = self._check(spec.action, start_poses, end_poses, target)
+        record = self._record(spec, seed, attempt, check, len(commands))
+        episode = Episode(
+            record=record, joint_commands=commands, joint_names=list(ARM_JOINTS),
+            link_names=[link.name for link in robot.links], link_parents=[link.parent for link in robot.links],
+            urdf=self._urdf, **frames,
+        )
+        return episode, check
+
+    def _plan(self, robot: Robot, spec: EpisodeSpec, target_xy: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+        """Joint targets for every step: IK along the fingertip path, solved kinematically."""
+        cfg = self.config
+        side = spec.arrangement.left if spec.action.side == "left" else spec.arrangement.right
+        stroke = draw_stroke(spec.action, target_xy, side.half_extents, HAND_RADIUS,
+                             cfg.scene.table_height, cfg.trajectory, rng)
+        home = np.array(cfg.trajectory.home)
+        path = fingertip_path(stroke, robot.fingertip(), cfg.trajectory.steps(spec.action.speed), cfg.trajectory)
+        commands = np.empty((len(path), len(ARM_JOINTS)))
+        for t, point in enumerate(path):
+            q = robot.solve_ik(point, home)
+            robot.reset(q)
+            commands[t] = robot.solve_ik(point, home)  # a second pass from the new seed refines it
+            robot.reset(commands[t])
+        return commands
+
+    def _execute(self, scene: Scene, camera: HeadCamera, commands: np.ndarray) -> dict[str, np.ndarray]:
+        """Observe, command, step physics; returns the recorded time series."""
+        phys = self.config.physics
+        substeps = phys.physics_hz // phys.fps
+        steps = len(commands)
+        cam = self.config.camera
+        out = {
+            "times_ns": (np.arange(steps, dtype=np.int64) * 1_000_000_000) // phys.fps,
+            "images": np.empty((steps, cam.height, cam.width, 3), np.uint8),
+            "joint_positions": np.empty((steps, len(ARM_JOINTS))),
+            "joint_velocities": np.empty((steps, len(ARM_JOINTS))),
+            "link_poses": np.empty((steps, len(scene.robot.links), 7)),
+            "object_poses": np.empty((steps, 2, 7)),
+        }
+        for t in range(steps):
+            out["images"][t] = camera.render()
+            out["joint_positions"][t], out["joint_velocities"][t] = scene.robot.joint_state()
+            out["link_poses"][t] = scene.robot.link_poses()
+            out["object_poses"][t] = scene.object_poses()
+            scene.robot.command(commands[t], phys.motor_force, phys.position_gain)
+            for _ in range(substeps):
+                p.stepSimulation(physicsClientId=scene.client)
+        for _ in range(round(phys.settle_s * phys.physics_hz)):
+            p.stepSimulation(physicsClientId=scene.client)
+        return out
+
+    def _check(self, action: ActionSpec, start: np.ndarray, end: np.ndarray, target: int) -> CheckResult:
+        moved = end[:, :2] - start[:, :2]
+        along = float(moved[target] @ action.direction)
+        other = float(np.linalg.norm(end[1 - target, :3] - start[1 - target, :3]))
+        check = self.config.check
+        passed = along >= check.min_displacement and other <= check.max_other_displacement
+        return CheckResult(along, other, passed)
+
+    def _record(self, spec: EpisodeSpec, seed: int, attempt: int, check: CheckResult, steps: int) -> EpisodeRecord:
+        arr = spec.arrangement
+        return EpisodeRecord(
+            dataset=spec.dataset, episode_index=spec.episode_index, pattern_index=spec.pattern_index,
+            repetition=spec.repetition, named_by=spec.named_by, left=arr.left.word, right=arr.right.word,
+            objects={side: {"word": o.word, "shape": o.shape, "colour": o.colour}
+                     for side, o in (("left", arr.left), ("right", arr.right))},
+            action=spec.action.name, verb=spec.action.verb, side=spec.action.side, speed=spec.action.speed,
+            description=spec.description, alternatives=list(spec.alternatives), fps=self.config.physics.fps,
+            num_frames=steps, seed=seed, attempt=attempt,
+            target_displacement=round(check.target_displacement, 6),
+            other_displacement=round(check.other_displacement, 6), config_hash=self.config_hash,
+        )

@@ -1,0 +1,115 @@
+"""The NICO-like robot: URDF loading, the five arm joints, inverse kinematics and link poses."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from importlib import resources
+
+import numpy as np
+import pybullet as p
+
+ARM_JOINTS: tuple[str, ...] = ("l_shoulder_z", "l_shoulder_y", "l_arm_x", "l_elbow_y", "l_wrist_z")
+"""The five joints of the left arm the study uses, in the order of every joint vector."""
+
+END_EFFECTOR_LINK = "l_fingertip"
+
+
+def urdf_path() -> str:
+    """Path of the robot's URDF inside the installed package."""
+    return str(resources.files("pipeline.sim") / "assets" / "nico.urdf")
+
+
+def urdf_text() -> str:
+    """The robot's URDF, as logged to ``/robot_description``."""
+    return (resources.files("pipeline.sim") / "assets" / "nico.urdf").read_text()
+
+
+@dataclass(frozen=True)
+class Link:
+    """A URDF link and the joint that attaches it to its parent (``base_link`` has none)."""
+
+    name: str
+    index: int  # pybullet link index; -1 for the base
+    parent: str | None
+
+
+def canonical(poses: np.ndarray) -> np.ndarray:
+    """Poses (..., 7) with unit quaternions whose sign makes w >= 0 (q and -q are one rotation).
+
+    pybullet reports single-precision quaternions; normalising them makes the parent -> child
+    transforms logged to MCAP compose back to the same world poses.
+    """
+    quats = poses[..., 3:] / np.linalg.norm(poses[..., 3:], axis=-1, keepdims=True)
+    quats = np.where(quats[..., 3:] < 0, -quats, quats)
+    return np.concatenate([poses[..., :3], quats], axis=-1)
+
+
+class Robot:
+    """The robot loaded in one pybullet client, with joint-space and Cartesian helpers."""
+
+    def __init__(self, client: int) -> None:
+        self.client = client
+        self.body = p.loadURDF(urdf_path(), useFixedBase=True, flags=p.URDF_USE_INERTIA_FROM_FILE,
+                               physicsClientId=client)
+        infos = [p.getJointInfo(self.body, i, physicsClientId=client) for i in range(p.getNumJoints(self.body, physicsClientId=client))]
+        joint_index = {info[1].decode(): info[0] for info in infos}
+        self.joints = [joint_index[name] for name in ARM_JOINTS]
+        self.lower = np.array([infos[j][8] for j in self.joints])
+        self.upper = np.array([infos[j][9] for j in self.joints])
+        link_names = {info[0]: info[12].decode() for info in infos}
+        self.links: list[Link] = [Link("base_link", -1, None)] + [
+            Link(link_names[i], i, "base_link" if info[16] == -1 else link_names[info[16]])
+            for i, info in enumerate(infos)
+        ]
+        self.end_effector = next(link.index for link in self.links if link.name == END_EFFECTOR_LINK)
+        self.camera_link = next(link.index for link in self.links if link.name == "head_camera")
+
+    def reset(self, q: np.ndarray) -> None:
+        """Teleport the arm to joint angles ``q`` at rest (no physics)."""
+        for joint, angle in zip(self.joints, q, strict=True):
+            p.resetJointState(self.body, joint, float(angle), 0.0, physicsClientId=self.client)
+
+    def joint_state(self) -> tuple[np.ndarray, np.ndarray]:
+        """Measured (positions, velocities) of the five arm joints."""
+        states = p.getJointStates(self.body, self.joints, physicsClientId=self.client)
+        return np.array([s[0] for s in states]), np.array([s[1] for s in states])
+
+    def command(self, q: np.ndarray, force: float, gain: float) -> None:
+        """Send position targets ``q`` to the arm's joint controllers."""
+        p.setJointMotorControlArray(
+            self.body, self.joints, p.POSITION_CONTROL, targetPositions=[float(a) for a in q],
+            forces=[force] * len(self.joints), positionGains=[gain] * len(self.joints),
+            physicsClientId=self.client,
+        )
+
+    def solve_ik(self, target: np.ndarray, rest: np.ndarray) -> np.ndarray:
+        """Joint angles that put the fingertip at ``target``, seeded from the current pose.
+
+        pybullet's damped least-squares IK with null-space bias towards ``rest`` keeps the
+        redundant arm in one consistent posture family across the whole dataset.
+        """
+        q = p.calculateInverseKinematics(
+            self.body, self.end_effector, [float(v) for v in target],
+            lowerLimits=self.lower.tolist(), upperLimits=self.upper.tolist(),
+            jointRanges=(self.upper - self.lower).tolist(), restPoses=[float(v) for v in rest],
+            maxNumIterations=100, residualThreshold=1e-5, physicsClientId=self.client,
+        )
+        return np.clip(np.array(q), self.lower, self.upper)
+
+    def fingertip(self) -> np.ndarray:
+        """World position of the fingertip for the current joint angles."""
+        state = p.getLinkState(self.body, self.end_effector, computeForwardKinematics=1, physicsClientId=self.client)
+        return np.array(state[4])
+
+    def link_poses(self) -> np.ndarray:
+        """World poses (x, y, z, qx, qy, qz, qw) of all links, ``self.links`` order; shape (L, 7)."""
+        base = p.getBasePositionAndOrientation(self.body, physicsClientId=self.client)
+        states = p.getLinkStates(self.body, [link.index for link in self.links[1:]],
+                                 computeForwardKinematics=1, physicsClientId=self.client)
+        return canonical(np.array([(*base[0], *base[1])] + [(*s[4], *s[5]) for s in states]))
+
+    def camera_pose(self) -> tuple[np.ndarray, np.ndarray]:
+        """World position and rotation matrix (columns: forward x, left y, up z) of the head camera."""
+        state = p.getLinkState(self.body, self.camera_link, computeForwardKinematics=1, physicsClientId=self.client)
+        rotation = np.array(p.getMatrixFromQuaternion(state[5])).reshape(3, 3)
+        return np.array(state[4]), rotation
