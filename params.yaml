@@ -13,10 +13,10 @@ simulate:
     fps: 20                # recorded frames per second (physics_hz must be a multiple)
     motor_force: 5.0       # max joint torque (N m)
     position_gain: 0.3
-    settle_s: 0.5          # simulated after the last frame, before the outcome check
+    settle_s: 0.25         # simulated after the last frame, before the outcome check
   scene:
     table_height: 0.34
-    object_x: 0.24         # objects' nominal distance in front of the robot (m)
+    object_x: 0.22         # objects' nominal distance in front of the robot (m)
     object_y: 0.08         # offset of each object from the midline (m)
     position_std: 0.004    # scene randomisation: Gaussian jitter of object x, y (m)
     yaw_std_deg: 4.0       # ... and of object yaw (degrees)

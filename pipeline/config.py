@@ -54,7 +54,7 @@ class PhysicsConfig(_Strict):
     fps: int = Field(20, ge=1, le=240, description="recorded frames per second")
     motor_force: float = Field(5.0, gt=0, description="max joint torque of the position controller (N m)")
     position_gain: float = Field(0.3, gt=0, le=1, description="position controller gain")
-    settle_s: float = Field(0.5, ge=0, description="seconds simulated after the last frame before the check")
+    settle_s: float = Field(0.25, ge=0, description="seconds simulated after the last frame before the check")
 
     @model_validator(mode="after")
     def _whole_substeps(self) -> PhysicsConfig:
@@ -67,7 +67,7 @@ class SceneConfig(_Strict):
     """The table and the two objects' nominal poses and their randomisation."""
 
     table_height: float = Field(0.34, gt=0, description="height of the table top (m)")
-    object_x: float = Field(0.24, gt=0, description="nominal distance of both objects in front of the robot (m)")
+    object_x: float = Field(0.22, gt=0, description="nominal distance of both objects in front of the robot (m)")
     object_y: float = Field(0.08, gt=0, description="nominal offset of each object from the midline (m)")
     position_std: float = Field(0.004, ge=0, description="std of the Gaussian jitter of object x and y (m)")
     yaw_std_deg: float = Field(4.0, ge=0, description="std of the Gaussian jitter of object yaw (degrees)")

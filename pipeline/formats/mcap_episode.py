@@ -23,7 +23,9 @@ from foxglove_schemas_protobuf.FrameTransform_pb2 import FrameTransform
 from foxglove_schemas_protobuf.FrameTransforms_pb2 import FrameTransforms
 from foxglove_schemas_protobuf.JointState_pb2 import JointState
 from foxglove_schemas_protobuf.JointStates_pb2 import JointStates
+from foxglove_schemas_protobuf.Quaternion_pb2 import Quaternion
 from foxglove_schemas_protobuf.RawImage_pb2 import RawImage
+from foxglove_schemas_protobuf.Vector3_pb2 import Vector3
 from google.protobuf.timestamp_pb2 import Timestamp
 from mcap.exceptions import McapError
 from mcap.reader import make_reader
@@ -33,6 +35,7 @@ from mcap_ros2._dynamic import generate_dynamic, serialize_dynamic
 
 from pipeline import __version__
 from pipeline.episode import Episode, EpisodeRecord
+from pipeline.poses import compose, relative
 
 IMAGE_TOPIC = "/camera/head/image"
 JOINT_STATES_TOPIC = "/joint_states"
@@ -77,6 +80,7 @@ def _write(episode: Episode, stream) -> None:
     writer.add_message(channel.robot_description, t0, string_encoder({"data": episode.urdf}), t0)
     writer.add_message(channel.episode, t0, json.dumps(record).encode(), t0)
     height, width = episode.images.shape[1:3]
+    local_poses = _local_link_poses(episode)
     for t, time_ns in enumerate(episode.times_ns.tolist()):
         stamp = Timestamp(seconds=time_ns // 1_000_000_000, nanos=time_ns % 1_000_000_000)
         image = RawImage(timestamp=stamp, frame_id=CAMERA_FRAME, width=width, height=height,
@@ -86,7 +90,7 @@ def _write(episode: Episode, stream) -> None:
         writer.add_message(channel.joint_states, time_ns, states.SerializeToString(), time_ns, sequence=t)
         commands = _joint_states(stamp, episode.joint_names, episode.joint_commands[t], None)
         writer.add_message(channel.joint_commands, time_ns, commands.SerializeToString(), time_ns, sequence=t)
-        tf = _frame_transforms(stamp, episode, t)
+        tf = _frame_transforms(stamp, episode, local_poses[t], episode.object_poses[t])
         writer.add_message(channel.tf, time_ns, tf.SerializeToString(), time_ns, sequence=t)
     writer.finish()
 
@@ -119,64 +123,29 @@ def _joint_states(stamp: Timestamp, names: list[str], positions: np.ndarray, vel
     return JointStates(timestamp=stamp, joints=joints)
 
 
-def _frame_transforms(stamp: Timestamp, episode: Episode, t: int) -> FrameTransforms:
-    poses = episode.link_poses[t]
+def _local_link_poses(episode: Episode) -> np.ndarray:
+    """Each link's pose in its parent's frame (the base's in the world), shape (T, L, 7)."""
     index = {name: i for i, name in enumerate(episode.link_names)}
-    transforms = [_transform(stamp, "world", episode.link_names[0], poses[0])]
-    for i, (name, parent) in enumerate(zip(episode.link_names, episode.link_parents, strict=True)):
-        if parent is not None:
-            transforms.append(_transform(stamp, parent, name, _relative(poses[index[parent]], poses[i])))
-    for frame, pose in zip(OBJECT_FRAMES, episode.object_poses[t], strict=True):
-        transforms.append(_transform(stamp, "world", frame, pose))
+    parents = [index.get(parent, -1) for parent in episode.link_parents]
+    local = episode.link_poses.copy()
+    linked = [i for i, parent in enumerate(parents) if parent >= 0]
+    local[:, linked] = relative(episode.link_poses[:, [parents[i] for i in linked]], episode.link_poses[:, linked])
+    return local
+
+
+def _frame_transforms(stamp: Timestamp, episode: Episode, local: np.ndarray, objects: np.ndarray) -> FrameTransforms:
+    transforms = [
+        _transform(stamp, parent or "world", name, pose)
+        for name, parent, pose in zip(episode.link_names, episode.link_parents, local, strict=True)
+    ]
+    transforms += [_transform(stamp, "world", frame, pose) for frame, pose in zip(OBJECT_FRAMES, objects, strict=True)]
     return FrameTransforms(transforms=transforms)
 
 
 def _transform(stamp: Timestamp, parent: str, child: str, pose: np.ndarray) -> FrameTransform:
-    tf = FrameTransform(timestamp=stamp, parent_frame_id=parent, child_frame_id=child)
-    tf.translation.x, tf.translation.y, tf.translation.z = (float(v) for v in pose[:3])
-    tf.rotation.x, tf.rotation.y, tf.rotation.z, tf.rotation.w = (float(v) for v in pose[3:])
-    return tf
-
-
-def _relative(parent: np.ndarray, child: np.ndarray) -> np.ndarray:
-    """Pose of ``child`` in the frame of ``parent`` (both world poses)."""
-    rp = _quat_matrix(parent[3:])
-    rc = _quat_matrix(child[3:])
-    return np.concatenate([rp.T @ (child[:3] - parent[:3]), _matrix_quat(rp.T @ rc)])
-
-
-def _compose(parent: np.ndarray, relative: np.ndarray) -> np.ndarray:
-    rp = _quat_matrix(parent[3:])
-    return np.concatenate([parent[:3] + rp @ relative[:3], _matrix_quat(rp @ _quat_matrix(relative[3:]))])
-
-
-def _quat_matrix(q: np.ndarray) -> np.ndarray:
-    x, y, z, w = q
-    return np.array([
-        [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
-        [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
-        [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
-    ])
-
-
-def _matrix_quat(m: np.ndarray) -> np.ndarray:
-    """Rotation matrix -> unit quaternion (x, y, z, w), w >= 0 (Shepperd's method: stable everywhere)."""
-    trace = m[0, 0] + m[1, 1] + m[2, 2]
-    k = int(np.argmax([trace, m[0, 0], m[1, 1], m[2, 2]]))
-    if k == 0:
-        s = 2 * np.sqrt(1 + trace)
-        q = np.array([m[2, 1] - m[1, 2], m[0, 2] - m[2, 0], m[1, 0] - m[0, 1], s * s / 4]) / s
-    elif k == 1:
-        s = 2 * np.sqrt(1 + 2 * m[0, 0] - trace)
-        q = np.array([s * s / 4, m[0, 1] + m[1, 0], m[0, 2] + m[2, 0], m[2, 1] - m[1, 2]]) / s
-    elif k == 2:
-        s = 2 * np.sqrt(1 + 2 * m[1, 1] - trace)
-        q = np.array([m[0, 1] + m[1, 0], s * s / 4, m[1, 2] + m[2, 1], m[0, 2] - m[2, 0]]) / s
-    else:
-        s = 2 * np.sqrt(1 + 2 * m[2, 2] - trace)
-        q = np.array([m[0, 2] + m[2, 0], m[1, 2] + m[2, 1], s * s / 4, m[1, 0] - m[0, 1]]) / s
-    q = q / np.linalg.norm(q)
-    return -q if q[3] < 0 else q
+    x, y, z, qx, qy, qz, qw = pose.tolist()
+    return FrameTransform(timestamp=stamp, parent_frame_id=parent, child_frame_id=child,
+                          translation=Vector3(x=x, y=y, z=z), rotation=Quaternion(x=qx, y=qy, z=qz, w=qw))
 
 
 def read_record(path: str | Path) -> EpisodeRecord:
@@ -209,7 +178,7 @@ def _read(path: Path) -> Episode:
     record = urdf = None
     string_decoder = generate_dynamic("std_msgs/msg/String", _STRING_MSGDEF)["std_msgs/msg/String"]
     with open(path, "rb") as stream:
-        for _, channel, message in make_reader(stream).iter_messages(log_time_order=True):
+        for _, channel, message in make_reader(stream, validate_crcs=True).iter_messages(log_time_order=True):
             topic = channel.topic
             if topic == IMAGE_TOPIC:
                 image = RawImage.FromString(message.data)
@@ -255,18 +224,15 @@ def _poses_from_tf(tfs: list[FrameTransforms]):
     robot = [tf for tf in first if tf.child_frame_id not in OBJECT_FRAMES]
     link_names = [tf.child_frame_id for tf in robot]
     link_parents: list[str | None] = [None if tf.parent_frame_id == "world" else tf.parent_frame_id for tf in robot]
-    link_poses = np.empty((len(tfs), len(robot), 7))
-    object_poses = np.empty((len(tfs), 2, 7))
-    for t, message in enumerate(tfs):
-        world: dict[str, np.ndarray] = {}
-        for i, tf in enumerate(message.transforms):
-            pose = np.array([tf.translation.x, tf.translation.y, tf.translation.z,
-                             tf.rotation.x, tf.rotation.y, tf.rotation.z, tf.rotation.w])
-            if tf.child_frame_id in OBJECT_FRAMES:
-                object_poses[t, OBJECT_FRAMES.index(tf.child_frame_id)] = pose
-                continue
-            world[tf.child_frame_id] = pose if tf.parent_frame_id == "world" else _compose(world[tf.parent_frame_id], pose)
-            link_poses[t, i] = world[tf.child_frame_id]
+    raw = np.array([[(tf.translation.x, tf.translation.y, tf.translation.z,
+                      tf.rotation.x, tf.rotation.y, tf.rotation.z, tf.rotation.w) for tf in m.transforms] for m in tfs])
+    objects = [i for i, tf in enumerate(first) if tf.child_frame_id in OBJECT_FRAMES]
+    object_order = [OBJECT_FRAMES.index(first[i].child_frame_id) for i in objects]
+    object_poses = raw[:, objects][:, np.argsort(object_order)]
+    link_poses = raw[:, : len(robot)].copy()
+    for i, parent in enumerate(link_parents):  # parents come before their children
+        if parent is not None:
+            link_poses[:, i] = compose(link_poses[:, link_names.index(parent)], link_poses[:, i])
     return link_names, link_parents, link_poses, object_poses
 
 

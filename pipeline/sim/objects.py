@@ -63,18 +63,18 @@ def _ball(r: float, x: float = 0.0, y: float = 0.0, z: float = 0.0, **kw) -> Par
     return Part("sphere", (r,), (x, y, z), **kw)
 
 
-_WHEEL = (1.5708, 0.0, 0.0)  # a cylinder turned onto its side, axle along y
+_AXLE_X = (0.0, 1.5708, 0.0)  # a cylinder turned onto its side, axle along x
 
 SHAPES: dict[str, Shape] = {
     "cube": Shape((_box(0.02, 0.02, 0.02, z=0.02),), (0.02, 0.02, 0.02)),
-    "car": Shape(
+    "car": Shape(  # broadside to the camera: its length runs left-right
         (
-            _box(0.030, 0.018, 0.009, z=0.017),
-            _box(0.016, 0.016, 0.008, x=-0.003, z=0.034, shade=0.8),
-            *(_cyl(0.008, 0.006, x=sx * 0.018, y=sy * 0.019, z=0.008, euler=_WHEEL, shade=0.35)
+            _box(0.018, 0.030, 0.009, z=0.017),
+            _box(0.016, 0.016, 0.008, y=-0.003, z=0.034, shade=0.8),
+            *(_cyl(0.008, 0.006, x=sx * 0.019, y=sy * 0.018, z=0.008, euler=_AXLE_X, shade=0.35)
               for sx in (-1, 1) for sy in (-1, 1)),
         ),
-        (0.030, 0.022, 0.021),
+        (0.022, 0.030, 0.021),
     ),
     "duck": Shape(
         (
@@ -104,8 +104,8 @@ SHAPES: dict[str, Shape] = {
     "house": Shape(
         (
             _box(0.020, 0.020, 0.016, z=0.016),
-            _box(0.017, 0.023, 0.017, z=0.032, euler=(0.0, 0.7854, 0.0), shade=0.7),
-            _box(0.001, 0.006, 0.009, x=0.0205, z=0.009, shade=0.4),
+            _box(0.0142, 0.023, 0.0142, z=0.032, euler=(0.0, 0.7854, 0.0), shade=0.55),  # ridge left-right
+            _box(0.001, 0.006, 0.010, x=-0.0205, z=0.010, shade=0.4),  # door, facing the robot
         ),
         (0.021, 0.023, 0.022),
     ),

@@ -71,7 +71,7 @@ class EpisodeRecorder:
         camera = HeadCamera(scene, cfg.camera)
         target = 0 if spec.action.side == "left" else 1
         start_poses = scene.object_poses()
-        commands = self._plan(robot, spec, start_poses[target, :2], rng)
+        commands, _ = self.plan(robot, spec, start_poses[target, :2], rng)
         robot.reset(home)
         frames = self._execute(scene, camera, commands)
         end_poses = scene.object_poses()
@@ -84,8 +84,13 @@ class EpisodeRecorder:
         )
         return episode, check
 
-    def _plan(self, robot: Robot, spec: EpisodeSpec, target_xy: np.ndarray, rng: np.random.Generator) -> np.ndarray:
-        """Joint targets for every step: IK along the fingertip path, solved kinematically."""
+    def plan(self, robot: Robot, spec: EpisodeSpec, target_xy: np.ndarray,
+             rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+        """Joint targets for every step and the fingertip path they follow, shapes (T, 5), (T, 3).
+
+        Draws the stroke's Gaussian deviation from ``rng``; IK is solved kinematically along
+        the path (each step seeded from the last), starting from the arm's current pose.
+        """
         cfg = self.config
         side = spec.arrangement.left if spec.action.side == "left" else spec.arrangement.right
         stroke = draw_stroke(spec.action, target_xy, side.half_extents, HAND_RADIUS,
@@ -94,11 +99,8 @@ class EpisodeRecorder:
         path = fingertip_path(stroke, robot.fingertip(), cfg.trajectory.steps(spec.action.speed), cfg.trajectory)
         commands = np.empty((len(path), len(ARM_JOINTS)))
         for t, point in enumerate(path):
-            q = robot.solve_ik(point, home)
-            robot.reset(q)
-            commands[t] = robot.solve_ik(point, home)  # a second pass from the new seed refines it
-            robot.reset(commands[t])
-        return commands
+            commands[t] = robot.solve_ik(point, home)
+        return commands, path
 
     def _execute(self, scene: Scene, camera: HeadCamera, commands: np.ndarray) -> dict[str, np.ndarray]:
         """Observe, command, step physics; returns the recorded time series."""

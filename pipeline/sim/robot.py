@@ -8,6 +8,8 @@ from importlib import resources
 import numpy as np
 import pybullet as p
 
+from pipeline.poses import canonical
+
 ARM_JOINTS: tuple[str, ...] = ("l_shoulder_z", "l_shoulder_y", "l_arm_x", "l_elbow_y", "l_wrist_z")
 """The five joints of the left arm the study uses, in the order of every joint vector."""
 
@@ -31,17 +33,6 @@ class Link:
     name: str
     index: int  # pybullet link index; -1 for the base
     parent: str | None
-
-
-def canonical(poses: np.ndarray) -> np.ndarray:
-    """Poses (..., 7) with unit quaternions whose sign makes w >= 0 (q and -q are one rotation).
-
-    pybullet reports single-precision quaternions; normalising them makes the parent -> child
-    transforms logged to MCAP compose back to the same world poses.
-    """
-    quats = poses[..., 3:] / np.linalg.norm(poses[..., 3:], axis=-1, keepdims=True)
-    quats = np.where(quats[..., 3:] < 0, -quats, quats)
-    return np.concatenate([poses[..., :3], quats], axis=-1)
 
 
 class Robot:
@@ -82,17 +73,29 @@ class Robot:
             physicsClientId=self.client,
         )
 
-    def solve_ik(self, target: np.ndarray, rest: np.ndarray) -> np.ndarray:
-        """Joint angles that put the fingertip at ``target``, seeded from the current pose.
+    def solve_ik(self, target: np.ndarray, rest: np.ndarray, refinements: int = 1) -> np.ndarray:
+        """Joint angles that put the fingertip at ``target``, starting from the current pose.
 
-        pybullet's damped least-squares IK with null-space bias towards ``rest`` keeps the
-        redundant arm in one consistent posture family across the whole dataset.
+        One pass of pybullet's damped least-squares IK with a null-space pull towards ``rest``
+        keeps the redundant arm in one posture family across the dataset; refinement passes
+        without the pull, each seeded from the last solution, remove the residual it leaves.
+        Leaves the arm at the solution (kinematically).
         """
-        q = p.calculateInverseKinematics(
-            self.body, self.end_effector, [float(v) for v in target],
+        q = self._ik(target, rest)
+        for _ in range(refinements):
+            self.reset(q)
+            q = self._ik(target, None)
+        self.reset(q)
+        return q
+
+    def _ik(self, target: np.ndarray, rest: np.ndarray | None) -> np.ndarray:
+        null_space = {} if rest is None else dict(
             lowerLimits=self.lower.tolist(), upperLimits=self.upper.tolist(),
             jointRanges=(self.upper - self.lower).tolist(), restPoses=[float(v) for v in rest],
-            maxNumIterations=100, residualThreshold=1e-5, physicsClientId=self.client,
+        )
+        q = p.calculateInverseKinematics(
+            self.body, self.end_effector, [float(v) for v in target], maxNumIterations=100,
+            residualThreshold=1e-5, physicsClientId=self.client, **null_space,
         )
         return np.clip(np.array(q), self.lower, self.upper)
 

@@ -8,8 +8,9 @@ import numpy as np
 import pybullet as p
 
 from pipeline.config import CameraConfig, SceneConfig
+from pipeline.poses import canonical
 from pipeline.sim.objects import ObjectSpec, spawn
-from pipeline.sim.robot import Robot, canonical
+from pipeline.sim.robot import Robot
 
 TABLE_RGBA = (0.62, 0.45, 0.30, 1.0)
 FLOOR_RGBA = (0.55, 0.55, 0.58, 1.0)

@@ -1,0 +1,99 @@
+"""Benchmark of the simulate stage; prints ratios measured side by side in one run.
+
+1. frames/s of the whole recorder (scene build, IK, physics, rendering, MCAP writing) vs the
+   renderer alone (``getCameraImage`` at 160x120 in the same scene)      target >= 0.80
+2. a dataset recorded with 2 workers vs 1 worker (wall time)              target >= 1.7x
+3. the full ``colours`` dataset's time, extrapolated from the 2-worker rate (target <= 10 min),
+   or measured with ``--full``.
+
+Usage: python bench/simulate.py [--episodes 48] [--full]
+"""
+
+from __future__ import annotations
+
+import argparse
+import tempfile
+import time
+from pathlib import Path
+
+from pipeline.config import DatasetConfig, SimulateConfig, load_params
+from pipeline.formats.mcap_episode import write_episode
+from pipeline.sim.dataset import episode_seed, plan, simulate_dataset
+from pipeline.sim.recorder import EpisodeRecorder
+from pipeline.sim.scene import HeadCamera, build_scene
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+def renderer_fps(sim: SimulateConfig, specs, frames: int) -> float:
+    """getCameraImage alone, in the scene of the first episode."""
+    import numpy as np
+    import pybullet as p
+
+    client = p.connect(p.DIRECT)
+    scene = build_scene(client, specs[0].arrangement, sim.scene, np.random.default_rng(0), sim.physics.physics_hz)
+    scene.robot.reset(np.array(sim.trajectory.home))
+    camera = HeadCamera(scene, sim.camera)
+    camera.render()
+    start = time.perf_counter()
+    for _ in range(frames):
+        camera.render()
+    elapsed = time.perf_counter() - start
+    p.disconnect(client)
+    return frames / elapsed
+
+
+def recorder_fps(sim: SimulateConfig, specs, seed: int, out: Path) -> float:
+    """The whole recorder, writing MCAP files, in one process."""
+    frames = 0
+    start = time.perf_counter()
+    with EpisodeRecorder(sim) as recorder:
+        for spec in specs:
+            episode, _ = recorder.record(spec, episode_seed(seed, spec.episode_index, 0))
+            write_episode(episode, out / f"{spec.episode_index}.mcap")
+            frames += episode.num_frames
+    return frames / (time.perf_counter() - start)
+
+
+def dataset_seconds(name: str, dataset: DatasetConfig, sim: SimulateConfig, workers: int) -> tuple[float, int]:
+    with tempfile.TemporaryDirectory() as tmp:
+        start = time.perf_counter()
+        summary = simulate_dataset(name, dataset, sim, tmp, workers=workers)
+        return time.perf_counter() - start, summary.frames
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--episodes", type=int, default=48, help="episodes in the worker comparison (multiple of 24)")
+    parser.add_argument("--full", action="store_true", help="also record the whole colours dataset with 2 workers")
+    args = parser.parse_args()
+    params = load_params(REPO / "params.yaml")
+    sim, colours = params.simulate, params.dataset("colours")
+    specs = plan("colours", colours)
+
+    mixed = specs[:6] + specs[72:78]  # 6 slow + 6 fast episodes of the first arrangement
+    with tempfile.TemporaryDirectory() as tmp:
+        rec = recorder_fps(sim, mixed, colours.seed, Path(tmp))
+    ren = renderer_fps(sim, specs, 600)
+    print(f"renderer alone   : {ren:8.1f} frames/s")
+    print(f"whole recorder   : {rec:8.1f} frames/s")
+    print(f"recorder/renderer: {rec / ren:8.2f}   (target >= 0.80)")
+
+    reps = max(1, args.episodes // 24)
+    subset = colours.model_copy(update={"arrangements": ["red+blue", "green+red", "blue+green", "blue+red"], "speeds": ["fast"], "repetitions": reps})
+    one, frames = dataset_seconds("bench", subset, sim, workers=1)
+    two, _ = dataset_seconds("bench", subset, sim, workers=2)
+    print(f"1 worker         : {one:8.1f} s for {frames} frames ({frames / one:.0f} frames/s)")
+    print(f"2 workers        : {two:8.1f} s ({frames / two:.0f} frames/s)")
+    print(f"speed-up 2 vs 1  : {one / two:8.2f}x  (target >= 1.7x)")
+
+    total = sum(sim.trajectory.steps(s.action.speed) for s in specs)
+    print(f"colours dataset  : {len(specs)} episodes, {total} frames; at the 2-worker rate "
+          f"{total / (frames / two) / 60:.1f} min (target <= 10 min, re-draws excluded)")
+    if args.full:
+        seconds, _ = dataset_seconds("colours", colours, sim, workers=2)
+        print(f"colours, measured: {seconds / 60:8.1f} min with 2 workers")
+
+
+if __name__ == "__main__":
+    main()

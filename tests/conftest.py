@@ -1,0 +1,28 @@
+"""Shared fixtures: small real datasets simulated once per test session."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from pipeline.config import DatasetConfig, SimulateConfig
+from pipeline.sim.dataset import simulate_dataset
+
+FIXTURES = Path(__file__).parent / "fixtures"
+
+
+def small_dataset_config(**overrides) -> DatasetConfig:
+    """One arrangement (red left, blue right) x the 6 fast actions x 1 repetition."""
+    fields = dict(named_by="colour", groups=[["red", "green", "blue"]], arrangements=["red+blue"],
+                  speeds=["fast"], repetitions=1, seed=7)
+    fields.update(overrides)
+    return DatasetConfig(**fields)
+
+
+@pytest.fixture(scope="session")
+def small_dataset(tmp_path_factory) -> Path:
+    """A real simulated dataset of 6 fast episodes (recorded in one process)."""
+    out = tmp_path_factory.mktemp("raw") / "small"
+    simulate_dataset("small", small_dataset_config(), SimulateConfig(), out, workers=1)
+    return out

@@ -1,0 +1,77 @@
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from pipeline.config import ConfigError, load_params, parse_params
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+def test_repository_params_are_valid():
+    params = load_params(REPO / "params.yaml")
+    assert set(params.datasets) >= {"colours", "shapes"}
+    assert params.datasets["colours"].object_words == ["red", "green", "blue", "yellow", "cyan", "violet"]
+    assert params.simulate.trajectory.steps("slow") == 100 and params.simulate.trajectory.steps("fast") == 50
+
+
+@pytest.mark.parametrize(
+    ("raw", "message"),
+    [
+        ({"simulate": {"camera": {"widht": 160}}}, r"simulate\.camera\.widht: unknown key"),
+        ({"simulat": {}}, r"simulat: unknown key"),
+        ({"datasets": {"x": {"groups": [["red", "purpel"]]}}}, r"datasets\.x\.groups: unknown colour 'purpel'"),
+        ({"datasets": {"x": {"named_by": "shape", "groups": [["car", "boat"]]}}}, r"unknown shape 'boat'"),
+        ({"datasets": {"x": {"groups": [["red", "blue"]], "repetitions": -1}}}, r"datasets\.x\.repetitions: .*greater than or equal to 1"),
+        ({"simulate": {"camera": {"width": "wide"}}}, r"simulate\.camera\.width: .*integer"),
+        ({"simulate": {"physics": {"fps": 7}}}, r"simulate\.physics: .*multiple of fps"),
+        ({"datasets": {"x": {"groups": [["red"]]}}}, r"datasets\.x\.groups: .*at least two objects"),
+        ({"datasets": {"x": {"groups": [["red", "blue"]], "arrangements": ["red+red"]}}}, r"arrangement 'red\+red'"),
+        ({"datasets": {"x": {}}}, r"datasets\.x\.groups: required key is missing"),
+    ],
+)
+def test_bad_params_name_the_key(raw, message):
+    with pytest.raises(ConfigError, match=message):
+        parse_params(raw)
+
+
+def test_overrides_are_validated_like_the_file(tmp_path):
+    path = tmp_path / "params.yaml"
+    path.write_text("datasets:\n  d:\n    groups: [[red, blue]]\n")
+    assert load_params(path, {"datasets.d.repetitions": 2}).datasets["d"].repetitions == 2
+    with pytest.raises(ConfigError, match="repetitions"):
+        load_params(path, {"datasets.d.repetitions": 0})
+
+
+def test_invalid_yaml_names_the_file(tmp_path):
+    path = tmp_path / "params.yaml"
+    path.write_text("simulate: [unclosed\n")
+    with pytest.raises(ConfigError, match="params.yaml: not valid YAML"):
+        load_params(path)
+
+
+@pytest.mark.parametrize(
+    ("args", "message"),
+    [
+        (["simulate", "nosuch"], "datasets.nosuch: no such dataset"),
+        (["simulate", "colours", "--repetitions", "-3"], "datasets.colours.repetitions"),
+        (["simulate", "mine", "--objects", "red,purpel"], "unknown colour 'purpel'"),
+    ],
+)
+def test_cli_reports_bad_input_without_a_traceback(args, message, tmp_path):
+    result = subprocess.run([sys.executable, "-m", "pipeline.cli", *args, "--params", str(REPO / "params.yaml"),
+                             "--out", str(tmp_path / "out")], capture_output=True, text=True, cwd=tmp_path)
+    assert result.returncode == 2
+    assert message in result.stderr
+    assert "Traceback" not in result.stderr + result.stdout
+    assert not (tmp_path / "out").exists()
+
+
+def test_dvc_pipeline_has_a_simulate_stage_per_dataset():
+    dvc = Path(sys.executable).with_name("dvc")
+    result = subprocess.run([str(dvc), "stage", "list"], cwd=REPO, capture_output=True, text=True, timeout=120)
+    assert result.returncode == 0, result.stderr
+    stages = {line.split()[0] for line in result.stdout.splitlines() if line.strip()}
+    datasets = load_params(REPO / "params.yaml").datasets
+    assert {f"simulate@{name}" for name in datasets} <= stages

@@ -1,0 +1,61 @@
+from pathlib import Path
+
+import pytest
+
+from pipeline import language
+from pipeline.config import DatasetConfig
+from pipeline.sim.dataset import plan
+
+PAPER = Path(__file__).parent / "fixtures" / "paper"
+
+
+def _lines(name: str) -> list[str]:
+    return [line.strip() for line in (PAPER / name).read_text().splitlines() if line.strip()]
+
+
+def test_alternatives_follow_the_corpus_bit_order():
+    alts = language.alternatives("push", "red", "slow")
+    assert len(alts) == len(set(alts)) == 8
+    assert alts[0] == "push red slowly"
+    assert alts[1] == "move-up red slowly"  # bit 0: verb synonym
+    assert alts[2] == "push scarlet slowly"  # bit 1: object synonym
+    assert alts[4] == "push red unhurriedly"  # bit 2: speed synonym
+    assert alts[7] == "move-up scarlet unhurriedly"
+
+
+def test_paper_vocabularies_match_the_original_corpus():
+    colours = ["red", "green", "blue", "yellow", "cyan", "violet"]
+    assert language.vocabulary(colours, "colour") == _lines("vocabulary.txt")
+    shapes = ["car", "duck", "cup", "glass", "house", "lego"]
+    assert language.vocabulary(shapes, "shape") == _lines("vocabularyobj.txt")
+
+
+def test_new_words_get_a_sorted_vocabulary_with_their_synonyms():
+    vocab = language.vocabulary(["orange", "red"], "colour")
+    assert vocab[0] == language.BOS_EOS
+    assert vocab[1:] == sorted(vocab[1:])
+    assert {"orange", "amber", "red", "scarlet", "push", "move-up", "quickly"} <= set(vocab)
+    assert "blue" not in vocab
+
+
+def test_unknown_words_are_named():
+    with pytest.raises(language.UnknownWordError, match="'purpel'"):
+        language.vocabulary(["purpel"], "colour")
+    with pytest.raises(language.UnknownWordError, match="'shove'"):
+        language.description("shove", "red", "slow")
+
+
+def test_six_colour_patterns_match_the_original_corpus_order():
+    dataset = DatasetConfig(named_by="colour", groups=[["red", "green", "blue"], ["yellow", "cyan", "violet"]])
+    specs = plan("colours", dataset)
+    assert len(specs) == 864
+    patterns = specs[:144]
+    assert [s.arrangement.name for s in patterns] == _lines("arrangements.txt")
+    short = lambda name: name.replace("LEFT", "L").replace("RIGHT", "R").replace("SLOWLY", "SLOW")  # noqa: E731
+    assert [short(s.action.name) for s in patterns] == [line.split()[0] for line in _lines("actions.txt")]
+    descriptions = _lines("descriptions.txt")
+    for k in range(8):
+        assert [s.alternatives[k] for s in patterns] == descriptions[144 * k: 144 * (k + 1)]
+    # Repetition r repeats the 144 patterns (episode i is pattern i % 144).
+    assert [s.pattern_index for s in specs[144:288]] == list(range(144))
+    assert {s.repetition for s in specs[720:]} == {5}
