@@ -15,3 +15,18 @@ stages:
         - datasets.${key}
       outs:
         - data/raw/${key}
+
+  convert:
+    foreach: ${datasets}
+    do:
+      cmd: pvae convert ${key}
+      deps:
+        - data/raw/${key}
+        - pipeline/formats/convert.py
+        - pipeline/formats/lerobot.py
+        - pipeline/formats/stats.py
+        - pipeline/formats/mcap_episode.py
+      params:
+        - convert
+      outs:
+        - data/lerobot/${key}

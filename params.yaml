@@ -52,3 +52,8 @@ datasets:
     colour: yellow
     repetitions: 6
     seed: 2
+
+convert:
+  data_file_size_mb: 100   # roll data/chunk-*/file-*.parquet over at this size
+  chunks_size: 1000        # data files per chunk folder
+  png_compress_level: 1    # zlib level of the PNG frames (1: fast, files already small)

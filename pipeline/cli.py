@@ -109,6 +109,158 @@ def preview(
         console.print(f"wrote {path}", highlight=False)
 
 
+def _progress(description: str, total: int | None, unit: str = "frames") -> Progress:
+    return Progress(TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(),
+                    TextColumn(unit), TimeElapsedColumn(), TimeRemainingColumn(), console=console)
+
+
+@app.command()
+def convert(
+    dataset: Annotated[str, typer.Argument(help="dataset name (reads data/raw/<dataset>)")],
+    raw: Annotated[Path | None, typer.Option(help="raw MCAP folder (default data/raw/<dataset>)")] = None,
+    out: Annotated[Path | None, typer.Option(help="output folder (default data/lerobot/<dataset>)")] = None,
+    workers: Annotated[int, typer.Option(help="processes reading and encoding episodes (0 = one per core)")] = 0,
+    limit: Annotated[int | None, typer.Option(min=1, help="convert only the first N episodes")] = None,
+    params: ParamsOption = Path("params.yaml"),
+) -> None:
+    """Convert MCAP episodes to a LeRobot v3.0 Parquet dataset."""
+    from pipeline.formats.convert import ConversionError, convert_dataset, load_manifest
+
+    raw = raw or Path("data/raw") / dataset
+    out = out or Path("data/lerobot") / dataset
+    try:
+        config = load_params(params)
+        manifest = load_manifest(raw)
+        total = sum(e["num_frames"] for e in manifest["episodes"][:limit])
+        start = time.perf_counter()
+        with _progress(f"convert {dataset}", total) as bar:
+            task = bar.add_task(f"convert {dataset}", total=total)
+            summary = convert_dataset(raw, out, config.convert, workers=workers or os.cpu_count() or 1,
+                                      limit=limit, progress=lambda n: bar.update(task, advance=n))
+    except (ConfigError, ConversionError) as err:
+        raise _fail(str(err)) from None
+    elapsed = time.perf_counter() - start
+    console.print(f"{dataset}: {summary.episodes} episodes, {summary.frames} frames, {summary.data_files} data "
+                  f"file(s) in {elapsed:.1f} s ({summary.frames / elapsed:.0f} frames/s) -> {summary.output}",
+                  highlight=False)
+
+
+@app.command()
+def validate(
+    path: Annotated[Path, typer.Argument(help="a converted dataset folder")],
+    raw: Annotated[Path | None, typer.Option(help="its MCAP folder (default: the source in meta/info.json)")] = None,
+    limit: Annotated[int, typer.Option(help="stop after this many problems")] = 20,
+) -> None:
+    """Check a converted dataset against its MCAP manifest; exits 1 listing the first problems."""
+    from pipeline.formats.validate import validate_dataset
+
+    if not path.is_dir():
+        raise _fail(f"{path}: no such dataset folder")
+    problems = validate_dataset(path, raw, limit=limit)
+    if problems:
+        console.print(f"[bold red]{path}: {len(problems)} problem(s)[/]", highlight=False)
+        for problem in problems:
+            console.print(f"  - {problem}", highlight=False, markup=False)
+        raise typer.Exit(1)
+    import json
+
+    info = json.loads((path / "meta" / "info.json").read_text())
+    console.print(f"{path}: valid ({info['total_episodes']} episodes, {info['total_frames']} frames)", highlight=False)
+
+
+@app.command()
+def publish(
+    dataset: Annotated[str, typer.Argument(help="dataset name (data/lerobot/<dataset>) or a dataset folder")],
+    repo_id: Annotated[str, typer.Option("--repo-id", help="Hub dataset repo, 'user/name'")],
+    dry_run: Annotated[bool, typer.Option("--dry-run", help="only write the folder that would be uploaded")] = False,
+    out: Annotated[Path | None, typer.Option(help="where to write that folder (default data/publish/<name>)")] = None,
+    fmt: Annotated[str, typer.Option("--format", help="'parquet' (LeRobot files) or 'arrow' (save_to_disk)")] = "parquet",
+    private: Annotated[bool, typer.Option(help="create the Hub repo as private")] = False,
+) -> None:
+    """Publish a converted dataset to the Hugging Face Hub with a dataset card."""
+    from pipeline.formats.hub import PublishError, build_publish_folder, upload_folder
+
+    root = Path(dataset) if Path(dataset).is_dir() else Path("data/lerobot") / dataset
+    if fmt not in ("parquet", "arrow"):
+        raise _fail(f"--format {fmt!r}: choose 'parquet' or 'arrow'")
+    folder = out or Path("data/publish") / root.name
+    try:
+        files = build_publish_folder(root, folder, repo_id, fmt)
+        size = sum(f.stat().st_size for f in files) / 1e6
+        console.print(f"{folder}: {len(files)} files, {size:.1f} MB (dataset card: {folder / 'README.md'})", highlight=False)
+        if dry_run:
+            for f in files:
+                console.print(f"  {f.relative_to(folder)}", highlight=False)
+            return
+        url = upload_folder(folder, repo_id, private=private)
+    except PublishError as err:
+        raise _fail(str(err)) from None
+    console.print(f"uploaded to {url}", highlight=False)
+
+
+@app.command()
+def view(
+    dataset: Annotated[str, typer.Argument(help="dataset name, a converted dataset folder, or an .mcap episode file")],
+    episode: Annotated[int, typer.Option(help="episode index")] = 0,
+    source: Annotated[str, typer.Option(help="for a name: 'dataset' (data/lerobot) or 'raw' (data/raw MCAP)")] = "dataset",
+    save: Annotated[Path | None, typer.Option(help="write an .rrd file instead of opening the viewer")] = None,
+) -> None:
+    """Show an episode in Rerun: camera, joint angles, the robot in 3D, objects, description."""
+    from pipeline.formats.mcap_episode import EpisodeFileError
+    from pipeline.viz.rerun_view import from_dataset, from_mcap, record_episode
+
+    path = Path(dataset)
+    try:
+        if path.suffix == ".mcap":
+            shown = from_mcap(path)
+        elif (path / "meta" / "info.json").exists():
+            shown = from_dataset(path, episode)
+        elif source == "raw":
+            from pipeline.sim.dataset import episode_filename
+
+            shown = from_mcap(Path("data/raw") / dataset / episode_filename(episode))
+        elif (Path("data/lerobot") / dataset / "meta" / "info.json").exists():
+            shown = from_dataset(Path("data/lerobot") / dataset, episode)
+        else:
+            raise _fail(f"{dataset}: not an .mcap file, a dataset folder, or a converted dataset in data/lerobot/")
+        record_episode(shown, save=save, spawn=save is None)
+    except (EpisodeFileError, IndexError) as err:
+        raise _fail(str(err)) from None
+    except FileNotFoundError as err:
+        raise _fail(f"{err.filename}: not found") from None
+    except RuntimeError as err:  # rerun could not start a viewer (no display)
+        raise _fail(f"cannot open the Rerun viewer ({err}); use --save episode.rrd") from None
+    if save:
+        console.print(f"wrote {save} ({shown.num_frames} frames; open it with `rerun {save}`)", highlight=False)
+
+
+@app.command("import-corpus")
+def import_corpus_command(
+    root: Annotated[Path, typer.Argument(help="the original corpus folder ({behavior,vision,language}_{train,test}/)")],
+    name: Annotated[str, typer.Option(help="dataset name to import it as")] = "original",
+    named_by: Annotated[str, typer.Option(help="'colour' or 'shape' (which vocabulary the files use)")] = "colour",
+    out: Annotated[Path | None, typer.Option(help="dataset folder (default data/lerobot/<name>)")] = None,
+    features: Annotated[Path | None, typer.Option(help="feature file (default data/features/<name>/original.parquet)")] = None,
+    patterns: Annotated[Path | None, typer.Option(help="folder with actions.txt and arrangements.txt (default: the paper's)")] = None,
+    fps: Annotated[int, typer.Option(min=1, help="frame rate to record in the dataset")] = 20,
+    params: ParamsOption = Path("params.yaml"),
+) -> None:
+    """Import the original study's text corpus into our dataset and feature formats."""
+    from pipeline.formats.corpus import CorpusError, import_corpus
+
+    if named_by not in ("colour", "shape"):
+        raise _fail(f"--named-by {named_by!r}: choose 'colour' or 'shape'")
+    out = out or Path("data/lerobot") / name
+    features = features or Path("data/features") / name / "original.parquet"
+    try:
+        config = load_params(params)
+        summary = import_corpus(root, out, features, name, named_by, config.convert, fps=fps, patterns_dir=patterns)
+    except (ConfigError, CorpusError) as err:
+        raise _fail(str(err)) from None
+    console.print(f"{name}: {summary.episodes} episodes, {summary.frames} frames -> {out}, features -> {features}",
+                  highlight=False)
+
+
 def _dataset_overrides(dataset, objects, named_by, arrangement, repetitions, seed, speeds, verbs, sides) -> dict:
     key = f"datasets.{dataset}"
     overrides: dict = {}

@@ -173,10 +173,19 @@ class DatasetConfig(_Strict):
         return list(dict.fromkeys(w for group in self.groups for w in group))
 
 
+class ConvertConfig(_Strict):
+    """MCAP episodes -> the LeRobot v3.0 Parquet dataset."""
+
+    data_file_size_mb: float = Field(100, gt=0, description="start a new data file once one reaches this size (MB)")
+    chunks_size: int = Field(1000, ge=1, description="data files per chunk folder")
+    png_compress_level: int = Field(1, ge=0, le=9, description="zlib level of the PNG-encoded frames")
+
+
 class Params(_Strict):
     """The whole ``params.yaml``."""
 
     simulate: SimulateConfig = SimulateConfig()
+    convert: ConvertConfig = ConvertConfig()
     datasets: dict[str, DatasetConfig] = Field(default_factory=dict)
 
     def dataset(self, name: str) -> DatasetConfig:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 import pytest
@@ -9,7 +10,10 @@ import pytest
 from pipeline.config import DatasetConfig, SimulateConfig
 from pipeline.sim.dataset import simulate_dataset
 
-FIXTURES = Path(__file__).parent / "fixtures"
+# Nothing in the tests may reach a hub.
+os.environ.setdefault("HF_HUB_OFFLINE", "1")
+os.environ.setdefault("HF_DATASETS_OFFLINE", "1")
+
 
 
 def small_dataset_config(**overrides) -> DatasetConfig:
@@ -25,4 +29,15 @@ def small_dataset(tmp_path_factory) -> Path:
     """A real simulated dataset of 6 fast episodes (recorded in one process)."""
     out = tmp_path_factory.mktemp("raw") / "small"
     simulate_dataset("small", small_dataset_config(), SimulateConfig(), out, workers=1)
+    return out
+
+
+@pytest.fixture(scope="session")
+def small_lerobot(small_dataset, tmp_path_factory) -> Path:
+    """The small dataset converted to LeRobot v3.0 (data files kept tiny so they roll over)."""
+    from pipeline.config import ConvertConfig
+    from pipeline.formats.convert import convert_dataset
+
+    out = tmp_path_factory.mktemp("lerobot") / "small"
+    convert_dataset(small_dataset, out, ConvertConfig(data_file_size_mb=0.2), workers=1)
     return out

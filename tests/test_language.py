@@ -6,7 +6,7 @@ from pipeline import language
 from pipeline.config import DatasetConfig
 from pipeline.sim.dataset import plan
 
-PAPER = Path(__file__).parent / "fixtures" / "paper"
+PAPER = Path(__file__).resolve().parents[1] / "pipeline" / "formats" / "corpus_index"
 
 
 def _lines(name: str) -> list[str]:

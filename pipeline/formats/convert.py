@@ -1,0 +1,110 @@
+"""The ``convert`` stage: a raw dataset of MCAP episodes -> a LeRobot v3.0 Parquet dataset.
+
+Episodes are read and their frames PNG-encoded in worker processes, a bounded window ahead of
+the writer, which appends them in episode order: memory stays bounded by the window, not by the
+dataset, and the output does not depend on the number of workers.
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Callable, Iterator
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from pipeline.config import ConvertConfig
+from pipeline.formats.lerobot import DatasetSpec, EpisodeRows, WriteSummary, encode_png, write_dataset
+from pipeline.formats.mcap_episode import EpisodeFileError, read_episode
+
+
+class ConversionError(RuntimeError):
+    """The input cannot be converted (a missing manifest, an unreadable episode, ...)."""
+
+
+def convert_dataset(raw_dir: str | Path, out_dir: str | Path, config: ConvertConfig, workers: int = 1,
+                    limit: int | None = None, progress: Callable[[int], None] | None = None) -> WriteSummary:
+    """Convert the episodes listed in ``raw_dir/manifest.json`` (the first ``limit`` of them) into ``out_dir``."""
+    raw = Path(raw_dir)
+    manifest = load_manifest(raw)
+    listed = manifest["episodes"][:limit] if limit else manifest["episodes"]
+    if not listed:
+        raise ConversionError(f"{raw / 'manifest.json'}: lists no episodes")
+    paths = [raw / e["file"] for e in listed]
+    first = read_episode(paths[0]) if paths[0].exists() else None
+    spec = DatasetSpec(
+        name=manifest["dataset"], named_by=manifest["named_by"], objects=manifest["objects"],
+        vocabulary=manifest["vocabulary"], fps=first.record.fps if first else 20,
+        image_shape=tuple(first.images.shape[1:]) if first else (120, 160, 3),
+        extra={"source": str(raw), "source_config_hash": manifest["config_hash"],
+               "manifest_episodes": manifest["num_episodes"]},
+    )
+    try:
+        return write_dataset(_read_all(paths, config.png_compress_level, workers), out_dir, spec, config, progress)
+    except ValueError as err:
+        raise ConversionError(str(err)) from None
+
+
+def load_manifest(raw: str | Path) -> dict[str, Any]:
+    """The simulator's ``manifest.json`` of a raw dataset folder, with a clear error if absent."""
+    path = Path(raw) / "manifest.json"
+    try:
+        return json.loads(path.read_text())
+    except FileNotFoundError:
+        raise ConversionError(f"{path}: not found; run `pvae simulate` for this dataset first") from None
+    except json.JSONDecodeError as err:
+        raise ConversionError(f"{path}: not valid JSON ({err})") from None
+
+
+def _read_all(paths: list[Path], level: int, workers: int) -> Iterator[EpisodeRows]:
+    """Episodes in order; with workers, a window of 2 per worker is read and encoded ahead."""
+    if workers <= 1:
+        for path in paths:
+            yield episode_rows(path, level)
+        return
+    with ProcessPoolExecutor(workers) as pool:
+        window = 2 * workers
+        pending = [pool.submit(episode_rows, path, level) for path in paths[:window]]
+        for i in range(len(paths)):
+            rows = pending.pop(0).result()
+            if i + window < len(paths):
+                pending.append(pool.submit(episode_rows, paths[i + window], level))
+            yield rows
+
+
+def episode_rows(path: Path, level: int) -> EpisodeRows:
+    """One MCAP episode as rows to write: PNG frames, joint states and commands, object poses, metadata."""
+    if not path.exists():
+        raise ConversionError(f"{path}: listed in the manifest but missing")
+    try:
+        episode = read_episode(path)
+    except EpisodeFileError as err:
+        raise ConversionError(str(err)) from None
+    rows = EpisodeRows(
+        episode_index=episode.record.episode_index,
+        state=episode.joint_positions.astype(np.float32),
+        action=episode.joint_commands.astype(np.float32),
+        metadata=episode_metadata(episode.record.to_dict(), episode.object_poses[0].reshape(-1)),
+        images=[encode_png(image, level) for image in episode.images],
+        environment=episode.object_poses.reshape(episode.num_frames, -1).astype(np.float32),
+        source_bytes=path.stat().st_size,
+    )
+    rows.image_stats.add(episode.images)
+    return rows
+
+
+def episode_metadata(record: dict[str, Any], initial_object_poses: np.ndarray | None) -> dict[str, Any]:
+    """The per-episode columns of ``meta/episodes`` (besides LeRobot's own) from an episode record."""
+    objects = record["objects"]
+    return {
+        "pattern_index": record["pattern_index"], "repetition": record["repetition"],
+        "arrangement": f"{record['left']}+{record['right']}", "left_object": record["left"],
+        "right_object": record["right"], "left_shape": objects["left"]["shape"],
+        "left_colour": objects["left"]["colour"], "right_shape": objects["right"]["shape"],
+        "right_colour": objects["right"]["colour"], "action": record["action"], "verb": record["verb"],
+        "side": record["side"], "speed": record["speed"], "description": record["description"],
+        "alternatives": list(record["alternatives"]), "seed": record["seed"],
+        "initial_object_poses": None if initial_object_poses is None else [float(v) for v in initial_object_poses],
+    }

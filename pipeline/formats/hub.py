@@ -1,0 +1,156 @@
+"""Publish a converted dataset to the Hugging Face Hub, with a dataset card.
+
+``build_publish_folder`` writes exactly the folder that would be uploaded (used by ``--dry-run``
+and by the tests); ``upload_folder`` sends it with ``huggingface_hub`` using the token of the
+usual login or ``HF_TOKEN`` (never printed).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+from pathlib import Path
+from typing import Literal
+
+import yaml
+
+from pipeline import __version__
+
+PublishFormat = Literal["parquet", "arrow"]
+
+CITATION = """@article{oezdemir2022pvaebert,
+  title   = {Language Model-Based Paired Variational Autoencoders for Robotic Language Learning},
+  author  = {{\\"O}zdemir, Ozan and Kerzel, Matthias and Weber, Cornelius and Lee, Jae Hee and Wermter, Stefan},
+  journal = {IEEE Transactions on Cognitive and Developmental Systems},
+  year    = {2022}
+}"""
+
+
+class PublishError(RuntimeError):
+    """The dataset cannot be published as asked (no dataset, no token, a bad repo id, ...)."""
+
+
+def build_publish_folder(dataset_root: str | Path, out: str | Path, repo_id: str,
+                         fmt: PublishFormat = "parquet") -> list[Path]:
+    """Write the folder to upload into ``out`` (replaced whole); returns its files, sorted."""
+    root, out = Path(dataset_root), Path(out)
+    _check_repo_id(repo_id)
+    info_path = root / "meta" / "info.json"
+    if not info_path.exists():
+        raise PublishError(f"{root}: not a converted dataset (no meta/info.json); run `pvae convert` first")
+    info = json.loads(info_path.read_text())
+    tmp = out.with_name(out.name + ".tmp")
+    shutil.rmtree(tmp, ignore_errors=True)
+    tmp.mkdir(parents=True)
+    shutil.copytree(root / "meta", tmp / "meta")
+    if fmt == "parquet":
+        shutil.copytree(root / "data", tmp / "data")
+        data_files = "data/*/*.parquet"
+    else:
+        _save_arrow(root, tmp / "data")
+        data_files = "data/*.arrow"
+    (tmp / "README.md").write_text(dataset_card(info, repo_id, data_files, fmt))
+    shutil.rmtree(out, ignore_errors=True)
+    os.replace(tmp, out)
+    return sorted(p for p in out.rglob("*") if p.is_file())
+
+
+def _save_arrow(root: Path, target: Path) -> None:
+    from datasets import Dataset
+
+    files = sorted(str(p) for p in (root / "data").glob("chunk-*/file-*.parquet"))
+    Dataset.from_parquet(files, keep_in_memory=False).save_to_disk(str(target))
+
+
+def dataset_card(info: dict, repo_id: str, data_files: str, fmt: PublishFormat) -> str:
+    """README.md of the Hub dataset: YAML header (license, tags, configs, features) and a description."""
+    from datasets import Features
+
+    from pipeline.formats.lerobot import frame_schema
+
+    pvae = info["pvae"]
+    frames = info["total_frames"]
+    header = {
+        "license": "mit",
+        "task_categories": ["robotics"],
+        "language": ["en"],
+        "tags": ["LeRobot", "pvae", "language-grounding", "simulation", "pybullet", "nico"],
+        "pretty_name": f"PVAE tabletop: {pvae['dataset']}",
+        "size_categories": [_size_category(frames)],
+        "configs": [{"config_name": "default", "data_files": [{"split": "train", "path": data_files}]}],
+        "dataset_info": {"features": Features.from_arrow_schema(frame_schema(info["features"]))._to_yaml_list()},
+    }
+    objects = ", ".join(pvae["objects"])
+    body = f"""
+# PVAE tabletop dataset: `{pvae['dataset']}`
+
+A simulated NICO-like humanoid pushes, pulls and slides one of two objects on a table while its
+egocentric head camera records, for language learning with paired variational autoencoders
+(PVAE / PVAE-BERT). Objects ({pvae['named_by']}s): {objects}.
+
+- {info['total_episodes']} episodes, {frames} frames at {info['fps']} fps, {info['total_tasks']} distinct descriptions
+- per frame: `observation.images.head` (egocentric RGB, {'×'.join(map(str, info['features']['observation.images.head']['shape']))}),
+  `observation.state` (5 left-arm joint angles, rad), `action` (5 commanded joint targets),
+  `observation.environment_state` (poses of the left and right object)
+- per episode (`meta/episodes/`): arrangement, action (e.g. PUSH-LEFT-SLOWLY), the canonical
+  description (`verb object speed`) and all 8 alternatives with synonyms, seed
+- vocabulary (index order): {', '.join(pvae['vocabulary'])}
+
+## Layout
+
+LeRobot dataset format {info['codebase_version']} (`meta/info.json`, `meta/stats.json`,
+`meta/tasks.parquet`, `meta/episodes/`), frames {'as Parquet in `data/chunk-*/`' if fmt == 'parquet' else 'as Arrow (`save_to_disk`) in `data/`'}.
+
+```python
+from datasets import load_dataset
+frames = load_dataset("{repo_id}", split="train")
+```
+
+## How it was made
+
+Generated with the `pvae` pipeline {__version__} (`pvae simulate {pvae['dataset']}` then
+`pvae convert {pvae['dataset']}`): pybullet physics and TinyRenderer images, inverse-kinematics
+arm trajectories, every episode checked to move the target in the commanded direction. Simulation
+config hash `{pvae['source_config_hash']}`; the same params and seed regenerate identical bytes.
+
+## Citation
+
+The study this dataset regenerates:
+
+```bibtex
+{CITATION}
+```
+"""
+    return "---\n" + yaml.safe_dump(header, sort_keys=False, allow_unicode=True) + "---\n" + body
+
+
+def upload_folder(folder: str | Path, repo_id: str, private: bool = False) -> str:
+    """Create the dataset repo if needed and upload ``folder``; returns the commit URL."""
+    from huggingface_hub import HfApi, get_token
+    from huggingface_hub.errors import HfHubHTTPError
+
+    _check_repo_id(repo_id)
+    if not get_token():
+        raise PublishError("no Hugging Face token: run `hf auth login` or set HF_TOKEN")
+    api = HfApi()
+    try:
+        api.create_repo(repo_id, repo_type="dataset", private=private, exist_ok=True)
+        commit = api.upload_folder(repo_id=repo_id, folder_path=str(folder), repo_type="dataset",
+                                   commit_message=f"Upload with pvae {__version__}")
+    except HfHubHTTPError as err:
+        raise PublishError(f"upload to {repo_id} failed: {err}") from None
+    return str(commit.commit_url)
+
+
+def _check_repo_id(repo_id: str) -> None:
+    owner, sep, name = repo_id.partition("/")
+    if not sep or not owner or not name or "/" in name:
+        raise PublishError(f"--repo-id {repo_id!r} must look like 'user/name'")
+
+
+def _size_category(frames: int) -> str:
+    for bound, label in ((1_000, "n<1K"), (10_000, "1K<n<10K"), (100_000, "10K<n<100K"), (1_000_000, "100K<n<1M")):
+        if frames < bound:
+            return label
+    return "1M<n<10M"

@@ -1,0 +1,1 @@
+"""Visualisation: Rerun recordings of episodes (recorded, converted or generated)."""

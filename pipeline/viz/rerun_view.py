@@ -1,0 +1,164 @@
+"""Show an episode in Rerun: egocentric camera, joint angles, the robot in 3D, objects, description.
+
+Works on a raw MCAP episode and on a converted LeRobot dataset; the robot is drawn from the
+package's URDF with ``rerun.urdf.UrdfTree`` and animated from the recorded joint angles.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pyarrow.compute as pc
+import pyarrow.parquet as pq
+
+from pipeline.sim.objects import COLOUR_RGBA, SHAPES
+from pipeline.sim.robot import ARM_JOINTS, urdf_path
+
+CAMERA = "camera/head"
+ROBOT = "robot"
+OBJECTS = "world/objects"
+JOINTS = "joints"
+DESCRIPTION = "description"
+
+
+@dataclass
+class ViewEpisode:
+    """What the viewer needs of one episode, from whichever source."""
+
+    images: np.ndarray  # (T, H, W, 3) uint8
+    joint_positions: np.ndarray  # (T, 5)
+    joint_commands: np.ndarray  # (T, 5)
+    object_poses: np.ndarray  # (T, 2, 7)
+    record: dict[str, Any]
+    fps: int
+
+    @property
+    def num_frames(self) -> int:
+        """Number of frames."""
+        return int(self.images.shape[0])
+
+
+def from_mcap(path: str | Path) -> ViewEpisode:
+    """An episode from its MCAP log."""
+    from pipeline.formats.mcap_episode import read_episode
+
+    episode = read_episode(path)
+    record = episode.record.to_dict()
+    return ViewEpisode(episode.images, episode.joint_positions, episode.joint_commands,
+                       episode.object_poses, record, record["fps"])
+
+
+def from_dataset(root: str | Path, episode_index: int) -> ViewEpisode:
+    """Episode ``episode_index`` of a converted LeRobot dataset folder."""
+    import json
+
+    from pipeline.formats.lerobot import (
+        ACTION_KEY,
+        DATA_PATH,
+        ENV_KEY,
+        IMAGE_KEY,
+        STATE_KEY,
+        decode_png,
+        episodes_table_path,
+    )
+
+    root = Path(root)
+    info = json.loads((root / "meta" / "info.json").read_text())
+    episodes = pq.read_table(episodes_table_path(root))
+    rows = episodes.filter(pc.equal(episodes["episode_index"], episode_index)).to_pylist()
+    if not rows:
+        raise IndexError(f"{root}: has no episode {episode_index} (it has {episodes.num_rows})")
+    meta = rows[0]
+    data_file = root / DATA_PATH.format(chunk_index=meta["data/chunk_index"], file_index=meta["data/file_index"])
+    table = pq.read_table(data_file, filters=[("episode_index", "=", episode_index)])
+    images = np.stack([decode_png(cell["bytes"]) for cell in table[IMAGE_KEY].to_pylist()])
+    record = {
+        "description": meta["description"], "alternatives": meta["alternatives"], "action": meta["action"],
+        "arrangement": meta["arrangement"], "dataset": info["pvae"]["dataset"], "episode_index": episode_index,
+        "objects": {"left": {"word": meta["left_object"], "shape": meta["left_shape"], "colour": meta["left_colour"]},
+                    "right": {"word": meta["right_object"], "shape": meta["right_shape"], "colour": meta["right_colour"]}},
+    }
+    return ViewEpisode(
+        images=images,
+        joint_positions=np.array(table[STATE_KEY].to_pylist(), np.float64),
+        joint_commands=np.array(table[ACTION_KEY].to_pylist(), np.float64),
+        object_poses=np.array(table[ENV_KEY].to_pylist(), np.float64).reshape(-1, 2, 7),
+        record=record, fps=int(info["fps"]),
+    )
+
+
+def blueprint():
+    """Layout: the 3D scene beside the camera, joint angles and the description."""
+    import rerun.blueprint as rrb
+
+    return rrb.Blueprint(
+        rrb.Horizontal(
+            rrb.Spatial3DView(name="scene", origin="/"),
+            rrb.Vertical(
+                rrb.Spatial2DView(name="egocentric camera", origin=CAMERA),
+                rrb.TimeSeriesView(name="joint angles (rad)", origin=JOINTS),
+                rrb.TextDocumentView(name="description", origin=DESCRIPTION),
+                row_shares=[3, 3, 1],
+            ),
+            column_shares=[3, 2],
+        ),
+        collapse_panels=True,
+    )
+
+
+def log_episode(rec, episode: ViewEpisode) -> None:
+    """Log ``episode`` into the Rerun recording stream ``rec``."""
+    import rerun as rr
+
+    tree = rr.urdf.UrdfTree.from_file_path(urdf_path(), entity_path_prefix=ROBOT)
+    tree.log_urdf_to_recording(rec)
+    joints = {joint.name: joint for joint in tree.joints()}
+    record = episode.record
+    text = (f"**{record['description']}**  \n{record.get('action', '')} on {record.get('arrangement', '')}  \n"
+            f"alternatives: {', '.join(record.get('alternatives', []))}")
+    rec.log(DESCRIPTION, rr.TextDocument(text, media_type=rr.MediaType.MARKDOWN), static=True)
+    for name in ARM_JOINTS:
+        rec.log(f"{JOINTS}/{name}", rr.SeriesLines(names=name), static=True)
+        rec.log(f"{JOINTS}/{name}/command", rr.SeriesLines(names=f"{name} command", widths=1.0), static=True)
+    sizes, colours = _object_looks(record)
+    for t in range(episode.num_frames):
+        rec.set_time("frame", sequence=t)
+        rec.set_time("sim_time", duration=t / episode.fps)
+        rec.log(CAMERA, rr.Image(episode.images[t]))
+        for i, name in enumerate(ARM_JOINTS):
+            angle = float(episode.joint_positions[t, i])
+            rec.log(f"{JOINTS}/{name}", rr.Scalars(angle))
+            rec.log(f"{JOINTS}/{name}/command", rr.Scalars(float(episode.joint_commands[t, i])))
+            rec.log("transforms", joints[name].compute_transform(angle, clamp=False))
+        poses = episode.object_poses[t]
+        rec.log(OBJECTS, rr.Boxes3D(half_sizes=sizes, centers=poses[:, :3], quaternions=poses[:, 3:],
+                                    colors=colours, labels=[record["objects"]["left"]["word"],
+                                                            record["objects"]["right"]["word"]]))
+
+
+def _object_looks(record: dict[str, Any]) -> tuple[list, list]:
+    sizes, colours = [], []
+    for side in ("left", "right"):
+        obj = record["objects"][side]
+        sizes.append(SHAPES[obj["shape"]].half_extents)
+        colours.append([int(255 * c) for c in COLOUR_RGBA[obj["colour"]]])
+    return sizes, colours
+
+
+def record_episode(episode: ViewEpisode, save: str | Path | None = None, spawn: bool = False,
+                   recording_id: str | None = None):
+    """Make a recording of ``episode``: saved to an ``.rrd`` file, sent to a spawned viewer, or both."""
+    import rerun as rr
+
+    rid = recording_id or f"{episode.record.get('dataset', 'episode')}-{episode.record.get('episode_index', 0)}"
+    rec = rr.RecordingStream("pvae", recording_id=rid, send_properties=False)
+    if save is not None:
+        rec.save(str(save), default_blueprint=blueprint())
+    if spawn:
+        rec.spawn(default_blueprint=blueprint())
+    log_episode(rec, episode)
+    rec.flush()
+    return rec

@@ -1,0 +1,52 @@
+import subprocess
+import sys
+
+import pytest
+import yaml
+
+from pipeline.formats.hub import PublishError, build_publish_folder, upload_folder
+
+
+def _card(folder):
+    text = (folder / "README.md").read_text()
+    _, header, body = text.split("---\n", 2)
+    return yaml.safe_load(header), body
+
+
+def test_dry_run_folder_holds_the_dataset_and_its_card(small_lerobot, tmp_path):
+    out = tmp_path / "publish"
+    result = subprocess.run([sys.executable, "-m", "pipeline.cli", "publish", str(small_lerobot),
+                             "--repo-id", "someone/pvae-small", "--dry-run", "--out", str(out)],
+                            capture_output=True, text=True)
+    assert result.returncode == 0, result.stderr
+    names = sorted(str(p.relative_to(out)) for p in out.rglob("*") if p.is_file())
+    expected = sorted(str(p.relative_to(small_lerobot)) for p in small_lerobot.rglob("*") if p.is_file())
+    assert names == sorted(expected + ["README.md"])
+    header, body = _card(out)
+    assert header["license"] and header["task_categories"] == ["robotics"]
+    assert "LeRobot" in header["tags"]
+    assert header["configs"][0]["data_files"][0]["path"] == "data/*/*.parquet"
+    features = {f["name"]: f for f in header["dataset_info"]["features"]}
+    assert features["observation.images.head"]["dtype"] == "image"
+    assert features["observation.state"]["length"] == 5
+    assert "@article{" in body and "someone/pvae-small" in body
+
+
+def test_arrow_format_is_loadable_with_load_from_disk(small_lerobot, tmp_path):
+    from datasets import load_from_disk
+
+    files = build_publish_folder(small_lerobot, tmp_path / "arrow", "someone/pvae-small", fmt="arrow")
+    assert any(f.suffix == ".arrow" for f in files)
+    ds = load_from_disk(str(tmp_path / "arrow" / "data"))
+    assert ds.num_rows == 300
+    header, _ = _card(tmp_path / "arrow")
+    assert header["configs"][0]["data_files"][0]["path"] == "data/*.arrow"
+
+
+def test_bad_repo_id_and_missing_token_are_clear(small_lerobot, tmp_path, monkeypatch):
+    with pytest.raises(PublishError, match="user/name"):
+        build_publish_folder(small_lerobot, tmp_path / "x", "no-slash")
+    monkeypatch.setenv("HF_HOME", str(tmp_path / "hf"))
+    monkeypatch.delenv("HF_TOKEN", raising=False)
+    with pytest.raises(PublishError, match="no Hugging Face token"):
+        upload_folder(tmp_path, "someone/pvae-small")
