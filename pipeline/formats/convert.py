@@ -39,10 +39,11 @@ def convert_dataset(raw_dir: str | Path, out_dir: str | Path, config: ConvertCon
         vocabulary=manifest["vocabulary"], fps=first.record.fps if first else 20,
         image_shape=tuple(first.images.shape[1:]) if first else (120, 160, 3),
         extra={"source": str(raw), "source_config_hash": manifest["config_hash"],
+               "image_stats_every": config.image_stats_every,
                "manifest_episodes": manifest["num_episodes"]},
     )
     try:
-        return write_dataset(_read_all(paths, config.png_compress_level, workers), out_dir, spec, config, progress)
+        return write_dataset(_read_all(paths, config, workers), out_dir, spec, config, progress)
     except ValueError as err:
         raise ConversionError(str(err)) from None
 
@@ -58,23 +59,23 @@ def load_manifest(raw: str | Path) -> dict[str, Any]:
         raise ConversionError(f"{path}: not valid JSON ({err})") from None
 
 
-def _read_all(paths: list[Path], level: int, workers: int) -> Iterator[EpisodeRows]:
+def _read_all(paths: list[Path], config: ConvertConfig, workers: int) -> Iterator[EpisodeRows]:
     """Episodes in order; with workers, a window of 2 per worker is read and encoded ahead."""
     if workers <= 1:
         for path in paths:
-            yield episode_rows(path, level)
+            yield episode_rows(path, config)
         return
     with ProcessPoolExecutor(workers) as pool:
         window = 2 * workers
-        pending = [pool.submit(episode_rows, path, level) for path in paths[:window]]
+        pending = [pool.submit(episode_rows, path, config) for path in paths[:window]]
         for i in range(len(paths)):
             rows = pending.pop(0).result()
             if i + window < len(paths):
-                pending.append(pool.submit(episode_rows, paths[i + window], level))
+                pending.append(pool.submit(episode_rows, paths[i + window], config))
             yield rows
 
 
-def episode_rows(path: Path, level: int) -> EpisodeRows:
+def episode_rows(path: Path, config: ConvertConfig) -> EpisodeRows:
     """One MCAP episode as rows to write: PNG frames, joint states and commands, object poses, metadata."""
     if not path.exists():
         raise ConversionError(f"{path}: listed in the manifest but missing")
@@ -87,11 +88,11 @@ def episode_rows(path: Path, level: int) -> EpisodeRows:
         state=episode.joint_positions.astype(np.float32),
         action=episode.joint_commands.astype(np.float32),
         metadata=episode_metadata(episode.record.to_dict(), episode.object_poses[0].reshape(-1)),
-        images=[encode_png(image, level) for image in episode.images],
+        images=[encode_png(image, config.png_compress_level) for image in episode.images],
         environment=episode.object_poses.reshape(episode.num_frames, -1).astype(np.float32),
         source_bytes=path.stat().st_size,
     )
-    rows.image_stats.add(episode.images)
+    rows.image_stats.add(episode.images[:: config.image_stats_every])
     return rows
 
 

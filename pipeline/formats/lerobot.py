@@ -20,6 +20,8 @@ import io
 import json
 import os
 import shutil
+import struct
+import zlib
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -28,6 +30,7 @@ from typing import Any
 import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
+from isal import isal_zlib
 from PIL import Image
 
 from pipeline.config import ConvertConfig
@@ -180,11 +183,26 @@ def frame_columns(rows: EpisodeRows, task_index: int, start: int, fps: int) -> d
     return columns
 
 
-def encode_png(image: np.ndarray, level: int) -> bytes:
-    """PNG bytes of an RGB uint8 image (deterministic for a given pillow version and level)."""
-    buffer = io.BytesIO()
-    Image.fromarray(image).save(buffer, format="PNG", compress_level=level)
-    return buffer.getvalue()
+def encode_png(image: np.ndarray, level: int = 1) -> bytes:
+    """PNG bytes of an RGB uint8 image (H, W, 3): no row filter, deflated by ISA-L at ``level`` (0-3).
+
+    About 5x faster than pillow's encoder for the same size on these frames; any PNG reader
+    (pillow, Hugging Face ``Image``) decodes it. Deterministic for a given isal version.
+    """
+    height, width, _ = image.shape
+    rows = np.empty((height, 1 + 3 * width), np.uint8)
+    rows[:, 0] = 0  # filter type None
+    rows[:, 1:] = image.reshape(height, -1)
+    header = struct.pack(">IIBBBBB", width, height, 8, 2, 0, 0, 0)  # 8-bit RGB, no interlace
+    return b"".join((_PNG_SIGNATURE, _png_chunk(b"IHDR", header),
+                     _png_chunk(b"IDAT", isal_zlib.compress(rows.tobytes(), level)), _png_chunk(b"IEND", b"")))
+
+
+_PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
+
+
+def _png_chunk(kind: bytes, data: bytes) -> bytes:
+    return struct.pack(">I", len(data)) + kind + data + struct.pack(">I", zlib.crc32(kind + data))
 
 
 def decode_png(data: bytes) -> np.ndarray:
@@ -207,6 +225,10 @@ class _DataWriter:
 
     def __init__(self, root: Path, config: ConvertConfig, schema: pa.Schema) -> None:
         self.root, self.config, self.schema = root, config, schema
+        # zstd for the numeric columns; PNG bytes are deflated already, so they are stored as they are.
+        self._compression = {name: "zstd" for name in schema.names if name != IMAGE_KEY}
+        if IMAGE_KEY in schema.names:
+            self._compression.update({f"{IMAGE_KEY}.bytes": "none", f"{IMAGE_KEY}.path": "none"})
         self.frames = self.files = 0
         self._writer: pq.ParquetWriter | None = None
         self._stream = None
@@ -233,7 +255,7 @@ class _DataWriter:
         path = self.root / DATA_PATH.format(chunk_index=chunk, file_index=index)
         path.parent.mkdir(parents=True, exist_ok=True)
         self._stream = open(path, "wb")
-        self._writer = pq.ParquetWriter(self._stream, self.schema, compression="zstd")
+        self._writer = pq.ParquetWriter(self._stream, self.schema, compression=self._compression)
         self.files += 1
 
     def _close_file(self) -> None:

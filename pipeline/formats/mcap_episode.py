@@ -178,7 +178,7 @@ def _read(path: Path) -> Episode:
     record = urdf = None
     string_decoder = generate_dynamic("std_msgs/msg/String", _STRING_MSGDEF)["std_msgs/msg/String"]
     with open(path, "rb") as stream:
-        for _, channel, message in make_reader(stream, validate_crcs=True).iter_messages(log_time_order=True):
+        for _, channel, message in make_reader(stream, validate_crcs=True).iter_messages(log_time_order=False):
             topic = channel.topic
             if topic == IMAGE_TOPIC:
                 image = RawImage.FromString(message.data)
@@ -194,6 +194,8 @@ def _read(path: Path) -> Episode:
                 record = EpisodeRecord.from_dict(json.loads(message.data))
             elif topic == ROBOT_DESCRIPTION_TOPIC:
                 urdf = string_decoder(message.data).data
+    if np.any(np.diff(np.array(times, dtype=np.int64)) < 0):
+        raise EpisodeFileError(f"{path}: camera frames are not in time order")
     if record is None or urdf is None:
         raise EpisodeFileError(f"{path}: missing the {EPISODE_TOPIC} or {ROBOT_DESCRIPTION_TOPIC} message")
     if not (len(images) == len(states) == len(commands) == len(tfs) == record.num_frames):

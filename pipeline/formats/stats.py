@@ -6,6 +6,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
+from PIL import Image
 
 
 @dataclass
@@ -55,11 +56,11 @@ class ImageStats:
     frames: int = 0
 
     def add(self, images: np.ndarray) -> None:
-        """Add frames (..., H, W, 3) uint8."""
-        pixels = images.reshape(-1, 3)
-        for channel in range(3):
-            self.histogram[channel] += np.bincount(pixels[:, channel], minlength=256)
-        self.frames += int(np.prod(images.shape[:-3])) if images.ndim > 3 else 1
+        """Add frames (T, H, W, 3) or one frame (H, W, 3), uint8."""
+        frames = images.reshape(-1, *images.shape[-3:])
+        for frame in frames:  # pillow's C histogram: exact, and far faster than numpy's bincount here
+            self.histogram += np.asarray(Image.fromarray(frame).histogram(), np.int64).reshape(3, 256)
+        self.frames += len(frames)
 
     def merge(self, other: ImageStats) -> None:
         """Add everything ``other`` has seen."""

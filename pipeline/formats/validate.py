@@ -148,7 +148,8 @@ def _check_frames(root: Path, info: dict, episodes: list[dict], problems: _Probl
             except (OSError, pa.ArrowException) as err:
                 problems.append(f"{name}: row group {group} cannot be read ({err})")
                 return None
-            index = _check_batch(name, batch, index, by_index, fps, shape, acc, problems)
+            every = info.get("pvae", {}).get("image_stats_every", 1)
+            index = _check_batch(name, batch, index, by_index, fps, shape, every, acc, problems)
             if problems.full:
                 return None
     if index != info["total_frames"]:
@@ -157,7 +158,7 @@ def _check_frames(root: Path, info: dict, episodes: list[dict], problems: _Probl
 
 
 def _check_batch(name, batch: pa.Table, start: int, episodes: dict, fps: int, shape: tuple[int, int] | None,
-                 acc: dict, problems: _Problems) -> int:
+                 every: int, acc: dict, problems: _Problems) -> int:
     columns = {key: batch[key].to_numpy() for key in ("index", "frame_index", "episode_index", "task_index", "timestamp")}
     n = batch.num_rows
     if not np.array_equal(columns["index"], np.arange(start, start + n)):
@@ -191,7 +192,8 @@ def _check_batch(name, batch: pa.Table, start: int, episodes: dict, fps: int, sh
         if image.shape != (*shape, 3):
             problems.append(f"{name}: image of frame {start + i} is {image.shape}, expected {(*shape, 3)}")
             continue
-        acc[IMAGE_KEY].add(image)
+        if columns["frame_index"][i] % every == 0:  # the frames the converter's image stats sample
+            acc[IMAGE_KEY].add(image)
     return start + n
 
 
