@@ -25,3 +25,4 @@ lint: setup
 
 bench: setup
 	$(BIN)/python bench/simulate.py
+	$(BIN)/python bench/convert.py

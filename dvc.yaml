@@ -4,12 +4,14 @@ stages:
     foreach: ${datasets}
     do:
       cmd: pvae simulate ${key}
+      # pipeline/config.py is left out on purpose: every knob is set in params.yaml (tracked
+      # below), so adding a section for a later stage must not re-simulate.
       deps:
         - pipeline/sim
         - pipeline/formats/mcap_episode.py
         - pipeline/episode.py
         - pipeline/language.py
-        - pipeline/config.py
+        - pipeline/poses.py
       params:
         - simulate
         - datasets.${key}
