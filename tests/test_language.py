@@ -59,3 +59,10 @@ def test_six_colour_patterns_match_the_original_corpus_order():
     # Repetition r repeats the 144 patterns (episode i is pattern i % 144).
     assert [s.pattern_index for s in specs[144:288]] == list(range(144))
     assert {s.repetition for s in specs[720:]} == {5}
+
+
+def test_every_object_word_can_be_built_in_the_simulator():
+    from pipeline.sim.objects import COLOUR_RGBA, SHAPES
+
+    assert set(COLOUR_RGBA) == set(language.COLOURS)
+    assert set(SHAPES) == set(language.SHAPES)

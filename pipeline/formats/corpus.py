@@ -29,6 +29,7 @@ from pipeline import language
 from pipeline.config import ConvertConfig
 from pipeline.formats.features import FeatureTable, write_features
 from pipeline.formats.lerobot import DatasetSpec, EpisodeRows, WriteSummary, write_dataset
+from pipeline.sim.actions import ActionSpec
 
 MODALITIES = ("behavior", "vision", "language")
 SPLITS = ("train", "test")
@@ -49,19 +50,13 @@ class Pattern:
     index: int
     left: str
     right: str
-    verb: str
-    side: str
-    speed: str
+    action: ActionSpec
     split: str
 
     @property
-    def action(self) -> str:
-        """e.g. PUSH-LEFT-SLOWLY."""
-        return f"{self.verb}-{self.side}-{language.SPEED_OF[self.speed]}".upper()
-
-    @property
     def target(self) -> str:
-        return self.left if self.side == "left" else self.right
+        """The object word of the object the action moves."""
+        return self.left if self.action.side == "left" else self.right
 
 
 def load_patterns(folder: str | Path | None = None) -> list[Pattern]:
@@ -77,7 +72,7 @@ def load_patterns(folder: str | Path | None = None) -> list[Pattern]:
             action, split = action_line.split()
             verb, side, speed = action.split("-")
             left, right = arrangement.split("+")
-            patterns.append(Pattern(i, left, right, verb.lower(), _SIDE[side], _SPEED[speed], split))
+            patterns.append(Pattern(i, left, right, ActionSpec(verb.lower(), _SIDE[side], _SPEED[speed]), split))
         except (ValueError, KeyError):
             raise CorpusError(f"{base}: pattern {i} ('{action_line}', '{arrangement}') is not understood") from None
     return patterns
@@ -148,10 +143,10 @@ def _episodes(files, patterns: list[Pattern], vocabulary: list[str], named_by: s
             if len(vision) != len(behaviour):
                 raise CorpusError(f"{paths['vision']}: {len(vision)} time steps, behaviour has {len(behaviour)}")
             alternatives = _decode_language(paths["language"], vocabulary)
-            expected = language.description(pattern.verb, pattern.target, pattern.speed)
+            expected = language.description(pattern.action.verb, pattern.target, pattern.action.speed)
             if alternatives[0] != expected:
                 raise CorpusError(f"{paths['language']}: describes '{alternatives[0]}', but pattern {pattern.index} "
-                                  f"({pattern.action} on {pattern.left}+{pattern.right}) is '{expected}'")
+                                  f"({pattern.action.name} on {pattern.left}+{pattern.right}) is '{expected}'")
             vision_out.append(vision)
             state = behaviour.astype(np.float32)
             yield EpisodeRows(
@@ -167,7 +162,8 @@ def _metadata(pattern: Pattern, repetition: int, recording: str, alternatives: l
         "pattern_index": pattern.index, "repetition": repetition, "arrangement": f"{pattern.left}+{pattern.right}",
         "left_object": pattern.left, "right_object": pattern.right, "left_shape": left_shape,
         "left_colour": left_colour, "right_shape": right_shape, "right_colour": right_colour,
-        "action": pattern.action, "verb": pattern.verb, "side": pattern.side, "speed": pattern.speed,
+        "action": pattern.action.name, "verb": pattern.action.verb, "side": pattern.action.side,
+        "speed": pattern.action.speed,
         "description": alternatives[0], "alternatives": alternatives, "split": pattern.split, "recording": recording,
     }
 

@@ -37,9 +37,9 @@ def make_corpus(root: Path, patterns_dir: Path, recordings=("201207", "201208"),
         for p in patterns:
             k = counters[p.split]
             counters[p.split] += 1
-            steps = 100 if p.speed == "slow" else 50
+            steps = 100 if p.action.speed == "slow" else 50
             values = {"behavior": rng.random((steps, 5)), "vision": rng.random((steps, 30)),
-                      "language": _one_hot(language.alternatives(p.verb, p.target, p.speed))}
+                      "language": _one_hot(language.alternatives(p.action.verb, p.target, p.action.speed))}
             for modality, matrix in values.items():
                 folder = root / f"{modality}_{p.split}" / recording
                 folder.mkdir(parents=True, exist_ok=True)
@@ -61,7 +61,7 @@ def test_the_paper_pattern_table_is_packaged():
     patterns = load_patterns()
     assert len(patterns) == 144
     assert sum(p.split == "test" for p in patterns) == 36
-    assert patterns[2].action == "SLIDE-LEFT-SLOWLY" and patterns[2].split == "test"
+    assert patterns[2].action.name == "SLIDE-LEFT-SLOWLY" and patterns[2].split == "test"
 
 
 def test_import_gives_our_dataset_and_feature_formats(corpus):
