@@ -32,3 +32,45 @@ stages:
         - convert
       outs:
         - data/lerobot/${key}
+
+  cae_train:
+    matrix:
+      dataset: [colours, shapes]
+      kind: [regular, channel_separated]
+    cmd: pvae cae train ${item.dataset} --kind ${item.kind}
+    deps:
+      - data/lerobot/${item.dataset}
+      - pipeline/vision/cae.py
+      - pipeline/vision/frames.py
+      - pipeline/vision/train.py
+    params:
+      - cae
+    outs:
+      - models/cae/${item.dataset}/${item.kind}.safetensors
+      - models/cae/${item.dataset}/${item.kind}.json
+      - reports/cae/${item.dataset}/${item.kind}/reconstructions.png:
+          cache: false
+    plots:
+      - reports/cae/${item.dataset}/${item.kind}/loss.csv:
+          cache: false
+          x: step
+          y: loss
+
+  cae_extract:
+    matrix:
+      dataset: [colours, shapes]
+      kind: [regular, channel_separated]
+    cmd: pvae cae extract ${item.dataset} --kind ${item.kind}
+    deps:
+      - data/lerobot/${item.dataset}
+      - models/cae/${item.dataset}/${item.kind}.safetensors
+      - models/cae/${item.dataset}/${item.kind}.json
+      - pipeline/vision
+      - pipeline/formats/features.py
+    params:
+      - cae.extract_batch_size
+    outs:
+      - data/features/${item.dataset}/${item.kind}.parquet
+    metrics:
+      - reports/cae/${item.dataset}/${item.kind}/probe.json:
+          cache: false

@@ -58,3 +58,15 @@ convert:
   chunks_size: 1000        # data files per chunk folder
   png_compress_level: 1    # ISA-L deflate level of the PNG frames, 0-3 (1: fast, files already small)
   image_stats_every: 5     # image stats (stats.json) from every 5th frame, as LeRobot samples; 1 = all
+
+cae:
+  iterations: 1000         # Adam steps per CAE (chosen from the measured loss curves, docs/vision.md)
+  batch_size: 100
+  lr: 0.001
+  frames_per_episode: 8    # evenly spaced training frames per episode; 0 = every frame
+  bottleneck_regular: 30   # the paper does not state the regular CAE's bottleneck
+  bottleneck_per_channel: 10
+  seed: 0
+  log_every: 25
+  threads: 0               # torch CPU threads, 0 = one per core
+  extract_batch_size: 256

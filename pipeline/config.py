@@ -182,11 +182,27 @@ class ConvertConfig(_Strict):
     image_stats_every: int = Field(5, ge=1, description="image statistics from every n-th frame of each episode (1: all)")
 
 
+class CAETrainConfig(_Strict):
+    """Training of the convolutional autoencoders (both kinds, every dataset)."""
+
+    iterations: int = Field(1000, ge=1, description="Adam steps")
+    batch_size: int = Field(100, ge=1, description="frames per step")
+    lr: float = Field(1e-3, gt=0, description="Adam learning rate")
+    frames_per_episode: int = Field(8, ge=0, description="evenly spaced training frames per episode (0: all)")
+    bottleneck_regular: int = Field(30, ge=1, description="features of the regular CAE (not stated in the paper)")
+    bottleneck_per_channel: int = Field(10, ge=1, description="features per colour channel of the channel-separated CAE")
+    seed: int = Field(0, ge=0, description="seed of initialisation and batch sampling")
+    log_every: int = Field(25, ge=1, description="steps between loss-curve points")
+    threads: int = Field(0, ge=0, description="torch CPU threads (0: one per core)")
+    extract_batch_size: int = Field(256, ge=1, description="frames per batch when extracting features")
+
+
 class Params(_Strict):
     """The whole ``params.yaml``."""
 
     simulate: SimulateConfig = SimulateConfig()
     convert: ConvertConfig = ConvertConfig()
+    cae: CAETrainConfig = CAETrainConfig()
     datasets: dict[str, DatasetConfig] = Field(default_factory=dict)
 
     def dataset(self, name: str) -> DatasetConfig:

@@ -1,0 +1,1 @@
+"""Vision: the regular and channel-separated convolutional autoencoders and their features."""

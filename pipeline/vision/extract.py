@@ -1,0 +1,34 @@
+"""Extract per-frame CAE features of a whole dataset into a feature file aligned with its frames."""
+
+from __future__ import annotations
+
+import json
+import os
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from pipeline.formats.features import FeatureTable, write_features
+from pipeline.vision.frames import iter_frames
+from pipeline.vision.train import load_cae
+
+
+def extract_features(dataset_root: str | Path, weights: str | Path, out: str | Path, batch: int = 256,
+                     threads: int = 0, progress: Callable[[int], None] | None = None) -> FeatureTable:
+    """Encode every frame of ``dataset_root`` with the CAE at ``weights``; writes and returns the table."""
+    torch.set_num_threads(threads or os.cpu_count() or 1)
+    model = load_cae(weights)
+    episodes, frames, features = [], [], []
+    with torch.no_grad():
+        for episode_index, frame_index, images in iter_frames(dataset_root, batch):
+            features.append(model.encode(images.float() / 255).numpy())
+            episodes.append(episode_index)
+            frames.append(frame_index)
+            progress and progress(len(frame_index))
+    info = json.loads((Path(dataset_root) / "meta" / "info.json").read_text())
+    table = FeatureTable(np.concatenate(episodes), np.concatenate(frames), np.concatenate(features).astype(np.float32),
+                         dataset=info["pvae"]["dataset"], kind=model.config.kind)
+    write_features(out, table)
+    return table

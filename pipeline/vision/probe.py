@@ -1,0 +1,59 @@
+"""How well do a CAE's features tell which objects stand on the table?
+
+From the features of each episode's first frame, a nearest-centroid classifier (on standardised
+features) predicts the left and the right object; accuracy is measured by k-fold
+cross-validation over episodes, stratified by label. This is where channel separation should
+show its advantage: the objects cover a small part of the image and differ (for the colours
+dataset) only in colour.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pyarrow.parquet as pq
+
+from pipeline.formats.features import FeatureTable
+from pipeline.formats.lerobot import episodes_table_path
+
+
+def object_probe(features: FeatureTable, dataset_root: str | Path, folds: int = 5, seed: int = 0) -> dict:
+    """Cross-validated accuracy of recovering the left and right object from first-frame features."""
+    episodes = pq.read_table(episodes_table_path(dataset_root), columns=["episode_index", "left_object", "right_object"])
+    first = features.frame_index == 0
+    x = features.features[first][np.argsort(features.episode_index[first])]
+    result = {"kind": features.kind, "dataset": features.dataset, "episodes": int(len(x)), "folds": folds,
+              "classifier": "nearest centroid, standardised features"}
+    for side in ("left", "right"):
+        labels = np.array(episodes[f"{side}_object"].to_pylist())
+        result[f"{side}_accuracy"] = round(_cross_validate(x, labels, folds, seed), 4)
+        result[f"{side}_chance"] = round(1 / len(set(labels)), 4)
+    result["mean_accuracy"] = round((result["left_accuracy"] + result["right_accuracy"]) / 2, 4)
+    return result
+
+
+def write_probe(result: dict, path: str | Path) -> None:
+    """Write the probe result as a JSON metrics file."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(result, indent=2) + "\n")
+
+
+def _cross_validate(x: np.ndarray, labels: np.ndarray, folds: int, seed: int) -> float:
+    rng = np.random.default_rng(seed)
+    fold_of = np.empty(len(labels), int)
+    for label in np.unique(labels):  # stratified: each label spread over all folds
+        rows = rng.permutation(np.flatnonzero(labels == label))
+        fold_of[rows] = np.arange(len(rows)) % folds
+    correct = 0
+    for k in range(folds):
+        train, test = fold_of != k, fold_of == k
+        mean, std = x[train].mean(0), x[train].std(0) + 1e-8
+        z_train, z_test = (x[train] - mean) / std, (x[test] - mean) / std
+        classes = np.unique(labels[train])
+        centroids = np.stack([z_train[labels[train] == c].mean(0) for c in classes])
+        distances = ((z_test[:, None, :] - centroids[None]) ** 2).sum(-1)
+        correct += int((classes[distances.argmin(1)] == labels[test]).sum())
+    return correct / len(labels)

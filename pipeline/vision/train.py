@@ -1,0 +1,120 @@
+"""Train a CAE on a dataset's frames; save weights (safetensors + JSON sidecar), loss curve, reconstructions."""
+
+from __future__ import annotations
+
+import csv
+import json
+import os
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+from PIL import Image
+from safetensors.torch import load_file, save_file
+
+from pipeline.config import CAETrainConfig
+from pipeline.vision.cae import CAE, CAEConfig, normalise_kind
+from pipeline.vision.frames import sample_frames
+
+
+@dataclass(frozen=True)
+class TrainResult:
+    """What a training run produced."""
+
+    weights: Path
+    final_loss: float
+    seconds: float
+    frames: int
+
+
+def model_config(kind: str, config: CAETrainConfig) -> CAEConfig:
+    """The architecture of ``kind`` with the params' bottleneck sizes."""
+    kind = normalise_kind(kind)
+    bottleneck = config.bottleneck_per_channel if kind == "channel_separated" else config.bottleneck_regular
+    return CAEConfig(kind, bottleneck)
+
+
+def train_cae(dataset_root: str | Path, kind: str, config: CAETrainConfig, weights: str | Path,
+              curve: str | Path, reconstructions: str | Path,
+              progress: Callable[[int, float], None] | None = None) -> TrainResult:
+    """Train ``kind`` on ``dataset_root``; writes the weights, the loss curve CSV and a reconstruction PNG."""
+    torch.manual_seed(config.seed)
+    torch.set_num_threads(config.threads or os.cpu_count() or 1)
+    images = sample_frames(dataset_root, config.frames_per_episode)
+    model = CAE(model_config(kind, config))
+    optimiser = torch.optim.Adam(model.parameters(), lr=config.lr)
+    generator = torch.Generator().manual_seed(config.seed)
+    rows, start = [], time.perf_counter()
+    for step in range(1, config.iterations + 1):
+        batch = images[torch.randint(len(images), (config.batch_size,), generator=generator)].float().div_(255)
+        optimiser.zero_grad(set_to_none=True)
+        loss = model.loss(batch)
+        loss.backward()
+        optimiser.step()
+        if step % config.log_every == 0 or step == config.iterations:
+            rows.append((step, loss.item()))
+            progress and progress(step, rows[-1][1])
+    seconds = time.perf_counter() - start
+    save_cae(model, weights, {"dataset": str(dataset_root), "iterations": config.iterations,
+                              "batch_size": config.batch_size, "lr": config.lr, "frames": len(images),
+                              "final_loss": rows[-1][1], "seed": config.seed})
+    _write_curve(curve, rows)
+    save_reconstructions(model, images[_showcase(len(images))], reconstructions)
+    return TrainResult(Path(weights), rows[-1][1], seconds, len(images))
+
+
+def save_cae(model: CAE, path: str | Path, training: dict) -> None:
+    """Weights as safetensors and ``<path>.json`` with the architecture and training facts (atomic)."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tensors = {name: t.contiguous() for name, t in model.state_dict().items()}
+    tmp = path.with_name(path.name + ".tmp")
+    save_file(tensors, str(tmp), metadata={"kind": model.config.kind})
+    os.replace(tmp, path)
+    sidecar = path.with_suffix(".json")
+    sidecar.write_text(json.dumps({"model": model.config.to_dict(), "training": training}, indent=2) + "\n")
+
+
+def load_cae(path: str | Path) -> CAE:
+    """A CAE from its safetensors file and JSON sidecar (no pickled code is ever loaded)."""
+    path = Path(path)
+    sidecar = path.with_suffix(".json")
+    if not path.exists() or not sidecar.exists():
+        raise FileNotFoundError(f"{path}: CAE weights or their .json sidecar not found; run `pvae cae train` first")
+    model = CAE(CAEConfig(**json.loads(sidecar.read_text())["model"]))
+    model.load_state_dict(load_file(str(path)))
+    return model.eval()
+
+
+def save_reconstructions(model: CAE, images: torch.Tensor, path: str | Path) -> None:
+    """A PNG grid: input frames on top, reconstructions below; for the channel-separated CAE also
+    each channel's input and reconstruction as grey rows (R, G, B)."""
+    with torch.no_grad():
+        output = model(images.float() / 255)
+    inputs = images.permute(0, 2, 3, 1).numpy()
+    outputs = (output.clamp(0, 1) * 255).round().byte().permute(0, 2, 3, 1).numpy()
+    rows = [np.concatenate(list(inputs), 1), np.concatenate(list(outputs), 1)]
+    if model.config.kind == "channel_separated":
+        for c in range(3):
+            for source in (inputs, outputs):
+                grey = np.concatenate([frame[..., c] for frame in source], 1)
+                rows.append(np.repeat(grey[..., None], 3, axis=2))
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    Image.fromarray(np.concatenate(rows, 0)).save(path)
+
+
+def _showcase(count: int, shown: int = 4) -> torch.Tensor:
+    return torch.linspace(0, count - 1, shown).round().long()
+
+
+def _write_curve(path: str | Path, rows: list[tuple[int, float]]) -> None:
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with open(path, "w", newline="") as stream:
+        writer = csv.writer(stream)
+        writer.writerow(["step", "loss"])
+        writer.writerows((step, f"{loss:.6f}") for step, loss in rows)
