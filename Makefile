@@ -26,3 +26,4 @@ lint: setup
 bench: setup
 	$(BIN)/python bench/simulate.py
 	$(BIN)/python bench/convert.py
+	$(BIN)/python bench/cae.py

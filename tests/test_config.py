@@ -68,10 +68,13 @@ def test_cli_reports_bad_input_without_a_traceback(args, message, tmp_path):
     assert not (tmp_path / "out").exists()
 
 
-def test_dvc_pipeline_has_a_simulate_stage_per_dataset():
+def test_dvc_pipeline_has_every_stage_per_dataset():
     dvc = Path(sys.executable).with_name("dvc")
     result = subprocess.run([str(dvc), "stage", "list"], cwd=REPO, capture_output=True, text=True, timeout=120)
     assert result.returncode == 0, result.stderr
     stages = {line.split()[0] for line in result.stdout.splitlines() if line.strip()}
     datasets = load_params(REPO / "params.yaml").datasets
-    assert {f"simulate@{name}" for name in datasets} <= stages
+    for name in datasets:
+        assert {f"simulate@{name}", f"convert@{name}"} <= stages
+        assert {f"cae_train@{name}-{kind}" for kind in ("regular", "channel_separated")} <= stages
+        assert {f"cae_extract@{name}-{kind}" for kind in ("regular", "channel_separated")} <= stages
