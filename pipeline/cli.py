@@ -224,6 +224,8 @@ def view(
         else:
             raise _fail(f"{dataset}: not an .mcap file, a dataset folder, or a converted dataset in data/lerobot/")
         record_episode(shown, save=save, spawn=save is None)
+    except typer.Exit:
+        raise
     except (EpisodeFileError, IndexError) as err:
         raise _fail(str(err)) from None
     except FileNotFoundError as err:
@@ -290,6 +292,8 @@ def cae_train(
     try:
         paths = _cae_paths(dataset, kind)
         config = load_params(params, {"cae.iterations": iterations} if iterations else None).cae
+        if not (paths["dataset"] / "meta" / "info.json").exists():
+            raise _fail(f"{paths['dataset']}: no converted dataset; run `pvae convert {dataset}` first")
         with Progress(TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(),
                       TextColumn("loss {task.fields[loss]}"), TimeElapsedColumn(), TimeRemainingColumn(),
                       console=console) as bar:
@@ -316,6 +320,8 @@ def cae_extract(
     try:
         paths = _cae_paths(dataset, kind)
         config = load_params(params).cae
+        if not (paths["dataset"] / "meta" / "info.json").exists():
+            raise _fail(f"{paths['dataset']}: no converted dataset; run `pvae convert {dataset}` first")
         import json
 
         total = json.loads((paths["dataset"] / "meta" / "info.json").read_text())["total_frames"]

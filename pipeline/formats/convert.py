@@ -33,7 +33,10 @@ def convert_dataset(raw_dir: str | Path, out_dir: str | Path, config: ConvertCon
     if not listed:
         raise ConversionError(f"{raw / 'manifest.json'}: lists no episodes")
     paths = [raw / e["file"] for e in listed]
-    first = read_episode(paths[0]) if paths[0].exists() else None
+    try:
+        first = read_episode(paths[0]) if paths[0].exists() else None
+    except EpisodeFileError as err:
+        raise ConversionError(str(err)) from None
     spec = DatasetSpec(
         name=manifest["dataset"], named_by=manifest["named_by"], objects=manifest["objects"],
         vocabulary=manifest["vocabulary"], fps=first.record.fps if first else 20,

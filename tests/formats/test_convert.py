@@ -112,6 +112,14 @@ def test_corrupt_mcap_input_is_named_and_leaves_no_dataset(small_dataset, tmp_pa
     assert not out.exists() and not (tmp_path / "out.tmp").exists()
 
 
+def test_a_corrupt_first_episode_is_named_too(small_dataset, tmp_path):
+    raw = tmp_path / "raw"
+    shutil.copytree(small_dataset, raw)
+    (raw / "episode_000000.mcap").write_bytes(b"garbage")
+    with pytest.raises(ConversionError, match="episode_000000.mcap"):
+        convert_dataset(raw, tmp_path / "out", ConvertConfig(), workers=1)
+
+
 def test_failed_conversion_keeps_the_previous_dataset(small_dataset, small_lerobot, tmp_path):
     out = tmp_path / "out"
     shutil.copytree(small_lerobot, out)
