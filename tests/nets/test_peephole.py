@@ -1,0 +1,79 @@
+import numpy as np
+import torch
+
+from pipeline.nets.losses import binding_loss, kl_divergence, masked_mse
+from pipeline.nets.peephole import PeepholeLSTM, PeepholeLSTMCell
+
+
+def _sigmoid(x):
+    return 1 / (1 + np.exp(-x))
+
+
+def test_cell_matches_a_hand_computation_of_the_tensorflow_equations():
+    torch.manual_seed(0)
+    cell = PeepholeLSTMCell(2, 3, forget_bias=0.8)
+    with torch.no_grad():
+        cell.bias.uniform_(-0.5, 0.5)
+        cell.peephole.uniform_(-0.5, 0.5)
+    x, h, c = torch.randn(1, 2), torch.randn(1, 3), torch.randn(1, 3)
+    h_new, c_new = cell(x, (h, c))
+    W, b, p = cell.weight.detach().numpy(), cell.bias.detach().numpy(), cell.peephole.detach().numpy()
+    z = np.concatenate([x.numpy(), h.numpy()], 1) @ W + b
+    i, j, f, o = np.split(z, 4, axis=1)
+    c_prev = c.numpy()
+    i = _sigmoid(i + p[0] * c_prev)  # input gate peeps at c(t-1)
+    f = _sigmoid(f + p[1] * c_prev + 0.8)  # forget gate peeps at c(t-1), plus the forget bias
+    c_expected = f * c_prev + i * np.tanh(j)
+    o = _sigmoid(o + p[2] * c_expected)  # output gate peeps at c(t)
+    np.testing.assert_allclose(c_new.detach().numpy(), c_expected, rtol=1e-5)
+    np.testing.assert_allclose(h_new.detach().numpy(), o * np.tanh(c_expected), rtol=1e-5)
+
+
+def test_forget_bias_and_standard_cell_option():
+    cell = PeepholeLSTMCell(1, 2, forget_bias=0.8, peepholes=False)
+    assert cell.peephole is None
+    with torch.no_grad():
+        cell.weight.zero_()
+    c = torch.ones(1, 2)
+    _, c_new = cell(torch.zeros(1, 1), (torch.zeros(1, 2), c))
+    torch.testing.assert_close(c_new, torch.sigmoid(torch.tensor(0.8)).expand(1, 2))  # i * tanh(0) = 0
+
+
+def test_padding_never_leaks_into_states_outputs_or_gradients():
+    torch.manual_seed(1)
+    lstm = PeepholeLSTM(4, 5, layers=2)
+    short = torch.randn(1, 3, 4)
+    out_short, state_short = lstm(short)
+    padded = torch.cat([short, torch.randn(1, 2, 4)], 1).requires_grad_()
+    batch = torch.cat([padded, torch.randn(1, 5, 4)])  # batched with a full-length sequence
+    mask = torch.tensor([[1, 1, 1, 0, 0], [1, 1, 1, 1, 1]])
+    out, state = lstm(batch, mask)
+    torch.testing.assert_close(out[0, :3], out_short[0])
+    assert torch.all(out[0, 3:] == 0)
+    for (h, c), (h_short, c_short) in zip(state, state_short, strict=True):
+        torch.testing.assert_close(h[:1], h_short)
+        torch.testing.assert_close(c[:1], c_short)
+    state[-1][0][0].sum().backward()
+    assert torch.all(padded.grad[0, 3:] == 0) and torch.any(padded.grad[0, :3] != 0)
+
+
+def test_masked_mse_ignores_padded_steps():
+    prediction, target = torch.zeros(2, 4, 3), torch.ones(2, 4, 3)
+    target[0, 2:] = 100.0  # padding garbage
+    mask = torch.tensor([[1, 1, 0, 0], [1, 1, 1, 1]])
+    assert masked_mse(prediction, target, mask).item() == 1.0
+
+
+def test_kl_of_the_prior_is_zero():
+    assert kl_divergence(torch.zeros(3, 5), torch.zeros(3, 5)).item() == 0.0
+    assert kl_divergence(torch.ones(1, 2), torch.zeros(1, 2)).item() == 1.0  # 0.5 * (1 + 1) summed
+
+
+def test_binding_loss_by_hand():
+    language = torch.tensor([[0.0, 0.0], [3.0, 0.0]])
+    action = torch.tensor([[0.0, 0.5], [3.0, 0.0]])
+    # paired distances 0.5 and 0; unpaired d(l0, a1) = 3, d(l1, a0) = sqrt(9.25) ~ 3.04: all hinges 0.
+    torch.testing.assert_close(binding_loss(language, action), torch.tensor(0.25))
+    close = torch.tensor([[0.0, 0.0], [0.2, 0.0]])
+    # paired 0 and 0, unpaired 0.2: each hinge is 1 + 0 - 0.2 = 0.8.
+    torch.testing.assert_close(binding_loss(close, close.clone()), torch.tensor(1.6))
