@@ -51,7 +51,10 @@ def train_seconds(models_and_inputs, steps: int) -> float:
             x = make_input()
             start = time.perf_counter()
             optimiser.zero_grad()
-            model.loss(x).backward()
+            if hasattr(model, "backward"):  # our CAE back-propagates branch by branch
+                model.backward(x)
+            else:
+                model.loss(x).backward()
             optimiser.step()
             total += 0 if step == 0 else time.perf_counter() - start
     return total

@@ -16,7 +16,8 @@ The layer plan of one autoencoder over C input channels::
 - ``ChannelSeparatedCAE``: three independent single-channel autoencoders (R, G, B; no shared
   weights), 10 features each, concatenated to 30 in R, G, B order. They train in one pass (one
   batch, one optimiser step); on CPUs, oneDNN runs three small convolutions faster than one grouped
-  convolution (measured in ``bench/cae.py``), so each branch runs its own layers.
+  convolution (measured in ``bench/cae.py``), so each branch runs its own layers, and back-propagates
+  on its own (:meth:`CAE.backward`).
 """
 
 from __future__ import annotations
@@ -51,6 +52,34 @@ class CAEConfig:
         return asdict(self)
 
 
+class _ChannelsLastReLUFunction(torch.autograd.Function):
+    """ReLU whose backward brings the incoming gradient to the output's channels-last layout first.
+
+    oneDNN's convolution backward can hand back an NCHW gradient for a channels-last activation;
+    PyTorch's ReLU backward on such a mixed pair is about 8x slower than on matching layouts.
+    """
+
+    @staticmethod
+    def forward(ctx, x: torch.Tensor) -> torch.Tensor:
+        out = torch.relu(x)
+        ctx.save_for_backward(out)
+        return out
+
+    @staticmethod
+    def backward(ctx, grad: torch.Tensor) -> torch.Tensor:
+        (out,) = ctx.saved_tensors
+        if out.dim() == 4 and out.is_contiguous(memory_format=torch.channels_last):
+            grad = grad.contiguous(memory_format=torch.channels_last)
+        return torch.ops.aten.threshold_backward(grad, out, 0)
+
+
+class ChannelsLastReLU(nn.Module):
+    """``nn.ReLU`` with a layout-matched backward (same values, faster on CPU)."""
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return _ChannelsLastReLUFunction.apply(x)
+
+
 class ConvAutoencoder(nn.Module):
     """One autoencoder of the Table 1 plan over ``channels`` input channels."""
 
@@ -60,14 +89,14 @@ class ConvAutoencoder(nn.Module):
         layers: list[nn.Module] = []
         for i, (a, b) in enumerate(zip(widths[:-1], widths[1:], strict=True)):
             kernel, stride, pad = (8, 5, 2) if i == 3 else (4, 2, 1)
-            layers += [nn.Conv2d(a, b, kernel, stride, pad), nn.ReLU(inplace=True)]
+            layers += [nn.Conv2d(a, b, kernel, stride, pad), ChannelsLastReLU()]
         self.encoder_conv = nn.Sequential(*layers)
         self.encoder_fc = nn.Sequential(nn.Linear(768, 384), nn.Linear(384, 192), nn.Linear(192, bottleneck))
         self.decoder_fc = nn.Sequential(nn.Linear(bottleneck, 192), nn.Linear(192, 384))
         self.decoder_conv = nn.Sequential(
-            nn.ConvTranspose2d(32, 32, 8, 5, 2, output_padding=1), nn.ReLU(inplace=True),
-            nn.ConvTranspose2d(32, 16, 4, 2, 1), nn.ReLU(inplace=True),
-            nn.ConvTranspose2d(16, 8, 4, 2, 1), nn.ReLU(inplace=True),
+            nn.ConvTranspose2d(32, 32, 8, 5, 2, output_padding=1), ChannelsLastReLU(),
+            nn.ConvTranspose2d(32, 16, 4, 2, 1), ChannelsLastReLU(),
+            nn.ConvTranspose2d(16, 8, 4, 2, 1), ChannelsLastReLU(),
             nn.ConvTranspose2d(8, channels, 4, 2, 1),  # logits; sigmoid in forward / the loss
         )
 
@@ -99,10 +128,10 @@ class CAE(nn.Module):
         self.to(memory_format=torch.channels_last)  # about 1.3x faster convolutions on CPU
 
     def _split(self, images: torch.Tensor) -> list[torch.Tensor]:
-        images = images.contiguous(memory_format=torch.channels_last)
         if len(self.branches) == 1:
-            return [images]
-        return [images[:, c: c + 1] for c in range(3)]
+            return [images.contiguous(memory_format=torch.channels_last)]
+        # Slice channels from the planar (NCHW) batch: each slice is one dense plane per image.
+        return [images[:, c: c + 1].contiguous(memory_format=torch.channels_last) for c in range(3)]
 
     def encode(self, images: torch.Tensor) -> torch.Tensor:
         """Features (B, 30): the bottleneck, or the branches' bottlenecks in R, G, B order."""
@@ -118,6 +147,20 @@ class CAE(nn.Module):
         single-channel model trained on that channel.
         """
         return sum(branch.loss(x) for branch, x in zip(self.branches, self._split(images), strict=True))
+
+    def backward(self, images: torch.Tensor) -> float:
+        """Accumulate the gradients of :meth:`loss` branch by branch; returns the loss.
+
+        The branches share no parameter, so back-propagating each branch's loss on its own gives
+        the same gradients as one backward of the sum, while only one branch's activations are
+        alive at a time (faster on CPU: they stay in cache).
+        """
+        total = 0.0
+        for branch, x in zip(self.branches, self._split(images), strict=True):
+            loss = branch.loss(x)
+            loss.backward()
+            total += loss.item()
+        return total
 
 
 def ChannelSeparatedCAE(bottleneck: int = 10) -> CAE:  # noqa: N802 - a named model family

@@ -51,11 +51,10 @@ def train_cae(dataset_root: str | Path, kind: str, config: CAETrainConfig, weigh
     for step in range(1, config.iterations + 1):
         batch = images[torch.randint(len(images), (config.batch_size,), generator=generator)].float().div_(255)
         optimiser.zero_grad(set_to_none=True)
-        loss = model.loss(batch)
-        loss.backward()
+        loss = model.backward(batch)
         optimiser.step()
         if step % config.log_every == 0 or step == config.iterations:
-            rows.append((step, loss.item()))
+            rows.append((step, loss))
             progress and progress(step, rows[-1][1])
     seconds = time.perf_counter() - start
     save_cae(model, weights, {"dataset": str(dataset_root), "iterations": config.iterations,
