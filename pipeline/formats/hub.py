@@ -82,6 +82,9 @@ def dataset_card(info: dict, repo_id: str, data_files: str, fmt: PublishFormat) 
         "dataset_info": {"features": Features.from_arrow_schema(frame_schema(info["features"]))._to_yaml_list()},
     }
     objects = ", ".join(pvae["objects"])
+    camera = info["features"].get("observation.images.head")
+    frame_columns = (f"`observation.images.head` (egocentric RGB, {'×'.join(map(str, camera['shape']))}), "
+                     if camera else "no camera frames (imported corpus: visual features ship separately), ")
     body = f"""
 # PVAE tabletop dataset: `{pvae['dataset']}`
 
@@ -90,7 +93,7 @@ egocentric head camera records, for language learning with paired variational au
 (PVAE / PVAE-BERT). Objects ({pvae['named_by']}s): {objects}.
 
 - {info['total_episodes']} episodes, {frames} frames at {info['fps']} fps, {info['total_tasks']} distinct descriptions
-- per frame: `observation.images.head` (egocentric RGB, {'×'.join(map(str, info['features']['observation.images.head']['shape']))}),
+- per frame: {frame_columns}
   `observation.state` (5 left-arm joint angles, rad), `action` (5 commanded joint targets),
   `observation.environment_state` (poses of the left and right object)
 - per episode (`meta/episodes/`): arrangement, action (e.g. PUSH-LEFT-SLOWLY), the canonical
@@ -109,10 +112,7 @@ frames = load_dataset("{repo_id}", split="train")
 
 ## How it was made
 
-Generated with the `pvae` pipeline {__version__} (`pvae simulate {pvae['dataset']}` then
-`pvae convert {pvae['dataset']}`): pybullet physics and TinyRenderer images, inverse-kinematics
-arm trajectories, every episode checked to move the target in the commanded direction. Simulation
-config hash `{pvae['source_config_hash']}`; the same params and seed regenerate identical bytes.
+{_provenance(pvae)}
 
 ## Citation
 
@@ -123,6 +123,16 @@ The study this dataset regenerates:
 ```
 """
     return "---\n" + yaml.safe_dump(header, sort_keys=False, allow_unicode=True) + "---\n" + body
+
+
+def _provenance(pvae: dict) -> str:
+    if pvae.get("imported_corpus"):
+        return (f"Imported with the `pvae` pipeline {__version__} (`pvae import-corpus`) from the original study's "
+                "text corpus: joint values min-max scaled to [0, 1]; its visual features ship as a separate feature file.")
+    return (f"Generated with the `pvae` pipeline {__version__} (`pvae simulate {pvae['dataset']}` then `pvae convert "
+            f"{pvae['dataset']}`): pybullet physics and TinyRenderer images, inverse-kinematics arm trajectories, every "
+            "episode checked to move the target in the commanded direction. Simulation config hash "
+            f"`{pvae['source_config_hash']}`; the same params and seed regenerate identical bytes.")
 
 
 def upload_folder(folder: str | Path, repo_id: str, private: bool = False) -> str:

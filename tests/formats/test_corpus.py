@@ -122,3 +122,12 @@ def import_frames(root: Path) -> dict[str, np.ndarray]:
     table = pa.concat_tables([pq.read_table(f) for f in data_files(root)])
     return {"episode_index": table["episode_index"].to_numpy(),
             "state": np.array(table["observation.state"].to_pylist())}
+
+
+def test_an_imported_corpus_can_be_published(corpus, tmp_path):
+    from pipeline.formats.hub import build_publish_folder
+
+    _, out, _, _ = corpus
+    files = build_publish_folder(out, tmp_path / "card", "someone/original")
+    card = (tmp_path / "card" / "README.md").read_text()
+    assert "no camera frames" in card and "import-corpus" in card and any(f.suffix == ".parquet" for f in files)
