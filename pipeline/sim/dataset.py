@@ -121,6 +121,8 @@ def simulate_dataset(name: str, dataset: DatasetConfig, sim: SimulateConfig, out
     specs = plan(name, dataset)
     done = _reusable(out, specs, config_hash)
     todo = [s for s in specs if s.episode_index not in done]
+    if todo:  # the folder is incomplete until the new manifest is written: never leave an old one
+        (out / MANIFEST).unlink(missing_ok=True)
     results: dict[int, dict[str, Any]] = dict(done)
     for summary in done.values():
         progress and progress({**summary, "skipped": True})

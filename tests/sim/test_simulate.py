@@ -141,9 +141,11 @@ def test_stale_episodes_are_regenerated_when_params_change(small_dataset, tmp_pa
 
 def test_an_episode_that_keeps_failing_its_check_is_a_clear_error(tmp_path):
     sim = SimulateConfig(check=CheckConfig(min_displacement=1.0, max_redraws=1))
+    (tmp_path / "manifest.json").write_text("{}")  # from an earlier, complete run
     with pytest.raises(SimulationError, match=r"PUSH-LEFT-FAST on red\+blue\) failed its check 2 times"):
         simulate_dataset("small", small_dataset_config(sides=["left"], verbs=["push"]), sim, tmp_path, workers=1)
     assert not _episodes(tmp_path)
+    assert not (tmp_path / "manifest.json").exists()  # an unfinished re-run never looks complete
 
 
 def test_shapes_are_simulated_too(tmp_path):
