@@ -149,7 +149,7 @@ def convert(
 def validate(
     path: Annotated[Path, typer.Argument(help="a converted dataset folder")],
     raw: Annotated[Path | None, typer.Option(help="its MCAP folder (default: the source in meta/info.json)")] = None,
-    limit: Annotated[int, typer.Option(help="stop after this many problems")] = 20,
+    limit: Annotated[int, typer.Option(min=1, help="stop after this many problems")] = 20,
 ) -> None:
     """Check a converted dataset against its MCAP manifest; exits 1 listing the first problems."""
     from pipeline.formats.validate import validate_dataset

@@ -117,7 +117,8 @@ def _discover(root: Path, patterns: list[Pattern]) -> dict[tuple[int, int], dict
             if not folder.is_dir():
                 raise CorpusError(f"{folder}: missing (expected {{behavior,vision,language}}_{{train,test}}/)")
             names = sorted(d.name for d in folder.iterdir() if d.is_dir())
-            recordings = recordings or names
+            if recordings is None:
+                recordings = names
             if names != recordings:
                 raise CorpusError(f"{folder}: recordings {names} differ from {recordings}")
             for r, recording in enumerate(recordings):

@@ -33,12 +33,17 @@ class PublishError(RuntimeError):
 
 def build_publish_folder(dataset_root: str | Path, out: str | Path, repo_id: str,
                          fmt: PublishFormat = "parquet") -> list[Path]:
-    """Write the folder to upload into ``out`` (replaced whole); returns its files, sorted."""
-    root, out = Path(dataset_root), Path(out)
+    """Write the folder to upload into ``out`` (replaced whole); returns its files, sorted.
+
+    ``out`` must be new, empty, or an earlier publish folder (it holds the marker file): a folder
+    of anything else, or one that holds or lies inside the dataset, is refused, never deleted.
+    """
+    root, out = Path(dataset_root).resolve(), Path(out).resolve()
     _check_repo_id(repo_id)
     info_path = root / "meta" / "info.json"
     if not info_path.exists():
         raise PublishError(f"{root}: not a converted dataset (no meta/info.json); run `pvae convert` first")
+    _check_out(root, out)
     info = json.loads(info_path.read_text())
     tmp = out.with_name(out.name + ".tmp")
     shutil.rmtree(tmp, ignore_errors=True)
@@ -51,9 +56,20 @@ def build_publish_folder(dataset_root: str | Path, out: str | Path, repo_id: str
         _save_arrow(root, tmp / "data")
         data_files = "data/*.arrow"
     (tmp / "README.md").write_text(dataset_card(info, repo_id, data_files, fmt))
+    (tmp / MARKER).write_text("made by `pvae publish`; this folder is replaced whole by the next publish\n")
     shutil.rmtree(out, ignore_errors=True)
     os.replace(tmp, out)
-    return sorted(p for p in out.rglob("*") if p.is_file())
+    return sorted(p for p in out.rglob("*") if p.is_file() and p.name != MARKER)
+
+
+MARKER = ".pvae-publish"
+
+
+def _check_out(root: Path, out: Path) -> None:
+    if out == root or root in out.parents or out in root.parents:
+        raise PublishError(f"--out {out}: must not hold or lie inside the dataset {root}")
+    if out.exists() and any(out.iterdir()) and not (out / MARKER).exists():
+        raise PublishError(f"--out {out}: exists and is not an earlier publish folder; give a new or empty folder")
 
 
 def _save_arrow(root: Path, target: Path) -> None:
@@ -75,7 +91,8 @@ def dataset_card(info: dict, repo_id: str, data_files: str, fmt: PublishFormat) 
         "license": "mit",
         "task_categories": ["robotics"],
         "language": ["en"],
-        "tags": ["LeRobot", "pvae", "language-grounding", "simulation", "pybullet", "nico"],
+        "tags": ["LeRobot", "pvae", "language-grounding", "nico"]
+        + ([] if pvae.get("imported_corpus") else ["simulation", "pybullet"]),
         "pretty_name": f"PVAE tabletop: {pvae['dataset']}",
         "size_categories": [_size_category(frames)],
         "configs": [{"config_name": "default", "data_files": [{"split": "train", "path": data_files}]}],
@@ -85,6 +102,8 @@ def dataset_card(info: dict, repo_id: str, data_files: str, fmt: PublishFormat) 
     camera = info["features"].get("observation.images.head")
     frame_columns = (f"`observation.images.head` (egocentric RGB, {'×'.join(map(str, camera['shape']))}), "
                      if camera else "no camera frames (imported corpus: visual features ship separately), ")
+    env_line = (",\n  `observation.environment_state` (poses of the left and right object)"
+                if "observation.environment_state" in info["features"] else "")
     body = f"""
 # PVAE tabletop dataset: `{pvae['dataset']}`
 
@@ -94,8 +113,7 @@ egocentric head camera records, for language learning with paired variational au
 
 - {info['total_episodes']} episodes, {frames} frames at {info['fps']} fps, {info['total_tasks']} distinct descriptions
 - per frame: {frame_columns}
-  `observation.state` (5 left-arm joint angles, rad), `action` (5 commanded joint targets),
-  `observation.environment_state` (poses of the left and right object)
+  `observation.state` (5 left-arm joints, {pvae.get('state_units', 'rad')}), `action` ({pvae.get('action_is', '5 commanded joint targets')}){env_line}
 - per episode (`meta/episodes/`): arrangement, action (e.g. PUSH-LEFT-SLOWLY), the canonical
   description (`verb object speed`) and all 8 alternatives with synonyms, seed
 - vocabulary (index order): {', '.join(pvae['vocabulary'])}
@@ -138,7 +156,7 @@ def _provenance(pvae: dict) -> str:
 def upload_folder(folder: str | Path, repo_id: str, private: bool = False) -> str:
     """Create the dataset repo if needed and upload ``folder``; returns the commit URL."""
     from huggingface_hub import HfApi, get_token
-    from huggingface_hub.errors import HfHubHTTPError
+    from huggingface_hub.errors import HfHubHTTPError, HFValidationError
 
     _check_repo_id(repo_id)
     if not get_token():
@@ -147,16 +165,23 @@ def upload_folder(folder: str | Path, repo_id: str, private: bool = False) -> st
     try:
         api.create_repo(repo_id, repo_type="dataset", private=private, exist_ok=True)
         commit = api.upload_folder(repo_id=repo_id, folder_path=str(folder), repo_type="dataset",
-                                   commit_message=f"Upload with pvae {__version__}")
-    except HfHubHTTPError as err:
+                                   commit_message=f"Upload with pvae {__version__}", ignore_patterns=[MARKER])
+    except (HfHubHTTPError, HFValidationError, OSError) as err:  # HTTP, bad name, no network
         raise PublishError(f"upload to {repo_id} failed: {err}") from None
     return str(commit.commit_url)
 
 
 def _check_repo_id(repo_id: str) -> None:
+    from huggingface_hub.errors import HFValidationError
+    from huggingface_hub.utils import validate_repo_id
+
     owner, sep, name = repo_id.partition("/")
     if not sep or not owner or not name or "/" in name:
         raise PublishError(f"--repo-id {repo_id!r} must look like 'user/name'")
+    try:
+        validate_repo_id(repo_id)
+    except HFValidationError as err:
+        raise PublishError(f"--repo-id {repo_id!r}: {err}") from None
 
 
 def _size_category(frames: int) -> str:

@@ -50,7 +50,7 @@ def validate_dataset(root: str | Path, raw_dir: str | Path | None = None, limit:
         return problems
     if info.get("codebase_version") != CODEBASE_VERSION:
         problems.append(f"meta/info.json: codebase_version is {info.get('codebase_version')!r}, expected {CODEBASE_VERSION!r}")
-    raw = Path(raw_dir) if raw_dir else Path(info.get("pvae", {}).get("source", ""))
+    raw = Path(raw_dir) if raw_dir else _source(root, info.get("pvae", {}).get("source", ""))
     manifest = None
     if not info.get("pvae", {}).get("imported_corpus"):  # an imported corpus has no MCAP manifest
         try:
@@ -65,6 +65,16 @@ def validate_dataset(root: str | Path, raw_dir: str | Path | None = None, limit:
     if recomputed is not None and not problems.full:
         _check_stats(stats, recomputed, problems)
     return list(problems)
+
+
+def _source(root: Path, source: str) -> Path:
+    """The MCAP folder recorded in info.json: as given, or relative to the project the dataset is in
+    (``<project>/data/lerobot/<name>`` and ``<project>/data/raw/<name>``)."""
+    path = Path(source)
+    if path.is_absolute() or (path / "manifest.json").exists():
+        return path
+    project = root.resolve().parents[2] if len(root.resolve().parents) > 2 else root.resolve()
+    return project / path
 
 
 def _read_json(path: Path, problems: _Problems) -> dict[str, Any] | None:

@@ -28,6 +28,11 @@ def object_probe(features: FeatureTable, dataset_root: str | Path, folds: int = 
               "classifier": "nearest centroid, standardised features"}
     for side in ("left", "right"):
         labels = np.array(episodes[f"{side}_object"].to_pylist())
+        smallest = min(np.unique(labels, return_counts=True)[1])
+        if smallest < 2:
+            raise ValueError(f"the object probe needs at least 2 episodes of every {side} object; "
+                             f"{features.dataset} has {smallest} of one")
+        result["folds"] = folds = min(folds, int(smallest))  # every fold keeps every object in training
         result[f"{side}_accuracy"] = round(_cross_validate(x, labels, folds, seed), 4)
         result[f"{side}_chance"] = round(1 / len(set(labels)), 4)
     result["mean_accuracy"] = round((result["left_accuracy"] + result["right_accuracy"]) / 2, 4)

@@ -13,6 +13,7 @@ from pathlib import Path
 import numpy as np
 import torch
 from PIL import Image
+from safetensors import SafetensorError, safe_open
 from safetensors.torch import load_file, save_file
 
 from pipeline.config import CAETrainConfig
@@ -59,7 +60,9 @@ def train_cae(dataset_root: str | Path, kind: str, config: CAETrainConfig, weigh
     seconds = time.perf_counter() - start
     save_cae(model, weights, {"dataset": str(dataset_root), "iterations": config.iterations,
                               "batch_size": config.batch_size, "lr": config.lr, "frames": len(images),
-                              "final_loss": rows[-1][1], "seed": config.seed})
+                              "final_loss": rows[-1][1], "seed": config.seed,
+                              # CPU sums depend on the thread count: same seed + threads = same bytes
+                              "threads": torch.get_num_threads()})
     _write_curve(curve, rows)
     save_reconstructions(model, images[_showcase(len(images))], reconstructions)
     return TrainResult(Path(weights), rows[-1][1], seconds, len(images))
@@ -70,11 +73,15 @@ def save_cae(model: CAE, path: str | Path, training: dict) -> None:
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     tensors = {name: t.contiguous() for name, t in model.state_dict().items()}
-    tmp = path.with_name(path.name + ".tmp")
-    save_file(tensors, str(tmp), metadata={"kind": model.config.kind})
-    os.replace(tmp, path)
     sidecar = path.with_suffix(".json")
-    sidecar.write_text(json.dumps({"model": model.config.to_dict(), "training": training}, indent=2) + "\n")
+    text = json.dumps({"model": model.config.to_dict(), "training": training}, indent=2) + "\n"
+    sidecar_tmp = sidecar.with_name(sidecar.name + ".tmp")
+    sidecar_tmp.write_text(text)
+    tmp = path.with_name(path.name + ".tmp")
+    # The architecture also travels inside the weights file, so the pair can be checked on load.
+    save_file(tensors, str(tmp), metadata={"kind": model.config.kind, "config": json.dumps(model.config.to_dict())})
+    os.replace(sidecar_tmp, sidecar)
+    os.replace(tmp, path)
 
 
 def load_cae(path: str | Path) -> CAE:
@@ -83,8 +90,16 @@ def load_cae(path: str | Path) -> CAE:
     sidecar = path.with_suffix(".json")
     if not path.exists() or not sidecar.exists():
         raise FileNotFoundError(f"{path}: CAE weights or their .json sidecar not found; run `pvae cae train` first")
-    model = CAE(CAEConfig(**json.loads(sidecar.read_text())["model"]))
-    model.load_state_dict(load_file(str(path)))
+    try:
+        config = CAEConfig(**json.loads(sidecar.read_text())["model"])
+        with safe_open(str(path), "pt") as weights:
+            stored = (weights.metadata() or {}).get("config")
+        if stored is not None and CAEConfig(**json.loads(stored)) != config:
+            raise ValueError(f"{sidecar} describes {config}, but {path} holds a {stored} model")
+        model = CAE(config)
+        model.load_state_dict(load_file(str(path)))
+    except (OSError, KeyError, TypeError, RuntimeError, json.JSONDecodeError, SafetensorError) as err:
+        raise ValueError(f"{path}: not loadable CAE weights ({type(err).__name__}: {err})") from None
     return model.eval()
 
 

@@ -67,6 +67,8 @@ def from_dataset(root: str | Path, episode_index: int) -> ViewEpisode:
 
     root = Path(root)
     info = json.loads((root / "meta" / "info.json").read_text())
+    if IMAGE_KEY not in info["features"]:
+        raise IndexError(f"{root}: has no camera frames to show (an imported corpus)")
     episodes = pq.read_table(episodes_table_path(root))
     rows = episodes.filter(pc.equal(episodes["episode_index"], episode_index)).to_pylist()
     if not rows:

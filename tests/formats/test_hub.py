@@ -21,7 +21,7 @@ def test_dry_run_folder_holds_the_dataset_and_its_card(small_lerobot, tmp_path):
     assert result.returncode == 0, result.stderr
     names = sorted(str(p.relative_to(out)) for p in out.rglob("*") if p.is_file())
     expected = sorted(str(p.relative_to(small_lerobot)) for p in small_lerobot.rglob("*") if p.is_file())
-    assert names == sorted(expected + ["README.md"])
+    assert names == sorted(expected + ["README.md", ".pvae-publish"])  # the marker is not uploaded
     header, body = _card(out)
     assert header["license"] and header["task_categories"] == ["robotics"]
     assert "LeRobot" in header["tags"]
@@ -50,3 +50,19 @@ def test_bad_repo_id_and_missing_token_are_clear(small_lerobot, tmp_path, monkey
     monkeypatch.delenv("HF_TOKEN", raising=False)
     with pytest.raises(PublishError, match="no Hugging Face token"):
         upload_folder(tmp_path, "someone/pvae-small")
+
+
+def test_publish_never_deletes_a_folder_it_did_not_make(small_lerobot, tmp_path):
+    precious = tmp_path / "precious"
+    precious.mkdir()
+    (precious / "thesis.tex").write_text("years of work")
+    with pytest.raises(PublishError, match="not an earlier publish folder"):
+        build_publish_folder(small_lerobot, precious, "someone/pvae-small")
+    assert (precious / "thesis.tex").exists()
+    with pytest.raises(PublishError, match="must not hold or lie inside the dataset"):
+        build_publish_folder(small_lerobot, small_lerobot.parent, "someone/pvae-small")
+    with pytest.raises(PublishError, match="repo-id"):
+        build_publish_folder(small_lerobot, tmp_path / "x", "someone/bad name")
+    again = tmp_path / "again"
+    build_publish_folder(small_lerobot, again, "someone/pvae-small")
+    build_publish_folder(small_lerobot, again, "someone/pvae-small")  # an earlier publish folder is replaced
