@@ -60,10 +60,13 @@ def validate_dataset(root: str | Path, raw_dir: str | Path | None = None, limit:
     episodes = _read_episodes(root, problems)
     if episodes is None:
         return problems
-    _check_counts(info, episodes, manifest, problems)
-    recomputed = _check_frames(root, info, episodes, problems)
-    if recomputed is not None and not problems.full:
-        _check_stats(stats, recomputed, problems)
+    try:
+        _check_counts(info, episodes, manifest, problems)
+        recomputed = _check_frames(root, info, episodes, problems)
+        if recomputed is not None and not problems.full:
+            _check_stats(stats, recomputed, problems)
+    except KeyError as err:  # a file that parses but lacks a field the layout requires
+        problems.append(f"a required key is missing from the metadata: {err}")
     return list(problems)
 
 

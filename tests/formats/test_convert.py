@@ -146,3 +146,12 @@ def test_hugging_face_datasets_loads_it_with_features(small_lerobot):
     assert batch["observation.state"].dtype == torch.float32 and batch["observation.state"].shape == (4, 5)
     also = datasets.Dataset.from_parquet(files)
     assert also.features == ds.features
+
+
+def test_validate_reports_missing_metadata_keys(small_lerobot, tmp_path):
+    broken = tmp_path / "broken"
+    shutil.copytree(small_lerobot, broken)
+    info = json.loads((broken / "meta" / "info.json").read_text())
+    del info["total_frames"]
+    (broken / "meta" / "info.json").write_text(json.dumps(info))
+    assert validate_dataset(broken) == ["a required key is missing from the metadata: 'total_frames'"]
