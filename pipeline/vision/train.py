@@ -79,7 +79,8 @@ def save_cae(model: CAE, path: str | Path, training: dict) -> None:
     sidecar_tmp.write_text(text)
     tmp = path.with_name(path.name + ".tmp")
     # The architecture also travels inside the weights file, so the pair can be checked on load.
-    save_file(tensors, str(tmp), metadata={"kind": model.config.kind, "config": json.dumps(model.config.to_dict())})
+    # One metadata key only: safetensors writes a metadata map in no fixed order.
+    save_file(tensors, str(tmp), metadata={"config": json.dumps(model.config.to_dict(), sort_keys=True)})
     os.replace(sidecar_tmp, sidecar)
     os.replace(tmp, path)
 
