@@ -109,7 +109,7 @@ def preview(
         console.print(f"wrote {path}", highlight=False)
 
 
-def _progress(description: str, total: int | None, unit: str = "frames") -> Progress:
+def _progress(unit: str = "frames") -> Progress:
     return Progress(TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(),
                     TextColumn(unit), TimeElapsedColumn(), TimeRemainingColumn(), console=console)
 
@@ -133,7 +133,7 @@ def convert(
         manifest = load_manifest(raw)
         total = sum(e["num_frames"] for e in manifest["episodes"][:limit])
         start = time.perf_counter()
-        with _progress(f"convert {dataset}", total) as bar:
+        with _progress() as bar:
             task = bar.add_task(f"convert {dataset}", total=total)
             summary = convert_dataset(raw, out, config.convert, workers=workers or os.cpu_count() or 1,
                                       limit=limit, progress=lambda n: bar.update(task, advance=n))
@@ -325,7 +325,7 @@ def cae_extract(
         import json
 
         total = json.loads((paths["dataset"] / "meta" / "info.json").read_text())["total_frames"]
-        with _progress(f"extract {kind} features of {dataset}", total) as bar:
+        with _progress() as bar:
             task = bar.add_task(f"extract {kind} features of {dataset}", total=total)
             table = extract_features(paths["dataset"], paths["weights"], paths["features"], config.extract_batch_size,
                                      config.threads, progress=lambda n: bar.update(task, advance=n))

@@ -144,6 +144,7 @@ def _check_frames(root: Path, info: dict, episodes: list[dict], problems: _Probl
     acc: dict[str, Moments | ImageStats] = {key: Moments() for key in features if key != IMAGE_KEY}
     if shape:
         acc[IMAGE_KEY] = ImageStats()
+    every = info.get("pvae", {}).get("image_stats_every", 1)  # the frames the converter's image stats sample
     index = 0
     for path in files:
         name = path.relative_to(root)
@@ -161,7 +162,6 @@ def _check_frames(root: Path, info: dict, episodes: list[dict], problems: _Probl
             except (OSError, pa.ArrowException) as err:
                 problems.append(f"{name}: row group {group} cannot be read ({err})")
                 return None
-            every = info.get("pvae", {}).get("image_stats_every", 1)
             index = _check_batch(name, batch, index, by_index, fps, shape, every, acc, problems)
             if problems.full:
                 return None

@@ -28,11 +28,11 @@ def _files(root: Path) -> list[Path]:
 def iter_frames(root: str | Path, batch: int = 256) -> Iterator[tuple[np.ndarray, np.ndarray, torch.Tensor]]:
     """All frames in dataset order: (episode_index, frame_index, images uint8 (B, 3, 120, 160))."""
     for path in _files(Path(root)):
-        parquet = pq.ParquetFile(path)
-        for table in parquet.iter_batches(batch_size=batch, columns=["episode_index", "frame_index", IMAGE_KEY]):
-            images = np.stack([decode_png(cell["bytes"]) for cell in table.column(IMAGE_KEY).to_pylist()])
-            yield (table.column("episode_index").to_numpy(), table.column("frame_index").to_numpy(),
-                   torch.from_numpy(images).permute(0, 3, 1, 2))
+        with pq.ParquetFile(path) as parquet:
+            for table in parquet.iter_batches(batch_size=batch, columns=["episode_index", "frame_index", IMAGE_KEY]):
+                images = np.stack([decode_png(cell["bytes"]) for cell in table.column(IMAGE_KEY).to_pylist()])
+                yield (table.column("episode_index").to_numpy(), table.column("frame_index").to_numpy(),
+                       torch.from_numpy(images).permute(0, 3, 1, 2))
 
 
 def sample_frames(root: str | Path, per_episode: int) -> torch.Tensor:
