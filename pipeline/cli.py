@@ -9,6 +9,7 @@ from typing import Annotated
 
 import typer
 from rich.console import Console
+from rich.markup import escape
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 
 from pipeline import language
@@ -21,7 +22,8 @@ ParamsOption = Annotated[Path, typer.Option("--params", help="params file to rea
 
 
 def _fail(message: str, code: int = 2) -> typer.Exit:
-    console.print(f"[bold red]error:[/] {message}", highlight=False)
+    # soft_wrap: an error names paths and keys; never break them across lines
+    console.print(f"[bold red]error:[/] {escape(message)}", highlight=False, soft_wrap=True)
     return typer.Exit(code)
 
 
@@ -160,7 +162,7 @@ def validate(
     if problems:
         console.print(f"[bold red]{path}: {len(problems)} problem(s)[/]", highlight=False)
         for problem in problems:
-            console.print(f"  - {problem}", highlight=False, markup=False)
+            console.print(f"  - {problem}", highlight=False, markup=False, soft_wrap=True)
         raise typer.Exit(1)
     import json
 
