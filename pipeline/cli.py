@@ -8,23 +8,18 @@ from pathlib import Path
 from typing import Annotated
 
 import typer
-from rich.console import Console
-from rich.markup import escape
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 
 from pipeline import language
 from pipeline.config import ConfigError, load_params
+from pipeline.learn import cli as learn_cli
+from pipeline.ui import console
+from pipeline.ui import fail as _fail
+from pipeline.ui import progress as _progress
 
 app = typer.Typer(add_completion=False, no_args_is_help=True, help="PVAE pipeline: simulate, convert, learn, report.")
-console = Console(stderr=True)
 
 ParamsOption = Annotated[Path, typer.Option("--params", help="params file to read")]
-
-
-def _fail(message: str, code: int = 2) -> typer.Exit:
-    # soft_wrap: an error names paths and keys; never break them across lines
-    console.print(f"[bold red]error:[/] {escape(message)}", highlight=False, soft_wrap=True)
-    return typer.Exit(code)
 
 
 def _split(values: list[str] | None) -> list[str] | None:
@@ -109,11 +104,6 @@ def preview(
         raise _fail(str(err)) from None
     for path in paths:
         console.print(f"wrote {path}", highlight=False)
-
-
-def _progress(unit: str = "frames") -> Progress:
-    return Progress(TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(),
-                    TextColumn(unit), TimeElapsedColumn(), TimeRemainingColumn(), console=console)
 
 
 @app.command()
@@ -362,6 +352,9 @@ def _dataset_overrides(dataset, objects, named_by, arrangement, repetitions, see
 def main() -> None:
     """Console-script entry point."""
     app()
+
+
+learn_cli.register(app)
 
 
 if __name__ == "__main__":

@@ -1,140 +1,237 @@
-"""PRAE and PVAE: a language autoencoder and an action autoencoder bound in latent space.
+"""PRAE, PVAE and PVAE-BERT: a language autoencoder and an action autoencoder bound in latent space.
 
 Sizes follow the study (shared/REFERENCE.md): LSTM 100 units (language: 1 layer, action: 2),
 latent 50, noise std 0.1, tanh joint output. The language decoder starts from the latent through
 a linear map to its initial (h, c) and is fed BOS, then its own previous prediction; the action
 decoder is fed the recorded vision at step t and its own previous joints (the first is the true
-first pose). PRAE is the deterministic variant: no sampling, no KL term.
+first pose). PRAE is the deterministic variant: no sampling, no KL term. PVAE-BERT replaces the
+LSTM language encoder by a pretrained BERT-family encoder (``pipeline.nets.bert``).
+
+Like the LSTM (``pipeline.nets.peephole``) every module is an ensemble of E independent members
+with tensors shaped (E, B, ...): folds and methods of one experiment train as one batched model.
+Which members are variational (PVAE) and which deterministic (PRAE) is a per-member flag.
 """
 
 from __future__ import annotations
 
+import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import torch
 from torch import nn
 from torch.nn import functional as F
 
-from pipeline.nets.losses import binding_loss, kl_divergence, masked_mse
-from pipeline.nets.peephole import PeepholeLSTM
+from pipeline.nets.losses import binding_loss, cross_entropy, kl_divergence, masked_mse
+from pipeline.nets.peephole import PeepholeLSTM, State
 
 
 @dataclass(frozen=True)
 class PVAEConfig:
-    """Sizes and loss weights of PRAE / PVAE."""
+    """Sizes and loss weights of PRAE / PVAE / PVAE-BERT."""
 
-    vocabulary: int = 23
+    vocabulary: int = 23  # words incl. the shared BOS/EOS token 0
     words: int = 5  # BOS, verb, object, speed, EOS
-    vision: int = 30
-    joints: int = 5
-    hidden: int = 100
+    vision: int = 30  # visual features per step
+    joints: int = 5  # arm joints per step
+    hidden: int = 100  # LSTM units
+    language_layers: int = 1
     action_layers: int = 2
     latent: int = 50
-    noise_std: float = 0.1
+    noise_std: float = 0.1  # std of the sampling noise epsilon
     forget_bias: float = 0.8
-    variational: bool = True  # False: PRAE
-    alpha: float = 1.0  # language reconstruction
-    beta: float = 1.0  # action reconstruction
-    gamma: float = 2.0  # binding
+    peepholes: bool = True  # False: standard LSTM cells
+    alpha: float = 1.0  # language reconstruction weight
+    beta: float = 1.0  # action reconstruction weight
+    gamma: float = 2.0  # binding weight
     kl_weight: float = 1.0
-    margin: float = 1.0
+    margin: float = 1.0  # binding hinge margin
 
 
-class Encoder(nn.Module):
-    """A peephole LSTM over a sequence, then linear maps of its final state to a mean and log-variance."""
+class EnsembleLinear(nn.Module):
+    """``members`` independent linear maps, (E, B, in) -> (E, B, out); initialised as ``nn.Linear``."""
 
-    def __init__(self, inputs: int, config: PVAEConfig, layers: int) -> None:
+    def __init__(self, inputs: int, outputs: int, members: int = 1) -> None:
         super().__init__()
-        self.lstm = PeepholeLSTM(inputs, config.hidden, layers, config.forget_bias)
-        self.mean = nn.Linear(config.hidden, config.latent)
-        self.log_variance = nn.Linear(config.hidden, config.latent)
+        bound = 1 / math.sqrt(inputs)
+        self.weight = nn.Parameter(torch.empty(members, inputs, outputs).uniform_(-bound, bound))
+        self.bias = nn.Parameter(torch.empty(members, outputs).uniform_(-bound, bound))
 
-    def forward(self, x: torch.Tensor, mask: torch.Tensor | None = None) -> tuple[torch.Tensor, torch.Tensor]:
-        _, state = self.lstm(x, mask)
-        h = state[-1][0]
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return torch.baddbmm(self.bias.unsqueeze(1), x, self.weight)
+
+
+class GaussianHead(nn.Module):
+    """Linear maps of an encoding to a latent mean and log-variance."""
+
+    def __init__(self, inputs: int, latent: int, members: int = 1) -> None:
+        super().__init__()
+        self.mean = EnsembleLinear(inputs, latent, members)
+        self.log_variance = EnsembleLinear(inputs, latent, members)
+
+    def forward(self, h: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         return self.mean(h), self.log_variance(h)
 
 
-class LanguageDecoder(nn.Module):
-    """Generates the words after BOS from a latent vector, feeding back its own predictions."""
+class LSTMEncoder(nn.Module):
+    """A peephole LSTM over a sequence; its last layer's final state gives a mean and log-variance."""
 
-    def __init__(self, config: PVAEConfig) -> None:
+    def __init__(self, inputs: int, layers: int, config: PVAEConfig, members: int = 1) -> None:
+        super().__init__()
+        self.lstm = PeepholeLSTM(inputs, config.hidden, layers, config.forget_bias, config.peepholes, members)
+        self.head = GaussianHead(config.hidden, config.latent, members)
+
+    def forward(self, x: torch.Tensor, mask: torch.Tensor | None = None) -> tuple[torch.Tensor, torch.Tensor]:
+        _, state = self.lstm(x, mask)
+        return self.head(state[-1][0])
+
+
+class WordEncoder(LSTMEncoder):
+    """The PVAE language encoder: the LSTM over the one-hot words of a description (BOS ... EOS)."""
+
+    def __init__(self, config: PVAEConfig, members: int = 1) -> None:
+        super().__init__(config.vocabulary, config.language_layers, config, members)
+        self.vocabulary = config.vocabulary
+
+    def forward(self, tokens: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:  # type: ignore[override]
+        """``tokens``: (E, B, words) word indices."""
+        return super().forward(F.one_hot(tokens, self.vocabulary).to(self.head.mean.weight.dtype))
+
+
+def _initial_state(init: EnsembleLinear, z: torch.Tensor, layers: int) -> State:
+    parts = init(z).chunk(2 * layers, -1)
+    return [(parts[2 * k], parts[2 * k + 1]) for k in range(layers)]
+
+
+class LanguageDecoder(nn.Module):
+    """Generates the words after BOS from a latent vector, feeding back its own greedy predictions."""
+
+    def __init__(self, config: PVAEConfig, members: int = 1) -> None:
         super().__init__()
         self.config = config
-        self.init = nn.Linear(config.latent, 2 * config.hidden)
-        self.lstm = PeepholeLSTM(config.vocabulary, config.hidden, 1, config.forget_bias)
-        self.out = nn.Linear(config.hidden, config.vocabulary)
+        self.init = EnsembleLinear(config.latent, 2 * config.hidden * config.language_layers, members)
+        self.lstm = PeepholeLSTM(config.vocabulary, config.hidden, config.language_layers, config.forget_bias,
+                                 config.peepholes, members)
+        self.out = EnsembleLinear(config.hidden, config.vocabulary, members)
 
     def forward(self, z: torch.Tensor) -> torch.Tensor:
-        """Logits (B, words - 1, vocabulary) of verb, object, speed and EOS."""
-        h, c = self.init(z).chunk(2, -1)
-        state = [(h, c)]
-        token = F.one_hot(torch.zeros(len(z), dtype=torch.long, device=z.device), self.config.vocabulary).to(z.dtype)
+        """Logits (E, B, words - 1, vocabulary) of verb, object, speed and EOS."""
+        state = _initial_state(self.init, z, len(self.lstm.cells))
+        token = z.new_zeros(*z.shape[:2], self.config.vocabulary)
+        token[..., 0] = 1  # BOS
         logits = []
         for _ in range(self.config.words - 1):
-            out, state = self.lstm(token.unsqueeze(1), state=state)
-            step = self.out(out[:, 0])
+            out, state = self.lstm(token.unsqueeze(2), state=state)
+            step = self.out(out[:, :, 0])
             logits.append(step)
             token = F.one_hot(step.argmax(-1), self.config.vocabulary).to(z.dtype)
-        return torch.stack(logits, 1)
+        return torch.stack(logits, 2)
 
 
 class ActionDecoder(nn.Module):
     """Generates joint trajectories from a latent vector, the recorded vision and its own previous joints."""
 
-    def __init__(self, config: PVAEConfig) -> None:
+    def __init__(self, config: PVAEConfig, members: int = 1) -> None:
         super().__init__()
-        self.init = nn.Linear(config.latent, 2 * config.hidden * config.action_layers)
-        self.lstm = PeepholeLSTM(config.vision + config.joints, config.hidden, config.action_layers, config.forget_bias)
-        self.out = nn.Linear(config.hidden, config.joints)
+        self.config = config
+        layers = config.action_layers
+        self.init = EnsembleLinear(config.latent, 2 * config.hidden * layers, members)
+        self.lstm = PeepholeLSTM(config.vision + config.joints, config.hidden, layers, config.forget_bias,
+                                 config.peepholes, members)
+        self.out = EnsembleLinear(config.hidden, config.joints, members)
 
-    def forward(self, z: torch.Tensor, vision: torch.Tensor, first_joints: torch.Tensor,
-                mask: torch.Tensor | None = None) -> torch.Tensor:
-        """Joints (B, T, joints) in [-1, 1]; step 0 is the given first pose."""
-        parts = self.init(z).chunk(2 * len(self.lstm.cells), -1)
-        state = [(parts[2 * k], parts[2 * k + 1]) for k in range(len(self.lstm.cells))]
+    def forward(self, z: torch.Tensor, vision: torch.Tensor, first_joints: torch.Tensor) -> torch.Tensor:
+        """Joints (E, B, T, joints) in [-1, 1]; step 0 is the given first pose (E, B, joints).
+
+        The decoder is causal, so steps past a sequence's end never affect its valid steps; the
+        loss masks them out.
+        """
+        cells, vision_size = self.lstm.cells, self.config.vision
+        state = _initial_state(self.init, z, len(cells))
+        first = cells[0]
+        # The vision half of layer 1's input product is known for every step in advance.
+        vision_gates = torch.baddbmm(first.bias.unsqueeze(1), vision[:, :, :-1].flatten(1, 2),
+                                     first.weight[:, :vision_size]).view(*vision.shape[:2], -1, 4 * first.hidden_size)
+        vision_gates = vision_gates.unbind(2)  # per-step indexing would cost a full-size zero tensor in backward
+        joint_weight = first.weight[:, vision_size:first.input_size]
+        recurrent = [cell.weight[:, cell.input_size:] for cell in cells]
         joints, outputs = first_joints, [first_joints]
-        for t in range(vision.shape[1] - 1):
-            step_mask = None if mask is None else mask[:, t: t + 1]
-            out, state = self.lstm(torch.cat([vision[:, t], joints], -1).unsqueeze(1), step_mask, state)
-            joints = torch.tanh(self.out(out[:, 0]))
+        for step_gates in vision_gates:
+            gates = torch.baddbmm(step_gates, joints, joint_weight)
+            for k, cell in enumerate(cells):
+                if k:
+                    gates = torch.baddbmm(cell.bias.unsqueeze(1), state[k - 1][0], cell.weight[:, :cell.input_size])
+                state[k] = cell.step(gates, state[k], recurrent[k])
+            joints = torch.tanh(self.out(state[-1][0]))
             outputs.append(joints)
-        return torch.stack(outputs, 1)
+        return torch.stack(outputs, 2)
 
 
 class PairedAutoencoders(nn.Module):
-    """PVAE (``config.variational``) or PRAE: language and action autoencoders with a binding loss."""
+    """An ensemble of PVAE / PRAE members (``variational`` per member), optionally with a BERT language encoder.
 
-    def __init__(self, config: PVAEConfig) -> None:
+    ``language_encoder`` replaces the LSTM word encoder (PVAE-BERT); it maps its own input to a
+    latent mean and log-variance shaped (E, B, latent).
+    """
+
+    def __init__(self, config: PVAEConfig, variational: Sequence[bool] = (True,),
+                 language_encoder: nn.Module | None = None) -> None:
         super().__init__()
+        members = len(variational)
         self.config = config
-        self.language_encoder = Encoder(config.vocabulary, config, 1)
-        self.language_decoder = LanguageDecoder(config)
-        self.action_encoder = Encoder(config.vision + config.joints, config, config.action_layers)
-        self.action_decoder = ActionDecoder(config)
+        self.register_buffer("variational", torch.tensor([bool(v) for v in variational]), persistent=False)
+        self.language_encoder = language_encoder if language_encoder is not None else WordEncoder(config, members)
+        self.language_decoder = LanguageDecoder(config, members)
+        self.action_encoder = LSTMEncoder(config.vision + config.joints, config.action_layers, config, members)
+        self.action_decoder = ActionDecoder(config, members)
 
-    def sample(self, mean: torch.Tensor, log_variance: torch.Tensor) -> torch.Tensor:
-        """z = mean + exp(log_variance / 2) * eps, eps ~ N(0, noise_std^2), when training a PVAE."""
-        if not (self.config.variational and self.training):
+    @property
+    def members(self) -> int:
+        return len(self.variational)
+
+    def sample(self, mean: torch.Tensor, log_variance: torch.Tensor,
+               generators: Sequence[torch.Generator] | None = None) -> torch.Tensor:
+        """z = mean + exp(log_variance / 2) * eps, eps ~ N(0, noise_std^2), for variational members in training.
+
+        ``generators`` (one per member) make the noise reproducible member by member.
+        """
+        if not self.training or not self.variational.any():
             return mean
-        return mean + torch.exp(log_variance / 2) * torch.randn_like(mean) * self.config.noise_std
+        if generators is None:
+            eps = torch.randn_like(mean)
+        else:
+            eps = torch.stack([torch.randn(mean.shape[1:], generator=g, dtype=mean.dtype, device=g.device)
+                               for g in generators]).to(mean.device)
+        noise = torch.exp(log_variance / 2) * eps * self.config.noise_std
+        return mean + noise * self.variational.view(-1, 1, 1).to(mean.dtype)
 
-    def losses(self, words: torch.Tensor, vision: torch.Tensor, joints: torch.Tensor,
-               mask: torch.Tensor) -> dict[str, torch.Tensor]:
-        """All loss terms for one batch: one-hot ``words`` (B, 5, V), ``vision`` (B, T, 30),
-        ``joints`` (B, T, 5) in [-1, 1], ``mask`` (B, T) of valid steps."""
+    def encode_action(self, vision: torch.Tensor, joints: torch.Tensor,
+                      mask: torch.Tensor | None = None) -> tuple[torch.Tensor, torch.Tensor]:
+        """Latent mean and log-variance of actions: ``vision`` (E, B, T, 30), ``joints`` (E, B, T, 5)."""
+        return self.action_encoder(torch.cat([vision, joints], -1), mask)
+
+    def losses(self, language: torch.Tensor | dict, targets: torch.Tensor, vision: torch.Tensor,
+               joints: torch.Tensor, mask: torch.Tensor, generators: Sequence[torch.Generator] | None = None,
+               ) -> dict[str, torch.Tensor]:
+        """Every loss term per member, (E,), for one batch.
+
+        ``language`` is the language encoder's input (word indices (E, B, words) for the LSTM, token
+        ids and attention mask for BERT), ``targets`` (E, B, words) the word indices to reconstruct,
+        ``vision`` (E, B, T, 30), ``joints`` (E, B, T, 5) in [-1, 1], ``mask`` (E, B, T) of valid steps.
+        """
         cfg = self.config
-        language_mean, language_log_variance = self.language_encoder(words)
-        action_mean, action_log_variance = self.action_encoder(torch.cat([vision, joints], -1), mask)
-        logits = self.language_decoder(self.sample(language_mean, language_log_variance))
-        predicted = self.action_decoder(self.sample(action_mean, action_log_variance), vision, joints[:, 0], mask)
+        language_mean, language_log_variance = self.language_encoder(language)
+        action_mean, action_log_variance = self.encode_action(vision, joints, mask)
+        logits = self.language_decoder(self.sample(language_mean, language_log_variance, generators))
+        predicted = self.action_decoder(self.sample(action_mean, action_log_variance, generators), vision,
+                                        joints[:, :, 0])
         terms = {
-            "language": F.cross_entropy(logits.flatten(0, 1), words[:, 1:].argmax(-1).flatten()),
+            "language": cross_entropy(logits, targets[:, :, 1:]),
             "action": masked_mse(predicted, joints, mask),
             "binding": binding_loss(language_mean, action_mean, cfg.margin),
+            "kl": (kl_divergence(language_mean, language_log_variance)
+                   + kl_divergence(action_mean, action_log_variance)) * self.variational.to(logits.dtype),
         }
-        terms["kl"] = (kl_divergence(language_mean, language_log_variance) +
-                       kl_divergence(action_mean, action_log_variance)) if cfg.variational else logits.new_zeros(())
         terms["total"] = (cfg.alpha * terms["language"] + cfg.beta * terms["action"] + cfg.gamma * terms["binding"]
                           + cfg.kl_weight * terms["kl"])
         return terms

@@ -15,9 +15,11 @@ def test_cell_matches_a_hand_computation_of_the_tensorflow_equations():
     with torch.no_grad():
         cell.bias.uniform_(-0.5, 0.5)
         cell.peephole.uniform_(-0.5, 0.5)
-    x, h, c = torch.randn(1, 2), torch.randn(1, 3), torch.randn(1, 3)
+    x, h, c = torch.randn(1, 1, 2), torch.randn(1, 1, 3), torch.randn(1, 1, 3)
     h_new, c_new = cell(x, (h, c))
-    W, b, p = cell.weight.detach().numpy(), cell.bias.detach().numpy(), cell.peephole.detach().numpy()
+    W, b, p = cell.weight.detach()[0].numpy(), cell.bias.detach()[0].numpy(), cell.peephole.detach()[0].numpy()
+    x, h, c = x[0], h[0], c[0]
+    h_new, c_new = h_new[0], c_new[0]
     z = np.concatenate([x.numpy(), h.numpy()], 1) @ W + b
     i, j, f, o = np.split(z, 4, axis=1)
     c_prev = c.numpy()
@@ -34,27 +36,42 @@ def test_forget_bias_and_standard_cell_option():
     assert cell.peephole is None
     with torch.no_grad():
         cell.weight.zero_()
-    c = torch.ones(1, 2)
-    _, c_new = cell(torch.zeros(1, 1), (torch.zeros(1, 2), c))
-    torch.testing.assert_close(c_new, torch.sigmoid(torch.tensor(0.8)).expand(1, 2))  # i * tanh(0) = 0
+    c = torch.ones(1, 1, 2)
+    _, c_new = cell(torch.zeros(1, 1, 1), (torch.zeros(1, 1, 2), c))
+    torch.testing.assert_close(c_new, torch.sigmoid(torch.tensor(0.8)).expand(1, 1, 2))  # i * tanh(0) = 0
 
 
 def test_padding_never_leaks_into_states_outputs_or_gradients():
     torch.manual_seed(1)
     lstm = PeepholeLSTM(4, 5, layers=2)
-    short = torch.randn(1, 3, 4)
+    short = torch.randn(1, 1, 3, 4)
     out_short, state_short = lstm(short)
-    padded = torch.cat([short, torch.randn(1, 2, 4)], 1).requires_grad_()
-    batch = torch.cat([padded, torch.randn(1, 5, 4)])  # batched with a full-length sequence
-    mask = torch.tensor([[1, 1, 1, 0, 0], [1, 1, 1, 1, 1]])
+    padded = torch.cat([short, torch.randn(1, 1, 2, 4)], 2).requires_grad_()
+    batch = torch.cat([padded, torch.randn(1, 1, 5, 4)], 1)  # batched with a full-length sequence
+    mask = torch.tensor([[[1, 1, 1, 0, 0], [1, 1, 1, 1, 1]]])
     out, state = lstm(batch, mask)
-    torch.testing.assert_close(out[0, :3], out_short[0])
-    assert torch.all(out[0, 3:] == 0)
+    torch.testing.assert_close(out[0, 0, :3], out_short[0, 0])
+    assert torch.all(out[0, 0, 3:] == 0)
     for (h, c), (h_short, c_short) in zip(state, state_short, strict=True):
-        torch.testing.assert_close(h[:1], h_short)
-        torch.testing.assert_close(c[:1], c_short)
-    state[-1][0][0].sum().backward()
-    assert torch.all(padded.grad[0, 3:] == 0) and torch.any(padded.grad[0, :3] != 0)
+        torch.testing.assert_close(h[:, :1], h_short)
+        torch.testing.assert_close(c[:, :1], c_short)
+    state[-1][0][0, 0].sum().backward()
+    assert torch.all(padded.grad[0, 0, 3:] == 0) and torch.any(padded.grad[0, 0, :3] != 0)
+
+
+def test_ensemble_members_are_independent_models():
+    torch.manual_seed(2)
+    ensemble = PeepholeLSTM(4, 5, layers=2, members=3)
+    x = torch.randn(3, 2, 6, 4)
+    out, _ = ensemble(x)
+    single = PeepholeLSTM(4, 5, layers=2, members=1)
+    with torch.no_grad():
+        for cell, source in zip(single.cells, ensemble.cells, strict=True):
+            cell.weight.copy_(source.weight[1:2]), cell.bias.copy_(source.bias[1:2]), cell.peephole.copy_(source.peephole[1:2])
+    alone, _ = single(x[1:2])
+    torch.testing.assert_close(out[1:2], alone)
+    out[0].sum().backward()  # member 0's output depends on member 0's weights only
+    assert ensemble.cells[0].weight.grad[1:].abs().sum() == 0 and ensemble.cells[0].weight.grad[0].abs().sum() > 0
 
 
 def test_masked_mse_ignores_padded_steps():
@@ -62,6 +79,8 @@ def test_masked_mse_ignores_padded_steps():
     target[0, 2:] = 100.0  # padding garbage
     mask = torch.tensor([[1, 1, 0, 0], [1, 1, 1, 1]])
     assert masked_mse(prediction, target, mask).item() == 1.0
+    members = masked_mse(torch.stack([prediction, prediction + 1]), torch.stack([target, target]), torch.stack([mask] * 2))
+    torch.testing.assert_close(members, torch.tensor([1.0, 0.0]))  # one value per ensemble member
 
 
 def test_kl_of_the_prior_is_zero():
@@ -77,3 +96,5 @@ def test_binding_loss_by_hand():
     close = torch.tensor([[0.0, 0.0], [0.2, 0.0]])
     # paired 0 and 0, unpaired 0.2: each hinge is 1 + 0 - 0.2 = 0.8.
     torch.testing.assert_close(binding_loss(close, close.clone()), torch.tensor(1.6))
+    both = binding_loss(torch.stack([language, close]), torch.stack([action, close.clone()]))
+    torch.testing.assert_close(both, torch.tensor([0.25, 1.6]))  # per ensemble member

@@ -1,16 +1,15 @@
 import torch
-from torch.nn import functional as F
 
 from pipeline.nets.pvae import PairedAutoencoders, PVAEConfig
 
 
-def _batch(lengths=(100, 50), vocabulary=23):
+def _batch(lengths=(100, 50), members=1):
     steps = max(lengths)
-    mask = torch.tensor([[t < n for t in range(steps)] for n in lengths])
-    words = F.one_hot(torch.tensor([[0, 14, 16, 19, 0], [0, 12, 3, 5, 0]]), vocabulary).float()
-    vision = torch.rand(len(lengths), steps, 30) * mask.unsqueeze(-1)
-    joints = (torch.rand(len(lengths), steps, 5) * 2 - 1) * mask.unsqueeze(-1)
-    return words, vision, joints, mask
+    mask = torch.tensor([[t < n for t in range(steps)] for n in lengths]).expand(members, -1, -1)
+    words = torch.tensor([[0, 14, 16, 19, 0], [0, 12, 3, 5, 0]]).expand(members, -1, -1)
+    vision = torch.rand(members, len(lengths), steps, 30) * mask.unsqueeze(-1)
+    joints = (torch.rand(members, len(lengths), steps, 5) * 2 - 1) * mask.unsqueeze(-1)
+    return words, words, vision, joints, mask
 
 
 def test_pvae_losses_and_gradients():
@@ -18,24 +17,38 @@ def test_pvae_losses_and_gradients():
     model = PairedAutoencoders(PVAEConfig())
     terms = model.losses(*_batch())
     assert set(terms) == {"language", "action", "binding", "kl", "total"}
-    assert all(torch.isfinite(v) for v in terms.values()) and terms["kl"] > 0
-    terms["total"].backward()
+    assert all(v.shape == (1,) and torch.isfinite(v).all() for v in terms.values()) and terms["kl"] > 0
+    terms["total"].sum().backward()
     # The fast (shorter) action still sends gradient through the encoder's final state.
     assert model.action_encoder.lstm.cells[0].weight.grad.abs().sum() > 0
 
 
 def test_prae_is_deterministic_and_has_no_kl():
     torch.manual_seed(0)
-    model = PairedAutoencoders(PVAEConfig(variational=False))
+    model = PairedAutoencoders(PVAEConfig(), variational=[False])
     batch = _batch()
     first, second = model.losses(*batch), model.losses(*batch)
     assert first["kl"] == 0 and torch.equal(first["total"], second["total"])
 
 
+def test_mixed_ensemble_samples_only_its_variational_members():
+    torch.manual_seed(0)
+    model = PairedAutoencoders(PVAEConfig(), variational=[False, True])
+    batch = _batch(members=2)
+    first, second = model.losses(*batch), model.losses(*batch)
+    assert first["kl"][0] == 0 and first["kl"][1] > 0
+    assert first["total"][0] == second["total"][0] and first["total"][1] != second["total"][1]
+
+
 def test_padding_does_not_change_a_short_sequence_encoding():
     torch.manual_seed(0)
     model = PairedAutoencoders(PVAEConfig()).eval()
-    words, vision, joints, mask = _batch()
-    alone_mean, _ = model.action_encoder(torch.cat([vision[1:, :50], joints[1:, :50]], -1))
-    batched_mean, _ = model.action_encoder(torch.cat([vision, joints], -1), mask)
-    torch.testing.assert_close(batched_mean[1:], alone_mean)
+    _, _, vision, joints, mask = _batch()
+    alone_mean, _ = model.encode_action(vision[:, 1:, :50], joints[:, 1:, :50])
+    batched_mean, _ = model.encode_action(vision, joints, mask)
+    torch.testing.assert_close(batched_mean[:, 1:], alone_mean)
+    # and the loss of the short sample is the same alone as in the padded batch
+    words = torch.tensor([[[0, 12, 3, 5, 0]]])
+    alone = model.losses(words, words, vision[:, 1:, :50], joints[:, 1:, :50], mask[:, 1:, :50])
+    batched = model.losses(words, words, vision[:, 1:], joints[:, 1:], mask[:, 1:])
+    torch.testing.assert_close(batched["action"], alone["action"])

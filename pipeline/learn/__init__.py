@@ -1,0 +1,1 @@
+"""Datasets and splits to tensors, the training loop, evaluation and execution in the simulator."""

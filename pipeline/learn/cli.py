@@ -1,0 +1,197 @@
+"""``pvae train | evaluate | describe | translate``: the learning stages by hand."""
+
+from __future__ import annotations
+
+import json
+import os
+import time
+from pathlib import Path
+from typing import Annotated
+
+import numpy as np
+import typer
+
+from pipeline.config import ConfigError, Params, load_params
+from pipeline.ui import console, fail, progress
+
+ParamsOption = Annotated[Path, typer.Option("--params", help="params file to read")]
+ExperimentArg = Annotated[str, typer.Argument(help="an entry of 'experiments' in the params")]
+MethodOption = Annotated[str | None, typer.Option("--method", help="a method of the experiment (default: its first)")]
+FoldOption = Annotated[int, typer.Option("--fold", min=0, help="which fold's model")]
+REPORTS = Path("reports")
+
+
+def _errors():
+    from pipeline.formats.features import FeatureFileError
+    from pipeline.learn.checkpoint import CheckpointError
+    from pipeline.learn.data import DataError
+    from pipeline.learn.splits import SplitError
+    from pipeline.nets.bert import PretrainedModelError
+
+    return (ConfigError, DataError, FeatureFileError, SplitError, CheckpointError, PretrainedModelError)
+
+
+def _load(params_path: Path, experiment: str, overrides: dict | None = None):
+    import torch
+
+    from pipeline.learn.runs import load_experiment_data
+
+    params = load_params(params_path, overrides)
+    params.experiment(experiment)
+    torch.set_num_threads(params.train.threads or os.cpu_count() or 1)
+    return params, load_experiment_data(params, experiment)
+
+
+def train(
+    experiment: ExperimentArg,
+    method: Annotated[list[str] | None, typer.Option("--method", help="only these methods (repeatable)")] = None,
+    fold: Annotated[list[int] | None, typer.Option("--fold", help="only these folds (repeatable)")] = None,
+    iterations: Annotated[int | None, typer.Option(min=1, help="override train.iterations")] = None,
+    params: ParamsOption = Path("params.yaml"),
+) -> None:
+    """Train an experiment's runs (models/<experiment>/<method>/fold-<k>.safetensors); resumes after a kill."""
+    from pipeline.learn.runs import plan_runs
+    from pipeline.learn.train import group_runs, train_group
+
+    try:
+        config, episodes = _load(params, experiment, {"train.iterations": iterations} if iterations else None)
+        runs = plan_runs(config, experiment, episodes, method, fold)
+        rows = []
+        for group in group_runs(runs, config.train.ensemble):
+            label = f"{experiment}: {group[0].method}" + (f" +{len(group) - 1} runs" if len(group) > 1 else "")
+            with progress("steps", "loss") as bar:
+                task = bar.add_task(label, total=group[0].iterations, loss="-")
+                result = train_group(group, episodes, config, progress=lambda s, n, t: bar.update(
+                    task, completed=s, loss=f"{t['total']:.3f} (lang {t['language']:.3f}, act {t['action']:.4f})"))
+            rows.extend(result.final.items())
+            console.print(f"{len(group)} run(s) in {result.seconds:.0f} s ({result.seconds_per_step:.3f} s/step)",
+                          highlight=False)
+        _write_curves(experiment, config)
+    except _errors() as err:
+        raise fail(str(err)) from None
+    for key, terms in rows:
+        console.print(f"  {key}: total {terms['total']:.4f}, language {terms['language']:.4f}, "
+                      f"action {terms['action']:.5f}", highlight=False)
+
+
+def _write_curves(experiment: str, params: Params) -> None:
+    """reports/train/<experiment>.csv: the loss curve of every run (a DVC plot)."""
+    from pipeline.learn.runs import MODELS
+
+    rows = []
+    for sidecar in sorted((MODELS / experiment).glob("*/fold-*.json")):
+        rows.extend(json.loads(sidecar.read_text())["training"]["curve"])
+    if not rows:
+        return
+    path = REPORTS / "train" / f"{experiment}.csv"
+    path.parent.mkdir(parents=True, exist_ok=True)
+    keys = list(rows[0])
+    text = ",".join(keys) + "\n" + "".join(",".join(str(r[k]) for k in keys) + "\n" for r in rows)
+    tmp = path.with_suffix(".tmp")
+    tmp.write_text(text)
+    os.replace(tmp, path)
+
+
+def evaluate(experiment: ExperimentArg, params: ParamsOption = Path("params.yaml")) -> None:
+    """Every direction on train and test for every run -> reports/metrics/<experiment>.json (+ test latents)."""
+    from pipeline.learn.evaluate import evaluate_run, summarise
+    from pipeline.learn.runs import plan_runs
+
+    try:
+        config, episodes = _load(params, experiment)
+        runs = plan_runs(config, experiment, episodes)
+        result: dict = {"experiment": experiment, "dataset": config.experiment(experiment).dataset,
+                        "split": config.experiment(experiment).split, "methods": {}}
+        latents_dir = REPORTS / "latents" / experiment
+        latents_dir.mkdir(parents=True, exist_ok=True)
+        started = time.perf_counter()
+        with progress("runs") as bar:
+            task = bar.add_task(f"evaluate {experiment}", total=len(runs))
+            for run in runs:
+                metrics, latents = evaluate_run(run.weights_path(), episodes)
+                result["methods"].setdefault(run.method, {"folds": {}})["folds"][f"fold-{run.fold}"] = metrics
+                np.savez(latents_dir / f"{run.method}-fold-{run.fold}.npz", **latents)
+                bar.advance(task)
+        for entry in result["methods"].values():
+            entry["summary"] = summarise(entry["folds"])
+        result["seconds"] = round(time.perf_counter() - started, 2)
+        path = REPORTS / "metrics" / f"{experiment}.json"
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = path.with_suffix(".tmp")
+        tmp.write_text(json.dumps(result, indent=1, sort_keys=True))
+        os.replace(tmp, path)
+    except _errors() as err:
+        raise fail(str(err)) from None
+    for name, entry in result["methods"].items():
+        test = entry["summary"]["test"]
+        console.print(f"{name}: action→language test {100 * test['action_to_language']['accuracy_mean']:.2f} ± "
+                      f"{100 * test['action_to_language']['accuracy_std']:.2f} %, language→language "
+                      f"{100 * test['language_to_language']['accuracy_mean']:.2f} %, language→action nRMSE "
+                      f"{test['language_to_action']['nrmse_mean']:.4f}", highlight=False)
+    console.print(f"wrote {path}", highlight=False)
+
+
+def _weights(config: Params, experiment: str, method: str | None, fold: int) -> Path:
+    from pipeline.learn.runs import MODELS
+
+    methods = config.experiment(experiment).methods
+    method = method or methods[0]
+    if method not in methods:
+        raise ConfigError(f"--method {method!r}: not a method of experiment {experiment} (its methods: "
+                          f"{', '.join(methods)})")
+    return MODELS / experiment / method / f"fold-{fold}.safetensors"
+
+
+def describe(
+    experiment: ExperimentArg,
+    episode: Annotated[int, typer.Option("--episode", min=0, help="episode index in the dataset")],
+    method: MethodOption = None,
+    fold: FoldOption = 0,
+    params: ParamsOption = Path("params.yaml"),
+) -> None:
+    """Action→language: what a trained model says about a recorded episode."""
+    from pipeline.learn.translate import describe_episode
+
+    try:
+        config, episodes = _load(params, experiment)
+        generated, truth = describe_episode(_weights(config, experiment, method, fold), episodes, episode)
+    except _errors() as err:
+        raise fail(str(err)) from None
+    verdict = "correct" if generated in truth else "wrong"
+    typer.echo(generated)
+    console.print(f"episode {episode}: true description '{truth[0]}' (or a synonym): {verdict}", highlight=False)
+
+
+def translate(
+    text: Annotated[str, typer.Argument(help="a command, e.g. 'push red slowly'")],
+    experiment: Annotated[str, typer.Option("--experiment", help="whose trained model to use")] = "exp2",
+    scene: Annotated[str, typer.Option("--scene", help="arrangement 'left+right', e.g. red+blue")] = "red+blue",
+    method: MethodOption = None,
+    fold: FoldOption = 0,
+    out: Annotated[Path | None, typer.Option(help="write the joint trajectory as JSON")] = None,
+    params: ParamsOption = Path("params.yaml"),
+) -> None:
+    """Language→action: a typed command to a joint trajectory in a scene."""
+    from pipeline.learn.translate import translate_text
+
+    try:
+        config, episodes = _load(params, experiment)
+        generated = translate_text(_weights(config, experiment, method, fold), text, episodes, scene)
+    except _errors() as err:
+        raise fail(str(err)) from None
+    console.print(f"'{text}' understood as '{generated.understood}' in {scene}; {len(generated.joints)} steps, "
+                  f"vision from {generated.vision_from}", highlight=False)
+    if out:
+        out.parent.mkdir(parents=True, exist_ok=True)
+        out.write_text(json.dumps({"text": text, "understood": generated.understood, "scene": scene,
+                                   "joint_names": generated.joint_names, "joints": generated.joints.tolist()}))
+        console.print(f"wrote {out}", highlight=False)
+    else:
+        for t in range(0, len(generated.joints), 10):
+            typer.echo(f"{t:3d} " + " ".join(f"{v:+.3f}" for v in generated.joints[t]))
+
+
+def register(app: typer.Typer) -> None:
+    """Add the learning commands to the ``pvae`` app."""
+    for command in (train, evaluate, describe, translate):
+        app.command()(command)

@@ -1,0 +1,151 @@
+"""Evaluation of trained runs in every translation direction, on the training and the test episodes.
+
+- action→language: the action's latent mean decoded greedily; correct only if verb, object, speed
+  and EOS all match one of the episode's 8 alternatives.
+- language→language: one description per episode (a fixed random alternative, the same for
+  every model) encoded and decoded; same criterion.
+- language→action and action→action: the action decoder fed the recorded vision and its own
+  joints from the true first pose; mean squared error in the model's [-1, 1] joint space and
+  normalised RMSE (RMSE / the joint's training range), overall, per joint and per time step.
+
+The latent means of the test episodes are returned for the report's PCA.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+
+from pipeline.learn.data import EpisodeSet, Normaliser
+from pipeline.nets.pvae import PairedAutoencoders
+
+EVAL_SEED = 1234  # which alternative each episode is described with in language→* directions
+BATCH = 256
+
+
+@dataclass
+class Translations:
+    """Model outputs for a set of episodes."""
+
+    from_action: np.ndarray  # (N, 4) greedy words (verb, object, speed, EOS) from the action latent
+    from_language: np.ndarray  # (N, 4) from the language latent
+    joints_from_language: np.ndarray  # (N, T, J) in [-1, 1]
+    joints_from_action: np.ndarray
+    language_latent: np.ndarray  # (N, Z)
+    action_latent: np.ndarray
+
+
+def description_choice(episodes: EpisodeSet) -> np.ndarray:
+    """The alternative each episode is described with for evaluation (fixed per episode index)."""
+    rng = np.random.default_rng(EVAL_SEED)
+    table = rng.integers(0, 8, int(episodes.episode_index.max()) + 1)
+    return table[episodes.episode_index]
+
+
+def language_input(model: PairedAutoencoders, episodes: EpisodeSet, rows: np.ndarray, choice: np.ndarray):
+    """The language encoder's input for episodes ``rows`` described by alternative ``choice``."""
+    if hasattr(model.language_encoder, "tokenize"):
+        return model.language_encoder.tokenize([episodes.texts[r][c] for r, c in zip(rows, choice, strict=True)])
+    return torch.from_numpy(episodes.tokens[rows, choice]).unsqueeze(0)
+
+
+@torch.no_grad()
+def translate(model: PairedAutoencoders, episodes: EpisodeSet, normaliser: Normaliser, kind: str) -> Translations:
+    """Run every direction on every episode (in batches); ``kind`` is the feature kind the model sees."""
+    model.eval()
+    choice = description_choice(episodes)
+    parts: dict[str, list[np.ndarray]] = {k: [] for k in Translations.__dataclass_fields__}
+    mask_all = episodes.mask
+    for start in range(0, len(episodes), BATCH):
+        rows = np.arange(start, min(start + BATCH, len(episodes)))
+        mask = torch.from_numpy(mask_all[rows]).unsqueeze(0)
+        vision = torch.from_numpy(normaliser.vision(episodes.vision[kind][rows]) * mask_all[rows, :, None]).unsqueeze(0)
+        joints = torch.from_numpy(normaliser.joints(episodes.joints[rows]) * mask_all[rows, :, None]).unsqueeze(0)
+        language_mean, _ = model.language_encoder(language_input(model, episodes, rows, choice[rows]))
+        action_mean, _ = model.encode_action(vision, joints, mask)
+        first = joints[:, :, 0]
+        outputs = {
+            "from_action": model.language_decoder(action_mean).argmax(-1),
+            "from_language": model.language_decoder(language_mean).argmax(-1),
+            "joints_from_language": model.action_decoder(language_mean, vision, first),
+            "joints_from_action": model.action_decoder(action_mean, vision, first),
+            "language_latent": language_mean, "action_latent": action_mean,
+        }
+        for key, value in outputs.items():
+            parts[key].append(value[0].numpy())
+    return Translations(**{k: np.concatenate(v) for k, v in parts.items()})
+
+
+def sentence_correct(generated: np.ndarray, episodes: EpisodeSet) -> np.ndarray:
+    """(N,) bool: the 4 generated tokens equal one of the episode's alternatives (words + EOS)."""
+    return (generated[:, None, :] == episodes.tokens[:, :, 1:]).all(-1).any(-1)
+
+
+def joint_errors(predicted: np.ndarray, episodes: EpisodeSet, normaliser: Normaliser) -> dict:
+    """MSE in [-1, 1] space and normalised RMSE (overall, per joint, per time step) over valid steps."""
+    mask = episodes.mask
+    target = normaliser.joints(episodes.joints)
+    squared = (predicted - target) ** 2 * mask[..., None]
+    valid = mask.sum()
+    per_joint_mse = squared.sum((0, 1)) / valid
+    per_step_mse = squared.sum((0, 2)) / np.maximum(mask.sum(0), 1) / predicted.shape[-1]
+    # [-1, 1] has width 2: RMSE / 2 is the error as a fraction of the joint's training range
+    return {
+        "mse": float(squared.sum() / (valid * predicted.shape[-1])),
+        "nrmse": float(np.sqrt(per_joint_mse.mean()) / 2),
+        "nrmse_per_joint": (np.sqrt(per_joint_mse) / 2).round(6).tolist(),
+        "nrmse_per_step": (np.sqrt(per_step_mse) / 2).round(6).tolist(),
+    }
+
+
+def evaluate_side(translations: Translations, episodes: EpisodeSet, normaliser: Normaliser) -> dict:
+    """Every direction's numbers for one side (train or test) of a split."""
+    result = {}
+    for name, generated in (("action_to_language", translations.from_action),
+                            ("language_to_language", translations.from_language)):
+        correct = sentence_correct(generated, episodes)
+        result[name] = {"accuracy": float(correct.mean()), "true": int(correct.sum()), "false": int((~correct).sum())}
+    result["language_to_action"] = joint_errors(translations.joints_from_language, episodes, normaliser)
+    result["action_to_action"] = joint_errors(translations.joints_from_action, episodes, normaliser)
+    return result
+
+
+def evaluate_run(weights, episodes: EpisodeSet) -> tuple[dict, dict[str, np.ndarray]]:
+    """Metrics of one trained run on its own train and test episodes, and its test latents with labels."""
+    from pipeline.learn.checkpoint import load_member, normaliser_of
+
+    model, sidecar = load_member(weights)
+    normaliser = normaliser_of(sidecar)
+    metrics, latents = {}, {}
+    for side in ("train", "test"):
+        rows = np.array(sidecar[f"{side}_episodes"], np.int64)
+        subset = episodes.subset(rows)
+        translations = translate(model, subset, normaliser, sidecar["features"])
+        metrics[side] = evaluate_side(translations, subset, normaliser)
+        if side == "test":
+            latents = {"language": translations.language_latent, "action": translations.action_latent,
+                       "episode_index": subset.episode_index,
+                       **{key: np.array([m[key] for m in subset.meta]) for key in ("verb", "side", "speed", "action")},
+                       "object": np.array([m["left_object" if m["side"] == "left" else "right_object"]
+                                           for m in subset.meta])}
+    return metrics, latents
+
+
+def summarise(folds: dict[str, dict]) -> dict:
+    """Mean and std over folds of every accuracy and error (population std, as over the 4 folds)."""
+    summary: dict = {}
+    for side in ("train", "test"):
+        summary[side] = {}
+        for direction, keys in (("action_to_language", ("accuracy",)), ("language_to_language", ("accuracy",)),
+                                ("language_to_action", ("mse", "nrmse")), ("action_to_action", ("mse", "nrmse"))):
+            entry = {}
+            for key in keys:
+                values = np.array([f[side][direction][key] for f in folds.values()])
+                entry[f"{key}_mean"], entry[f"{key}_std"] = float(values.mean()), float(values.std())
+            if "accuracy" in keys:
+                entry["true"] = int(sum(f[side][direction]["true"] for f in folds.values()))
+                entry["false"] = int(sum(f[side][direction]["false"] for f in folds.values()))
+            summary[side][direction] = entry
+    return summary

@@ -1,0 +1,113 @@
+"""An experiment's runs: one (method, fold) each, with its data, split and normalisation.
+
+``plan_runs`` turns ``experiments.<name>`` of the params into runs; every path a run reads or
+writes is derived here, so the CLI, DVC stages and the report agree on where things are:
+
+    data/lerobot/<dataset>/                       the converted dataset (or an imported corpus)
+    data/features/<dataset>/<features>.parquet    its visual features
+    models/<experiment>/<method>/fold-<k>.safetensors (+ .json sidecar)
+"""
+
+from __future__ import annotations
+
+import zlib
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from pipeline.config import ConfigError, ExperimentConfig, MethodConfig, Params
+from pipeline.learn.data import EpisodeSet, Normaliser, load_episodes
+from pipeline.learn.splits import Split, make_splits, select_objects
+
+DATA = Path("data")
+MODELS = Path("models")
+
+
+@dataclass
+class Run:
+    """One model to train: a method on one fold of an experiment."""
+
+    experiment: str
+    method: str
+    config: MethodConfig
+    split: Split
+    normaliser: Normaliser
+    iterations: int
+    lr: float
+    seed: int
+
+    @property
+    def fold(self) -> int:
+        return self.split.fold
+
+    @property
+    def key(self) -> str:
+        return f"{self.method}/fold-{self.fold}"
+
+    @property
+    def variational(self) -> bool:
+        return self.config.model != "prae"
+
+    @property
+    def uses_bert(self) -> bool:
+        return self.config.model == "pvae-bert"
+
+    def weights_path(self, models: Path = MODELS) -> Path:
+        return models / self.experiment / self.method / f"fold-{self.fold}.safetensors"
+
+
+def dataset_root(dataset: str, data: Path = DATA) -> Path:
+    return data / "lerobot" / dataset
+
+
+def features_path(dataset: str, features: str, data: Path = DATA) -> Path:
+    return data / "features" / dataset / f"{features}.parquet"
+
+
+def load_experiment_data(params: Params, experiment: str, data: Path = DATA) -> EpisodeSet:
+    """The episodes of an experiment (its dataset, restricted to its objects) with every feature kind it uses."""
+    config = params.experiment(experiment)
+    kinds = sorted({params.methods[m].features for m in config.methods})
+    features = {kind: features_path(config.dataset, kind, data) for kind in kinds}
+    episodes = load_episodes(dataset_root(config.dataset, data), features)
+    return select_objects(episodes, config.objects)
+
+
+def plan_runs(params: Params, experiment: str, episodes: EpisodeSet, methods: list[str] | None = None,
+              folds: list[int] | None = None) -> list[Run]:
+    """The runs of ``experiment`` (optionally only some methods / folds), in method-then-fold order."""
+    config: ExperimentConfig = params.experiment(experiment)
+    chosen = methods or config.methods
+    for method in chosen:
+        if method not in config.methods:
+            raise ConfigError(f"--method {method!r}: not a method of experiment {experiment} "
+                              f"(its methods: {', '.join(config.methods)})")
+    splits = make_splits(episodes, config.split, config.folds, config.fold_seed)
+    if folds is not None:
+        bad = [k for k in folds if not 0 <= k < len(splits)]
+        if bad:
+            raise ConfigError(f"--fold {bad[0]}: experiment {experiment} has folds 0..{len(splits) - 1}")
+        splits = [s for s in splits if s.fold in folds]
+    runs = []
+    for method in chosen:
+        method_config = params.methods[method]
+        for split in splits:
+            train = episodes.subset(split.train)
+            runs.append(Run(experiment, method, method_config, split, Normaliser.fit(train, method_config.features),
+                            method_config.iterations or params.train.iterations, method_config.lr or params.train.lr,
+                            run_seed(params.train.seed, method, split.fold)))
+    return runs
+
+
+def run_seed(seed: int, method: str, fold: int) -> int:
+    """A stable per-run seed, so a run's initialisation and draws do not depend on which runs train beside it."""
+    return zlib.crc32(f"{seed}/{method}/{fold}".encode()) & 0x7FFFFFFF
+
+
+def run_arrays(run: Run, episodes: EpisodeSet) -> dict[str, np.ndarray]:
+    """Normalised, zero-padded model inputs of every episode for ``run``: vision, joints, mask."""
+    mask = episodes.mask
+    vision = run.normaliser.vision(episodes.vision[run.config.features]) * mask[..., None]
+    joints = run.normaliser.joints(episodes.joints) * mask[..., None]
+    return {"vision": vision.astype(np.float32), "joints": joints.astype(np.float32), "mask": mask}

@@ -1,0 +1,228 @@
+"""The training loop: an experiment's runs trained as batched ensembles, resumable, with loss curves.
+
+Runs that share a schedule and use the LSTM language encoder (PRAE, PVAE — every fold, every
+method) train as *one* ensemble model (``train.ensemble``): each member has its own weights, its
+own batches (from its own fold's training episodes), its own random streams and, through Adam's
+per-element updates, exactly the optimisation it would get alone. PVAE-BERT runs train one by one.
+
+Per step and member: ``batch_size`` training episodes (a fresh permutation each epoch), a random
+one of the 8 alternatives per sample, the loss of ``pipeline.nets.pvae``. The learning rate warms
+up linearly, then follows the schedule. Every ``checkpoint_every`` steps the whole state is saved;
+a new call with the same params resumes from it and ends with the same weights as an uninterrupted
+run.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from pipeline.config import Params, fingerprint
+from pipeline.learn.checkpoint import build_model, load_checkpoint, save_checkpoint, save_member, sidecar_for
+from pipeline.learn.data import EpisodeSet
+from pipeline.learn.runs import MODELS, Run, run_arrays
+from pipeline.nets.pvae import PairedAutoencoders, PVAEConfig
+
+TERMS = ("total", "language", "action", "binding", "kl")
+Progress = Callable[[int, int, dict[str, float]], None]
+
+
+@dataclass
+class TrainResult:
+    """What one ensemble's training produced."""
+
+    runs: list[str]
+    steps: int
+    seconds: float
+    seconds_per_step: float
+    final: dict[str, dict[str, float]]  # run key -> loss terms at the last step
+    weights: list[Path]
+
+
+def model_config(params: Params, vocabulary: int, vision: int) -> PVAEConfig:
+    """PVAE sizes from the params and the data's vocabulary and feature sizes."""
+    return PVAEConfig(vocabulary=vocabulary, vision=vision, **params.model.model_dump())
+
+
+def group_runs(runs: list[Run], ensemble: bool) -> list[list[Run]]:
+    """Runs that can train as one batched model: same schedule, LSTM language encoder."""
+    groups: dict[tuple, list[Run]] = {}
+    for run in runs:
+        key = ("bert", run.key) if run.uses_bert or not ensemble else ("lstm", run.iterations, run.lr)
+        groups.setdefault(key, []).append(run)
+    return list(groups.values())
+
+
+def pick_device(choice: str) -> torch.device:
+    if choice == "cuda" or (choice == "auto" and torch.cuda.is_available()):
+        if not torch.cuda.is_available():
+            raise ValueError("train.device: cuda asked for, but torch sees no CUDA device")
+        return torch.device("cuda")
+    return torch.device("cpu")
+
+
+class EnsembleTrainer:
+    """Trains one group of runs (see :func:`group_runs`) as one model."""
+
+    def __init__(self, runs: list[Run], episodes: EpisodeSet, params: Params, device: torch.device) -> None:
+        self.runs, self.episodes, self.params, self.device = runs, episodes, params, device
+        vision = episodes.vision[runs[0].config.features].shape[-1]
+        self.config = model_config(params, len(episodes.vocabulary), vision)
+        self.bert = params.bert.model_dump() if runs[0].uses_bert else None
+        self.model = self._initial_model().to(device)
+        self.optimizer = torch.optim.Adam([p for p in self.model.parameters() if p.requires_grad], lr=runs[0].lr)
+        self.generators = [torch.Generator().manual_seed(run.seed) for run in runs]
+        arrays = [run_arrays(run, episodes) for run in runs]
+        self.vision = torch.from_numpy(np.stack([a["vision"] for a in arrays]))
+        self.joints = torch.from_numpy(np.stack([a["joints"] for a in arrays]))
+        self.mask = torch.from_numpy(np.stack([a["mask"] for a in arrays]))
+        self.tokens = torch.from_numpy(episodes.tokens)
+        self.bert_tokens = self._bert_tokens() if self.bert else None
+        self.order = [np.empty(0, np.int64) for _ in runs]  # current epoch's remaining episodes per member
+
+    def _initial_model(self) -> PairedAutoencoders:
+        """Each member initialised from its own seed, as it would be alone."""
+        model = build_model(self.config, [r.variational for r in self.runs], self.bert)
+        if len(self.runs) == 1:
+            return model
+        state = model.state_dict()
+        for e, run in enumerate(self.runs):
+            torch.manual_seed(run.seed)
+            single = PairedAutoencoders(self.config, [run.variational]).state_dict()
+            for name, value in single.items():
+                state[name][e] = value[0]
+        model.load_state_dict(state)
+        return model
+
+    def _bert_tokens(self) -> dict[str, torch.Tensor]:
+        """Every alternative of every episode tokenised once: (N * 8, L)."""
+        texts = [text for alternatives in self.episodes.texts for text in alternatives]
+        return self.model.language_encoder.tokenize(texts)
+
+    def _batch_rows(self, member: int) -> np.ndarray:
+        """The next ``batch_size`` training episodes of a member, epoch by epoch without replacement."""
+        run, size = self.runs[member], self.params.train.batch_size
+        train = run.split.train
+        taken = []
+        while sum(len(t) for t in taken) < size:
+            if not len(self.order[member]):
+                perm = torch.randperm(len(train), generator=self.generators[member]).numpy()
+                self.order[member] = train[perm]
+            need = size - sum(len(t) for t in taken)
+            taken.append(self.order[member][:need])
+            self.order[member] = self.order[member][need:]
+        return np.concatenate(taken)
+
+    def batch(self) -> dict:
+        """One step's inputs for every member, trimmed to the batch's longest episode."""
+        rows = np.stack([self._batch_rows(e) for e in range(len(self.runs))])  # (E, B)
+        choice = torch.stack([torch.randint(0, 8, (rows.shape[1],), generator=g) for g in self.generators])
+        members = torch.arange(len(self.runs)).unsqueeze(1)
+        index = torch.from_numpy(rows)
+        mask = self.mask[members, index]
+        steps = int(mask.sum(-1).max())
+        targets = self.tokens[index, choice]  # (E, B, 5)
+        language = targets
+        if self.bert_tokens is not None:
+            flat = index * 8 + choice
+            language = {k: v[flat] for k, v in self.bert_tokens.items()}
+            language = {k: v[..., :int(language["attention_mask"].sum(-1).max())] for k, v in language.items()}
+        on = lambda t: t.to(self.device)  # noqa: E731
+        language = {k: on(v) for k, v in language.items()} if isinstance(language, dict) else on(language)
+        return {"language": language, "targets": on(targets), "vision": on(self.vision[members, index, :steps]),
+                "joints": on(self.joints[members, index, :steps]), "mask": on(mask[..., :steps])}
+
+    def lr(self, step: int) -> float:
+        """The learning rate at ``step`` (0-based): linear warm-up, then constant or cosine to zero."""
+        run, train = self.runs[0], self.params.train
+        if step < train.warmup:
+            return run.lr * (step + 1) / train.warmup
+        if train.lr_schedule == "constant":
+            return run.lr
+        progress = (step - train.warmup) / max(1, run.iterations - train.warmup)
+        return run.lr * 0.5 * (1 + math.cos(math.pi * progress))
+
+    def step(self, step: int) -> dict[str, torch.Tensor]:
+        for group in self.optimizer.param_groups:
+            group["lr"] = self.lr(step)
+        self.model.train()
+        batch = self.batch()
+        terms = self.model.losses(batch["language"], batch["targets"], batch["vision"], batch["joints"],
+                                  batch["mask"], self.generators)
+        self.optimizer.zero_grad(set_to_none=True)
+        terms["total"].sum().backward()  # members share no weights: the sum gives each its own gradient
+        self.optimizer.step()
+        return {k: v.detach().cpu() for k, v in terms.items()}
+
+
+def train_group(runs: list[Run], episodes: EpisodeSet, params: Params, models: Path = MODELS,
+                progress: Progress | None = None, stop_after: int | None = None) -> TrainResult:
+    """Train one group of runs to the end (or, for tests of resuming, until ``stop_after`` steps)."""
+    device = pick_device(params.train.device)
+    trainer = EnsembleTrainer(runs, episodes, params, device)
+    iterations, train = runs[0].iterations, params.train
+    checkpoint = models / runs[0].experiment / f".checkpoint-{_group_id(runs, params)}.safetensors"
+    curve: list[dict] = []
+    start, elapsed = 0, 0.0
+    if checkpoint.exists():
+        meta = load_checkpoint(checkpoint, trainer.model, trainer.optimizer, trainer.generators)
+        start, elapsed, curve = meta["step"], meta["seconds"], meta["curve"]
+        trainer.order = [np.array(o, np.int64) for o in meta["order"]]
+    begun = time.perf_counter()
+    last: dict[str, torch.Tensor] = {}
+    for step in range(start, iterations):
+        last = trainer.step(step)
+        done = step + 1
+        if done % train.log_every == 0 or done == iterations:
+            curve.extend(_curve_rows(done, runs, last))
+            if progress:
+                progress(done, iterations, {k: float(v.mean()) for k, v in last.items()})
+        if done % train.checkpoint_every == 0 and done < iterations:
+            meta = {"step": done, "seconds": elapsed + time.perf_counter() - begun, "curve": curve,
+                    "order": [o.tolist() for o in trainer.order]}
+            save_checkpoint(checkpoint, trainer.model, trainer.optimizer, trainer.generators, meta)
+        if stop_after is not None and done >= stop_after and done < iterations:
+            return TrainResult([r.key for r in runs], done, elapsed, 0.0, {}, [])
+    seconds = elapsed + time.perf_counter() - begun
+    weights = _save_runs(trainer, models, curve, seconds, iterations)
+    checkpoint.unlink(missing_ok=True)
+    final = {r.key: {k: float(last[k][e]) for k in TERMS} for e, r in enumerate(runs)} if last else {}
+    return TrainResult([r.key for r in runs], iterations, seconds, seconds / max(1, iterations - start), final, weights)
+
+
+def _curve_rows(step: int, runs: list[Run], terms: dict[str, torch.Tensor]) -> list[dict]:
+    return [{"step": step, "method": r.method, "fold": r.fold, **{k: round(float(terms[k][e]), 6) for k in TERMS}}
+            for e, r in enumerate(runs)]
+
+
+def _save_runs(trainer: EnsembleTrainer, models: Path, curve: list[dict], seconds: float,
+               iterations: int) -> list[Path]:
+    paths = []
+    model = trainer.model.cpu()
+    for e, run in enumerate(trainer.runs):
+        training = {"iterations": iterations, "lr": run.lr, "seed": run.seed, "seconds": round(seconds, 2),
+                    "ensemble_members": len(trainer.runs), "threads": torch.get_num_threads(),
+                    "schedule": trainer.params.train.lr_schedule, "batch_size": trainer.params.train.batch_size,
+                    "curve": [row for row in curve if row["method"] == run.method and row["fold"] == run.fold]}
+        sidecar = sidecar_for(run, trainer.config, trainer.episodes.vocabulary, trainer.episodes.dataset,
+                              trainer.bert, training)
+        path = run.weights_path(models)
+        save_member(model, e, path, sidecar)
+        paths.append(path)
+    return paths
+
+
+def _group_id(runs: list[Run], params: Params) -> str:
+    """Changes whenever anything that shapes this group's training changes, so stale checkpoints are ignored."""
+    blob = json.dumps({"runs": [r.key for r in runs], "seeds": [r.seed for r in runs], "lr": runs[0].lr,
+                       "iterations": runs[0].iterations, "train": [r.split.train.tolist() for r in runs],
+                       "params": fingerprint(params.model, params.train, params.bert)}, sort_keys=True)
+    return hashlib.sha256(blob.encode()).hexdigest()[:12]
