@@ -74,3 +74,46 @@ stages:
     metrics:
       - reports/cae/${item.dataset}/${item.kind}/probe.json:
           cache: false
+
+  train:
+    foreach: ${experiments}
+    do:
+      cmd: pvae train ${key}
+      deps:
+        - data/lerobot/${item.dataset}
+        - data/features/${item.dataset}
+        - pipeline/learn/data.py
+        - pipeline/learn/splits.py
+        - pipeline/learn/runs.py
+        - pipeline/learn/train.py
+        - pipeline/learn/checkpoint.py
+        - pipeline/nets
+      params:
+        - model
+        - bert
+        - train
+        - methods
+        - experiments.${key}
+      outs:
+        - models/${key}
+      plots:
+        - reports/train/${key}.csv:
+            cache: false
+            x: step
+            y: total
+
+  evaluate:
+    foreach: ${experiments}
+    do:
+      cmd: pvae evaluate ${key}
+      deps:
+        - models/${key}
+        - data/lerobot/${item.dataset}
+        - data/features/${item.dataset}
+        - pipeline/learn/evaluate.py
+        - pipeline/learn/data.py
+      outs:
+        - reports/latents/${key}
+      metrics:
+        - reports/metrics/${key}.json:
+            cache: false

@@ -100,6 +100,7 @@ train:
   log_every: 50
   checkpoint_every: 250
   ensemble: true           # an experiment's LSTM runs (methods x folds) train as one batched model
+  fused: true              # fused C++ LSTM cell (built on first use; same maths as the eager cell)
   threads: 0
   device: auto
 

@@ -234,6 +234,7 @@ class TrainConfig(_Strict):
     log_every: int = Field(50, ge=1, description="steps between loss-curve points")
     checkpoint_every: int = Field(250, ge=1, description="steps between resumable checkpoints")
     ensemble: bool = Field(True, description="train an experiment's LSTM runs (methods x folds) as one batched model")
+    fused: bool = Field(True, description="the fused C++ LSTM cell kernel (same maths; eager PyTorch if it cannot build)")
     threads: int = Field(0, ge=0, description="torch CPU threads (0: one per core)")
     device: Literal["auto", "cpu", "cuda"] = Field("auto", description="auto: CUDA when present, else CPU")
 

@@ -29,6 +29,7 @@ from pipeline.config import Params, fingerprint
 from pipeline.learn.checkpoint import build_model, load_checkpoint, save_checkpoint, save_member, sidecar_for
 from pipeline.learn.data import EpisodeSet
 from pipeline.learn.runs import MODELS, Run, run_arrays
+from pipeline.nets.fused import set_fused
 from pipeline.nets.pvae import PairedAutoencoders, PVAEConfig
 
 TERMS = ("total", "language", "action", "binding", "kl")
@@ -78,6 +79,7 @@ class EnsembleTrainer:
         self.config = model_config(params, len(episodes.vocabulary), vision)
         self.bert = params.bert.model_dump() if runs[0].uses_bert else None
         self.model = self._initial_model().to(device)
+        self.fused = device.type == "cpu" and params.train.fused and set_fused(self.model)
         self.optimizer = torch.optim.Adam([p for p in self.model.parameters() if p.requires_grad], lr=runs[0].lr)
         self.generators = [torch.Generator().manual_seed(run.seed) for run in runs]
         arrays = [run_arrays(run, episodes) for run in runs]
@@ -209,7 +211,7 @@ def _save_runs(trainer: EnsembleTrainer, models: Path, curve: list[dict], second
     model = trainer.model.cpu()
     for e, run in enumerate(trainer.runs):
         training = {"iterations": iterations, "lr": run.lr, "seed": run.seed, "seconds": round(seconds, 2),
-                    "ensemble_members": len(trainer.runs), "threads": torch.get_num_threads(),
+                    "ensemble_members": len(trainer.runs), "threads": torch.get_num_threads(), "fused": trainer.fused,
                     "schedule": trainer.params.train.lr_schedule, "batch_size": trainer.params.train.batch_size,
                     "curve": [row for row in curve if row["method"] == run.method and row["fold"] == run.fold]}
         sidecar = sidecar_for(run, trainer.config, trainer.episodes.vocabulary, trainer.episodes.dataset,

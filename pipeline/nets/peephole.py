@@ -36,6 +36,7 @@ class PeepholeLSTMCell(nn.Module):
                  members: int = 1) -> None:
         super().__init__()
         self.input_size, self.hidden_size, self.forget_bias = input_size, hidden_size, forget_bias
+        self.fused = False  # the C++ kernel of pipeline.nets.fused (set_fused), same maths
         self.weight = nn.Parameter(torch.empty(members, input_size + hidden_size, 4 * hidden_size))
         self.bias = nn.Parameter(torch.zeros(members, 4 * hidden_size))
         self.peephole = nn.Parameter(torch.empty(members, 3, hidden_size)) if peepholes else None  # w_ci, w_cf, w_co
@@ -52,11 +53,21 @@ class PeepholeLSTMCell(nn.Module):
         return flat.view(members, batch, steps, -1)
 
     def step(self, gates_x: torch.Tensor, state: tuple[torch.Tensor, torch.Tensor],
-             recurrent: torch.Tensor | None = None) -> tuple[torch.Tensor, torch.Tensor]:
-        """One step from projected input ``gates_x`` (E, B, 4h) and state (h, c), each (E, B, h)."""
+             recurrent: torch.Tensor | None = None,
+             valid: torch.Tensor | None = None) -> tuple[torch.Tensor, torch.Tensor]:
+        """One step from projected input ``gates_x`` (E, B, 4h) and state (h, c), each (E, B, h).
+
+        Rows with ``valid`` (E, B, 1) False keep their previous state.
+        """
         h, c = state
         recurrent = self.weight[:, self.input_size:] if recurrent is None else recurrent
-        i, j, f, o = torch.baddbmm(gates_x, h, recurrent).chunk(4, -1)
+        gates = torch.baddbmm(gates_x, h, recurrent)
+        if self.fused:
+            from pipeline.nets.fused import FusedCell
+
+            mask = None if valid is None else valid[..., 0].to(gates.dtype)
+            return FusedCell.apply(gates, c, h, self.peephole, self.forget_bias, mask)
+        i, j, f, o = gates.chunk(4, -1)
         if self.peephole is not None:
             peep = self.peephole.unsqueeze(2)  # (E, 3, 1, h) broadcasts over the batch
             i = i + peep[:, 0] * c
@@ -64,7 +75,10 @@ class PeepholeLSTMCell(nn.Module):
         c_new = torch.sigmoid(f + self.forget_bias) * c + torch.sigmoid(i) * torch.tanh(j)
         if self.peephole is not None:
             o = o + self.peephole[:, 2].unsqueeze(1) * c_new
-        return torch.sigmoid(o) * torch.tanh(c_new), c_new
+        h_new = torch.sigmoid(o) * torch.tanh(c_new)
+        if valid is not None:
+            h_new, c_new = torch.where(valid, h_new, h), torch.where(valid, c_new, c)
+        return h_new, c_new
 
     def forward(self, x: torch.Tensor, state: tuple[torch.Tensor, torch.Tensor]) -> tuple[torch.Tensor, torch.Tensor]:
         """One step from raw input ``x`` (E, B, in)."""
@@ -93,16 +107,15 @@ class PeepholeLSTM(nn.Module):
         valid = None if mask is None else mask.unsqueeze(-1).bool()  # (E, B, T, 1)
         inputs = x
         for k, cell in enumerate(self.cells):  # layer by layer: each layer's input projection is one product
-            # unbind, not indexing per step: each index's backward would write a zero tensor of all steps
-            gates_x, recurrent = cell.project(inputs).unbind(2), cell.weight[:, cell.input_size:]
+            # time-major and unbound: each step's slice is contiguous, and its backward is one stack
+            # (indexing per step would write a zero tensor of all steps in backward)
+            gates_x = cell.project(inputs).permute(2, 0, 1, 3).contiguous().unbind(0)
+            recurrent = cell.weight[:, cell.input_size:]
             steps_valid = valid.unbind(2) if valid is not None else None
             h, c = state[k]
             outputs = []
-            for t, gates in enumerate(gates_x):
-                h_new, c_new = cell.step(gates, (h, c), recurrent)
-                if steps_valid is not None:  # padded steps keep the previous state
-                    h_new, c_new = torch.where(steps_valid[t], h_new, h), torch.where(steps_valid[t], c_new, c)
-                h, c = h_new, c_new
+            for t, gates in enumerate(gates_x):  # padded steps keep the previous state
+                h, c = cell.step(gates, (h, c), recurrent, None if steps_valid is None else steps_valid[t])
                 outputs.append(h)
             state[k] = (h, c)
             inputs = torch.stack(outputs, 2)

@@ -152,7 +152,7 @@ class ActionDecoder(nn.Module):
         # The vision half of layer 1's input product is known for every step in advance.
         vision_gates = torch.baddbmm(first.bias.unsqueeze(1), vision[:, :, :-1].flatten(1, 2),
                                      first.weight[:, :vision_size]).view(*vision.shape[:2], -1, 4 * first.hidden_size)
-        vision_gates = vision_gates.unbind(2)  # per-step indexing would cost a full-size zero tensor in backward
+        vision_gates = vision_gates.permute(2, 0, 1, 3).contiguous().unbind(0)  # see PeepholeLSTM.forward
         joint_weight = first.weight[:, vision_size:first.input_size]
         recurrent = [cell.weight[:, cell.input_size:] for cell in cells]
         joints, outputs = first_joints, [first_joints]

@@ -1,0 +1,219 @@
+"""Benchmark of PVAE training; prints ratios measured side by side in one run.
+
+1. seconds per training iteration (batch 100, a real mix of 100- and 50-step episodes) of
+   - the reference's way: a plain per-time-step float32 PyTorch loop of the same model
+     (``PlainPVAE`` below: nn.Linear gates, one model at a time, masks by multiplication),
+   - ours, one model: eager cells, then the fused C++ cell,
+   - ours, an ensemble of E models trained as one (folds x methods), per model,
+   for the LSTM language encoder and for the BERT (MiniLM) encoder.        target >= 5x (PVAE)
+2. with ``--to-accuracy EXPERIMENT``: wall time until one PVAE (the experiment's first PVAE
+   method, fold 0, the params' schedule) reaches 100 % action→language on its training episodes,
+   and its test accuracy then; needs the converted dataset and features (``dvc repro``).
+
+Usage: python bench/train.py [--steps 4] [--members 4 12] [--to-accuracy exp2 --check-every 100]
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import torch
+from torch import nn
+from torch.nn import functional as F
+
+from pipeline.nets.bert import BertLanguageEncoder
+from pipeline.nets.fused import set_fused
+from pipeline.nets.losses import binding_loss
+from pipeline.nets.pvae import PairedAutoencoders, PVAEConfig
+
+B, T, V, VISION, JOINTS, H, Z = 100, 100, 23, 30, 5, 100, 50
+
+
+class PlainCell(nn.Module):
+    """A peephole LSTM cell written plainly: one nn.Linear over [x, h], separate gate operations."""
+
+    def __init__(self, inputs: int, hidden: int = H) -> None:
+        super().__init__()
+        self.linear = nn.Linear(inputs + hidden, 4 * hidden)
+        self.peep = nn.Parameter(torch.zeros(3, hidden))
+
+    def forward(self, x, state):
+        h, c = state
+        i, j, f, o = self.linear(torch.cat([x, h], -1)).chunk(4, -1)
+        i = torch.sigmoid(i + self.peep[0] * c)
+        f = torch.sigmoid(f + self.peep[1] * c + 0.8)
+        c = f * c + i * torch.tanh(j)
+        o = torch.sigmoid(o + self.peep[2] * c)
+        return o * torch.tanh(c), c
+
+
+class PlainPVAE(nn.Module):
+    """The same PVAE, time step by time step, the way the reference code runs it."""
+
+    def __init__(self, bert: nn.Module | None = None) -> None:
+        super().__init__()
+        self.bert = bert
+        self.lang_enc = PlainCell(V)
+        self.act_enc = nn.ModuleList([PlainCell(VISION + JOINTS), PlainCell(H)])
+        self.heads = nn.ModuleList([nn.Linear(H, Z) for _ in range(4)])
+        self.lang_init, self.act_init = nn.Linear(Z, 2 * H), nn.Linear(Z, 4 * H)
+        self.lang_dec, self.lang_out = PlainCell(V), nn.Linear(H, V)
+        self.act_dec = nn.ModuleList([PlainCell(VISION + JOINTS), PlainCell(H)])
+        self.act_out = nn.Linear(H, JOINTS)
+
+    def loss(self, words, vision, joints, mask, bert_input=None):
+        zero = vision.new_zeros(len(vision), H)
+        if self.bert is not None:
+            lm, ll = (t[0] for t in self.bert(bert_input))
+        else:
+            s = (zero, zero)
+            for t in range(words.shape[1]):
+                s = self.lang_enc(words[:, t], s)
+            lm, ll = self.heads[0](s[0]), self.heads[1](s[0])
+        states = [(zero, zero), (zero, zero)]
+        for t in range(vision.shape[1]):
+            m = mask[:, t:t + 1]
+            x = torch.cat([vision[:, t], joints[:, t]], -1)
+            for k, cell in enumerate(self.act_enc):
+                h, c = cell(x, states[k])
+                states[k] = (m * h + (1 - m) * states[k][0], m * c + (1 - m) * states[k][1])
+                x = states[k][0]
+        am, al = self.heads[2](x), self.heads[3](x)
+        zl = lm + torch.exp(ll / 2) * torch.randn_like(lm) * 0.1
+        za = am + torch.exp(al / 2) * torch.randn_like(am) * 0.1
+        h, c = self.lang_init(zl).chunk(2, -1)
+        s, token, logits = (h, c), F.one_hot(torch.zeros(len(zl), dtype=torch.long), V).float(), []
+        for _ in range(4):
+            s = self.lang_dec(token, s)
+            logits.append(self.lang_out(s[0]))
+            token = F.one_hot(logits[-1].argmax(-1), V).float()
+        parts = self.act_init(za).chunk(4, -1)
+        states, j, outputs = [(parts[0], parts[1]), (parts[2], parts[3])], joints[:, 0], [joints[:, 0]]
+        for t in range(vision.shape[1] - 1):
+            x = torch.cat([vision[:, t], j], -1)
+            for k, cell in enumerate(self.act_dec):
+                states[k] = cell(x, states[k])
+                x = states[k][0]
+            j = torch.tanh(self.act_out(x))
+            outputs.append(j)
+        predicted = torch.stack(outputs, 1)
+        language = F.cross_entropy(torch.stack(logits, 1).flatten(0, 1), words[:, 1:].argmax(-1).flatten())
+        action = ((predicted - joints) ** 2 * mask[..., None]).sum() / (mask.sum() * JOINTS)
+        kl = sum(0.5 * (m_.pow(2) + lv.exp() - 1 - lv).sum(-1).mean() for m_, lv in ((lm, ll), (am, al)))
+        return language + action + 2 * binding_loss(lm, am) + kl
+
+
+def batch(members: int, seed: int = 0):
+    g = torch.Generator().manual_seed(seed)
+    lengths = torch.where(torch.rand(members, B, generator=g) < 0.5, T, T // 2)
+    mask = torch.arange(T).view(1, 1, T) < lengths.unsqueeze(-1)
+    words = torch.randint(1, V, (members, B, 5), generator=g)
+    words[..., 0] = words[..., -1] = 0
+    vision = torch.randn(members, B, T, VISION, generator=g) * mask.unsqueeze(-1)
+    joints = (torch.rand(members, B, T, JOINTS, generator=g) * 2 - 1) * mask.unsqueeze(-1)
+    return words, vision, joints, mask
+
+
+def seconds_per_step(step, steps: int) -> float:
+    step()  # warm-up
+    start = time.perf_counter()
+    for _ in range(steps):
+        step()
+    return (time.perf_counter() - start) / steps
+
+
+def time_plain(steps: int, bert: nn.Module | None, bert_input) -> float:
+    torch.manual_seed(0)
+    model = PlainPVAE(bert)
+    optimiser = torch.optim.Adam(model.parameters(), 1e-4)
+    words, vision, joints, mask = batch(1)
+    one_hot = F.one_hot(words[0], V).float()
+
+    def step():
+        optimiser.zero_grad()
+        model.loss(one_hot, vision[0], joints[0], mask[0].float(), bert_input).backward()
+        optimiser.step()
+    return seconds_per_step(step, steps)
+
+
+def time_ours(steps: int, members: int, fused: bool, bert: nn.Module | None, bert_input) -> float:
+    torch.manual_seed(0)
+    model = PairedAutoencoders(PVAEConfig(), [True] * members, bert)
+    set_fused(model, fused)
+    optimiser = torch.optim.Adam(model.parameters(), 1e-4)
+    words, vision, joints, mask = batch(members)
+    language = bert_input if bert is not None else words
+
+    def step():
+        optimiser.zero_grad()
+        model.losses(language, words, vision, joints, mask)["total"].sum().backward()
+        optimiser.step()
+    return seconds_per_step(step, steps) / members
+
+
+def speed(args) -> None:
+    print(f"torch {torch.__version__}, {torch.get_num_threads()} threads; batch {B}, episodes of {T} and {T // 2} "
+          "steps; seconds per iteration per model")
+    for encoder in ("lstm", "bert"):
+        bert = BertLanguageEncoder() if encoder == "bert" else None
+        bert_input = bert.tokenize(["push red slowly", "move-up scarlet unhurriedly"] * (B // 2)) if bert else None
+        plain = time_plain(args.steps, bert, bert_input)
+        print(f"[{encoder}] plain per-step loop (reference's way): {plain:.3f} s")
+        rows = [("ours, eager cells", 1, False), ("ours, fused cell", 1, True)]
+        if bert is None:
+            rows += [(f"ours, fused, ensemble of {m}", m, True) for m in args.members]
+        for label, members, fused in rows:
+            ours = time_ours(args.steps, members, fused, bert, bert_input)
+            print(f"[{encoder}] {label}: {ours:.3f} s  -> {plain / ours:.2f}x the plain loop")
+
+
+def to_accuracy(args) -> None:
+    """Train one PVAE with the params' schedule, checking train accuracy every ``check_every`` steps."""
+    from pipeline.config import load_params
+    from pipeline.learn.evaluate import evaluate_side, translate
+    from pipeline.learn.runs import load_experiment_data, plan_runs
+    from pipeline.learn.train import EnsembleTrainer, pick_device
+
+    params = load_params(args.params)
+    episodes = load_experiment_data(params, args.to_accuracy)
+    method = next(m for m in params.experiment(args.to_accuracy).methods if params.methods[m].model == "pvae")
+    run = plan_runs(params, args.to_accuracy, episodes, [method], [0])[0]
+    trainer = EnsembleTrainer([run], episodes, params, pick_device(params.train.device))
+    start, seconds = time.perf_counter(), 0.0
+    for step in range(run.iterations):
+        trainer.step(step)
+        if (step + 1) % args.check_every == 0 or step + 1 == run.iterations:
+            seconds = time.perf_counter() - start
+            result = {}
+            for side, rows in (("train", run.split.train), ("test", run.split.test)):
+                subset = episodes.subset(rows)
+                translations = translate(trainer.model, subset, run.normaliser, run.config.features)
+                result[side] = evaluate_side(translations, subset, run.normaliser)["action_to_language"]["accuracy"]
+            start += time.perf_counter() - start - seconds  # evaluation time does not count
+            print(f"step {step + 1}: {seconds:.0f} s training, action→language train {100 * result['train']:.2f} %, "
+                  f"test {100 * result['test']:.2f} %", flush=True)
+            if result["train"] == 1.0:
+                print(f"100 % on the training set after {step + 1} steps, {seconds / 60:.1f} min "
+                      f"(test {100 * result['test']:.2f} %)")
+                return
+    print(f"not 100 % on the training set after {run.iterations} steps ({seconds / 60:.1f} min)")
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--steps", type=int, default=4)
+    parser.add_argument("--members", type=int, nargs="*", default=[4, 12])
+    parser.add_argument("--to-accuracy", metavar="EXPERIMENT")
+    parser.add_argument("--check-every", type=int, default=100)
+    parser.add_argument("--params", default="params.yaml")
+    parser.add_argument("--skip-speed", action="store_true")
+    args = parser.parse_args()
+    if not args.skip_speed:
+        speed(args)
+    if args.to_accuracy:
+        to_accuracy(args)
+
+
+if __name__ == "__main__":
+    main()

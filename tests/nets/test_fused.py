@@ -1,0 +1,57 @@
+import copy
+
+import pytest
+import torch
+
+from pipeline.nets import fused
+from pipeline.nets.peephole import PeepholeLSTM
+from pipeline.nets.pvae import PairedAutoencoders, PVAEConfig
+
+
+def test_the_kernel_builds_here():
+    # CI machines have gcc and ninja: the fast path must not silently fall back there.
+    assert fused.available()
+
+
+@pytest.mark.parametrize("peepholes", [True, False])
+def test_fused_cell_matches_the_eager_cell_values_and_gradients(peepholes):
+    torch.manual_seed(0)
+    eager = PeepholeLSTM(6, 8, layers=2, peepholes=peepholes, members=3)
+    fast = copy.deepcopy(eager)
+    assert fused.set_fused(fast)
+    x = torch.randn(3, 4, 7, 6)
+    mask = torch.rand(3, 4, 7).argsort(-1) < torch.tensor([7, 3, 5, 1]).view(1, 4, 1)
+    mask = torch.arange(7).view(1, 1, 7) < torch.tensor([7, 3, 5, 1]).view(1, 4, 1).expand(3, 4, 1)
+    outputs = []
+    for model in (eager, fast):
+        xi = x.clone().requires_grad_()
+        out, state = model(xi, mask)
+        (out.pow(2).sum() + state[-1][0].sum() + state[0][1].sum()).backward()
+        outputs.append((out, state, xi.grad, [p.grad for p in model.parameters()]))
+    (out_e, state_e, gx_e, gp_e), (out_f, state_f, gx_f, gp_f) = outputs
+    torch.testing.assert_close(out_f, out_e, rtol=1e-5, atol=1e-6)
+    for (h_e, c_e), (h_f, c_f) in zip(state_e, state_f, strict=True):
+        torch.testing.assert_close(h_f, h_e, rtol=1e-5, atol=1e-6)
+        torch.testing.assert_close(c_f, c_e, rtol=1e-5, atol=1e-6)
+    torch.testing.assert_close(gx_f, gx_e, rtol=1e-4, atol=1e-6)
+    for g_f, g_e in zip(gp_f, gp_e, strict=True):
+        torch.testing.assert_close(g_f, g_e, rtol=1e-4, atol=1e-5)
+
+
+def test_fused_pvae_loss_and_gradients_match_eager():
+    torch.manual_seed(0)
+    eager = PairedAutoencoders(PVAEConfig(hidden=16, latent=8), [False, False]).eval()
+    fast = copy.deepcopy(eager)
+    fused.set_fused(fast)
+    lengths = torch.tensor([[10, 5, 8], [10, 10, 3]])
+    mask = torch.arange(10).view(1, 1, 10) < lengths.unsqueeze(-1)
+    words = torch.randint(1, 23, (2, 3, 5))
+    batch = (words, words, torch.randn(2, 3, 10, 30), torch.rand(2, 3, 10, 5) * 2 - 1, mask)
+    losses = []
+    for model in (eager, fast):
+        total = model.losses(*batch)["total"]
+        total.sum().backward()
+        losses.append((total, [p.grad for p in model.parameters()]))
+    torch.testing.assert_close(losses[1][0], losses[0][0], rtol=1e-5, atol=1e-6)
+    for g_f, g_e in zip(losses[1][1], losses[0][1], strict=True):
+        torch.testing.assert_close(g_f, g_e, rtol=1e-4, atol=1e-5)
