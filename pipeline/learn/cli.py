@@ -61,7 +61,7 @@ def train(
             label = f"{experiment}: {group[0].method}" + (f" +{len(group) - 1} runs" if len(group) > 1 else "")
             with progress("steps", "loss") as bar:
                 task = bar.add_task(label, total=group[0].iterations, loss="-")
-                result = train_group(group, episodes, config, progress=lambda s, n, t: bar.update(
+                result = train_group(group, episodes, config, progress=lambda s, n, t, task=task: bar.update(
                     task, completed=s, loss=f"{t['total']:.3f} (lang {t['language']:.3f}, act {t['action']:.4f})"))
             rows.extend(result.final.items())
             console.print(f"{len(group)} run(s) in {result.seconds:.0f} s ({result.seconds_per_step:.3f} s/step)",
