@@ -31,13 +31,18 @@ def _errors():
     return (ConfigError, DataError, FeatureFileError, SplitError, CheckpointError, PretrainedModelError)
 
 
-def _load(params_path: Path, experiment: str, overrides: dict | None = None):
+def _load(params_path: Path, experiment: str, overrides: dict | None = None, methods: list[str] | None = None):
+    """Params and the experiment's episodes; methods named on the command line are checked first."""
     import torch
 
     from pipeline.learn.runs import load_experiment_data
 
     params = load_params(params_path, overrides)
-    params.experiment(experiment)
+    known = params.experiment(experiment).methods
+    for method in methods or []:
+        if method not in known:
+            raise ConfigError(f"--method {method!r}: not a method of experiment {experiment} "
+                              f"(its methods: {', '.join(known)})")
     torch.set_num_threads(params.train.threads or os.cpu_count() or 1)
     return params, load_experiment_data(params, experiment)
 
@@ -54,7 +59,7 @@ def train(
     from pipeline.learn.train import group_runs, train_group
 
     try:
-        config, episodes = _load(params, experiment, {"train.iterations": iterations} if iterations else None)
+        config, episodes = _load(params, experiment, {"train.iterations": iterations} if iterations else None, method)
         runs = plan_runs(config, experiment, episodes, method, fold)
         rows = []
         for group in group_runs(runs, config.train.ensemble):
@@ -85,7 +90,7 @@ def _write_curves(experiment: str, params: Params) -> None:
         return
     path = REPORTS / "train" / f"{experiment}.csv"
     path.parent.mkdir(parents=True, exist_ok=True)
-    keys = list(rows[0])
+    keys = ["step", "method", "fold", *(k for k in rows[0] if k not in {"step", "method", "fold"})]
     text = ",".join(keys) + "\n" + "".join(",".join(str(r[k]) for k in keys) + "\n" for r in rows)
     tmp = path.with_suffix(".tmp")
     tmp.write_text(text)
@@ -139,7 +144,13 @@ def _weights(config: Params, experiment: str, method: str | None, fold: int) -> 
     if method not in methods:
         raise ConfigError(f"--method {method!r}: not a method of experiment {experiment} (its methods: "
                           f"{', '.join(methods)})")
-    return MODELS / experiment / method / f"fold-{fold}.safetensors"
+    path = MODELS / experiment / method / f"fold-{fold}.safetensors"
+    if not path.exists():
+        trained = sorted(p.stem for p in path.parent.glob("fold-*.safetensors"))
+        have = f"trained: {', '.join(trained)}" if trained else "none trained yet"
+        raise ConfigError(f"{path}: no trained model for --method {method} --fold {fold} ({have}); "
+                          f"run `pvae train {experiment}`")
+    return path
 
 
 def describe(
@@ -153,7 +164,7 @@ def describe(
     from pipeline.learn.translate import describe_episode
 
     try:
-        config, episodes = _load(params, experiment)
+        config, episodes = _load(params, experiment, methods=[method] if method else None)
         generated, truth = describe_episode(_weights(config, experiment, method, fold), episodes, episode)
     except _errors() as err:
         raise fail(str(err)) from None

@@ -127,7 +127,8 @@ def evaluate_run(weights, episodes: EpisodeSet) -> tuple[dict, dict[str, np.ndar
         if side == "test":
             latents = {"language": translations.language_latent, "action": translations.action_latent,
                        "episode_index": subset.episode_index,
-                       **{key: np.array([m[key] for m in subset.meta]) for key in ("verb", "side", "speed", "action")},
+                       **{key: np.array([m[key] for m in subset.meta]) for key in ("verb", "side", "speed")},
+                       "action_name": np.array([m["action"] for m in subset.meta]),
                        "object": np.array([m["left_object" if m["side"] == "left" else "right_object"]
                                            for m in subset.meta])}
     return metrics, latents

@@ -54,10 +54,11 @@ def model_config(params: Params, vocabulary: int, vision: int) -> PVAEConfig:
 
 
 def group_runs(runs: list[Run], ensemble: bool) -> list[list[Run]]:
-    """Runs that can train as one batched model: same schedule, LSTM language encoder."""
+    """Runs that can train as one batched model: same schedule and input width, LSTM language encoder."""
     groups: dict[tuple, list[Run]] = {}
     for run in runs:
-        key = ("bert", run.key) if run.uses_bert or not ensemble else ("lstm", run.iterations, run.lr)
+        width = len(run.normaliser.vision_mean)
+        key = ("bert", run.key) if run.uses_bert or not ensemble else ("lstm", run.iterations, run.lr, width)
         groups.setdefault(key, []).append(run)
     return list(groups.values())
 
@@ -92,6 +93,7 @@ class EnsembleTrainer:
 
     def _initial_model(self) -> PairedAutoencoders:
         """Each member initialised from its own seed, as it would be alone."""
+        torch.manual_seed(self.runs[0].seed)
         model = build_model(self.config, [r.variational for r in self.runs], self.bert)
         if len(self.runs) == 1:
             return model
@@ -224,7 +226,10 @@ def _save_runs(trainer: EnsembleTrainer, models: Path, curve: list[dict], second
 
 def _group_id(runs: list[Run], params: Params) -> str:
     """Changes whenever anything that shapes this group's training changes, so stale checkpoints are ignored."""
+    # threads, device and checkpoint spacing do not change the result; the normalisers stand for the data
+    train = params.train.model_dump(exclude={"threads", "device", "checkpoint_every"})
     blob = json.dumps({"runs": [r.key for r in runs], "seeds": [r.seed for r in runs], "lr": runs[0].lr,
-                       "iterations": runs[0].iterations, "train": [r.split.train.tolist() for r in runs],
-                       "params": fingerprint(params.model, params.train, params.bert)}, sort_keys=True)
+                       "iterations": runs[0].iterations, "train_episodes": [r.split.train.tolist() for r in runs],
+                       "data": [r.normaliser.to_dict() for r in runs], "features": [r.config.features for r in runs],
+                       "train": train, "params": fingerprint(params.model, params.bert)}, sort_keys=True)
     return hashlib.sha256(blob.encode()).hexdigest()[:12]

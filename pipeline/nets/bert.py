@@ -46,6 +46,8 @@ def load_pretrained(name: str):
 
     source = resolve_model(name)
     local = Path(source).is_dir()
+    if not local and (source.startswith((".", "/", "~")) or source.count("/") > 1 or Path(source).exists()):
+        raise PretrainedModelError(f"bert.model '{name}': no such model folder ({Path(source).expanduser()})")
     if local:
         os.environ.setdefault("HF_HUB_OFFLINE", "1")
     hf_logging.set_verbosity_error()
@@ -54,8 +56,9 @@ def load_pretrained(name: str):
         tokenizer = AutoTokenizer.from_pretrained(source, local_files_only=local)
         model = AutoModel.from_pretrained(source, local_files_only=local)
     except (OSError, ValueError) as err:
+        detail = " ".join(str(err).split())[:300]
         raise PretrainedModelError(f"bert.model '{name or BUNDLED}': cannot load a pretrained model from "
-                                   f"{source}: {str(err).splitlines()[0]}") from None
+                                   f"{source}: {detail}") from None
     return tokenizer, model
 
 

@@ -199,9 +199,11 @@ class PairedAutoencoders(nn.Module):
             return mean
         if generators is None:
             eps = torch.randn_like(mean)
-        else:
+        else:  # deterministic members draw nothing, so their streams match a run trained alone
             eps = torch.stack([torch.randn(mean.shape[1:], generator=g, dtype=mean.dtype, device=g.device)
-                               for g in generators]).to(mean.device)
+                               if variational else torch.zeros(mean.shape[1:], dtype=mean.dtype)
+                               for g, variational in zip(generators, self.variational.tolist(), strict=True)])
+            eps = eps.to(mean.device)
         noise = torch.exp(log_variance / 2) * eps * self.config.noise_std
         return mean + noise * self.variational.view(-1, 1, 1).to(mean.dtype)
 

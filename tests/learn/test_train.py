@@ -1,0 +1,207 @@
+"""Training on the small real dataset: learning, exact resumption, ensembles, PRAE, files on disk.
+
+The small dataset has one arrangement and 6 actions; the split code always keeps a test side (at
+least 2 folds, never an empty side), so every run here trains on the 3 training patterns of one of
+2 folds. With hidden 32, latent 16, all 3 episodes per batch and a constant lr of 0.03, every
+PVAE and PRAE run (train.seed 0..7) had learnt action→language on its training episodes after 100
+steps (seeds 0..5 already after 80; 40–60 steps were not always enough); the fixture trains 100.
+"""
+
+from __future__ import annotations
+
+import json
+import shutil
+import struct
+
+import numpy as np
+import pytest
+import torch
+from safetensors.torch import load_file
+
+from pipeline.formats.features import read_features, write_features
+from pipeline.learn.checkpoint import CheckpointError, load_member, save_member, sidecar_path
+from pipeline.learn.evaluate import evaluate_run
+from pipeline.learn.runs import load_experiment_data, plan_runs
+from pipeline.learn.train import EnsembleTrainer, group_runs, train_group
+from tests.learn.common import EXPERIMENT, make_params
+
+
+def _tensors_equal(a: dict[str, torch.Tensor], b: dict[str, torch.Tensor]) -> bool:
+    return a.keys() == b.keys() and all(torch.equal(a[k], b[k]) for k in a)
+
+
+def test_pvae_learns_action_to_language_on_its_training_episodes(trained):
+    for run in trained.runs:
+        metrics, latents = evaluate_run(run.weights_path(trained.models), trained.episodes)
+        train = metrics["train"]["action_to_language"]
+        assert train == {"accuracy": 1.0, "true": 3, "false": 0}, run.key
+        assert metrics["test"]["action_to_language"]["true"] + metrics["test"]["action_to_language"]["false"] == 3
+        assert latents["language"].shape == (3, 16) and list(latents["episode_index"]) == list(run.split.test)
+    (result,) = trained.results
+    assert sorted(result.runs) == sorted(r.key for r in trained.runs) and result.steps == 100
+    for terms in result.final.values():
+        assert all(np.isfinite(v) for v in terms.values())
+
+
+def test_evaluate_returns_the_action_latents_of_the_test_episodes(trained):
+    run = trained.run("pvae", 0)
+    _, latents = evaluate_run(run.weights_path(trained.models), trained.episodes)
+    assert latents["language"].shape == (3, 16)
+    assert latents["action"].shape == (3, 16) and latents["action"].dtype == np.float32
+
+
+def test_prae_is_deterministic_and_has_no_kl(trained):
+    (result,) = trained.results
+    for run in trained.runs:
+        sidecar = json.loads(sidecar_path(run.weights_path(trained.models)).read_text())
+        prae = run.method == "prae"
+        assert sidecar["model_kind"] == run.method and sidecar["variational"] is (not prae)
+        curve = sidecar["training"]["curve"]
+        assert [row["step"] for row in curve] == list(range(10, 101, 10))
+        if prae:
+            assert result.final[run.key]["kl"] == 0 and all(row["kl"] == 0 for row in curve)
+        else:
+            assert result.final[run.key]["kl"] > 0 and all(row["kl"] > 0 for row in curve)
+        model, _ = load_member(run.weights_path(trained.models))
+        assert model.variational.tolist() == [not prae]
+
+
+def test_weights_are_safetensors_with_a_json_sidecar_and_round_trip(trained, tmp_path):
+    run = trained.run("pvae", 1)
+    path = run.weights_path(trained.models)
+    assert path == trained.models / EXPERIMENT / "pvae" / "fold-1.safetensors"
+    raw = path.read_bytes()
+    (header_size,) = struct.unpack("<Q", raw[:8])
+    header = json.loads(raw[8:8 + header_size])  # a safetensors header: plain JSON, nothing to unpickle
+    assert "language_encoder.lstm.cells.0.weight" in header
+    sidecar = json.loads(sidecar_path(path).read_text())
+    assert sidecar["fold"] == 1 and sidecar["method"] == "pvae" and sidecar["features"] == "poses"
+    assert sidecar["train_episodes"] == run.split.train.tolist() and sidecar["test_episodes"] == run.split.test.tolist()
+    assert sidecar["vocabulary"] == trained.episodes.vocabulary and sidecar["model"]["hidden"] == 32
+    assert sidecar["training"]["ensemble_members"] == 4 and sidecar["training"]["iterations"] == 100
+
+    model, loaded = load_member(path)
+    assert loaded == sidecar and not model.training and model.members == 1
+    assert _tensors_equal(model.state_dict(), load_file(path))
+    copy = tmp_path / "copy.safetensors"
+    save_member(model, 0, copy, loaded)
+    assert copy.read_bytes() == raw and json.loads(sidecar_path(copy).read_text()) == sidecar
+
+
+def test_a_missing_model_says_to_train_first(trained, tmp_path):
+    with pytest.raises(CheckpointError, match=r"trained model not found; run `pvae train` first"):
+        load_member(tmp_path / "fold-0.safetensors")
+    # a sidecar without its weights
+    source = trained.run("prae", 0).weights_path(trained.models)
+    shutil.copy(sidecar_path(source), tmp_path / "fold-0.json")
+    with pytest.raises(CheckpointError, match=r"fold-0\.safetensors: trained model not found; run `pvae train`"):
+        load_member(tmp_path / "fold-0.safetensors")
+
+
+RESUME = {"train.iterations": 12, "train.checkpoint_every": 4, "train.log_every": 2, "train.warmup": 3,
+          "train.lr_schedule": "cosine"}
+
+
+def test_a_resumed_run_ends_with_the_same_weights_as_an_uninterrupted_one(learn_data, tmp_path):
+    params = make_params(RESUME)
+    episodes = load_experiment_data(params, EXPERIMENT, learn_data)
+    runs = plan_runs(params, EXPERIMENT, episodes, methods=["pvae"])  # both folds: a 2-member ensemble
+    whole = train_group(runs, episodes, params, tmp_path / "whole")
+
+    steps = []
+    partial = train_group(runs, episodes, params, tmp_path / "resumed", stop_after=8)
+    assert partial.steps == 8 and not partial.weights
+    assert not runs[0].weights_path(tmp_path / "resumed").exists()
+    assert len(list((tmp_path / "resumed" / EXPERIMENT).glob(".checkpoint-*.safetensors"))) == 1
+    resumed = train_group(runs, episodes, params, tmp_path / "resumed", progress=lambda s, n, t: steps.append(s))
+    assert steps == [10, 12]  # it continued from step 8, it did not start again
+    assert not list((tmp_path / "resumed" / EXPERIMENT).glob(".checkpoint-*"))  # removed once done
+
+    for run, a, b in zip(runs, whole.weights, resumed.weights, strict=True):
+        assert a.read_bytes() == b.read_bytes(), run.key
+        assert _tensors_equal(load_file(a), load_file(b))
+        curve_a = json.loads(sidecar_path(a).read_text())["training"]["curve"]
+        curve_b = json.loads(sidecar_path(b).read_text())["training"]["curve"]
+        assert curve_a == curve_b and [row["step"] for row in curve_a] == list(range(2, 13, 2))
+    assert whole.final == resumed.final
+
+
+def _pvae_and_prae_of_fold_0(learn_data, overrides=None):
+    params = make_params(overrides)
+    episodes = load_experiment_data(params, EXPERIMENT, learn_data)
+    runs = plan_runs(params, EXPERIMENT, episodes, folds=[0])  # pvae/fold-0, prae/fold-0
+    return params, episodes, runs
+
+
+def test_an_ensemble_member_starts_from_the_weights_it_has_alone(learn_data):
+    params, episodes, runs = _pvae_and_prae_of_fold_0(learn_data)
+    ensemble = EnsembleTrainer(runs, episodes, params, torch.device("cpu"))._initial_model().state_dict()
+    torch.manual_seed(12345)  # whatever the global RNG's state, a run's seed alone decides its weights
+    alone = EnsembleTrainer(runs[:1], episodes, params, torch.device("cpu"))._initial_model().state_dict()
+    assert _tensors_equal({k: v[:1] for k, v in ensemble.items()}, alone)
+
+
+@pytest.mark.parametrize("method", [
+    "pvae",
+    "prae",
+])
+def test_an_ensemble_member_trains_as_it_would_alone(learn_data, tmp_path, method):
+    params, episodes, runs = _pvae_and_prae_of_fold_0(learn_data, {"train.iterations": 10})
+    (run,) = [r for r in runs if r.method == method]
+    member = runs.index(run)
+    ensemble_start = {k: v[member:member + 1] for k, v in
+                      EnsembleTrainer(runs, episodes, params, torch.device("cpu")).model.state_dict().items()}
+    train_group(runs, episodes, params, tmp_path / "ensemble")
+    torch.manual_seed(999)  # the run's own seed decides, not the global generator
+    alone_start = EnsembleTrainer([run], episodes, params, torch.device("cpu")).model.state_dict()
+    assert _tensors_equal(alone_start, ensemble_start)
+    train_group([run], episodes, params, tmp_path / "alone")
+
+    together = load_file(run.weights_path(tmp_path / "ensemble"))
+    alone = load_file(run.weights_path(tmp_path / "alone"))
+    assert together.keys() == alone.keys()
+    assert not torch.equal(together["action_decoder.out.weight"], ensemble_start["action_decoder.out.weight"])
+    for name in together:  # the same batches, noise and Adam updates; only float summation order may differ
+        torch.testing.assert_close(together[name], alone[name], rtol=1e-3, atol=1e-4, msg=name)
+
+
+def test_pvae_bert_trains_one_run_and_round_trips(learn_data, tmp_path):
+    params = make_params({"train.iterations": 2, "bert.freeze_layers": 4})
+    episodes = load_experiment_data(params, "bert", learn_data)
+    runs = plan_runs(params, "bert", episodes, folds=[0])
+    groups = group_runs(plan_runs(params, "bert", episodes), True)
+    assert [[r.key for r in g] for g in groups] == [["pvae-bert/fold-0"], ["pvae-bert/fold-1"]]  # one by one
+    result = train_group(runs, episodes, params, tmp_path)
+    assert all(np.isfinite(v) for v in result.final["pvae-bert/fold-0"].values())
+    model, sidecar = load_member(runs[0].weights_path(tmp_path))
+    assert sidecar["model_kind"] == "pvae-bert" and sidecar["bert"] == {"model": "", "pooling": "mean",
+                                                                       "freeze_layers": 4}
+    assert type(model.language_encoder).__name__ == "BertLanguageEncoder"
+    saved = load_file(runs[0].weights_path(tmp_path))
+    assert _tensors_equal(model.state_dict(), saved)
+    trainer = EnsembleTrainer(runs, episodes, params, torch.device("cpu"))  # fresh: pretrained BERT weights
+    name = "language_encoder.bert.encoder.layer.5.attention.self.query.weight"
+    frozen = "language_encoder.bert.encoder.layer.0.attention.self.query.weight"
+    assert not torch.equal(saved[name], trainer.model.state_dict()[name])  # fine-tuned
+    assert torch.equal(saved[frozen], trainer.model.state_dict()[frozen])  # frozen
+    metrics, _ = evaluate_run(runs[0].weights_path(tmp_path), episodes)  # text in, through the tokenizer
+    assert metrics["train"]["language_to_language"]["true"] + metrics["train"]["language_to_language"]["false"] == 3
+
+
+def test_methods_with_features_of_different_widths_train_in_one_experiment(learn_data, tmp_path):
+    data = tmp_path / "data"
+    (data / "features" / "small").mkdir(parents=True)
+    (data / "lerobot").symlink_to(learn_data / "lerobot", target_is_directory=True)
+    poses = learn_data / "features" / "small" / "poses.parquet"
+    (data / "features" / "small" / "poses.parquet").symlink_to(poses)
+    narrow = read_features(poses)
+    narrow.features, narrow.kind = narrow.features[:, :7].copy(), "narrow"  # the left object's pose only
+    write_features(data / "features" / "small" / "narrow.parquet", narrow)
+    params = make_params({"methods.narrow": {"model": "pvae", "features": "narrow"}, "train.iterations": 1,
+                          "experiments.mixed": {"dataset": "small", "methods": ["pvae", "narrow"], "folds": 2}})
+    episodes = load_experiment_data(params, "mixed", data)
+    assert episodes.vision["poses"].shape[-1] == 14 and episodes.vision["narrow"].shape[-1] == 7
+    runs = plan_runs(params, "mixed", episodes, folds=[0])
+    for group in group_runs(runs, True):
+        train_group(group, episodes, params, tmp_path / "models")
+    assert all(run.weights_path(tmp_path / "models").is_file() for run in runs)
