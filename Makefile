@@ -27,3 +27,4 @@ bench: setup
 	$(BIN)/python bench/simulate.py
 	$(BIN)/python bench/convert.py
 	$(BIN)/python bench/cae.py
+	$(BIN)/python bench/train.py

@@ -6,9 +6,10 @@
    - ours, one model: eager cells, then the fused C++ cell,
    - ours, an ensemble of E models trained as one (folds x methods), per model,
    for the LSTM language encoder and for the BERT (MiniLM) encoder.        target >= 5x (PVAE)
-2. with ``--to-accuracy EXPERIMENT``: wall time until one PVAE (the experiment's first PVAE
-   method, fold 0, the params' schedule) reaches 100 % action→language on its training episodes,
-   and its test accuracy then; needs the converted dataset and features (``dvc repro``).
+2. with ``--to-accuracy EXPERIMENT``: training wall time until one PVAE (the experiment's first
+   PVAE method, fold 0, the params' schedule) reaches 100 % action→language on its training
+   episodes, and until it reaches >= 99 % on its test episodes (target: <= 10 min on 6 colours);
+   needs the converted dataset and features (``dvc repro``).
 
 Usage: python bench/train.py [--steps 4] [--members 4 12] [--to-accuracy exp2 --check-every 100]
 """
@@ -169,7 +170,7 @@ def speed(args) -> None:
 
 
 def to_accuracy(args) -> None:
-    """Train one PVAE with the params' schedule, checking train accuracy every ``check_every`` steps."""
+    """Train one PVAE with the params' schedule, checking accuracy every ``check_every`` steps, until >= 99 % test."""
     from pipeline.config import load_params
     from pipeline.learn.evaluate import evaluate_side, translate
     from pipeline.learn.runs import load_experiment_data, plan_runs
@@ -180,7 +181,7 @@ def to_accuracy(args) -> None:
     method = next(m for m in params.experiment(args.to_accuracy).methods if params.methods[m].model == "pvae")
     run = plan_runs(params, args.to_accuracy, episodes, [method], [0])[0]
     trainer = EnsembleTrainer([run], episodes, params, pick_device(params.train.device))
-    start, seconds = time.perf_counter(), 0.0
+    start, seconds, reached = time.perf_counter(), 0.0, {}
     for step in range(run.iterations):
         trainer.step(step)
         if (step + 1) % args.check_every == 0 or step + 1 == run.iterations:
@@ -193,11 +194,17 @@ def to_accuracy(args) -> None:
             start += time.perf_counter() - start - seconds  # evaluation time does not count
             print(f"step {step + 1}: {seconds:.0f} s training, action→language train {100 * result['train']:.2f} %, "
                   f"test {100 * result['test']:.2f} %", flush=True)
-            if result["train"] == 1.0:
-                print(f"100 % on the training set after {step + 1} steps, {seconds / 60:.1f} min "
-                      f"(test {100 * result['test']:.2f} %)")
-                return
-    print(f"not 100 % on the training set after {run.iterations} steps ({seconds / 60:.1f} min)")
+            if result["train"] == 1.0 and "train" not in reached:
+                reached["train"] = (step + 1, seconds, result["test"])
+            if result["test"] >= 0.99 and "test" not in reached:
+                reached["test"] = (step + 1, seconds, result["test"])
+                break
+    for side, target in (("train", "100 % on the training set"), ("test", ">= 99 % on the test set")):
+        if side in reached:
+            steps, seconds, test = reached[side]
+            print(f"{target} after {steps} steps, {seconds / 60:.1f} min (test then {100 * test:.2f} %)")
+        else:
+            print(f"{target}: not reached in {run.iterations} steps ({seconds / 60:.1f} min)")
 
 
 def main() -> None:

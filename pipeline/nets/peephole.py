@@ -59,9 +59,13 @@ class PeepholeLSTMCell(nn.Module):
 
         Rows with ``valid`` (E, B, 1) False keep their previous state.
         """
-        h, c = state
         recurrent = self.weight[:, self.input_size:] if recurrent is None else recurrent
-        gates = torch.baddbmm(gates_x, h, recurrent)
+        return self.activate(torch.baddbmm(gates_x, state[0], recurrent), state, valid)
+
+    def activate(self, gates: torch.Tensor, state: tuple[torch.Tensor, torch.Tensor],
+                 valid: torch.Tensor | None = None) -> tuple[torch.Tensor, torch.Tensor]:
+        """The element-wise rest of a step, from complete gate pre-activations (E, B, 4h)."""
+        h, c = state
         if self.fused:
             from pipeline.nets.fused import FusedCell
 

@@ -153,16 +153,19 @@ class ActionDecoder(nn.Module):
         vision_gates = torch.baddbmm(first.bias.unsqueeze(1), vision[:, :, :-1].flatten(1, 2),
                                      first.weight[:, :vision_size]).view(*vision.shape[:2], -1, 4 * first.hidden_size)
         vision_gates = vision_gates.permute(2, 0, 1, 3).contiguous().unbind(0)  # see PeepholeLSTM.forward
-        joint_weight = first.weight[:, vision_size:first.input_size]
-        recurrent = [cell.weight[:, cell.input_size:] for cell in cells]
+        # Per step and layer, one product of [input, h] with the stacked weight rows: layer 1 takes
+        # [previous joints, h] (its vision half is above), the others [h below, h].
+        weights = [first.weight[:, vision_size:]] + [cell.weight for cell in cells[1:]]
+        biases = [None] + [cell.bias.unsqueeze(1) for cell in cells[1:]]
         joints, outputs = first_joints, [first_joints]
         for step_gates in vision_gates:
-            gates = torch.baddbmm(step_gates, joints, joint_weight)
+            below = joints
             for k, cell in enumerate(cells):
-                if k:
-                    gates = torch.baddbmm(cell.bias.unsqueeze(1), state[k - 1][0], cell.weight[:, :cell.input_size])
-                state[k] = cell.step(gates, state[k], recurrent[k])
-            joints = torch.tanh(self.out(state[-1][0]))
+                base = step_gates if k == 0 else biases[k]
+                gates = torch.baddbmm(base, torch.cat([below, state[k][0]], -1), weights[k])
+                state[k] = cell.activate(gates, state[k])
+                below = state[k][0]
+            joints = torch.tanh(self.out(below))
             outputs.append(joints)
         return torch.stack(outputs, 2)
 
