@@ -95,7 +95,8 @@ stages:
         - methods
         - experiments.${key}
       outs:
-        - models/${key}
+        - models/${key}:
+            persist: true  # keeps a killed run's checkpoint, so the next repro resumes it
       plots:
         - reports/train/${key}.csv:
             cache: false

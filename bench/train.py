@@ -201,8 +201,8 @@ def to_accuracy(args) -> None:
                 break
     for side, target in (("train", "100 % on the training set"), ("test", ">= 99 % on the test set")):
         if side in reached:
-            steps, seconds, test = reached[side]
-            print(f"{target} after {steps} steps, {seconds / 60:.1f} min (test then {100 * test:.2f} %)")
+            steps, at, test = reached[side]
+            print(f"{target} after {steps} steps, {at / 60:.1f} min (test then {100 * test:.2f} %)")
         else:
             print(f"{target}: not reached in {run.iterations} steps ({seconds / 60:.1f} min)")
 

@@ -158,6 +158,8 @@ class EnsembleTrainer:
         for group in self.optimizer.param_groups:
             group["lr"] = self.lr(step)
         self.model.train()
+        # the global generator drives BERT's dropout: seeded per step, a resumed run draws the same masks
+        torch.manual_seed(self.runs[0].seed * 100_003 + step)
         batch = self.batch()
         terms = self.model.losses(batch["language"], batch["targets"], batch["vision"], batch["joints"],
                                   batch["mask"], self.generators)

@@ -7,6 +7,9 @@ cells keep the eager PyTorch maths, which compute the same function (tests/nets/
 
 from __future__ import annotations
 
+import os
+import shutil
+import sys
 import warnings
 from functools import cache
 from pathlib import Path
@@ -22,6 +25,9 @@ def extension():
     """The compiled kernel module, or None where it cannot be built."""
     from torch.utils.cpp_extension import load
 
+    scripts = Path(sys.executable).parent  # pip's ninja lives beside the interpreter, maybe not on PATH
+    if shutil.which("ninja") is None and (scripts / "ninja").exists():
+        os.environ["PATH"] = f"{scripts}{os.pathsep}{os.environ.get('PATH', '')}"
     try:
         # -march=native is safe: the kernel is built on the machine that runs it
         return load(name="pvae_fused_cell", sources=[str(SOURCE)], verbose=False,
