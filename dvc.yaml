@@ -113,6 +113,7 @@ stages:
         - data/features/${item.dataset}
         - pipeline/learn/evaluate.py
         - pipeline/learn/data.py
+        - pipeline/learn/checkpoint.py
       outs:
         - reports/latents/${key}
       metrics:
