@@ -20,8 +20,7 @@ def test_fused_cell_matches_the_eager_cell_values_and_gradients(peepholes):
     fast = copy.deepcopy(eager)
     assert fused.set_fused(fast)
     x = torch.randn(3, 4, 7, 6)
-    mask = torch.rand(3, 4, 7).argsort(-1) < torch.tensor([7, 3, 5, 1]).view(1, 4, 1)
-    mask = torch.arange(7).view(1, 1, 7) < torch.tensor([7, 3, 5, 1]).view(1, 4, 1).expand(3, 4, 1)
+    mask = torch.arange(7).view(1, 1, 7) < torch.tensor([7, 3, 5, 1]).view(1, 4, 1).expand(3, 4, 1)  # 4 lengths
     outputs = []
     for model in (eager, fast):
         xi = x.clone().requires_grad_()
