@@ -198,7 +198,8 @@ def to_accuracy(args) -> None:
                 reached["train"] = (step + 1, seconds, result["test"])
             if result["test"] >= 0.99 and "test" not in reached:
                 reached["test"] = (step + 1, seconds, result["test"])
-                break
+                if not args.whole_schedule:
+                    break
     for side, target in (("train", "100 % on the training set"), ("test", ">= 99 % on the test set")):
         if side in reached:
             steps, at, test = reached[side]
@@ -215,6 +216,7 @@ def main() -> None:
     parser.add_argument("--check-every", type=int, default=100)
     parser.add_argument("--params", default="params.yaml")
     parser.add_argument("--skip-speed", action="store_true")
+    parser.add_argument("--whole-schedule", action="store_true", help="train on to the end after reaching 99 %%")
     args = parser.parse_args()
     if not args.skip_speed:
         speed(args)

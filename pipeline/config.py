@@ -227,7 +227,7 @@ class TrainConfig(_Strict):
 
     iterations: int = Field(3000, ge=1, description="Adam steps per model")
     batch_size: int = Field(100, ge=2, description="episodes per step (the binding loss needs pairs)")
-    lr: float = Field(1e-3, gt=0, description="Adam learning rate")
+    lr: float = Field(3e-3, gt=0, description="Adam learning rate")
     lr_schedule: Literal["constant", "cosine"] = Field("cosine", description="learning-rate schedule over the iterations")
     warmup: int = Field(100, ge=0, description="steps of linear learning-rate warm-up")
     seed: int = Field(0, ge=0, description="seed of initialisation, batches, alternatives and noise")
