@@ -93,7 +93,7 @@ bert:
 train:
   iterations: 3000         # the paper: 20,000 (PVAE); see docs/models.md for the schedule we measured
   batch_size: 100
-  lr: 0.003                # with cosine decay: 99 % test action->language after 500 steps (docs/models.md)
+  lr: 0.003                # 99 % test action->language after 500 steps, ~97.5 % later (docs/models.md)
   lr_schedule: cosine
   warmup: 100
   seed: 0
