@@ -286,9 +286,7 @@ def cae_train(
         config = load_params(params, {"cae.iterations": iterations} if iterations else None).cae
         if not (paths["dataset"] / "meta" / "info.json").exists():
             raise _fail(f"{paths['dataset']}: no converted dataset; run `pvae convert {dataset}` first")
-        with Progress(TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(),
-                      TextColumn("loss {task.fields[loss]}"), TimeElapsedColumn(), TimeRemainingColumn(),
-                      console=console) as bar:
+        with _progress("steps", "loss") as bar:
             task = bar.add_task(f"cae {kind} on {dataset}", total=config.iterations, loss="-")
             result = train_cae(paths["dataset"], kind, config, paths["weights"], paths["curve"], paths["reconstructions"],
                                progress=lambda step, loss: bar.update(task, completed=step, loss=f"{loss:.4f}"))

@@ -53,7 +53,7 @@ def save_member(model: PairedAutoencoders, member: int, path: Path, sidecar: dic
     """Write one member's weights and sidecar atomically."""
     path.parent.mkdir(parents=True, exist_ok=True)
     _atomic_tensors(member_state(model, member), path)
-    _atomic_text(sidecar_path(path), json.dumps(sidecar, indent=1, sort_keys=True))
+    atomic_text(sidecar_path(path), json.dumps(sidecar, indent=1, sort_keys=True))
 
 
 def load_member(path: str | Path) -> tuple[PairedAutoencoders, dict[str, Any]]:
@@ -129,7 +129,9 @@ def _atomic_tensors(tensors: dict[str, torch.Tensor], path: Path, metadata: dict
     os.replace(tmp, path)
 
 
-def _atomic_text(path: Path, text: str) -> None:
+def atomic_text(path: Path, text: str) -> None:
+    """Write ``text`` to ``path`` through a temporary file and a rename (creating the folder)."""
+    path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(path.name + ".tmp")
     tmp.write_text(text)
     os.replace(tmp, path)

@@ -81,6 +81,7 @@ def train(
 
 def _write_curves(experiment: str, params: Params) -> None:
     """reports/train/<experiment>.csv: the loss curve of every run (a DVC plot)."""
+    from pipeline.learn.checkpoint import atomic_text
     from pipeline.learn.runs import MODELS
 
     rows = []
@@ -88,17 +89,14 @@ def _write_curves(experiment: str, params: Params) -> None:
         rows.extend(json.loads(sidecar.read_text())["training"]["curve"])
     if not rows:
         return
-    path = REPORTS / "train" / f"{experiment}.csv"
-    path.parent.mkdir(parents=True, exist_ok=True)
     keys = ["step", "method", "fold", *(k for k in rows[0] if k not in {"step", "method", "fold"})]
     text = ",".join(keys) + "\n" + "".join(",".join(str(r[k]) for k in keys) + "\n" for r in rows)
-    tmp = path.with_suffix(".tmp")
-    tmp.write_text(text)
-    os.replace(tmp, path)
+    atomic_text(REPORTS / "train" / f"{experiment}.csv", text)
 
 
 def evaluate(experiment: ExperimentArg, params: ParamsOption = Path("params.yaml")) -> None:
     """Every direction on train and test for every run -> reports/metrics/<experiment>.json (+ test latents)."""
+    from pipeline.learn.checkpoint import atomic_text
     from pipeline.learn.evaluate import evaluate_run, summarise
     from pipeline.learn.runs import plan_runs
 
@@ -121,10 +119,7 @@ def evaluate(experiment: ExperimentArg, params: ParamsOption = Path("params.yaml
             entry["summary"] = summarise(entry["folds"])
         result["seconds"] = round(time.perf_counter() - started, 2)
         path = REPORTS / "metrics" / f"{experiment}.json"
-        path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = path.with_suffix(".tmp")
-        tmp.write_text(json.dumps(result, indent=1, sort_keys=True))
-        os.replace(tmp, path)
+        atomic_text(path, json.dumps(result, indent=1, sort_keys=True))
     except _errors() as err:
         raise fail(str(err)) from None
     for name, entry in result["methods"].items():
@@ -183,6 +178,7 @@ def translate(
     params: ParamsOption = Path("params.yaml"),
 ) -> None:
     """Language→action: a typed command to a joint trajectory in a scene."""
+    from pipeline.learn.checkpoint import atomic_text
     from pipeline.learn.translate import translate_text
 
     try:
@@ -193,8 +189,7 @@ def translate(
     console.print(f"'{text}' understood as '{generated.understood}' in {scene}; {len(generated.joints)} steps, "
                   f"vision from {generated.vision_from}", highlight=False)
     if out:
-        out.parent.mkdir(parents=True, exist_ok=True)
-        out.write_text(json.dumps({"text": text, "understood": generated.understood, "scene": scene,
+        atomic_text(out, json.dumps({"text": text, "understood": generated.understood, "scene": scene,
                                    "joint_names": generated.joint_names, "joints": generated.joints.tolist()}))
         console.print(f"wrote {out}", highlight=False)
     else:
