@@ -3,7 +3,7 @@ stages:
   simulate:
     foreach: ${datasets}
     do:
-      cmd: pvae simulate ${key}
+      cmd: pvae --timing simulate-${key} simulate ${key}
       # pipeline/config.py is left out on purpose: every knob is set in params.yaml (tracked
       # below), so adding a section for a later stage must not re-simulate.
       deps:
@@ -17,11 +17,14 @@ stages:
         - datasets.${key}
       outs:
         - data/raw/${key}
+      metrics:
+        - reports/timings/simulate-${key}.json:
+            cache: false
 
   convert:
     foreach: ${datasets}
     do:
-      cmd: pvae convert ${key}
+      cmd: pvae --timing convert-${key} convert ${key}
       deps:
         - data/raw/${key}
         - pipeline/formats/convert.py
@@ -32,12 +35,15 @@ stages:
         - convert
       outs:
         - data/lerobot/${key}
+      metrics:
+        - reports/timings/convert-${key}.json:
+            cache: false
 
   cae_train:
     matrix:
       dataset: [colours, shapes]
       kind: [regular, channel_separated]
-    cmd: pvae cae train ${item.dataset} --kind ${item.kind}
+    cmd: pvae --timing cae_train-${item.dataset}-${item.kind} cae train ${item.dataset} --kind ${item.kind}
     deps:
       - data/lerobot/${item.dataset}
       - pipeline/vision/cae.py
@@ -50,6 +56,9 @@ stages:
       - models/cae/${item.dataset}/${item.kind}.json
       - reports/cae/${item.dataset}/${item.kind}/reconstructions.png:
           cache: false
+    metrics:
+      - reports/timings/cae_train-${item.dataset}-${item.kind}.json:
+          cache: false
     plots:
       - reports/cae/${item.dataset}/${item.kind}/loss.csv:
           cache: false
@@ -60,7 +69,7 @@ stages:
     matrix:
       dataset: [colours, shapes]
       kind: [regular, channel_separated]
-    cmd: pvae cae extract ${item.dataset} --kind ${item.kind}
+    cmd: pvae --timing cae_extract-${item.dataset}-${item.kind} cae extract ${item.dataset} --kind ${item.kind}
     deps:
       - data/lerobot/${item.dataset}
       - models/cae/${item.dataset}/${item.kind}.safetensors
@@ -74,11 +83,13 @@ stages:
     metrics:
       - reports/cae/${item.dataset}/${item.kind}/probe.json:
           cache: false
+      - reports/timings/cae_extract-${item.dataset}-${item.kind}.json:
+          cache: false
 
   train:
     foreach: ${experiments}
     do:
-      cmd: pvae train ${key}
+      cmd: pvae --timing train-${key} train ${key}
       deps:
         - data/lerobot/${item.dataset}
         - data/features/${item.dataset}
@@ -97,6 +108,9 @@ stages:
       outs:
         - models/${key}:
             persist: true  # keeps a killed run's checkpoint, so the next repro resumes it
+      metrics:
+        - reports/timings/train-${key}.json:
+            cache: false
       plots:
         - reports/train/${key}.csv:
             cache: false
@@ -106,16 +120,40 @@ stages:
   evaluate:
     foreach: ${experiments}
     do:
-      cmd: pvae evaluate ${key}
+      cmd: pvae --timing evaluate-${key} evaluate ${key}
       deps:
         - models/${key}
         - data/lerobot/${item.dataset}
         - data/features/${item.dataset}
         - pipeline/learn/evaluate.py
+        - pipeline/learn/variants.py
         - pipeline/learn/data.py
         - pipeline/learn/checkpoint.py
       outs:
         - reports/latents/${key}
       metrics:
         - reports/metrics/${key}.json:
+            cache: false
+        - reports/timings/evaluate-${key}.json:
+            cache: false
+
+  execute:
+    foreach: ${experiments}
+    do:
+      cmd: pvae --timing execute-${key} execute ${key}
+      deps:
+        - models/${key}
+        - data/lerobot/${item.dataset}
+        - data/features/${item.dataset}
+        - pipeline/learn/execute.py
+        - pipeline/learn/evaluate.py
+        - pipeline/learn/variants.py
+        - pipeline/sim
+      params:
+        - simulate
+        - execute
+      metrics:
+        - reports/execution/${key}.json:
+            cache: false
+        - reports/timings/execute-${key}.json:
             cache: false

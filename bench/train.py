@@ -178,7 +178,8 @@ def to_accuracy(args) -> None:
 
     params = load_params(args.params)
     episodes = load_experiment_data(params, args.to_accuracy)
-    method = next(m for m in params.experiment(args.to_accuracy).methods if params.methods[m].model == "pvae")
+    method = args.method or next(m for m in params.experiment(args.to_accuracy).methods
+                                 if params.methods[m].model == "pvae")
     run = plan_runs(params, args.to_accuracy, episodes, [method], [0])[0]
     trainer = EnsembleTrainer([run], episodes, params, pick_device(params.train.device))
     start, seconds, reached = time.perf_counter(), 0.0, {}
@@ -190,10 +191,13 @@ def to_accuracy(args) -> None:
             for side, rows in (("train", run.split.train), ("test", run.split.test)):
                 subset = episodes.subset(rows)
                 translations = translate(trainer.model, subset, run.normaliser, run.config.features)
-                result[side] = evaluate_side(translations, subset, run.normaliser)["action_to_language"]["accuracy"]
+                numbers = evaluate_side(translations, subset, run.normaliser)
+                result[side] = numbers["action_to_language"]["accuracy"]
+                result[f"{side} language"] = numbers["language_to_language"]["accuracy"]
             start += time.perf_counter() - start - seconds  # evaluation time does not count
             print(f"step {step + 1}: {seconds:.0f} s training, action→language train {100 * result['train']:.2f} %, "
-                  f"test {100 * result['test']:.2f} %", flush=True)
+                  f"test {100 * result['test']:.2f} %; language→language train {100 * result['train language']:.2f} %, "
+                  f"test {100 * result['test language']:.2f} %", flush=True)
             if result["train"] == 1.0 and "train" not in reached:
                 reached["train"] = (step + 1, seconds, result["test"])
             if result["test"] >= 0.99 and "test" not in reached:
@@ -213,6 +217,7 @@ def main() -> None:
     parser.add_argument("--steps", type=int, default=4)
     parser.add_argument("--members", type=int, nargs="*", default=[4, 12])
     parser.add_argument("--to-accuracy", metavar="EXPERIMENT")
+    parser.add_argument("--method", help="the experiment's method to train (default: its first PVAE)")
     parser.add_argument("--check-every", type=int, default=100)
     parser.add_argument("--params", default="params.yaml")
     parser.add_argument("--skip-speed", action="store_true")

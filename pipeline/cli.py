@@ -22,6 +22,19 @@ app = typer.Typer(add_completion=False, no_args_is_help=True, help="PVAE pipelin
 ParamsOption = Annotated[Path, typer.Option("--params", help="params file to read")]
 
 
+@app.callback()
+def _options(
+    ctx: typer.Context,
+    timing: Annotated[str | None, typer.Option("--timing", metavar="NAME",
+                                               help="write this step's wall time to reports/timings/NAME.json")] = None,
+) -> None:
+    """PVAE pipeline: simulate, convert, learn, report."""
+    if timing:
+        from pipeline.timing import StepTimer
+
+        ctx.call_on_close(StepTimer(timing).write)
+
+
 def _split(values: list[str] | None) -> list[str] | None:
     if not values:
         return None
@@ -345,6 +358,34 @@ def _dataset_overrides(dataset, objects, named_by, arrangement, repetitions, see
         if value is not None:
             overrides[f"{key}.{field}"] = value
     return overrides
+
+
+@app.command()
+def profile(
+    name: Annotated[str, typer.Argument(help="a profile in profiles/, e.g. quick")],
+    write: Annotated[Path | None, typer.Option("--write", help="write the merged params to this file instead")] = None,
+    flags_only: Annotated[bool, typer.Option("--flags", help="print only the -S arguments")] = False,
+    params: ParamsOption = Path("params.yaml"),
+) -> None:
+    """Run the pipeline at another size: print the `dvc exp run -S ...` command of a profile."""
+    import shlex
+
+    import yaml
+
+    from pipeline.files import atomic_text
+    from pipeline.profiles import apply_profile, flags, load_profile
+
+    try:
+        apply_profile(params, name)  # validates the overrides against the params' schema
+        overrides = load_profile(name)
+    except ConfigError as err:
+        raise _fail(str(err)) from None
+    if write:
+        atomic_text(write, yaml.safe_dump(apply_profile(params, name), sort_keys=False))
+        console.print(f"wrote {write} (params + profile {name})", highlight=False)
+        return
+    arguments = " ".join(shlex.quote(a) for a in flags(overrides))
+    typer.echo(arguments if flags_only else f"dvc exp run {arguments}")
 
 
 def main() -> None:

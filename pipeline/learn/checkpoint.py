@@ -19,6 +19,7 @@ import torch
 from safetensors import SafetensorError
 from safetensors.torch import load_file, save_file
 
+from pipeline.files import atomic_text
 from pipeline.learn.data import Normaliser
 from pipeline.nets.pvae import PairedAutoencoders, PVAEConfig
 
@@ -126,12 +127,4 @@ def normaliser_of(sidecar: dict[str, Any]) -> Normaliser:
 def _atomic_tensors(tensors: dict[str, torch.Tensor], path: Path, metadata: dict[str, str] | None = None) -> None:
     tmp = path.with_name(path.name + ".tmp")
     save_file(tensors, tmp, metadata=metadata)
-    os.replace(tmp, path)
-
-
-def atomic_text(path: Path, text: str) -> None:
-    """Write ``text`` to ``path`` through a temporary file and a rename (creating the folder)."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(text)
     os.replace(tmp, path)

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import json
 import os
-import time
 from pathlib import Path
 from typing import Annotated
 
@@ -81,7 +80,7 @@ def train(
 
 def _write_curves(experiment: str, params: Params) -> None:
     """reports/train/<experiment>.csv: the loss curve of every run (a DVC plot)."""
-    from pipeline.learn.checkpoint import atomic_text
+    from pipeline.files import atomic_text
     from pipeline.learn.runs import MODELS
 
     rows = []
@@ -96,7 +95,7 @@ def _write_curves(experiment: str, params: Params) -> None:
 
 def evaluate(experiment: ExperimentArg, params: ParamsOption = Path("params.yaml")) -> None:
     """Every direction on train and test for every run -> reports/metrics/<experiment>.json (+ test latents)."""
-    from pipeline.learn.checkpoint import atomic_text
+    from pipeline.files import atomic_text
     from pipeline.learn.evaluate import evaluate_run, summarise
     from pipeline.learn.runs import plan_runs
 
@@ -107,7 +106,6 @@ def evaluate(experiment: ExperimentArg, params: ParamsOption = Path("params.yaml
                         "split": config.experiment(experiment).split, "methods": {}}
         latents_dir = REPORTS / "latents" / experiment
         latents_dir.mkdir(parents=True, exist_ok=True)
-        started = time.perf_counter()
         with progress("runs") as bar:
             task = bar.add_task(f"evaluate {experiment}", total=len(runs))
             for run in runs:
@@ -117,7 +115,6 @@ def evaluate(experiment: ExperimentArg, params: ParamsOption = Path("params.yaml
                 bar.advance(task)
         for entry in result["methods"].values():
             entry["summary"] = summarise(entry["folds"])
-        result["seconds"] = round(time.perf_counter() - started, 2)
         path = REPORTS / "metrics" / f"{experiment}.json"
         atomic_text(path, json.dumps(result, indent=1, sort_keys=True))
     except _errors() as err:
@@ -175,10 +172,13 @@ def translate(
     method: MethodOption = None,
     fold: FoldOption = 0,
     out: Annotated[Path | None, typer.Option(help="write the joint trajectory as JSON")] = None,
+    execute: Annotated[bool, typer.Option("--execute", help="run the motion in the simulated scene and judge it")] = False,
+    view: Annotated[bool, typer.Option("--view", help="show the executed motion in Rerun beside the recorded one")] = False,
+    save: Annotated[Path | None, typer.Option(help="write that Rerun recording to an .rrd file")] = None,
     params: ParamsOption = Path("params.yaml"),
 ) -> None:
-    """Language→action: a typed command to a joint trajectory in a scene."""
-    from pipeline.learn.checkpoint import atomic_text
+    """Language→action: a typed command to a joint trajectory in a scene (--execute: run it; --view: see it)."""
+    from pipeline.files import atomic_text
     from pipeline.learn.translate import translate_text
 
     try:
@@ -192,12 +192,78 @@ def translate(
         atomic_text(out, json.dumps({"text": text, "understood": generated.understood, "scene": scene,
                                    "joint_names": generated.joint_names, "joints": generated.joints.tolist()}))
         console.print(f"wrote {out}", highlight=False)
-    else:
+    elif not (execute or view or save):
         for t in range(0, len(generated.joints), 10):
             typer.echo(f"{t:3d} " + " ".join(f"{v:+.3f}" for v in generated.joints[t]))
+    if execute or view or save:
+        _execute_command(config, episodes, generated, view, save)
+
+
+def _execute_command(config: Params, episodes, generated, view: bool, save: Path | None) -> None:
+    """Run a translated command in its scene, judge it as the action understood, optionally show it."""
+    from pipeline.learn.execute import execute_one
+
+    if generated.vision_from == "first frame":
+        raise fail(f"'{generated.understood}' is not an action in scene {generated.scene}, so there is no "
+                   "recorded scene and action to execute and judge it against", code=1)
+    row = int(np.flatnonzero(episodes.episode_index == generated.episode_index)[0])
+    meta = episodes.meta[row]
+    try:
+        frames, outcome = execute_one(config.simulate, meta, generated.joints, render=view or save is not None)
+    except _errors() as err:
+        raise fail(str(err)) from None
+    verdict = "success" if outcome.passed else "failure"
+    console.print(f"executed in the scene of episode {generated.episode_index} as {meta['action']}: {verdict} "
+                  f"(target moved {100 * outcome.target_displacement:.1f} cm the commanded way, the other object "
+                  f"{1000 * outcome.other_displacement:.1f} mm)", highlight=False)
+    if view or save:
+        from pipeline.viz.rerun_view import ViewEpisode, from_dataset, record_comparison
+
+        recorded = from_dataset(Path("data/lerobot") / episodes.dataset, generated.episode_index)
+        record = {**recorded.record, "description": f"{generated.text} (understood: {generated.understood}; "
+                                                    f"executed: {verdict})"}
+        executed = ViewEpisode(frames["images"], frames["joint_positions"], generated.joints,
+                               frames["object_poses"], record, recorded.fps)
+        record_comparison(executed, recorded, save=save, spawn=view)
+        if save:
+            console.print(f"wrote {save}", highlight=False)
+
+
+def execute(
+    experiment: ExperimentArg,
+    workers: Annotated[int | None, typer.Option(min=0, help="simulator processes (default execute.workers; 0 = per core)")] = None,
+    params: ParamsOption = Path("params.yaml"),
+) -> None:
+    """Language→action, executed: every test item's generated motion run in its scene -> reports/execution/<experiment>.json."""
+    from pipeline.files import atomic_text
+    from pipeline.learn.execute import execute_all, execution_plan, summarise_execution
+
+    try:
+        config, episodes = _load(params, experiment)
+        plan = execution_plan(config, experiment, episodes)
+        with progress("trajectories") as bar:
+            task = bar.add_task(f"execute {experiment}", total=len(plan.tasks))
+            outcomes = execute_all(plan.tasks, config.simulate, _workers(workers, config.execute.workers),
+                                   on_done=lambda: bar.advance(task))
+        result = summarise_execution(experiment, plan, outcomes)
+        path = REPORTS / "execution" / f"{experiment}.json"
+        atomic_text(path, json.dumps(result, indent=1, sort_keys=True))
+    except _errors() as err:
+        raise fail(str(err)) from None
+    console.print(f"recorded motion: {100 * result['recorded']['success']:.1f} % of {len(plan.recorded)} "
+                  "test episodes pass the check", highlight=False)
+    for name, entry in result["methods"].items():
+        kinds = ", ".join(f"{kind} {100 * v['success_mean']:.1f} %" for kind, v in entry["summary"].items())
+        console.print(f"{name}: executed successfully: {kinds}", highlight=False)
+    console.print(f"wrote {path}", highlight=False)
+
+
+def _workers(option: int | None, default: int) -> int:
+    chosen = default if option is None else option
+    return chosen or os.cpu_count() or 1
 
 
 def register(app: typer.Typer) -> None:
     """Add the learning commands to the ``pvae`` app."""
-    for command in (train, evaluate, describe, translate):
+    for command in (train, evaluate, execute, describe, translate):
         app.command()(command)

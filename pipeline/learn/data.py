@@ -150,7 +150,8 @@ def _read_info(root: Path) -> dict:
 def _read_episode_table(root: Path) -> list[dict]:
     path = episodes_table_path(root)
     columns = ["episode_index", "length", "pattern_index", "alternatives", "arrangement", "left_object",
-               "right_object", "action", "verb", "side", "speed", "repetition", "description"]
+               "right_object", "action", "verb", "side", "speed", "repetition", "description", "seed",
+               "left_shape", "left_colour", "right_shape", "right_colour"]
     try:
         rows = pq.read_table(path, columns=columns).to_pylist()
     except FileNotFoundError:

@@ -18,7 +18,8 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
-from pipeline.learn.data import EpisodeSet, Normaliser
+from pipeline.learn.data import EpisodeSet, Normaliser, encode
+from pipeline.learn.variants import KINDS, phrase, readable
 from pipeline.nets.pvae import PairedAutoencoders
 
 EVAL_SEED = 1234  # which alternative each episode is described with in language→* directions
@@ -44,16 +45,35 @@ def description_choice(episodes: EpisodeSet) -> np.ndarray:
     return table[episodes.episode_index]
 
 
-def language_input(model: PairedAutoencoders, episodes: EpisodeSet, rows: np.ndarray, choice: np.ndarray):
-    """The language encoder's input for episodes ``rows`` described by alternative ``choice``."""
+def language_input(model: PairedAutoencoders, episodes: EpisodeSet, rows: np.ndarray, choice: np.ndarray,
+                   texts: list[str] | None = None):
+    """The language encoder's input for episodes ``rows`` described by alternative ``choice`` (or by ``texts``)."""
     if hasattr(model.language_encoder, "tokenize"):
-        return model.language_encoder.tokenize([episodes.texts[r][c] for r, c in zip(rows, choice, strict=True)])
+        said = [texts[r] for r in rows] if texts is not None else [episodes.texts[r][c] for r, c in zip(rows, choice, strict=True)]
+        return model.language_encoder.tokenize(said)
+    if texts is not None:
+        return torch.tensor([[encode(texts[r], episodes.vocabulary) for r in rows]])
     return torch.from_numpy(episodes.tokens[rows, choice]).unsqueeze(0)
 
 
+def episode_descriptions(episodes: EpisodeSet, kind: str = "standard") -> list[str]:
+    """Each episode's evaluation alternative, said as description ``kind`` (Table 5)."""
+    choice = description_choice(episodes)
+    out = []
+    for texts, c, meta in zip(episodes.texts, choice, episodes.meta, strict=True):
+        target = meta["left_object" if meta["side"] == "left" else "right_object"]
+        shape = meta.get(f"{meta['side']}_shape")
+        out.append(phrase(kind, texts[c], shape if shape and shape != target else None))
+    return out
+
+
 @torch.no_grad()
-def translate(model: PairedAutoencoders, episodes: EpisodeSet, normaliser: Normaliser, kind: str) -> Translations:
-    """Run every direction on every episode (in batches); ``kind`` is the feature kind the model sees."""
+def translate(model: PairedAutoencoders, episodes: EpisodeSet, normaliser: Normaliser, kind: str,
+              texts: list[str] | None = None) -> Translations:
+    """Run every direction on every episode (in batches); ``kind`` is the feature kind the model sees.
+
+    The language side reads each episode's evaluation alternative, or ``texts`` (one per episode).
+    """
     model.eval()
     choice = description_choice(episodes)
     parts: dict[str, list[np.ndarray]] = {k: [] for k in Translations.__dataclass_fields__}
@@ -63,7 +83,7 @@ def translate(model: PairedAutoencoders, episodes: EpisodeSet, normaliser: Norma
         mask = torch.from_numpy(mask_all[rows]).unsqueeze(0)
         vision = torch.from_numpy(normaliser.vision(episodes.vision[kind][rows]) * mask_all[rows, :, None]).unsqueeze(0)
         joints = torch.from_numpy(normaliser.joints(episodes.joints[rows]) * mask_all[rows, :, None]).unsqueeze(0)
-        language_mean, _ = model.language_encoder(language_input(model, episodes, rows, choice[rows]))
+        language_mean, _ = model.language_encoder(language_input(model, episodes, rows, choice[rows], texts))
         action_mean, _ = model.encode_action(vision, joints, mask)
         first = joints[:, :, 0]
         outputs = {
@@ -125,6 +145,7 @@ def evaluate_run(weights, episodes: EpisodeSet) -> tuple[dict, dict[str, np.ndar
         translations = translate(model, subset, normaliser, sidecar["features"])
         metrics[side] = evaluate_side(translations, subset, normaliser)
         if side == "test":
+            metrics[side]["description_kinds"] = evaluate_kinds(model, subset, normaliser, sidecar["features"])
             latents = {"language": translations.language_latent, "action": translations.action_latent,
                        "episode_index": subset.episode_index,
                        **{key: np.array([m[key] for m in subset.meta]) for key in ("verb", "side", "speed")},
@@ -132,6 +153,24 @@ def evaluate_run(weights, episodes: EpisodeSet) -> tuple[dict, dict[str, np.ndar
                        "object": np.array([m["left_object" if m["side"] == "left" else "right_object"]
                                            for m in subset.meta])}
     return metrics, latents
+
+
+def description_kinds(model: PairedAutoencoders) -> list[str]:
+    """The Table 5 kinds a model can read: all with a pretrained encoder, the vocabulary-only ones otherwise."""
+    return [k for k in KINDS if hasattr(model.language_encoder, "tokenize") or readable(k)]
+
+
+def evaluate_kinds(model: PairedAutoencoders, episodes: EpisodeSet, normaliser: Normaliser, features: str) -> dict:
+    """language→language and language→action with the episodes described in each kind of Table 5."""
+    result = {}
+    for kind in description_kinds(model):
+        translations = translate(model, episodes, normaliser, features, episode_descriptions(episodes, kind))
+        correct = sentence_correct(translations.from_language, episodes)
+        errors = joint_errors(translations.joints_from_language, episodes, normaliser)
+        result[kind] = {"language_to_language": {"accuracy": float(correct.mean()), "true": int(correct.sum()),
+                                                 "false": int((~correct).sum())},
+                        "language_to_action": {k: errors[k] for k in ("mse", "nrmse")}}
+    return result
 
 
 def summarise(folds: dict[str, dict]) -> dict:
@@ -149,4 +188,19 @@ def summarise(folds: dict[str, dict]) -> dict:
                 entry["true"] = int(sum(f[side][direction]["true"] for f in folds.values()))
                 entry["false"] = int(sum(f[side][direction]["false"] for f in folds.values()))
             summary[side][direction] = entry
+    summary["test"]["description_kinds"] = _summarise_kinds([f["test"].get("description_kinds", {}) for f in folds.values()])
     return summary
+
+
+def _summarise_kinds(folds: list[dict]) -> dict:
+    """Mean and std over folds of each description kind's numbers (kinds every fold has)."""
+    kinds = [k for k in KINDS if folds and all(k in f for f in folds)]
+    out = {}
+    for kind in kinds:
+        accuracy = np.array([f[kind]["language_to_language"]["accuracy"] for f in folds])
+        nrmse = np.array([f[kind]["language_to_action"]["nrmse"] for f in folds])
+        out[kind] = {"language_to_language": {"accuracy_mean": float(accuracy.mean()), "accuracy_std": float(accuracy.std()),
+                                              "true": sum(f[kind]["language_to_language"]["true"] for f in folds),
+                                              "false": sum(f[kind]["language_to_language"]["false"] for f in folds)},
+                     "language_to_action": {"nrmse_mean": float(nrmse.mean()), "nrmse_std": float(nrmse.std())}}
+    return out

@@ -81,7 +81,7 @@ class EnsembleTrainer:
         self.bert = params.bert.model_dump() if runs[0].uses_bert else None
         self.model = self._initial_model().to(device)
         self.fused = device.type == "cpu" and params.train.fused and set_fused(self.model)
-        self.optimizer = torch.optim.Adam([p for p in self.model.parameters() if p.requires_grad], lr=runs[0].lr)
+        self.optimizer = torch.optim.Adam(self._param_groups(), lr=runs[0].lr)
         self.generators = [torch.Generator().manual_seed(run.seed) for run in runs]
         arrays = [run_arrays(run, episodes) for run in runs]
         self.vision = torch.from_numpy(np.stack([a["vision"] for a in arrays]))
@@ -105,6 +105,16 @@ class EnsembleTrainer:
                 state[name][e] = value[0]
         model.load_state_dict(state)
         return model
+
+    def _param_groups(self) -> list[dict]:
+        """The pretrained encoder's weights at ``bert.lr`` (a fine-tuning rate), everything else at the run's lr."""
+        trainable = [(n, p) for n, p in self.model.named_parameters() if p.requires_grad]
+        pretrained = [p for n, p in trainable if n.startswith("language_encoder.bert.")]
+        rest = [p for n, p in trainable if not n.startswith("language_encoder.bert.")]
+        groups = [{"params": rest, "scale": 1.0}]
+        if pretrained:
+            groups.append({"params": pretrained, "scale": self.params.bert.lr / self.runs[0].lr})
+        return groups
 
     def _bert_tokens(self) -> dict[str, torch.Tensor]:
         """Every alternative of every episode tokenised once: (N * 8, L)."""
@@ -156,7 +166,7 @@ class EnsembleTrainer:
 
     def step(self, step: int) -> dict[str, torch.Tensor]:
         for group in self.optimizer.param_groups:
-            group["lr"] = self.lr(step)
+            group["lr"] = self.lr(step) * group["scale"]
         self.model.train()
         # the global generator drives BERT's dropout: seeded per step, a resumed run draws the same masks
         torch.manual_seed(self.runs[0].seed * 100_003 + step)

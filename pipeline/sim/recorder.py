@@ -7,7 +7,7 @@ from dataclasses import dataclass
 import numpy as np
 import pybullet as p
 
-from pipeline.config import SimulateConfig
+from pipeline.config import CheckConfig, SimulateConfig
 from pipeline.episode import Episode, EpisodeRecord
 from pipeline.sim.actions import ActionSpec, draw_stroke, fingertip_path
 from pipeline.sim.robot import ARM_JOINTS, Robot, urdf_text
@@ -38,6 +38,17 @@ class CheckResult:
     target_displacement: float
     other_displacement: float
     passed: bool
+
+
+def check_outcome(action: ActionSpec, start: np.ndarray, end: np.ndarray, check: CheckConfig) -> CheckResult:
+    """Judge object poses (left, right) before and after: the target moved along the action's direction
+    by at least ``check.min_displacement`` and the other object by less than ``check.max_other_displacement``."""
+    target = 0 if action.side == "left" else 1
+    moved = end[:, :2] - start[:, :2]
+    along = float(moved[target] @ action.direction)
+    other = float(np.linalg.norm(end[1 - target, :3] - start[1 - target, :3]))
+    passed = along >= check.min_displacement and other <= check.max_other_displacement
+    return CheckResult(along, other, passed)
 
 
 class EpisodeRecorder:
@@ -75,7 +86,7 @@ class EpisodeRecorder:
         robot.reset(home)
         frames = self._execute(scene, camera, commands)
         end_poses = scene.object_poses()
-        check = self._check(spec.action, start_poses, end_poses, target)
+        check = check_outcome(spec.action, start_poses, end_poses, self.config.check)
         record = self._record(spec, seed, attempt, check, len(commands))
         episode = Episode(
             record=record, joint_commands=commands, joint_names=list(ARM_JOINTS),
@@ -102,22 +113,39 @@ class EpisodeRecorder:
             commands[t] = robot.solve_ik(point, home)
         return commands, path
 
-    def _execute(self, scene: Scene, camera: HeadCamera, commands: np.ndarray) -> dict[str, np.ndarray]:
-        """Observe, command, step physics; returns the recorded time series."""
+    def replay(self, arrangement: Arrangement, action: ActionSpec, seed: int, commands: np.ndarray,
+               render: bool = False) -> tuple[dict[str, np.ndarray], CheckResult]:
+        """Execute joint targets ``commands`` (T, 5) open-loop in the scene recorded with ``seed``.
+
+        The scene is rebuilt from the same random draws, so the objects stand exactly where they
+        stood in the recording; the outcome is judged by the recorder's own check. Physics only
+        unless ``render`` (then the camera frames come back too, for viewing).
+        """
+        cfg = self.config
+        scene = build_scene(self.client, arrangement, cfg.scene, np.random.default_rng(seed), cfg.physics.physics_hz)
+        scene.robot.reset(np.array(cfg.trajectory.home))
+        start = scene.object_poses()
+        frames = self._execute(scene, HeadCamera(scene, cfg.camera) if render else None, commands)
+        return frames, check_outcome(action, start, scene.object_poses(), cfg.check)
+
+    def _execute(self, scene: Scene, camera: HeadCamera | None, commands: np.ndarray) -> dict[str, np.ndarray]:
+        """Observe, command, step physics; returns the recorded time series (no images without a camera)."""
         phys = self.config.physics
         substeps = phys.physics_hz // phys.fps
         steps = len(commands)
         cam = self.config.camera
         out = {
             "times_ns": (np.arange(steps, dtype=np.int64) * 1_000_000_000) // phys.fps,
-            "images": np.empty((steps, cam.height, cam.width, 3), np.uint8),
             "joint_positions": np.empty((steps, len(ARM_JOINTS))),
             "joint_velocities": np.empty((steps, len(ARM_JOINTS))),
             "link_poses": np.empty((steps, len(scene.robot.links), 7)),
             "object_poses": np.empty((steps, 2, 7)),
         }
+        if camera is not None:
+            out["images"] = np.empty((steps, cam.height, cam.width, 3), np.uint8)
         for t in range(steps):
-            out["images"][t] = camera.render()
+            if camera is not None:
+                out["images"][t] = camera.render()
             out["joint_positions"][t], out["joint_velocities"][t] = scene.robot.joint_state()
             out["link_poses"][t] = scene.robot.link_poses()
             out["object_poses"][t] = scene.object_poses()
@@ -127,14 +155,6 @@ class EpisodeRecorder:
         for _ in range(round(phys.settle_s * phys.physics_hz)):
             p.stepSimulation(physicsClientId=scene.client)
         return out
-
-    def _check(self, action: ActionSpec, start: np.ndarray, end: np.ndarray, target: int) -> CheckResult:
-        moved = end[:, :2] - start[:, :2]
-        along = float(moved[target] @ action.direction)
-        other = float(np.linalg.norm(end[1 - target, :3] - start[1 - target, :3]))
-        check = self.config.check
-        passed = along >= check.min_displacement and other <= check.max_other_displacement
-        return CheckResult(along, other, passed)
 
     def _record(self, spec: EpisodeSpec, seed: int, attempt: int, check: CheckResult, steps: int) -> EpisodeRecord:
         arr = spec.arrangement

@@ -18,6 +18,7 @@ from pipeline.sim.objects import COLOUR_RGBA, SHAPES
 from pipeline.sim.robot import ARM_JOINTS, urdf_path
 
 CAMERA = "camera/head"
+RECORDED_CAMERA = "camera/recorded"
 ROBOT = "robot"
 OBJECTS = "world/objects"
 JOINTS = "joints"
@@ -139,6 +140,54 @@ def log_episode(rec, episode: ViewEpisode) -> None:
         rec.log(OBJECTS, rr.Boxes3D(half_sizes=sizes, centers=poses[:, :3], quaternions=poses[:, 3:],
                                     colors=colours, labels=[record["objects"]["left"]["word"],
                                                             record["objects"]["right"]["word"]]))
+
+
+def comparison_blueprint():
+    """Layout of an executed command: the executed scene, its camera beside the recorded one, joints."""
+    import rerun.blueprint as rrb
+
+    return rrb.Blueprint(
+        rrb.Horizontal(
+            rrb.Spatial3DView(name="executed", origin="/"),
+            rrb.Vertical(
+                rrb.Horizontal(rrb.Spatial2DView(name="camera, executed", origin=CAMERA),
+                               rrb.Spatial2DView(name="camera, recorded", origin=RECORDED_CAMERA)),
+                rrb.TimeSeriesView(name="joint angles (rad): executed, generated, recorded", origin=JOINTS),
+                rrb.TextDocumentView(name="description", origin=DESCRIPTION),
+                row_shares=[3, 3, 1],
+            ),
+            column_shares=[3, 2],
+        ),
+        collapse_panels=True,
+    )
+
+
+def record_comparison(executed: ViewEpisode, recorded: ViewEpisode, save: str | Path | None = None,
+                      spawn: bool = False):
+    """A recording of a generated motion executed in the simulator, with the recorded motion beside it.
+
+    ``executed.joint_commands`` are the generated joints; the recorded episode's camera and joint
+    angles are logged next to them (``camera/recorded``, ``joints/<joint>/recorded``).
+    """
+    import rerun as rr
+
+    rec = rr.RecordingStream("pvae", recording_id=f"executed-{recorded.record.get('episode_index', 0)}",
+                             send_properties=False)
+    if save is not None:
+        rec.save(str(save), default_blueprint=comparison_blueprint())
+    if spawn:
+        rec.spawn(default_blueprint=comparison_blueprint())
+    log_episode(rec, executed)
+    for name in ARM_JOINTS:
+        rec.log(f"{JOINTS}/{name}/recorded", rr.SeriesLines(names=f"{name} recorded", widths=1.0), static=True)
+    for t in range(recorded.num_frames):
+        rec.set_time("frame", sequence=t)
+        rec.set_time("sim_time", duration=t / recorded.fps)
+        rec.log(RECORDED_CAMERA, rr.Image(recorded.images[t]))
+        for i, name in enumerate(ARM_JOINTS):
+            rec.log(f"{JOINTS}/{name}/recorded", rr.Scalars(float(recorded.joint_positions[t, i])))
+    rec.flush()
+    return rec
 
 
 def _object_looks(record: dict[str, Any]) -> tuple[list, list]:

@@ -166,7 +166,7 @@ def test_an_ensemble_member_trains_as_it_would_alone(learn_data, tmp_path, metho
 
 
 def test_pvae_bert_trains_one_run_and_round_trips(learn_data, tmp_path):
-    params = make_params({"train.iterations": 2, "bert.freeze_layers": 4})
+    params = make_params({"train.iterations": 2, "bert.freeze_layers": 4, "bert.lr": 5e-5})
     episodes = load_experiment_data(params, "bert", learn_data)
     runs = plan_runs(params, "bert", episodes, folds=[0])
     groups = group_runs(plan_runs(params, "bert", episodes), True)
@@ -175,7 +175,7 @@ def test_pvae_bert_trains_one_run_and_round_trips(learn_data, tmp_path):
     assert all(np.isfinite(v) for v in result.final["pvae-bert/fold-0"].values())
     model, sidecar = load_member(runs[0].weights_path(tmp_path))
     assert sidecar["model_kind"] == "pvae-bert" and sidecar["bert"] == {"model": "", "pooling": "mean",
-                                                                       "freeze_layers": 4}
+                                                                       "freeze_layers": 4, "lr": 5e-5}
     assert type(model.language_encoder).__name__ == "BertLanguageEncoder"
     saved = load_file(runs[0].weights_path(tmp_path))
     assert _tensors_equal(model.state_dict(), saved)
@@ -186,6 +186,10 @@ def test_pvae_bert_trains_one_run_and_round_trips(learn_data, tmp_path):
     assert torch.equal(saved[frozen], trainer.model.state_dict()[frozen])  # frozen
     metrics, _ = evaluate_run(runs[0].weights_path(tmp_path), episodes)  # text in, through the tokenizer
     assert metrics["train"]["language_to_language"]["true"] + metrics["train"]["language_to_language"]["false"] == 3
+    trainer.step(0)  # the pretrained weights follow the schedule at bert.lr, the rest at the run's lr
+    rates = [group["lr"] for group in trainer.optimizer.param_groups]
+    factor = trainer.lr(0) / runs[0].lr
+    assert rates == pytest.approx([runs[0].lr * factor, params.bert.lr * factor]) and rates[0] != rates[1]
 
 
 def test_methods_with_features_of_different_widths_train_in_one_experiment(learn_data, tmp_path):

@@ -1,0 +1,171 @@
+"""Language→action, executed: each test item's generated trajectory run open-loop in its recorded scene.
+
+The paper judged language→action by joint error only. Here, for every trained run and every
+description kind it can read (:mod:`pipeline.learn.variants`), the joints the action decoder
+generates from the description (fed the recorded vision, as in evaluation) are mapped back to
+radians and executed as joint targets in the episode's scene, rebuilt from the episode's seed so the
+objects stand where they stood. The recorder's outcome check judges the result: the named object
+moved the named way by at least ``simulate.check.min_displacement``, the other stayed put.
+
+The recorded joint states executed the same way give the ceiling of the protocol ("recorded").
+"""
+
+from __future__ import annotations
+
+import multiprocessing as mp
+from collections.abc import Callable, Iterable, Iterator
+from dataclasses import dataclass
+
+import numpy as np
+
+from pipeline.config import Params, SimulateConfig
+from pipeline.learn.data import DataError, EpisodeSet, Normaliser
+
+
+@dataclass(frozen=True)
+class Outcome:
+    """The check of one executed trajectory."""
+
+    passed: bool
+    target_displacement: float  # along the commanded direction (m)
+    other_displacement: float  # of the other object (m)
+
+
+def scene_task(meta: dict, joints: np.ndarray) -> tuple:
+    """What a simulator process needs to execute ``joints`` (T, 5) in the scene of episode ``meta``."""
+    if meta.get("seed") is None or meta.get("left_shape") is None:
+        raise DataError(f"episode {meta.get('episode_index')}: no recorded scene (seed and object shapes); "
+                        "only simulated datasets can be executed, not an imported corpus")
+    objects = tuple((meta[f"{s}_object"], meta[f"{s}_shape"], meta[f"{s}_colour"]) for s in ("left", "right"))
+    return objects, (meta["verb"], meta["side"], meta["speed"]), int(meta["seed"]), np.asarray(joints, np.float64)
+
+
+def execute_all(tasks: Iterable[tuple], config: SimulateConfig, workers: int = 1,
+                on_done: Callable[[], None] | None = None) -> list[Outcome]:
+    """Execute every task (from :func:`scene_task`), in order; ``workers`` simulator processes."""
+    tasks = list(tasks)
+    results = []
+    for outcome in _run(tasks, config, workers):
+        results.append(outcome)
+        if on_done:
+            on_done()
+    return results
+
+
+def _run(tasks: list[tuple], config: SimulateConfig, workers: int) -> Iterator[Outcome]:
+    if workers <= 1 or len(tasks) < 2:
+        _init(config)
+        yield from map(_execute, tasks)
+        return
+    with mp.get_context("spawn").Pool(workers, initializer=_init, initargs=(config,)) as pool:
+        yield from pool.imap(_execute, tasks, chunksize=8)
+
+
+_recorder = None
+
+
+def _init(config: SimulateConfig) -> None:
+    global _recorder
+    from pipeline.sim.recorder import EpisodeRecorder
+
+    if _recorder is None:
+        _recorder = EpisodeRecorder(config)
+
+
+def _execute(task: tuple, render: bool = False) -> Outcome:
+    return _replay(_recorder, task, render)[1]
+
+
+def _replay(recorder, task: tuple, render: bool) -> tuple[dict[str, np.ndarray], Outcome]:
+    from pipeline.sim.actions import ActionSpec
+    from pipeline.sim.objects import ObjectSpec
+    from pipeline.sim.scene import Arrangement
+
+    objects, action, seed, joints = task
+    arrangement = Arrangement(*(ObjectSpec(*o) for o in objects))
+    frames, check = recorder.replay(arrangement, ActionSpec(*action), seed, joints, render=render)
+    return frames, Outcome(check.passed, round(check.target_displacement, 6), round(check.other_displacement, 6))
+
+
+def execute_one(config: SimulateConfig, meta: dict, joints: np.ndarray, render: bool = False
+                ) -> tuple[dict[str, np.ndarray], Outcome]:
+    """Execute ``joints`` (T, 5) in the scene of episode ``meta``, judged as that episode's action;
+    with ``render``, the camera frames come back too."""
+    from pipeline.sim.recorder import EpisodeRecorder
+
+    with EpisodeRecorder(config) as recorder:
+        return _replay(recorder, scene_task(meta, joints), render)
+
+
+def generated_joints(scaled: np.ndarray, episodes: EpisodeSet, normaliser: Normaliser) -> list[np.ndarray]:
+    """Decoder outputs (N, T, J) in [-1, 1] -> each episode's trajectory in radians, cut to its length."""
+    joints = normaliser.joints_back(scaled)
+    return [joints[i, :length] for i, length in enumerate(episodes.lengths)]
+
+
+def recorded_joints(episodes: EpisodeSet) -> list[np.ndarray]:
+    """The recorded joint states of each episode (the ceiling: the motion that was demonstrated)."""
+    return [episodes.joints[i, :length] for i, length in enumerate(episodes.lengths)]
+
+
+def tally(outcomes: list[Outcome]) -> dict:
+    """Success rate and counts of a list of outcomes."""
+    passed = np.array([o.passed for o in outcomes], bool)
+    return {"success": float(passed.mean()) if len(passed) else 0.0, "true": int(passed.sum()),
+            "false": int((~passed).sum()),
+            "target_displacement_mean": round(float(np.mean([o.target_displacement for o in outcomes] or [0])), 6)}
+
+
+@dataclass
+class ExecutionPlan:
+    """Every trajectory to execute, and which (method, fold, kind) or recorded item each one is."""
+
+    tasks: list[tuple]
+    labels: list[tuple[str, int, str]]  # (method, fold, kind); method "" = the recorded motion
+    recorded: list[int]  # episode indices of the test items
+
+
+def execution_plan(params: Params, experiment: str, episodes: EpisodeSet) -> ExecutionPlan:
+    """Generate every trained run's test trajectories (each readable description kind) and the recorded ones."""
+    from pipeline.learn.checkpoint import load_member, normaliser_of
+    from pipeline.learn.evaluate import description_kinds, episode_descriptions, translate
+    from pipeline.learn.runs import plan_runs
+
+    plan = ExecutionPlan([], [], [])
+    seen: set[int] = set()
+    for run in plan_runs(params, experiment, episodes):
+        model, sidecar = load_member(run.weights_path())
+        normaliser = normaliser_of(sidecar)
+        test = episodes.subset(np.array(sidecar["test_episodes"], np.int64))
+        for kind in description_kinds(model):
+            scaled = translate(model, test, normaliser, sidecar["features"], episode_descriptions(test, kind))
+            for meta, joints in zip(test.meta, generated_joints(scaled.joints_from_language, test, normaliser),
+                                    strict=True):
+                plan.tasks.append(scene_task(meta, joints))
+                plan.labels.append((run.method, run.fold, kind))
+        for meta, joints in zip(test.meta, recorded_joints(test), strict=True):
+            if meta["episode_index"] not in seen:  # each test episode once, whichever run holds it out
+                seen.add(meta["episode_index"])
+                plan.tasks.append(scene_task(meta, joints))
+                plan.labels.append(("", -1, "recorded"))
+                plan.recorded.append(int(meta["episode_index"]))
+    return plan
+
+
+def summarise_execution(experiment: str, plan: ExecutionPlan, outcomes: list[Outcome]) -> dict:
+    """Success per method, fold and kind; mean and std over folds; the recorded motion's ceiling."""
+    groups: dict[tuple[str, int, str], list[Outcome]] = {}
+    for label, outcome in zip(plan.labels, outcomes, strict=True):
+        groups.setdefault(label, []).append(outcome)
+    result: dict = {"experiment": experiment, "recorded": tally(groups.pop(("", -1, "recorded"), [])), "methods": {}}
+    for (method, fold, kind), items in groups.items():
+        entry = result["methods"].setdefault(method, {"folds": {}, "summary": {}})
+        entry["folds"].setdefault(f"fold-{fold}", {})[kind] = tally(items)
+    for entry in result["methods"].values():
+        kinds = list(next(iter(entry["folds"].values())))
+        for kind in kinds:
+            rates = np.array([f[kind]["success"] for f in entry["folds"].values()])
+            entry["summary"][kind] = {"success_mean": float(rates.mean()), "success_std": float(rates.std()),
+                                      "true": sum(f[kind]["true"] for f in entry["folds"].values()),
+                                      "false": sum(f[kind]["false"] for f in entry["folds"].values())}
+    return result

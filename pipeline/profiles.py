@@ -1,0 +1,73 @@
+"""Profiles: named sets of overrides of ``params.yaml`` (``profiles/<name>.yaml``).
+
+A profile runs the same pipeline at another size. ``pvae profile quick`` prints the
+``dvc exp run -S key=value ...`` command that runs it as a DVC experiment (the workspace's
+params stay the paper's protocol); ``--write FILE`` writes the merged params instead.
+Every override is validated against the params' schema before anything is printed or written.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from pipeline.config import ConfigError, parse_params
+
+PROFILES = Path("profiles")
+
+
+def load_profile(name: str, folder: Path = PROFILES) -> dict[str, Any]:
+    """The overrides of profile ``name``, as a nested mapping."""
+    path = folder / f"{name}.yaml"
+    if not path.exists():
+        known = ", ".join(sorted(p.stem for p in folder.glob("*.yaml"))) or "none"
+        raise ConfigError(f"profile {name!r}: no {path} (profiles: {known})")
+    try:
+        overrides = yaml.safe_load(path.read_text()) or {}
+    except yaml.YAMLError as err:
+        raise ConfigError(f"{path}: not valid YAML: {err}") from None
+    if not isinstance(overrides, dict):
+        raise ConfigError(f"{path}: the top level must be a mapping of params sections")
+    return overrides
+
+
+def merged(params: dict[str, Any], overrides: dict[str, Any]) -> dict[str, Any]:
+    """``params`` with ``overrides`` merged in, mapping by mapping (lists and values replace)."""
+    out = dict(params)
+    for key, value in overrides.items():
+        if isinstance(value, dict) and isinstance(out.get(key), dict):
+            out[key] = merged(out[key], value)
+        else:
+            out[key] = value
+    return out
+
+
+def apply_profile(params_path: Path, name: str, folder: Path = PROFILES) -> dict[str, Any]:
+    """The params of ``params_path`` with profile ``name`` applied, validated."""
+    raw = yaml.safe_load(params_path.read_text()) or {}
+    result = merged(raw, load_profile(name, folder))
+    parse_params(result, source=f"{params_path} + profile {name}")
+    return result
+
+
+def flags(overrides: dict[str, Any], prefix: str = "") -> list[str]:
+    """``-S key=value`` arguments of ``dvc exp run`` for every leaf of ``overrides``."""
+    out = []
+    for key, value in overrides.items():
+        dotted = f"{prefix}{key}"
+        if isinstance(value, dict):
+            out += flags(value, f"{dotted}.")
+        else:
+            out += ["-S", f"{dotted}={_hydra(value)}"]
+    return out
+
+
+def _hydra(value: Any) -> str:
+    """A value in the override grammar of ``dvc exp run -S`` (lists as ``[a,b]``)."""
+    if isinstance(value, list):
+        return "[" + ",".join(_hydra(v) for v in value) + "]"
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    return str(value)
