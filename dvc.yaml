@@ -157,3 +157,25 @@ stages:
             cache: false
         - reports/timings/execute-${key}.json:
             cache: false
+
+  report:
+    cmd: pvae report
+    deps:
+      - params.yaml
+      - reports/metrics
+      - reports/execution
+      - reports/latents
+      - reports/timings
+      - reports/train
+      - reports/cae
+      - models/exp2
+      - data/lerobot
+      - data/features
+      - pipeline/report
+    outs:
+      - reports/report.md:
+          cache: false
+      - reports/report.html:
+          cache: false
+      - reports/figures:
+          cache: false

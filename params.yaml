@@ -109,7 +109,7 @@ methods:
   prae-regular: {model: prae, features: regular}
   pvae-regular: {model: pvae, features: regular}
   pvae-cs: {model: pvae, features: channel_separated}
-  pvae-bert-cs: {model: pvae-bert, features: channel_separated}
+  pvae-bert-cs: {model: pvae-bert, features: channel_separated, iterations: 1000}
 
 experiments:
   exp1a:                   # 3 colours (primary group)

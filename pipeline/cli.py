@@ -361,6 +361,25 @@ def _dataset_overrides(dataset, objects, named_by, arrangement, repetitions, see
 
 
 @app.command()
+def report(params: ParamsOption = Path("params.yaml")) -> None:
+    """Render reports/report.md and the self-contained reports/report.html: our tables and figures beside the paper's."""
+    import yaml
+
+    from pipeline.learn.data import DataError
+    from pipeline.report.build import make_figures, write_report
+    from pipeline.report.study import ReportError, load_study
+
+    try:
+        config = load_params(params)
+        text = params.read_text()
+        study = load_study(yaml.safe_load(text), text)
+        md, html = write_report(study, make_figures(config))
+    except (ConfigError, ReportError, DataError) as err:
+        raise _fail(str(err)) from None
+    console.print(f"wrote {md} and {html}", highlight=False)
+
+
+@app.command()
 def profile(
     name: Annotated[str, typer.Argument(help="a profile in profiles/, e.g. quick")],
     write: Annotated[Path | None, typer.Option("--write", help="write the merged params to this file instead")] = None,

@@ -6,6 +6,8 @@ datasets:
   shapes: {repetitions: 1}
 cae: {iterations: 100}
 train: {iterations: 100, warmup: 20, checkpoint_every: 1000}
+methods:
+  pvae-bert-cs: {iterations: 200}
 experiments:
   exp1a: {folds: 2}
   exp1b: {folds: 2}

@@ -1,0 +1,80 @@
+"""Everything the report shows, read from the pipeline's outputs (no training or simulation here)."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from pipeline.timing import read_timings
+
+EXPERIMENTS_1 = ("exp1a", "exp1b", "exp1c")
+
+
+class ReportError(ValueError):
+    """A pipeline output the report needs is missing or unreadable; the message names it."""
+
+
+@dataclass
+class Study:
+    """The pipeline's outputs, by stage."""
+
+    metrics: dict[str, dict]  # experiment -> reports/metrics/<exp>.json
+    execution: dict[str, dict]  # experiment -> reports/execution/<exp>.json
+    probes: dict[tuple[str, str], dict]  # (dataset, kind) -> probe.json
+    datasets: dict[str, dict]  # dataset -> statistics
+    timings: list[dict]
+    params_text: str
+    code_version: str
+    experiments: dict[str, dict] = field(default_factory=dict)  # experiment -> its params entry
+
+
+def load_study(params: dict, params_text: str, root: Path = Path(".")) -> Study:
+    """Read every output the report uses; a missing one is a :class:`ReportError` naming the stage to run."""
+    reports = root / "reports"
+    experiments = params.get("experiments", {})
+    metrics = {name: _json(reports / "metrics" / f"{name}.json", f"pvae evaluate {name}") for name in experiments}
+    execution = {name: _json(reports / "execution" / f"{name}.json", f"pvae execute {name}") for name in experiments}
+    probes = {}
+    for dataset in params.get("datasets", {}):
+        for kind in ("regular", "channel_separated"):
+            path = reports / "cae" / dataset / kind / "probe.json"
+            if path.exists():
+                probes[(dataset, kind)] = _json(path, f"pvae cae extract {dataset} --kind {kind}")
+    datasets = {name: dataset_statistics(root, name) for name in params.get("datasets", {})}
+    return Study(metrics, execution, probes, datasets, read_timings(reports / "timings"), params_text,
+                 code_version(root), experiments)
+
+
+def dataset_statistics(root: Path, name: str) -> dict:
+    """Episodes, frames, re-draws and size of a simulated and converted dataset."""
+    info = _json(root / "data" / "lerobot" / name / "meta" / "info.json", f"pvae convert {name}")
+    manifest_path = root / "data" / "raw" / name / "manifest.json"
+    manifest = json.loads(manifest_path.read_text()) if manifest_path.exists() else {}
+    size = sum(p.stat().st_size for p in (root / "data" / "lerobot" / name).rglob("*") if p.is_file())
+    return {"episodes": info.get("total_episodes"), "frames": info.get("total_frames"), "fps": info.get("fps"),
+            "objects": info.get("pvae", {}).get("vocabulary", [])[1:], "size_mb": round(size / 1e6, 1),
+            "redraws": manifest.get("total_redraws"), "patterns": manifest.get("num_patterns"),
+            "vocabulary_size": len(info.get("pvae", {}).get("vocabulary", []))}
+
+
+def code_version(root: Path) -> str:
+    """The git commit the outputs were made with (``+ local changes`` when the tree differs)."""
+    try:
+        commit = subprocess.run(["git", "rev-parse", "--short=12", "HEAD"], cwd=root, capture_output=True,
+                                text=True, check=True).stdout.strip()
+        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no", "--", "pipeline", "dvc.yaml"],
+                               cwd=root, capture_output=True, text=True, check=True).stdout.strip()
+    except (OSError, subprocess.CalledProcessError):
+        return "unknown (not a git checkout)"
+    return commit + (" + local changes to the code" if dirty else "")
+
+
+def _json(path: Path, stage: str) -> dict:
+    try:
+        return json.loads(path.read_text())
+    except FileNotFoundError:
+        raise ReportError(f"{path}: missing; run `{stage}` (or `dvc repro`) first") from None
+    except json.JSONDecodeError as err:
+        raise ReportError(f"{path}: not valid JSON ({err})") from None

@@ -1,0 +1,147 @@
+"""The report's tables as Markdown: ours beside the paper's, with the difference in points."""
+
+from __future__ import annotations
+
+from pipeline.learn.variants import KINDS, TITLES
+from pipeline.report import paper
+from pipeline.report.study import EXPERIMENTS_1, Study
+
+
+def markdown_table(headers: list[str], rows: list[list[str]]) -> str:
+    """A GitHub-flavoured Markdown table."""
+    lines = ["| " + " | ".join(headers) + " |", "|" + "|".join("---" for _ in headers) + "|"]
+    lines += ["| " + " | ".join(row) + " |" for row in rows]
+    return "\n".join(lines)
+
+
+def pct(value: float | None, std: float | None = None) -> str:
+    if value is None:
+        return "–"
+    return f"{value:.2f} ± {std:.2f} %" if std is not None else f"{value:.2f} %"
+
+
+def diff(ours: float | None, theirs: float | None) -> str:
+    if ours is None or theirs is None:
+        return "–"
+    return f"{ours - theirs:+.2f}"
+
+
+def _a2l(study: Study, experiment: str, method: str, side: str) -> tuple[float, float] | None:
+    entry = study.metrics.get(experiment, {}).get("methods", {}).get(method)
+    if entry is None:
+        return None
+    a2l = entry["summary"][side]["action_to_language"]
+    return 100 * a2l["accuracy_mean"], 100 * a2l["accuracy_std"]
+
+
+def table3(study: Study) -> str:
+    """Action→language accuracy (train / test, mean ± std over folds) for Experiments 1a–1c."""
+    rows = []
+    for method, published in paper.TABLE3.items():
+        for experiment in EXPERIMENTS_1:
+            for side in ("train", "test"):
+                ours = _a2l(study, experiment, method, side)
+                mean, std = published[experiment][side]
+                rows.append([paper.METHOD_TITLES[method], paper.EXPERIMENT_TITLES[experiment], side,
+                             pct(*ours) if ours else "–", pct(mean, std), diff(ours[0] if ours else None, mean)])
+    return markdown_table(["method", "experiment", "split", "ours", "paper", "ours − paper (points)"], rows)
+
+
+def table4(study: Study) -> str:
+    """PVAE vs PVAE-BERT on Experiment 2's test set: accuracy with true – false counts, and joint error."""
+    rows = []
+    methods = study.metrics.get("exp2", {}).get("methods", {})
+    for method, published in paper.TABLE4.items():
+        test = methods.get(method, {}).get("summary", {}).get("test")
+        for direction, title in (("action_to_language", "action→language"),
+                                 ("language_to_language", "language→language")):
+            theirs, t_true, t_false = published[direction]
+            if test:
+                ours = 100 * test[direction]["accuracy_mean"]
+                cell = f"{ours:.2f} % ({test[direction]['true']} – {test[direction]['false']})"
+            else:
+                ours, cell = None, "–"
+            rows.append([paper.METHOD_TITLES[method], title, cell, f"{theirs:.2f} % ({t_true} – {t_false})",
+                         diff(ours, theirs)])
+        if test:
+            l2a = test["language_to_action"]
+            rows.append([paper.METHOD_TITLES[method], "language→action", f"nRMSE {l2a['nrmse_mean']:.4f}, "
+                         f"MSE {l2a['mse_mean']:.5f}", "“very close to zero” (MSE, not given)", "–"])
+    return markdown_table(["method", "direction", "ours, test (T – F)", "paper, test (T – F)", "ours − paper"], rows)
+
+
+def table5(study: Study) -> str:
+    """PVAE-BERT (and PVAE where it can read the words) per kind of description."""
+    methods = study.metrics.get("exp2", {}).get("methods", {})
+    execution = study.execution.get("exp2", {}).get("methods", {})
+    rows = []
+    for kind in KINDS:
+        row = [TITLES[kind], f"`{example(kind)}`"]
+        for method in ("pvae-bert-cs", "pvae-cs"):
+            kinds = methods.get(method, {}).get("summary", {}).get("test", {}).get("description_kinds", {})
+            executed = execution.get(method, {}).get("summary", {}).get(kind)
+            if kind in kinds:
+                l2l = kinds[kind]["language_to_language"]
+                row += [f"{100 * l2l['accuracy_mean']:.2f} % ({l2l['true']} – {l2l['false']})",
+                        f"{kinds[kind]['language_to_action']['nrmse_mean']:.4f}",
+                        f"{100 * executed['success_mean']:.1f} %" if executed else "–"]
+            else:
+                row += ["cannot read the words", "–", "–"]
+            if method == "pvae-bert-cs":
+                ours = 100 * kinds[kind]["language_to_language"]["accuracy_mean"] if kind in kinds else None
+                row += [pct(paper.TABLE5[kind]), diff(ours, paper.TABLE5[kind])]
+        rows.append(row)
+    headers = ["kind", "example", "PVAE-BERT language→language", "nRMSE", "executed", "paper", "ours − paper",
+               "PVAE language→language", "nRMSE", "executed"]
+    return markdown_table(headers, rows)
+
+
+def example(kind: str) -> str:
+    from pipeline.learn.variants import phrase
+
+    return phrase(kind, "push blue slowly", "cube")
+
+
+def execution_table(study: Study) -> str:
+    """Language→action executed in the simulator (standard descriptions), beside the joint error."""
+    rows = []
+    for experiment, result in study.execution.items():
+        recorded = result["recorded"]
+        rows.append([paper.EXPERIMENT_TITLES.get(experiment, experiment), "recorded motion (ceiling)",
+                     f"{100 * recorded['success']:.1f} % ({recorded['true']} – {recorded['false']})", "–"])
+        for method, entry in result["methods"].items():
+            standard = entry["summary"].get("standard")
+            test = study.metrics.get(experiment, {}).get("methods", {}).get(method, {}).get("summary", {}).get("test")
+            nrmse = f"{test['language_to_action']['nrmse_mean']:.4f}" if test else "–"
+            cell = (f"{100 * standard['success_mean']:.1f} ± {100 * standard['success_std']:.1f} % "
+                    f"({standard['true']} – {standard['false']})") if standard else "–"
+            rows.append(["", paper.METHOD_TITLES.get(method, method), cell, nrmse])
+    return markdown_table(["experiment", "motion", "executed successfully (T – F)", "language→action nRMSE"], rows)
+
+
+def probe_table(study: Study) -> str:
+    """Nearest-centroid object probe on the CAE features (chance 1/6)."""
+    rows = []
+    for (dataset, kind), probe in sorted(study.probes.items()):
+        rows.append([dataset, kind.replace("_", "-"), *(f"{probe.get(k, float('nan')):.3f}"
+                                                       for k in _probe_keys(probe))])
+    keys = _probe_keys(next(iter(study.probes.values()))) if study.probes else []
+    return markdown_table(["dataset", "CAE", *keys], rows)
+
+
+def _probe_keys(probe: dict) -> list[str]:
+    return [k for k in ("left_accuracy", "right_accuracy", "mean_accuracy", "left_chance") if k in probe]
+
+
+def dataset_table(study: Study) -> str:
+    rows = [[name, str(s["episodes"]), str(s["frames"]), str(s["patterns"]), str(s["redraws"]),
+             str(s["vocabulary_size"]), f"{s['size_mb']} MB"] for name, s in study.datasets.items()]
+    return markdown_table(["dataset", "episodes", "frames", "patterns", "re-draws", "vocabulary", "size"], rows)
+
+
+def timing_table(study: Study) -> tuple[str, float]:
+    """Each step's wall time and share of the total; the total (the sum over stages)."""
+    total = sum(t["seconds"] for t in study.timings)
+    rows = [[t["step"], f"{t['seconds'] / 60:.1f}", f"{100 * t['seconds'] / total:.1f} %"] for t in study.timings]
+    rows.append(["**total**", f"**{total / 60:.1f}**", "100 %"])
+    return markdown_table(["stage", "minutes", "share"], rows), total

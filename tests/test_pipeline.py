@@ -1,0 +1,72 @@
+"""The whole ``dvc repro`` on the tiny profile, in a temporary copy of the repository.
+
+Runs every stage for real (simulation, conversion, both CAEs, PRAE / PVAE / PVAE-BERT training,
+evaluation, execution in the simulator, the report) at the smallest size, then checks that every
+output DVC records exists and that the report has every table and figure.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import yaml
+
+REPO = Path(__file__).resolve().parents[1]
+SECTIONS = ("Table 3", "Table 4", "Table 5", "executed in the simulator", "Figure 4", "Figure 5",
+            "Wall time of each stage", "Datasets", "object probe", "## Params")
+
+
+def _copy_repository(target: Path) -> None:
+    """Tracked and untracked (not ignored) files, without the committed outputs of a previous run."""
+    listed = subprocess.run(["git", "ls-files", "-co", "--exclude-standard"], cwd=REPO, check=True,
+                            capture_output=True, text=True).stdout.splitlines()
+    for name in listed:
+        if name.startswith("reports/") or name == "dvc.lock" or not (REPO / name).is_file():
+            continue
+        (target / name).parent.mkdir(parents=True, exist_ok=True)
+        shutil.copy2(REPO / name, target / name)
+    subprocess.run(["git", "init", "-q"], cwd=target, check=True)
+
+
+def _run(args: list[str], cwd: Path) -> subprocess.CompletedProcess:
+    env = {**os.environ, "PATH": f"{Path(sys.executable).parent}{os.pathsep}{os.environ['PATH']}"}
+    return subprocess.run(args, cwd=cwd, env=env, capture_output=True, text=True)
+
+
+def test_dvc_repro_on_the_tiny_profile_makes_every_output_and_the_report(tmp_path):
+    repo = tmp_path / "repo"
+    _copy_repository(repo)
+    assert _run(["pvae", "profile", "tiny", "--write", "params.yaml"], repo).returncode == 0
+    result = _run(["dvc", "repro"], repo)
+    assert result.returncode == 0, result.stdout[-4000:] + result.stderr[-4000:]
+
+    lock = yaml.safe_load((repo / "dvc.lock").read_text())
+    outputs = [out["path"] for stage in lock["stages"].values() for out in stage.get("outs", [])]
+    assert len(lock["stages"]) >= 25 and outputs
+    missing = [path for path in outputs if not (repo / path).exists()]
+    assert not missing, missing
+    status = _run(["dvc", "status"], repo)
+    assert "up to date" in status.stdout, status.stdout
+
+    report = (repo / "reports" / "report.md").read_text()
+    for section in SECTIONS:
+        assert section in report, section
+    for image in ("figure4.png", "figure5-pvae-cs.png", "figure5-pvae-bert-cs.png", "loss.png"):
+        assert (repo / "reports" / "figures" / image).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n", image
+    html = (repo / "reports" / "report.html").read_text()
+    assert "data:image/png;base64," in html and "<table>" in html and 'src="figures/' not in html
+
+    metrics = json.loads(_run(["dvc", "metrics", "show", "--json"], repo).stdout)
+    shown = json.dumps(metrics)
+    for name in ("reports/metrics/exp2.json", "reports/execution/exp1a.json", "reports/timings/train-exp1b.json"):
+        assert name in shown, name
+    execution = json.loads((repo / "reports" / "execution" / "exp2.json").read_text())
+    assert set(execution["methods"]["pvae-bert-cs"]["summary"]) == {
+        "standard", "changed_word_order", "full_command", "please_full_command", "full_command_please",
+        "changed_order_full_command_please", "polite_request"}
+    assert execution["recorded"]["success"] == 1.0  # the recorded motion, replayed, always does its job
