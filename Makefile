@@ -3,7 +3,7 @@ PY ?= python3.11
 VENV ?= .venv
 BIN := $(VENV)/bin
 
-.PHONY: setup repro test lint bench
+.PHONY: setup repro quick test lint bench
 
 $(BIN)/python:
 	$(PY) -m venv $(VENV)
@@ -16,6 +16,10 @@ setup: $(BIN)/python
 
 repro: setup
 	PATH="$(abspath $(BIN)):$$PATH" $(BIN)/dvc repro
+
+# The same pipeline at a smaller size, as a DVC experiment (profiles/quick.yaml; params.yaml untouched).
+quick: setup
+	PATH="$(abspath $(BIN)):$$PATH"; eval "$$($(BIN)/pvae profile quick)"
 
 test: setup
 	$(BIN)/python -m pytest -q

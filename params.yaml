@@ -60,7 +60,7 @@ convert:
   image_stats_every: 5     # image stats (stats.json) from every 5th frame, as LeRobot samples; 1 = all
 
 cae:
-  iterations: 1000         # Adam steps per CAE (chosen from the measured loss curves, docs/vision.md)
+  iterations: 600          # Adam steps per CAE: the loss changes by < 0.1 % from step 600 to 1,000 (docs/vision.md)
   batch_size: 100
   lr: 0.001
   frames_per_episode: 8    # evenly spaced training frames per episode; 0 = every frame

@@ -65,6 +65,14 @@ def test_dvc_repro_on_the_tiny_profile_makes_every_output_and_the_report(tmp_pat
     shown = json.dumps(metrics)
     for name in ("reports/metrics/exp2.json", "reports/execution/exp1a.json", "reports/timings/train-exp1b.json"):
         assert name in shown, name
+    # an edit of the learning rate reruns training and what follows, never the simulation or the CAEs
+    params = yaml.safe_load((repo / "params.yaml").read_text())
+    params["train"]["lr"] = 0.002
+    (repo / "params.yaml").write_text(yaml.safe_dump(params, sort_keys=False))
+    stale = set(json.loads(_run(["dvc", "status", "--json"], repo).stdout))
+    assert {"train@exp1a", "train@exp2"} <= stale, stale
+    assert all(name.split("@")[0] in {"train", "evaluate", "execute", "report"} for name in stale), stale
+
     execution = json.loads((repo / "reports" / "execution" / "exp2.json").read_text())
     assert set(execution["methods"]["pvae-bert-cs"]["summary"]) == {
         "standard", "changed_word_order", "full_command", "please_full_command", "full_command_please",

@@ -31,11 +31,13 @@ def figure4_traces(experiment: str, episodes, models: Path = Path("models")) -> 
     test = set(loaded["bert"][1]["test_episodes"])
 
     def pick(action: str) -> int:
-        rows = [i for i, m in enumerate(episodes.meta) if m["action"] == action]
-        if not rows:
-            raise ReportError(f"dataset {episodes.dataset}: no {action} episode for Figure 4")
-        held_out = [i for i in rows if int(episodes.episode_index[i]) in test]
-        return (held_out or rows)[0]
+        """A held-out episode of ``action`` (else any; else the same verb and side at another speed)."""
+        for wanted in (action, action.rsplit("-", 1)[0]):
+            rows = [i for i, m in enumerate(episodes.meta) if m["action"].startswith(wanted)]
+            held_out = [i for i in rows if int(episodes.episode_index[i]) in test]
+            if rows:
+                return (held_out or rows)[0]
+        raise ReportError(f"dataset {episodes.dataset}: no {action} episode for Figure 4")
 
     def generate(key: str, row: int, kind: str = "standard") -> np.ndarray:
         model, sidecar = loaded[key]
@@ -47,10 +49,11 @@ def figure4_traces(experiment: str, episodes, models: Path = Path("models")) -> 
     traces = {}
     for name, action in (("push", "PUSH-LEFT-SLOWLY"), ("pull", "PULL-LEFT-SLOWLY")):
         row = pick(action)
-        traces[name] = {"truth": episodes.joints[row, :int(episodes.lengths[row])],
+        traces[name] = {"truth": episodes.joints[row, :int(episodes.lengths[row])], "action": episodes.meta[row]["action"],
                         "bert": generate("bert", row), "pvae": generate("pvae", row)}
     pull = pick("PULL-LEFT-SLOWLY")
     traces["variants"] = {kind: generate("bert", pull, kind) for kind in figures.FIGURE4_VARIANTS}
+    traces["variants_action"] = episodes.meta[pull]["action"]
     return traces
 
 
@@ -63,7 +66,7 @@ def render_markdown(study: Study, images: dict[str, str]) -> str:
         f"The stages took **{total / 60:.1f} minutes** of wall time in all (the sum of every stage's own time, "
         f"measured by the stage; {_machine(study)}). Percentages are sentence-level accuracies; "
         "differences are ours minus the paper's, in percentage points.",
-        "## Table 3: action→language, Experiments 1a–1c (4-fold cross-validation, mean ± std)",
+        f"## Table 3: action→language, Experiments 1a–1c ({_folds(study)}-fold cross-validation, mean ± std)",
         tables.table3(study),
         "## Table 4: PVAE vs PVAE-BERT, Experiment 2 (the paper's split)",
         tables.table4(study),
@@ -98,6 +101,11 @@ def render_markdown(study: Study, images: dict[str, str]) -> str:
         "```yaml\n" + study.params_text.rstrip() + "\n```",
     ]
     return "\n\n".join(s for s in sections if s) + "\n"
+
+
+def _folds(study: Study) -> str:
+    folds = sorted({str(study.experiments.get(e, {}).get("folds", 4)) for e in ("exp1a", "exp1b", "exp1c")})
+    return "/".join(folds)
 
 
 def _machine(study: Study) -> str:

@@ -34,13 +34,14 @@ def save(fig, path: Path) -> Path:
 def figure4(traces: dict, joint_names: list[str], path: Path) -> Path:
     """Ground truth vs generated joints (PUSH- and PULL-LEFT-SLOWLY), error per step, description variants.
 
-    ``traces``: ``push`` / ``pull`` -> {"truth": (T, J), "bert": (T, J), "pvae": (T, J)} and
-    ``variants`` -> {kind: (T, J)} (PVAE-BERT, PULL-LEFT-SLOWLY), joints in radians.
+    ``traces``: ``push`` / ``pull`` -> {"truth": (T, J), "bert": (T, J), "pvae": (T, J), "action": name},
+    ``variants`` -> {kind: (T, J)} (PVAE-BERT) of action ``variants_action``; joints in radians.
     """
     fig, axes = plt.subplots(2, 2, figsize=(11, 7))
     colours = plt.cm.tab10(np.arange(len(joint_names)))
-    for ax, key, title in ((axes[0, 0], "push", "PUSH-LEFT-SLOWLY"), (axes[0, 1], "pull", "PULL-LEFT-SLOWLY")):
+    for ax, key in ((axes[0, 0], "push"), (axes[0, 1], "pull")):
         trace = traces[key]
+        title = trace["action"]
         for j, name in enumerate(joint_names):
             ax.plot(trace["truth"][:, j], color=colours[j], lw=2, label=name)
             ax.plot(trace["bert"][:, j], color=colours[j], lw=1.2, ls="--")
@@ -50,14 +51,14 @@ def figure4(traces: dict, joint_names: list[str], path: Path) -> Path:
     push = traces["push"]
     for key, label in (("pvae", METHOD_TITLES["pvae-cs"]), ("bert", METHOD_TITLES["pvae-bert-cs"])):
         axes[1, 0].plot(np.abs(push[key] - push["truth"]).sum(1), label=label)
-    axes[1, 0].set_title("PUSH-LEFT-SLOWLY: summed absolute error of the 5 joints")
+    axes[1, 0].set_title(f"{push['action']}: summed absolute error of the 5 joints")
     axes[1, 0].set_ylabel("error (rad)")
     axes[1, 0].legend(fontsize=7)
     styles = ("-", "--", ":")
     for (kind, joints), style in zip(traces["variants"].items(), styles, strict=False):
         for j in range(len(joint_names)):
             axes[1, 1].plot(joints[:, j], color=colours[j], ls=style, lw=1.4, label=kind if j == 0 else None)
-    axes[1, 1].set_title("PULL-LEFT-SLOWLY by PVAE-BERT, three kinds of description")
+    axes[1, 1].set_title(f"{traces['variants_action']} by PVAE-BERT, three kinds of description")
     axes[1, 1].legend(fontsize=7)
     for ax in axes.flat:
         ax.set_xlabel("time step")

@@ -109,7 +109,9 @@ def execution_table(study: Study) -> str:
         recorded = result["recorded"]
         rows.append([paper.EXPERIMENT_TITLES.get(experiment, experiment), "recorded motion (ceiling)",
                      f"{100 * recorded['success']:.1f} % ({recorded['true']} – {recorded['false']})", "–"])
-        for method, entry in result["methods"].items():
+        order = study.experiments.get(experiment, {}).get("methods", list(result["methods"]))
+        for method in [m for m in order if m in result["methods"]]:
+            entry = result["methods"][method]
             standard = entry["summary"].get("standard")
             test = study.metrics.get(experiment, {}).get("methods", {}).get(method, {}).get("summary", {}).get("test")
             nrmse = f"{test['language_to_action']['nrmse_mean']:.4f}" if test else "–"
@@ -126,7 +128,7 @@ def probe_table(study: Study) -> str:
         rows.append([dataset, kind.replace("_", "-"), *(f"{probe.get(k, float('nan')):.3f}"
                                                        for k in _probe_keys(probe))])
     keys = _probe_keys(next(iter(study.probes.values()))) if study.probes else []
-    return markdown_table(["dataset", "CAE", *keys], rows)
+    return markdown_table(["dataset", "CAE", *(k.replace("_", " ") for k in keys)], rows)
 
 
 def _probe_keys(probe: dict) -> list[str]:

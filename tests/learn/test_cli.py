@@ -97,3 +97,48 @@ def test_evaluate_writes_the_metrics_of_every_run(trained):
         assert summary["test"]["action_to_language"]["true"] + summary["test"]["action_to_language"]["false"] == 6
     latents = np.load(trained.root / "reports" / "latents" / EXPERIMENT / "pvae-fold-0.npz")
     assert latents["language"].shape == (3, 16)
+
+
+def test_evaluate_scores_the_description_kinds_the_lstm_can_read(trained):
+    result = pvae(trained.root, "evaluate", EXPERIMENT)
+    assert result.returncode == 0, result.stderr
+    metrics = json.loads((trained.root / "reports" / "metrics" / f"{EXPERIMENT}.json").read_text())
+    kinds = metrics["methods"]["pvae"]["folds"]["fold-0"]["test"]["description_kinds"]
+    assert set(kinds) == {"standard", "changed_word_order"}  # the other kinds have words outside the vocabulary
+    standard = kinds["standard"]["language_to_language"]
+    assert standard == {k: metrics["methods"]["pvae"]["folds"]["fold-0"]["test"]["language_to_language"][k]
+                        for k in ("accuracy", "true", "false")}  # the same sentences as the plain direction
+    summary = metrics["methods"]["pvae"]["summary"]["test"]["description_kinds"]["changed_word_order"]
+    assert summary["language_to_language"]["true"] + summary["language_to_language"]["false"] == 6
+
+
+def test_execute_runs_every_test_trajectory_in_its_scene(trained):
+    result = pvae(trained.root, "execute", EXPERIMENT, "--workers", "1", timeout=300)
+    assert result.returncode == 0, result.stderr
+    report = json.loads((trained.root / "reports" / "execution" / f"{EXPERIMENT}.json").read_text())
+    assert report["recorded"] == {**report["recorded"], "success": 1.0, "true": 6, "false": 0}
+    for method in ("pvae", "prae"):
+        summary = report["methods"][method]["summary"]
+        assert set(summary) == {"standard", "changed_word_order"}
+        for kind in summary.values():
+            assert kind["true"] + kind["false"] == 6 and 0 <= kind["success_mean"] <= 1
+    assert "recorded motion: 100.0 % of 6 test episodes pass the check" in result.stderr
+
+
+def test_translate_executes_a_command_and_saves_it_beside_the_recording(trained, tmp_path):
+    import rerun.chunk as rrc
+
+    out = tmp_path / "executed.rrd"
+    result = pvae(trained.root, "translate", "push red fast", "--experiment", EXPERIMENT, "--method", "pvae",
+                  "--scene", "red+blue", "--execute", "--save", str(out), timeout=300)
+    assert result.returncode == 0, result.stderr
+    assert "executed in the scene of episode" in result.stderr and ("success" in result.stderr
+                                                                    or "failure" in result.stderr)
+    reader = rrc.RrdReader(out)
+    store = reader.store(store=reader.recordings()[0])
+    rows: dict[str, int] = {}
+    for chunk in store.stream().to_chunks():
+        rows[chunk.entity_path] = rows.get(chunk.entity_path, 0) + (0 if chunk.is_static else chunk.num_rows)
+    # the executed camera and joints, and the recorded ones beside them, every frame
+    for entity in ("/camera/head", "/camera/recorded", "/joints/l_elbow_y", "/joints/l_elbow_y/recorded"):
+        assert rows.get(entity, 0) >= 50, (entity, sorted(rows))
