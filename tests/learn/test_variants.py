@@ -1,0 +1,35 @@
+"""The 7 kinds of description of the paper's Table 5."""
+
+from __future__ import annotations
+
+import pytest
+
+from pipeline.learn.variants import KINDS, phrase, readable
+
+
+def test_every_kind_of_a_colour_description_with_its_synonyms():
+    said = {kind: phrase(kind, "move-up azure quickly", "cube") for kind in KINDS}
+    assert said == {
+        "standard": "move-up azure quickly",
+        "changed_word_order": "quickly move-up azure",
+        "full_command": "move-up the azure cube quickly",
+        "please_full_command": "please move-up the azure cube quickly",
+        "full_command_please": "move-up the azure cube quickly please",
+        "changed_order_full_command_please": "quickly move-up the azure cube please",
+        "polite_request": "could you please move-up the azure cube quickly?",
+    }
+
+
+def test_an_object_named_by_shape_is_its_own_noun():
+    assert phrase("full_command", "pull duck slowly") == "pull the duck slowly"
+
+
+def test_only_vocabulary_kinds_are_readable_by_the_word_encoder():
+    assert [k for k in KINDS if readable(k)] == ["standard", "changed_word_order"]
+
+
+def test_bad_input_names_the_problem():
+    with pytest.raises(ValueError, match="unknown description kind 'shouted'; known: standard"):
+        phrase("shouted", "push red fast")
+    with pytest.raises(ValueError, match="'push red': needs 3 words"):
+        phrase("standard", "push red")

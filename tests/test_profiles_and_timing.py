@@ -1,0 +1,70 @@
+"""Profiles (params overrides for smaller runs) and step timings, through the ``pvae`` command."""
+
+from __future__ import annotations
+
+import json
+import shutil
+from pathlib import Path
+
+import yaml
+from typer.testing import CliRunner
+
+from pipeline.cli import app
+from pipeline.config import load_params
+from pipeline.profiles import flags, merged
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+def _project(tmp_path: Path, monkeypatch) -> Path:
+    shutil.copy(REPO / "params.yaml", tmp_path / "params.yaml")
+    shutil.copytree(REPO / "profiles", tmp_path / "profiles")
+    monkeypatch.chdir(tmp_path)
+    return tmp_path
+
+
+def test_merge_replaces_values_and_lists_and_keeps_the_rest():
+    base = {"a": {"x": 1, "y": [1, 2]}, "b": 2}
+    assert merged(base, {"a": {"y": [3]}}) == {"a": {"x": 1, "y": [3]}, "b": 2}
+    assert flags({"a": {"y": [[1, 2], [3]], "z": True}}) == ["-S", "a.y=[[1,2],[3]]", "-S", "a.z=true"]
+
+
+def test_profile_prints_the_dvc_experiment_and_writes_valid_params(tmp_path, monkeypatch):
+    _project(tmp_path, monkeypatch)
+    runner = CliRunner()
+    shown = runner.invoke(app, ["profile", "quick"])
+    assert shown.exit_code == 0 and shown.stdout.startswith("dvc exp run -S ")
+    assert "-S train.iterations=100" in shown.stdout
+    written = runner.invoke(app, ["profile", "tiny", "--write", "tiny.yaml"])
+    assert written.exit_code == 0
+    tiny = load_params("tiny.yaml")
+    assert tiny.train.iterations == 4 and tiny.datasets["colours"].speeds == ["fast"]
+    assert tiny.experiments["exp2"].split == "folds" and tiny.methods["pvae-bert-cs"].iterations == 4
+
+
+def test_a_bad_profile_is_a_clear_error(tmp_path, monkeypatch):
+    _project(tmp_path, monkeypatch)
+    (tmp_path / "profiles" / "broken.yaml").write_text("train: {iterations: -1}\n")
+    runner = CliRunner()
+    missing = runner.invoke(app, ["profile", "nope"])
+    assert missing.exit_code == 2 and "profile 'nope': no profiles/nope.yaml (profiles: broken, quick, tiny)" in missing.output
+    broken = runner.invoke(app, ["profile", "broken"])
+    assert broken.exit_code == 2 and "train.iterations" in broken.output and "Traceback" not in broken.output
+
+
+def test_timing_is_written_for_a_step_that_succeeds_only(tmp_path, monkeypatch):
+    _project(tmp_path, monkeypatch)
+    runner = CliRunner()
+    assert runner.invoke(app, ["--timing", "failed", "profile", "nope"]).exit_code == 2
+    assert not (tmp_path / "reports" / "timings" / "failed.json").exists()
+    assert runner.invoke(app, ["--timing", "worked", "profile", "quick"]).exit_code == 0
+    record = json.loads((tmp_path / "reports" / "timings" / "worked.json").read_text())
+    assert record["step"] == "worked" and record["seconds"] >= 0 and record["cores"] >= 1
+
+
+def test_report_names_the_missing_output_and_the_stage_to_run(tmp_path, monkeypatch):
+    _project(tmp_path, monkeypatch)
+    result = CliRunner().invoke(app, ["report"])
+    assert result.exit_code == 2 and "Traceback" not in result.output
+    assert "reports/metrics/exp1a.json: missing; run `pvae evaluate exp1a`" in result.output
+    assert yaml.safe_load((tmp_path / "params.yaml").read_text())  # nothing was rewritten
