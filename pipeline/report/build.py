@@ -66,6 +66,8 @@ def render_markdown(study: Study, images: dict[str, str]) -> str:
         f"The stages took **{total / 60:.1f} minutes** of wall time in all (the sum of every stage's own time, "
         f"measured by the stage; {_machine(study)}). Percentages are sentence-level accuracies; "
         "differences are ours minus the paper's, in percentage points.",
+        "## Targets",
+        tables.targets_table(study, total),
         f"## Table 3: action→language, Experiments 1a–1c ({_folds(study)}-fold cross-validation, mean ± std)",
         tables.table3(study),
         "## Table 4: PVAE vs PVAE-BERT, Experiment 2 (the paper's split)",

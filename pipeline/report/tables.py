@@ -147,3 +147,25 @@ def timing_table(study: Study) -> tuple[str, float]:
     rows = [[t["step"], f"{t['seconds'] / 60:.1f}", f"{100 * t['seconds'] / total:.1f} %"] for t in study.timings]
     rows.append(["**total**", f"**{total / 60:.1f}**", "100 %"])
     return markdown_table(["stage", "minutes", "share"], rows), total
+
+
+def targets_table(study: Study, total_seconds: float) -> str:
+    """The issue's targets for a default run, each with our number and whether it is met."""
+    rows = []
+    for experiment in EXPERIMENTS_1:
+        ours = _a2l(study, experiment, "pvae-cs", "test")
+        theirs = paper.TABLE3["pvae-cs"][experiment]["test"][0]
+        rows.append([f"PVAE + channel-separated CAE, {experiment} test action→language ≥ the paper's",
+                     pct(ours[0]) if ours else "–", pct(theirs), _met(ours is not None and ours[0] >= theirs)])
+    kinds = (study.metrics.get("exp2", {}).get("methods", {}).get("pvae-bert-cs", {}).get("summary", {})
+             .get("test", {}).get("description_kinds", {}))
+    worst = min((100 * k["language_to_language"]["accuracy_mean"] for k in kinds.values()), default=None)
+    rows.append(["PVAE-BERT language→language ≥ 95 % on every Table 5 kind (lowest kind)", pct(worst), "95.00 %",
+                 _met(worst is not None and len(kinds) == 7 and worst >= 95)])
+    rows.append(["whole `dvc repro` ≤ 2 hours on 2 cores (sum of the stages)", f"{total_seconds / 3600:.2f} h",
+                 "2.00 h", _met(total_seconds <= 7200)])
+    return markdown_table(["target", "ours", "target value", "met"], rows)
+
+
+def _met(ok: bool) -> str:
+    return "yes" if ok else "**no**"
