@@ -150,10 +150,11 @@ def _read_info(root: Path) -> dict:
 def _read_episode_table(root: Path) -> list[dict]:
     path = episodes_table_path(root)
     columns = ["episode_index", "length", "pattern_index", "alternatives", "arrangement", "left_object",
-               "right_object", "action", "verb", "side", "speed", "repetition", "description", "seed",
-               "left_shape", "left_colour", "right_shape", "right_colour"]
+               "right_object", "action", "verb", "side", "speed", "repetition", "description"]
+    scene = ["seed", "left_shape", "left_colour", "right_shape", "right_colour"]  # absent from an imported corpus
     try:
-        rows = pq.read_table(path, columns=columns).to_pylist()
+        present = set(pq.read_schema(path).names)
+        rows = pq.read_table(path, columns=columns + [c for c in scene if c in present]).to_pylist()
     except FileNotFoundError:
         raise DataError(f"{path}: episodes table missing") from None
     except (OSError, KeyError) as err:

@@ -131,3 +131,15 @@ def test_an_imported_corpus_can_be_published(corpus, tmp_path):
     files = build_publish_folder(out, tmp_path / "card", "someone/original")
     card = (tmp_path / "card" / "README.md").read_text()
     assert "no camera frames" in card and "import-corpus" in card and any(f.suffix == ".parquet" for f in files)
+
+
+def test_an_imported_corpus_loads_for_training_but_cannot_be_executed(corpus):
+    from pipeline.learn.data import DataError, load_episodes
+    from pipeline.learn.execute import scene_task
+
+    _, out, features, _ = corpus
+    episodes = load_episodes(out, {"original": features})
+    assert len(episodes) == 24 and episodes.vision["original"].shape[-1] == 30
+    assert "seed" not in episodes.meta[0]  # no recorded scene: the original corpus has no simulator seeds
+    with pytest.raises(DataError, match="no recorded scene .* not an imported corpus"):
+        scene_task(episodes.meta[0], episodes.joints[0])
