@@ -92,9 +92,9 @@ bert:
   lr: 0.0001               # peak lr of the pretrained weights; the rest of PVAE-BERT trains at the method's lr
 
 train:
-  iterations: 500          # the paper: 20,000 (PVAE); see docs/models.md for the schedule we measured
+  iterations: 500          # the paper: 20,000 (PVAE); measured too short in the full run (docs/models.md)
   batch_size: 100
-  lr: 0.003                # 99 % test action->language after 500 steps, ~97.5 % later (docs/models.md)
+  lr: 0.003                # 99 % test action->language at step 500 of a 3,000-step cosine (docs/models.md)
   lr_schedule: cosine
   warmup: 100
   seed: 0
