@@ -395,12 +395,12 @@ def profile(
     from pipeline.profiles import apply_profile, flags, load_profile
 
     try:
-        apply_profile(params, name)  # validates the overrides against the params' schema
+        result = apply_profile(params, name)  # validated against the params' schema
         overrides = load_profile(name)
     except ConfigError as err:
         raise _fail(str(err)) from None
     if write:
-        atomic_text(write, yaml.safe_dump(apply_profile(params, name), sort_keys=False))
+        atomic_text(write, yaml.safe_dump(result, sort_keys=False))
         console.print(f"wrote {write} (params + profile {name})", highlight=False)
         return
     arguments = " ".join(shlex.quote(a) for a in flags(overrides))
