@@ -230,9 +230,15 @@ class TrainConfig(_Strict):
     iterations: int = Field(3000, ge=1, description="Adam steps per model")
     batch_size: int = Field(100, ge=2, description="episodes per step (the binding loss needs pairs)")
     lr: float = Field(3e-3, gt=0, description="Adam learning rate")
-    lr_schedule: Literal["constant", "cosine"] = Field("cosine", description="learning-rate schedule over the iterations")
+    lr_schedule: Literal["constant", "cosine", "wsd"] = Field(
+        "cosine", description="after the warm-up: constant, cosine to zero, or wsd (constant, then cosine to zero "
+        "over the last `decay` of the iterations)")
+    decay: float = Field(0.2, gt=0, le=1, description="wsd: fraction of the iterations spent decaying")
     warmup: int = Field(100, ge=0, description="steps of linear learning-rate warm-up")
     seed: int = Field(0, ge=0, description="seed of initialisation, batches, alternatives and noise")
+    language_target: Literal["same", "random"] = Field(
+        "same", description="the description the language decoder reconstructs: same (the alternative that was "
+        "read, the paper) or random (an independently drawn alternative of the same meaning)")
     log_every: int = Field(50, ge=1, description="steps between loss-curve points")
     checkpoint_every: int = Field(250, ge=1, description="steps between resumable checkpoints")
     ensemble: bool = Field(True, description="train an experiment's LSTM runs (methods x folds) as one batched model")

@@ -17,8 +17,8 @@ from pathlib import Path
 import yaml
 
 REPO = Path(__file__).resolve().parents[1]
-SECTIONS = ("## Targets", "Table 3", "Table 4", "Table 5", "executed in the simulator", "Figure 4", "Figure 5",
-            "Wall time of each stage", "Datasets", "object probe", "## Params")
+SECTIONS = ("## Targets", "Table 3", "Which word is wrong", "Table 4", "Table 5", "executed in the simulator",
+            "Figure 4", "Figure 5", "Wall time of each stage", "Datasets", "object probe", "## Params")
 
 
 def _copy_repository(target: Path) -> None:

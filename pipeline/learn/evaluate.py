@@ -1,7 +1,8 @@
 """Evaluation of trained runs in every translation direction, on the training and the test episodes.
 
 - action→language: the action's latent mean decoded greedily; correct only if verb, object, speed
-  and EOS all match one of the episode's 8 alternatives.
+  and EOS all match one of the episode's 8 alternatives. Wrong sentences are also counted by
+  which word is wrong (``wrong_words``), against the alternative they come closest to.
 - language→language: one description per episode (a fixed random alternative, the same for
   every model) encoded and decoded; same criterion.
 - language→action and action→action: the action decoder fed the recorded vision and its own
@@ -103,6 +104,21 @@ def sentence_correct(generated: np.ndarray, episodes: EpisodeSet) -> np.ndarray:
     return (generated[:, None, :] == episodes.tokens[:, :, 1:]).all(-1).any(-1)
 
 
+SLOTS = ("verb", "object", "speed", "eos")
+
+
+def wrong_words(generated: np.ndarray, episodes: EpisodeSet) -> dict[str, int]:
+    """How many wrong sentences got each word wrong, against the alternative they come closest to.
+
+    A sentence with two wrong words counts under both; correct sentences count nowhere.
+    """
+    alternatives = episodes.tokens[:, :, 1:]  # (N, 8, 4)
+    hits = generated[:, None, :] == alternatives
+    nearest = alternatives[np.arange(len(generated)), hits.sum(-1).argmax(-1)]  # (N, 4)
+    wrong = (generated != nearest) & ~sentence_correct(generated, episodes)[:, None]
+    return {slot: int(n) for slot, n in zip(SLOTS, wrong.sum(0), strict=True)}
+
+
 def joint_errors(predicted: np.ndarray, episodes: EpisodeSet, normaliser: Normaliser) -> dict:
     """MSE in [-1, 1] space and normalised RMSE (overall, per joint, per time step) over valid steps."""
     mask = episodes.mask
@@ -126,7 +142,8 @@ def evaluate_side(translations: Translations, episodes: EpisodeSet, normaliser: 
     for name, generated in (("action_to_language", translations.from_action),
                             ("language_to_language", translations.from_language)):
         correct = sentence_correct(generated, episodes)
-        result[name] = {"accuracy": float(correct.mean()), "true": int(correct.sum()), "false": int((~correct).sum())}
+        result[name] = {"accuracy": float(correct.mean()), "true": int(correct.sum()), "false": int((~correct).sum()),
+                        "wrong_words": wrong_words(generated, episodes)}
     result["language_to_action"] = joint_errors(translations.joints_from_language, episodes, normaliser)
     result["action_to_action"] = joint_errors(translations.joints_from_action, episodes, normaliser)
     return result
@@ -187,6 +204,8 @@ def summarise(folds: dict[str, dict]) -> dict:
             if "accuracy" in keys:
                 entry["true"] = int(sum(f[side][direction]["true"] for f in folds.values()))
                 entry["false"] = int(sum(f[side][direction]["false"] for f in folds.values()))
+                entry["wrong_words"] = {slot: sum(f[side][direction]["wrong_words"][slot] for f in folds.values())
+                                        for slot in SLOTS}
             summary[side][direction] = entry
     summary["test"]["description_kinds"] = _summarise_kinds([f["test"].get("description_kinds", {}) for f in folds.values()])
     return summary

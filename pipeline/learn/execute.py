@@ -72,8 +72,8 @@ def _init(config: SimulateConfig) -> None:
         _recorder = EpisodeRecorder(config)
 
 
-def _execute(task: tuple, render: bool = False) -> Outcome:
-    return _replay(_recorder, task, render)[1]
+def _execute(task: tuple) -> Outcome:
+    return _replay(_recorder, task, render=False)[1]
 
 
 def _replay(recorder, task: tuple, render: bool) -> tuple[dict[str, np.ndarray], Outcome]:

@@ -143,8 +143,10 @@ class EnsembleTrainer:
         index = torch.from_numpy(rows)
         mask = self.mask[members, index]
         steps = int(mask.sum(-1).max())
-        targets = self.tokens[index, choice]  # (E, B, 5)
-        language = targets
+        language = targets = self.tokens[index, choice]  # (E, B, 5)
+        if self.params.train.language_target == "random":  # meaning only: which synonyms were read is not asked back
+            other = torch.stack([torch.randint(0, 8, (rows.shape[1],), generator=g) for g in self.generators])
+            targets = self.tokens[index, other]
         if self.bert_tokens is not None:
             flat = index * 8 + choice
             language = {k: v[flat] for k, v in self.bert_tokens.items()}
@@ -155,13 +157,15 @@ class EnsembleTrainer:
                 "joints": on(self.joints[members, index, :steps]), "mask": on(mask[..., :steps])}
 
     def lr(self, step: int) -> float:
-        """The learning rate at ``step`` (0-based): linear warm-up, then constant or cosine to zero."""
+        """The learning rate at ``step`` (0-based): linear warm-up, then constant, cosine or wsd (see TrainConfig)."""
         run, train = self.runs[0], self.params.train
         if step < train.warmup:
             return run.lr * (step + 1) / train.warmup
         if train.lr_schedule == "constant":
             return run.lr
-        progress = (step - train.warmup) / max(1, run.iterations - train.warmup)
+        start = train.warmup if train.lr_schedule == "cosine" else run.iterations * (1 - train.decay)
+        start = max(start, train.warmup)
+        progress = max(0.0, (step - start) / max(1, run.iterations - start))
         return run.lr * 0.5 * (1 + math.cos(math.pi * progress))
 
     def step(self, step: int) -> dict[str, torch.Tensor]:

@@ -70,6 +70,10 @@ def render_markdown(study: Study, images: dict[str, str]) -> str:
         tables.targets_table(study, total),
         f"## Table 3: action→language, Experiments 1a–1c ({_folds(study)}-fold cross-validation, mean ± std)",
         tables.table3(study),
+        "## Which word is wrong (test action→language, all folds)",
+        "Each wrong sentence is compared with the alternative it comes closest to; one with two wrong words "
+        "counts under both.",
+        tables.wrong_words_table(study),
         "## Table 4: PVAE vs PVAE-BERT, Experiment 2 (the paper's split)",
         tables.table4(study),
         "## Table 5: kinds of description (Experiment 2 test set, synonyms alternated)",

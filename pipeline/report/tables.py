@@ -47,6 +47,21 @@ def table3(study: Study) -> str:
     return markdown_table(["method", "experiment", "split", "ours", "paper", "ours − paper (points)"], rows)
 
 
+def wrong_words_table(study: Study) -> str:
+    """Test action→language errors of every experiment and method, by which word is wrong (summed over folds)."""
+    rows = []
+    for experiment, metrics in study.metrics.items():
+        for method, entry in metrics.get("methods", {}).items():
+            a2l = entry["summary"]["test"]["action_to_language"]
+            wrong = a2l.get("wrong_words")
+            if wrong is None:  # metrics written before the breakdown existed
+                continue
+            rows.append([paper.EXPERIMENT_TITLES.get(experiment, experiment), paper.METHOD_TITLES.get(method, method),
+                         f"{a2l['false']} of {a2l['true'] + a2l['false']}",
+                         *(str(wrong[slot]) for slot in ("verb", "object", "speed", "eos"))])
+    return markdown_table(["experiment", "method", "wrong sentences", "verb", "object", "speed", "EOS"], rows)
+
+
 def table4(study: Study) -> str:
     """PVAE vs PVAE-BERT on Experiment 2's test set: accuracy with true – false counts, and joint error."""
     rows = []

@@ -13,6 +13,8 @@ import numpy as np
 
 from tests.learn.common import EXPERIMENT, write_params
 
+NONE_WRONG = {"verb": 0, "object": 0, "speed": 0, "eos": 0}
+
 
 def pvae(cwd: Path, *args: str, timeout: float = 120) -> subprocess.CompletedProcess:
     env = {**os.environ, "HF_HUB_OFFLINE": "1", "COLUMNS": "200", "NO_COLOR": "1"}
@@ -93,7 +95,7 @@ def test_evaluate_writes_the_metrics_of_every_run(trained):
             assert fold["train"]["action_to_language"]["accuracy"] == 1.0, method
         summary = entry["summary"]
         assert summary["train"]["action_to_language"] == {"accuracy_mean": 1.0, "accuracy_std": 0.0, "true": 6,
-                                                          "false": 0}
+                                                          "false": 0, "wrong_words": NONE_WRONG}
         assert summary["test"]["action_to_language"]["true"] + summary["test"]["action_to_language"]["false"] == 6
     latents = np.load(trained.root / "reports" / "latents" / EXPERIMENT / "pvae-fold-0.npz")
     assert latents["language"].shape == (3, 16)

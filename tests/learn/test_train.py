@@ -34,7 +34,8 @@ def test_pvae_learns_action_to_language_on_its_training_episodes(trained):
     for run in trained.runs:
         metrics, latents = evaluate_run(run.weights_path(trained.models), trained.episodes)
         train = metrics["train"]["action_to_language"]
-        assert train == {"accuracy": 1.0, "true": 3, "false": 0}, run.key
+        assert train == {"accuracy": 1.0, "true": 3, "false": 0,
+                         "wrong_words": {"verb": 0, "object": 0, "speed": 0, "eos": 0}}, run.key
         assert metrics["test"]["action_to_language"]["true"] + metrics["test"]["action_to_language"]["false"] == 3
         assert latents["language"].shape == (3, 16) and list(latents["episode_index"]) == list(run.split.test)
     (result,) = trained.results
@@ -209,3 +210,41 @@ def test_methods_with_features_of_different_widths_train_in_one_experiment(learn
     for group in group_runs(runs, True):
         train_group(group, episodes, params, tmp_path / "models")
     assert all(run.weights_path(tmp_path / "models").is_file() for run in runs)
+
+
+@pytest.mark.parametrize(("schedule", "expected"), [
+    # warm-up 10 of 100 steps, peak 1.0: linear up, then each schedule's shape
+    ("constant", {0: 0.1, 9: 1.0, 50: 1.0, 99: 1.0}),
+    ("cosine", {9: 1.0, 10: 1.0, 55: 0.5, 99: 0.000305}),
+    ("wsd", {9: 1.0, 50: 1.0, 80: 1.0, 90: 0.5, 99: 0.006156}),  # decay 0.2: cosine over steps 80-100
+])
+def test_learning_rate_schedules(learn_data, schedule, expected):
+    params = make_params({"train.lr": 1.0, "train.iterations": 100, "train.warmup": 10,
+                          "train.lr_schedule": schedule, "train.decay": 0.2})
+    episodes = load_experiment_data(params, EXPERIMENT, learn_data)
+    trainer = EnsembleTrainer(plan_runs(params, EXPERIMENT, episodes, methods=["pvae"], folds=[0]), episodes,
+                              params, torch.device("cpu"))
+    assert {step: round(trainer.lr(step), 6) for step in expected} == pytest.approx(expected, abs=1e-6)
+
+
+def test_a_random_language_target_keeps_the_meaning_and_leaves_the_input_alone(learn_data):
+    batches = {}
+    for target in ("same", "random"):
+        params = make_params({"train.language_target": target})
+        episodes = load_experiment_data(params, EXPERIMENT, learn_data)
+        trainer = EnsembleTrainer(plan_runs(params, EXPERIMENT, episodes, methods=["pvae"]), episodes, params,
+                                  torch.device("cpu"))
+        batches[target] = [trainer.batch() for _ in range(20)]
+    # the first batch reads the same (later ones differ: the targets take draws from the member's stream)
+    assert torch.equal(batches["same"][0]["language"], batches["random"][0]["language"])
+    assert all(torch.equal(b["targets"], b["language"]) for b in batches["same"])  # the paper: the read one back
+    inputs = torch.cat([b["language"] for b in batches["random"]], 1)
+    targets = torch.cat([b["targets"] for b in batches["random"]], 1)
+    assert not torch.equal(inputs, targets)  # another alternative ...
+    vocabulary = episodes.vocabulary
+    synonyms = {frozenset({vocabulary.index(a), vocabulary.index(b)})
+                for alternatives in episodes.texts for text in alternatives[:1]
+                for a, b in zip(text.split(), alternatives[7].split(), strict=True)}
+    for said, asked in zip(inputs.flatten(0, 1).tolist(), targets.flatten(0, 1).tolist(), strict=True):
+        for a, b in zip(said, asked, strict=True):  # ... of the same meaning: each word or its synonym
+            assert a == b or frozenset({a, b}) in synonyms
