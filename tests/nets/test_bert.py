@@ -100,6 +100,20 @@ def test_cls_and_mean_pooling_differ(encoder):
     torch.testing.assert_close(cls_pooled, expected)  # the CLS token's hidden state
 
 
+def test_normalized_mean_pooling_is_the_unit_length_mean(encoder):
+    unit = BertLanguageEncoder(latent=LATENT, pooling="mean_normalized").eval()
+    unit.head.load_state_dict(encoder.head.state_dict())
+    tokens = encoder.tokenize(SENTENCES)
+    with torch.no_grad():
+        got, _ = unit(tokens)
+        hidden = encoder.bert(**tokens).last_hidden_state
+        weights = tokens["attention_mask"].unsqueeze(-1).float()
+        mean = (hidden * weights).sum(1) / weights.sum(1)
+        expected, _ = encoder.head((mean / mean.norm(dim=-1, keepdim=True)).unsqueeze(0))
+    assert mean.norm(dim=-1).min() > 2  # MiniLM's mean is far from unit length, so the scaling matters
+    torch.testing.assert_close(got, expected)
+
+
 def test_a_model_that_cannot_be_loaded_is_a_clear_error(tmp_path):
     missing = tmp_path / "no-such-model"
     with pytest.raises(PretrainedModelError, match=re.escape(f"bert.model '{missing}': no such model folder")):
@@ -108,7 +122,7 @@ def test_a_model_that_cannot_be_loaded_is_a_clear_error(tmp_path):
     empty.mkdir()
     with pytest.raises(PretrainedModelError, match=re.escape(f"bert.model '{empty}': cannot load a pretrained model")):
         BertLanguageEncoder(str(empty))
-    with pytest.raises(PretrainedModelError, match="bert.pooling: must be 'mean' or 'cls'"):
+    with pytest.raises(PretrainedModelError, match="bert.pooling: must be one of mean, mean_normalized, cls"):
         BertLanguageEncoder(pooling="max")
     with pytest.raises(PretrainedModelError, match=r"bert.freeze_layers: the model has 6 layers \(got 7\)"):
         BertLanguageEncoder(freeze_layers=7)
