@@ -110,12 +110,13 @@ SLOTS = ("verb", "object", "speed", "eos")
 def wrong_words(generated: np.ndarray, episodes: EpisodeSet) -> dict[str, int]:
     """How many wrong sentences got each word wrong, against the alternative they come closest to.
 
-    A sentence with two wrong words counts under both; correct sentences count nowhere.
+    A sentence with two wrong words counts under both; a correct one is its own nearest alternative,
+    so it counts nowhere.
     """
     alternatives = episodes.tokens[:, :, 1:]  # (N, 8, 4)
     hits = generated[:, None, :] == alternatives
     nearest = alternatives[np.arange(len(generated)), hits.sum(-1).argmax(-1)]  # (N, 4)
-    wrong = (generated != nearest) & ~sentence_correct(generated, episodes)[:, None]
+    wrong = generated != nearest
     return {slot: int(n) for slot, n in zip(SLOTS, wrong.sum(0), strict=True)}
 
 

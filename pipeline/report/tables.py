@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from pipeline.learn.evaluate import SLOTS
 from pipeline.learn.variants import KINDS, TITLES
 from pipeline.report import paper
 from pipeline.report.study import EXPERIMENTS_1, Study
@@ -58,7 +59,7 @@ def wrong_words_table(study: Study) -> str:
                 continue
             rows.append([paper.EXPERIMENT_TITLES.get(experiment, experiment), paper.METHOD_TITLES.get(method, method),
                          f"{a2l['false']} of {a2l['true'] + a2l['false']}",
-                         *(str(wrong[slot]) for slot in ("verb", "object", "speed", "eos"))])
+                         *(str(wrong[slot]) for slot in SLOTS)])
     return markdown_table(["experiment", "method", "wrong sentences", "verb", "object", "speed", "EOS"], rows)
 
 
