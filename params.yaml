@@ -95,8 +95,9 @@ train:
   iterations: 500          # the paper: 20,000 (PVAE); measured too short in the full run (docs/models.md)
   batch_size: 100
   lr: 0.003                # 99 % test action->language at step 500 of a 3,000-step cosine (docs/models.md)
-  lr_schedule: cosine      # constant, cosine (to zero at the last step) or wsd (constant, then cosine over the last `decay`)
+  lr_schedule: cosine      # constant, cosine (to zero at the schedule's end) or wsd (constant, then cosine over the last `decay`)
   decay: 0.2
+  schedule_steps: 1000     # the schedule's length; the LSTM runs stop at step 500 of it, at 59 % of the peak lr (docs/models.md)
   warmup: 100
   seed: 0
   language_target: same    # same: reconstruct the alternative read (the paper); random: any alternative of the same meaning

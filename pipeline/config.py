@@ -234,7 +234,10 @@ class TrainConfig(_Strict):
     lr_schedule: Literal["constant", "cosine", "wsd"] = Field(
         "cosine", description="after the warm-up: constant, cosine to zero, or wsd (constant, then cosine to zero "
         "over the last `decay` of the iterations)")
-    decay: float = Field(0.2, gt=0, le=1, description="wsd: fraction of the iterations spent decaying")
+    decay: float = Field(0.2, gt=0, le=1, description="wsd: fraction of the schedule spent decaying")
+    schedule_steps: int = Field(
+        0, ge=0, description="length of the cosine / wsd schedule in steps; training stops at `iterations`, so a "
+        "longer schedule is stopped before it reaches zero. 0 (or less than `iterations`): `iterations`")
     warmup: int = Field(100, ge=0, description="steps of linear learning-rate warm-up")
     seed: int = Field(0, ge=0, description="seed of initialisation, batches, alternatives and noise")
     language_target: Literal["same", "random"] = Field(

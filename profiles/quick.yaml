@@ -5,7 +5,7 @@ datasets:
   colours: {repetitions: 1}
   shapes: {repetitions: 1}
 cae: {iterations: 100}
-train: {iterations: 100, warmup: 20, checkpoint_every: 1000}
+train: {iterations: 100, schedule_steps: 200, warmup: 20, checkpoint_every: 1000}
 methods:
   pvae-bert-cs: {iterations: 200}
 experiments:

@@ -4,7 +4,7 @@ datasets:
   colours: {groups: [[red, green, blue]], repetitions: 1, speeds: [fast]}
   shapes: {groups: [[house, cup, car]], repetitions: 1, speeds: [fast]}
 cae: {iterations: 4, batch_size: 8, frames_per_episode: 2, log_every: 2}
-train: {iterations: 4, warmup: 1, batch_size: 8, log_every: 2, checkpoint_every: 1000}
+train: {iterations: 4, schedule_steps: 8, warmup: 1, batch_size: 8, log_every: 2, checkpoint_every: 1000}
 methods:
   pvae-bert-cs: {iterations: 4}
 experiments:

@@ -136,17 +136,26 @@ class EnsembleTrainer:
         return np.concatenate(taken)
 
     def batch(self) -> dict:
-        """One step's inputs for every member, trimmed to the batch's longest episode."""
+        """One step's inputs for every member, trimmed to the batch's longest episode.
+
+        Each member's rows are put longest first, so that the recurrences stop computing the
+        episodes that have ended (``pipeline.nets.peephole.row_segments``); every loss term is a
+        mean over the batch, so the order changes nothing but float summation order.
+        """
         rows = np.stack([self._batch_rows(e) for e in range(len(self.runs))])  # (E, B)
         choice = torch.stack([torch.randint(0, 8, (rows.shape[1],), generator=g) for g in self.generators])
+        other = None
+        if self.params.train.language_target == "random":  # meaning only: which synonyms were read is not asked back
+            other = torch.stack([torch.randint(0, 8, (rows.shape[1],), generator=g) for g in self.generators])
         members = torch.arange(len(self.runs)).unsqueeze(1)
         index = torch.from_numpy(rows)
+        order = torch.argsort(-self.mask[members, index].sum(-1), dim=1, stable=True)
+        index, choice = index.gather(1, order), choice.gather(1, order)
         mask = self.mask[members, index]
         steps = int(mask.sum(-1).max())
         language = targets = self.tokens[index, choice]  # (E, B, 5)
-        if self.params.train.language_target == "random":  # meaning only: which synonyms were read is not asked back
-            other = torch.stack([torch.randint(0, 8, (rows.shape[1],), generator=g) for g in self.generators])
-            targets = self.tokens[index, other]
+        if other is not None:
+            targets = self.tokens[index, other.gather(1, order)]
         if self.bert_tokens is not None:
             flat = index * 8 + choice
             language = {k: v[flat] for k, v in self.bert_tokens.items()}
@@ -163,9 +172,10 @@ class EnsembleTrainer:
             return run.lr * (step + 1) / train.warmup
         if train.lr_schedule == "constant":
             return run.lr
-        start = train.warmup if train.lr_schedule == "cosine" else run.iterations * (1 - train.decay)
+        length = max(run.iterations, train.schedule_steps)
+        start = train.warmup if train.lr_schedule == "cosine" else length * (1 - train.decay)
         start = max(start, train.warmup)
-        progress = max(0.0, (step - start) / max(1, run.iterations - start))
+        progress = max(0.0, (step - start) / max(1, length - start))
         return run.lr * 0.5 * (1 + math.cos(math.pi * progress))
 
     def step(self, step: int) -> dict[str, torch.Tensor]:
@@ -230,7 +240,9 @@ def _save_runs(trainer: EnsembleTrainer, models: Path, curve: list[dict], second
     for e, run in enumerate(trainer.runs):
         training = {"iterations": iterations, "lr": run.lr, "seed": run.seed, "seconds": round(seconds, 2),
                     "ensemble_members": len(trainer.runs), "threads": torch.get_num_threads(), "fused": trainer.fused,
-                    "schedule": trainer.params.train.lr_schedule, "batch_size": trainer.params.train.batch_size,
+                    "schedule": trainer.params.train.lr_schedule,
+                    "schedule_steps": max(iterations, trainer.params.train.schedule_steps),
+                    "batch_size": trainer.params.train.batch_size,
                     "curve": [row for row in curve if row["method"] == run.method and row["fold"] == run.fold]}
         sidecar = sidecar_for(run, trainer.config, trainer.episodes.vocabulary, trainer.episodes.dataset,
                               trainer.bert, training)

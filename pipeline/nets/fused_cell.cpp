@@ -93,19 +93,21 @@ std::vector<at::Tensor> cell_backward(at::Tensor dh, at::Tensor dc, at::Tensor a
   auto d_gates = at::empty_like(acts), dc_prev = at::empty_like(c_prev), dh_prev = at::empty_like(c_prev);
   const bool has_mask = valid.numel() > 0;
   if (peep.numel() == 0) peep = at::zeros({E, 3, H}, acts.options());
-  auto peep_rows = at::zeros({E, B, 3, H}, acts.options());
+  auto d_peep = at::zeros({E, 3, H}, acts.options());
   const float* dhp = dh.data_ptr<float>(); const float* dcp = dc.data_ptr<float>();
   const float* a = acts.data_ptr<float>(); const float* t = tc.data_ptr<float>();
   const float* cp = c_prev.data_ptr<float>(); const float* cn = c_new.data_ptr<float>();
   const float* p = peep.data_ptr<float>();
   const float* v = has_mask ? valid.data_ptr<float>() : nullptr;
   float* dg = d_gates.data_ptr<float>(); float* dcpo = dc_prev.data_ptr<float>(); float* dhpo = dh_prev.data_ptr<float>();
-  float* pr = peep_rows.data_ptr<float>();
-  at::parallel_for(0, E * B, 8, [&](int64_t begin, int64_t end) {
-    for (int64_t r = begin; r < end; ++r) {
-      const int64_t e = r / B;
-      const float* ar = a + r * 4 * H; float* dgr = dg + r * 4 * H; float* prr = pr + r * 3 * H;
-      const float* pi = p + e * 3 * H;
+  float* dp = d_peep.data_ptr<float>();
+  // by member: each member's peephole gradient is summed over its rows in place, with no
+  // (E, B, 3H) buffer to fill and reduce
+  at::parallel_for(0, E, 1, [&](int64_t e_begin, int64_t e_end) {
+   for (int64_t e = e_begin; e < e_end; ++e) {
+    const float* pi = p + e * 3 * H; float* dpe = dp + e * 3 * H;
+    for (int64_t r = e * B; r < (e + 1) * B; ++r) {
+      const float* ar = a + r * 4 * H; float* dgr = dg + r * 4 * H;
       if (has_mask && v[r] == 0.f) {  // the state passed through unchanged
         for (int64_t k = 0; k < 4 * H; ++k) dgr[k] = 0.f;
         for (int64_t k = 0; k < H; ++k) { dcpo[r * H + k] = dcp[r * H + k]; dhpo[r * H + k] = dhp[r * H + k]; }
@@ -123,11 +125,12 @@ std::vector<at::Tensor> cell_backward(at::Tensor dh, at::Tensor dc, at::Tensor a
         dgr[k] = d_i; dgr[H + k] = d_j; dgr[2 * H + k] = d_f; dgr[3 * H + k] = d_o;
         dcpo[x] = d_c * f + d_i * pi[k] + d_f * pi[H + k];
         dhpo[x] = 0.f;
-        prr[k] = d_i * c0; prr[H + k] = d_f * c0; prr[2 * H + k] = d_o * cn[x];
+        dpe[k] += d_i * c0; dpe[H + k] += d_f * c0; dpe[2 * H + k] += d_o * cn[x];
       }
     }
+   }
   });
-  return {d_gates, dc_prev, dh_prev, peep_rows.sum(1)};
+  return {d_gates, dc_prev, dh_prev, d_peep};
 }
 
 PYBIND11_MODULE(TORCH_EXTENSION_NAME, m) {

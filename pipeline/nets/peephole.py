@@ -46,11 +46,16 @@ class PeepholeLSTMCell(nn.Module):
             nn.init.uniform_(self.peephole, -0.1, 0.1)
 
     def project(self, x: torch.Tensor) -> torch.Tensor:
-        """The input part of the gates plus bias for all steps at once: (E, B, T, in) -> (E, B, T, 4h)."""
-        members, batch, steps, _ = x.shape
-        flat = torch.baddbmm(self.bias.unsqueeze(1), x.reshape(members, batch * steps, -1),
+        """The input part of the gates plus bias for all steps at once: (E, S1, S2, in) -> (E, S1, S2, 4h).
+
+        The two middle axes are batch and time in either order; recurrences pass time first, so
+        that each step's (E, B, 4h) slice is one block per member and no 4h-wide tensor is ever
+        transposed (that copy cost more than the products themselves).
+        """
+        members, first, second, _ = x.shape
+        flat = torch.baddbmm(self.bias.unsqueeze(1), x.reshape(members, first * second, -1),
                              self.weight[:, :self.input_size])
-        return flat.view(members, batch, steps, -1)
+        return flat.view(members, first, second, -1)
 
     def step(self, gates_x: torch.Tensor, state: tuple[torch.Tensor, torch.Tensor],
              recurrent: torch.Tensor | None = None,
@@ -103,26 +108,74 @@ class PeepholeLSTM(nn.Module):
         zeros = like.new_zeros(like.shape[0], like.shape[1], self.cells[0].hidden_size)
         return [(zeros, zeros) for _ in self.cells]
 
-    def forward(self, x: torch.Tensor, mask: torch.Tensor | None = None,
-                state: State | None = None) -> tuple[torch.Tensor, State]:
-        """Outputs (E, B, T, hidden) of the last layer (zeros at padded steps) and the final state of
-        every layer, taken at each sequence's own last valid step."""
+    def forward(self, x: torch.Tensor, mask: torch.Tensor | None = None, state: State | None = None,
+                outputs: bool = True) -> tuple[torch.Tensor | None, State]:
+        """Outputs (E, B, T, hidden) of the last layer (zeros at padded steps; None with
+        ``outputs=False``) and the final state of every layer, taken at each sequence's own last
+        valid step. Rows that have ended are no longer computed where ``row_segments`` allows."""
+        members, rows, steps, _ = x.shape
         state = list(state) if state is not None else self.initial_state(x)
         valid = None if mask is None else mask.unsqueeze(-1).bool()  # (E, B, T, 1)
-        inputs = x
+        segments = row_segments(mask, steps, rows)
+        # time-major (E, T, B, in) per segment: only `in` wide, so the transpose is cheap
+        chunks = [x[:, :n, a:b].transpose(1, 2).contiguous() for a, b, n in segments]
         for k, cell in enumerate(self.cells):  # layer by layer: each layer's input projection is one product
-            # time-major and unbound: each step's slice is contiguous, and its backward is one stack
-            # (indexing per step would write a zero tensor of all steps in backward)
-            gates_x = cell.project(inputs).permute(2, 0, 1, 3).contiguous().unbind(0)
             recurrent = cell.weight[:, cell.input_size:]
-            steps_valid = valid.unbind(2) if valid is not None else None
             h, c = state[k]
-            outputs = []
-            for t, gates in enumerate(gates_x):  # padded steps keep the previous state
-                h, c = cell.step(gates, (h, c), recurrent, None if steps_valid is None else steps_valid[t])
-                outputs.append(h)
+            retired, outs = [], []
+            for (a, b, n), inputs in zip(segments, chunks, strict=True):
+                if n < h.shape[1]:  # rows n.. have ended: their state is final
+                    retired.append((h[:, n:], c[:, n:]))
+                    h, c = h[:, :n], c[:, :n]
+                # unbound per step: indexing per step would write a zero tensor of all steps in backward
+                gates_x = cell.project(inputs).unbind(1)
+                steps_valid = None if valid is None else valid[:, :n, a:b].unbind(2)
+                hs = []
+                for t, gates in enumerate(gates_x):  # padded steps keep the previous state
+                    h, c = cell.step(gates, (h, c), recurrent, None if steps_valid is None else steps_valid[t])
+                    hs.append(h)
+                outs.append(torch.stack(hs, 1))
+            for h_end, c_end in reversed(retired):
+                h, c = torch.cat([h, h_end], 1), torch.cat([c, c_end], 1)
             state[k] = (h, c)
-            inputs = torch.stack(outputs, 2)
-        if valid is not None:
-            inputs = inputs * valid
-        return inputs, state
+            chunks = outs
+        if not outputs:
+            return None, state
+        out = pad_rows(chunks, rows).transpose(1, 2)
+        return (out if mask is None else out * mask.unsqueeze(-1).to(out.dtype)), state
+
+
+Segment = tuple[int, int, int]  # steps [start, stop) computed for the first `rows` rows
+
+
+def row_segments(mask: torch.Tensor | None, steps: int, rows: int, min_saving: float = 0.125) -> list[Segment]:
+    """Where a recurrence over a batch sorted longest first can stop computing the rows that have ended.
+
+    After step t only the rows longer than t (in any member) need computing; when those are a
+    prefix of the batch, the others keep their final state untouched. A new segment starts where
+    that prefix has shrunk by ``min_saving`` of the batch. Masks that are not a prefix of valid
+    steps, or batches not sorted, get one segment of every row: still correct, nothing saved.
+    """
+    whole = [(0, steps, rows)]
+    if mask is None or steps == 0:
+        return whole
+    lengths = mask.sum(-1)  # (E, B)
+    if not torch.equal(torch.arange(steps, device=mask.device) < lengths.unsqueeze(-1), mask.bool()):
+        return whole
+    longest = lengths.amax(0).flip(0).cummax(0).values.flip(0)  # (B,): the longest of rows b, b+1, ...
+    needed = (longest.unsqueeze(0) > torch.arange(steps, device=mask.device).unsqueeze(1)).sum(1).clamp(min=1)
+    segments: list[list[int]] = []
+    for t, n in enumerate(needed.tolist()):
+        if segments and segments[-1][2] - n < min_saving * rows:
+            segments[-1][1] = t + 1  # not worth a new segment: keep computing the segment's rows
+        else:
+            segments.append([t, t + 1, n])
+    return [(a, b, n) for a, b, n in segments]
+
+
+def pad_rows(chunks: list[torch.Tensor], rows: int) -> torch.Tensor:
+    """Segments' outputs (E, steps, n, ...) as one (E, T, rows, ...) tensor, zeros in the rows not computed."""
+    if len(chunks) == 1 and chunks[0].shape[2] == rows:
+        return chunks[0]
+    pad = lambda t: torch.cat([t, t.new_zeros(*t.shape[:2], rows - t.shape[2], *t.shape[3:])], 2)  # noqa: E731
+    return torch.cat([pad(t) if t.shape[2] < rows else t for t in chunks], 1)

@@ -23,7 +23,7 @@ from torch import nn
 from torch.nn import functional as F
 
 from pipeline.nets.losses import binding_loss, cross_entropy, kl_divergence, masked_mse
-from pipeline.nets.peephole import PeepholeLSTM, State
+from pipeline.nets.peephole import PeepholeLSTM, State, pad_rows, row_segments
 
 
 @dataclass(frozen=True)
@@ -82,7 +82,7 @@ class LSTMEncoder(nn.Module):
         self.head = GaussianHead(config.hidden, config.latent, members)
 
     def forward(self, x: torch.Tensor, mask: torch.Tensor | None = None) -> tuple[torch.Tensor, torch.Tensor]:
-        _, state = self.lstm(x, mask)
+        _, state = self.lstm(x, mask, outputs=False)
         return self.head(state[-1][0])
 
 
@@ -140,34 +140,46 @@ class ActionDecoder(nn.Module):
                                  config.peepholes, members)
         self.out = EnsembleLinear(config.hidden, config.joints, members)
 
-    def forward(self, z: torch.Tensor, vision: torch.Tensor, first_joints: torch.Tensor) -> torch.Tensor:
+    def forward(self, z: torch.Tensor, vision: torch.Tensor, first_joints: torch.Tensor,
+                mask: torch.Tensor | None = None) -> torch.Tensor:
         """Joints (E, B, T, joints) in [-1, 1]; step 0 is the given first pose (E, B, joints).
 
         The decoder is causal, so steps past a sequence's end never affect its valid steps; the
-        loss masks them out.
+        loss masks them out. With the (E, B, T) ``mask`` of a batch sorted longest first, rows
+        that have ended are no longer computed (``row_segments``) and their later steps are zeros.
         """
         cells, vision_size = self.lstm.cells, self.config.vision
+        members, rows, steps = vision.shape[:3]
         state = _initial_state(self.init, z, len(cells))
         first = cells[0]
-        # The vision half of layer 1's input product is known for every step in advance.
-        vision_gates = torch.baddbmm(first.bias.unsqueeze(1), vision[:, :, :-1].flatten(1, 2),
-                                     first.weight[:, :vision_size]).view(*vision.shape[:2], -1, 4 * first.hidden_size)
-        vision_gates = vision_gates.permute(2, 0, 1, 3).contiguous().unbind(0)  # see PeepholeLSTM.forward
         # Per step and layer, one product of [input, h] with the stacked weight rows: layer 1 takes
-        # [previous joints, h] (its vision half is above), the others [h below, h].
+        # [previous joints, h] (its vision half is projected per segment below), the others [h below, h].
         weights = [first.weight[:, vision_size:]] + [cell.weight for cell in cells[1:]]
         biases = [None] + [cell.bias.unsqueeze(1) for cell in cells[1:]]
-        joints, outputs = first_joints, [first_joints]
-        for step_gates in vision_gates:
-            below = joints
-            for k, cell in enumerate(cells):
-                base = step_gates if k == 0 else biases[k]
-                gates = torch.baddbmm(base, torch.cat([below, state[k][0]], -1), weights[k])
-                state[k] = cell.activate(gates, state[k])
-                below = state[k][0]
-            joints = torch.tanh(self.out(below))
-            outputs.append(joints)
-        return torch.stack(outputs, 2)
+        joints, outputs = first_joints, [first_joints.unsqueeze(1)]
+        for a, b, n in row_segments(mask, steps, rows):
+            a = max(a, 1)  # output step t is computed from the vision and joints of step t - 1
+            if a >= b:
+                continue
+            if n < joints.shape[1]:  # rows n.. have ended
+                joints, state = joints[:, :n], [(h[:, :n], c[:, :n]) for h, c in state]
+            # the vision half of layer 1's input product for the segment's steps in one product,
+            # time-major as in PeepholeLSTM.forward
+            vision_steps = vision[:, :n, a - 1:b - 1].transpose(1, 2).contiguous()  # (E, steps, n, vision)
+            vision_gates = torch.baddbmm(first.bias.unsqueeze(1), vision_steps.flatten(1, 2),
+                                         first.weight[:, :vision_size]).view(*vision_steps.shape[:3], -1)
+            segment = []
+            for step_gates in vision_gates.unbind(1):
+                below = joints
+                for k, cell in enumerate(cells):
+                    base = step_gates if k == 0 else biases[k]
+                    gates = torch.baddbmm(base, torch.cat([below, state[k][0]], -1), weights[k])
+                    state[k] = cell.activate(gates, state[k])
+                    below = state[k][0]
+                joints = torch.tanh(self.out(below))
+                segment.append(joints)
+            outputs.append(torch.stack(segment, 1))
+        return pad_rows(outputs, rows).transpose(1, 2)
 
 
 class PairedAutoencoders(nn.Module):
@@ -229,7 +241,7 @@ class PairedAutoencoders(nn.Module):
         action_mean, action_log_variance = self.encode_action(vision, joints, mask)
         logits = self.language_decoder(self.sample(language_mean, language_log_variance, generators))
         predicted = self.action_decoder(self.sample(action_mean, action_log_variance, generators), vision,
-                                        joints[:, :, 0])
+                                        joints[:, :, 0], mask)
         terms = {
             "language": cross_entropy(logits, targets[:, :, 1:]),
             "action": masked_mse(predicted, joints, mask),

@@ -212,15 +212,18 @@ def test_methods_with_features_of_different_widths_train_in_one_experiment(learn
     assert all(run.weights_path(tmp_path / "models").is_file() for run in runs)
 
 
-@pytest.mark.parametrize(("schedule", "expected"), [
+@pytest.mark.parametrize(("schedule", "length", "expected"), [
     # warm-up 10 of 100 steps, peak 1.0: linear up, then each schedule's shape
-    ("constant", {0: 0.1, 9: 1.0, 50: 1.0, 99: 1.0}),
-    ("cosine", {9: 1.0, 10: 1.0, 55: 0.5, 99: 0.000305}),
-    ("wsd", {9: 1.0, 50: 1.0, 80: 1.0, 90: 0.5, 99: 0.006156}),  # decay 0.2: cosine over steps 80-100
+    ("constant", 0, {0: 0.1, 9: 1.0, 50: 1.0, 99: 1.0}),
+    ("cosine", 0, {9: 1.0, 10: 1.0, 55: 0.5, 99: 0.000305}),
+    ("cosine", 50, {10: 1.0, 55: 0.5, 99: 0.000305}),  # shorter than the iterations: the iterations
+    ("cosine", 190, {10: 1.0, 55: 0.853553, 99: 0.508726}),  # cosine over 190 steps, stopped at 100
+    ("wsd", 0, {9: 1.0, 50: 1.0, 80: 1.0, 90: 0.5, 99: 0.006156}),  # decay 0.2: cosine over steps 80-100
+    ("wsd", 200, {99: 1.0}),  # its decay would start at step 160
 ])
-def test_learning_rate_schedules(learn_data, schedule, expected):
+def test_learning_rate_schedules(learn_data, schedule, length, expected):
     params = make_params({"train.lr": 1.0, "train.iterations": 100, "train.warmup": 10,
-                          "train.lr_schedule": schedule, "train.decay": 0.2})
+                          "train.lr_schedule": schedule, "train.decay": 0.2, "train.schedule_steps": length})
     episodes = load_experiment_data(params, EXPERIMENT, learn_data)
     trainer = EnsembleTrainer(plan_runs(params, EXPERIMENT, episodes, methods=["pvae"], folds=[0]), episodes,
                               params, torch.device("cpu"))

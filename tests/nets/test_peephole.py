@@ -2,7 +2,7 @@ import numpy as np
 import torch
 
 from pipeline.nets.losses import binding_loss, kl_divergence, masked_mse
-from pipeline.nets.peephole import PeepholeLSTM, PeepholeLSTMCell
+from pipeline.nets.peephole import PeepholeLSTM, PeepholeLSTMCell, row_segments
 
 
 def _sigmoid(x):
@@ -98,3 +98,38 @@ def test_binding_loss_by_hand():
     torch.testing.assert_close(binding_loss(close, close.clone()), torch.tensor(1.6))
     both = binding_loss(torch.stack([language, close]), torch.stack([action, close.clone()]))
     torch.testing.assert_close(both, torch.tensor([0.25, 1.6]))  # per ensemble member
+
+
+def _prefix_mask(lengths: list[list[int]], steps: int) -> torch.Tensor:
+    return torch.arange(steps) < torch.tensor(lengths).unsqueeze(-1)
+
+
+def test_row_segments_stop_computing_ended_rows_of_a_batch_sorted_longest_first():
+    # two members, 8 rows; from step 6 only rows 0-2 are needed (member 1's third row is long)
+    mask = _prefix_mask([[10, 10, 6, 6, 6, 6, 4, 4], [10, 9, 9, 6, 5, 5, 4, 4]], 10)
+    assert row_segments(mask, 10, 8) == [(0, 4, 8), (4, 6, 6), (6, 9, 3), (9, 10, 2)]
+    assert row_segments(mask, 10, 8, min_saving=0.5) == [(0, 6, 8), (6, 10, 3)]
+    assert row_segments(mask.flip(1), 10, 8) == [(0, 10, 8)]  # shortest first: nothing ends early
+    holes = mask.clone()
+    holes[0, 0, 3] = False  # not a prefix of valid steps
+    assert row_segments(holes, 10, 8) == [(0, 10, 8)]
+    assert row_segments(None, 10, 8) == [(0, 10, 8)]
+
+
+def test_skipping_ended_rows_changes_no_output_state_or_gradient():
+    torch.manual_seed(3)
+    lstm = PeepholeLSTM(4, 5, layers=2, members=2)
+    mask = _prefix_mask([[9, 9, 7, 3, 3, 2], [9, 8, 3, 3, 3, 1]], 9)
+    x = torch.randn(2, 6, 9, 4) * mask.unsqueeze(-1)
+    assert len(row_segments(mask, 9, 6)) > 1
+    results = []
+    for order in (torch.arange(6), torch.arange(6).flip(0)):  # reversed: one segment of every row
+        xs = x[:, order].clone().requires_grad_()
+        out, state = lstm(xs, mask[:, order])
+        (out.pow(2).sum() + sum(h.sum() + c.pow(2).sum() for h, c in state)).backward()
+        back = torch.argsort(order)
+        results.append([out[:, back], *[t[:, back] for hc in state for t in hc], xs.grad[:, back],
+                        *[p.grad.clone() for p in lstm.parameters()]])
+        lstm.zero_grad()
+    for segmented, whole in zip(*results, strict=True):
+        torch.testing.assert_close(segmented, whole, rtol=1e-5, atol=1e-6)

@@ -1,5 +1,8 @@
+import pytest
 import torch
 
+from pipeline.nets.fused import set_fused
+from pipeline.nets.peephole import row_segments
 from pipeline.nets.pvae import PairedAutoencoders, PVAEConfig
 
 
@@ -52,3 +55,28 @@ def test_padding_does_not_change_a_short_sequence_encoding():
     alone = model.losses(words, words, vision[:, 1:, :50], joints[:, 1:, :50], mask[:, 1:, :50])
     batched = model.losses(words, words, vision[:, 1:], joints[:, 1:], mask[:, 1:])
     torch.testing.assert_close(batched["action"], alone["action"])
+
+
+@pytest.mark.parametrize("fused", [False, True])
+def test_a_batch_sorted_longest_first_gives_the_same_losses_and_gradients(fused):
+    """Sorted, the recurrences skip the rows that have ended (row_segments); nothing may change."""
+    torch.manual_seed(4)
+    model = PairedAutoencoders(PVAEConfig(), variational=[False, True])  # PRAE and PVAE
+    assert set_fused(model, fused) == fused
+    lengths = [[40, 40, 40, 20, 20, 20, 20, 12], [40, 40, 21, 20, 20, 20, 19, 12]]
+    mask = torch.arange(40) < torch.tensor(lengths).unsqueeze(-1)
+    words = torch.randint(1, 23, (2, 8, 5))
+    words[..., 0] = words[..., -1] = 0
+    vision = torch.rand(2, 8, 40, 30) * mask.unsqueeze(-1)
+    joints = (torch.rand(2, 8, 40, 5) * 2 - 1) * mask.unsqueeze(-1)
+    assert len(row_segments(mask, 40, 8)) == 3
+    results = []
+    for order in (torch.arange(8), torch.arange(8).flip(0)):  # reversed: one segment of every row
+        model.eval()  # no sampling noise: the two orders must see the same function
+        terms = model.losses(words[:, order], words[:, order], vision[:, order], joints[:, order], mask[:, order])
+        terms["total"].sum().backward()
+        results.append([*(terms[k] for k in ("language", "action", "binding", "kl")),
+                        *[p.grad.clone() for p in model.parameters()]])
+        model.zero_grad()
+    for segmented, whole in zip(*results, strict=True):
+        torch.testing.assert_close(segmented, whole, rtol=1e-4, atol=1e-6)
