@@ -56,7 +56,7 @@ datasets:
 convert:
   data_file_size_mb: 100   # roll data/chunk-*/file-*.parquet over at this size
   chunks_size: 1000        # data files per chunk folder
-  png_compress_level: 1    # ISA-L deflate level of the PNG frames, 0-3 (1: fast, files already small)
+  png_compress_level: 1    # zlib deflate level of the PNG frames, 0-9 (1: fast, files already small)
   image_stats_every: 5     # image stats (stats.json) from every 5th frame, as LeRobot samples; 1 = all
 
 cae:

@@ -3,7 +3,8 @@
 1. seconds per training iteration (batch 100, a real mix of 100- and 50-step episodes) of
    - the reference's way: a plain per-time-step float32 PyTorch loop of the same model
      (``PlainPVAE`` below: nn.Linear gates, one model at a time, masks by multiplication),
-   - ours, one model: eager cells, then the fused C++ cell,
+   - ours, one model: eager cells, then the fused C++ cell (the batch sorted longest first, as
+     the trainer batches it, so the recurrences stop computing the ended episodes),
    - ours, an ensemble of E models trained as one (folds x methods), per model,
    for the LSTM language encoder and for the BERT (MiniLM) encoder.        target >= 5x (PVAE)
 2. with ``--to-accuracy EXPERIMENT``: training wall time until one PVAE (the experiment's first
@@ -116,6 +117,14 @@ def batch(members: int, seed: int = 0):
     return words, vision, joints, mask
 
 
+def longest_first(words, vision, joints, mask):
+    """Each member's rows sorted longest first, as the trainer batches them (the recurrences then
+    stop computing the episodes that have ended)."""
+    order = torch.argsort(-mask.sum(-1), dim=1, stable=True)
+    take = lambda t: torch.stack([t[e, order[e]] for e in range(len(order))])  # noqa: E731
+    return take(words), take(vision), take(joints), take(mask)
+
+
 def seconds_per_step(step, steps: int) -> float:
     step()  # warm-up
     start = time.perf_counter()
@@ -143,7 +152,7 @@ def time_ours(steps: int, members: int, fused: bool, bert: nn.Module | None, ber
     model = PairedAutoencoders(PVAEConfig(), [True] * members, bert)
     set_fused(model, fused)
     optimiser = torch.optim.Adam(model.parameters(), 1e-4)
-    words, vision, joints, mask = batch(members)
+    words, vision, joints, mask = longest_first(*batch(members))
     language = bert_input if bert is not None else words
 
     def step():

@@ -30,7 +30,6 @@ from typing import Any
 import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
-from isal import isal_zlib
 from PIL import Image
 
 from pipeline.config import ConvertConfig
@@ -184,10 +183,12 @@ def frame_columns(rows: EpisodeRows, task_index: int, start: int, fps: int) -> d
 
 
 def encode_png(image: np.ndarray, level: int = 1) -> bytes:
-    """PNG bytes of an RGB uint8 image (H, W, 3): no row filter, deflated by ISA-L at ``level`` (0-3).
+    """PNG bytes of an RGB uint8 image (H, W, 3): no row filter, deflated by zlib at ``level`` (0-9).
 
-    About 5x faster than pillow's encoder for the same size on these frames; any PNG reader
-    (pillow, Hugging Face ``Image``) decodes it. Deterministic for a given isal version.
+    Faster than pillow's encoder for the same size on these frames; any PNG reader (pillow,
+    Hugging Face ``Image``) decodes it. zlib, not ISA-L: ISA-L's output for the same frame
+    changed from run to run (valid, same pixels, other bytes), and the dataset must be
+    byte-identical for the same params (tests/formats: the same frame in fresh processes).
     """
     height, width, _ = image.shape
     rows = np.empty((height, 1 + 3 * width), np.uint8)
@@ -195,7 +196,7 @@ def encode_png(image: np.ndarray, level: int = 1) -> bytes:
     rows[:, 1:] = image.reshape(height, -1)
     header = struct.pack(">IIBBBBB", width, height, 8, 2, 0, 0, 0)  # 8-bit RGB, no interlace
     return b"".join((_PNG_SIGNATURE, _png_chunk(b"IHDR", header),
-                     _png_chunk(b"IDAT", isal_zlib.compress(rows.tobytes(), level)), _png_chunk(b"IEND", b"")))
+                     _png_chunk(b"IDAT", zlib.compress(rows.tobytes(), level)), _png_chunk(b"IEND", b"")))
 
 
 _PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
