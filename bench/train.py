@@ -147,12 +147,12 @@ def time_plain(steps: int, bert: nn.Module | None, bert_input) -> float:
     return seconds_per_step(step, steps)
 
 
-def time_ours(steps: int, members: int, fused: bool, bert: nn.Module | None, bert_input) -> float:
+def time_ours(steps: int, members: int, fused: bool, bert: nn.Module | None, bert_input, sort: bool = True) -> float:
     torch.manual_seed(0)
     model = PairedAutoencoders(PVAEConfig(), [True] * members, bert)
     set_fused(model, fused)
     optimiser = torch.optim.Adam(model.parameters(), 1e-4)
-    words, vision, joints, mask = longest_first(*batch(members))
+    words, vision, joints, mask = longest_first(*batch(members)) if sort else batch(members)
     language = bert_input if bert is not None else words
 
     def step():
@@ -170,11 +170,12 @@ def speed(args) -> None:
         bert_input = bert.tokenize(["push red slowly", "move-up scarlet unhurriedly"] * (B // 2)) if bert else None
         plain = time_plain(args.steps, bert, bert_input)
         print(f"[{encoder}] plain per-step loop (reference's way): {plain:.3f} s")
-        rows = [("ours, eager cells", 1, False), ("ours, fused cell", 1, True)]
+        rows = [("ours, eager cells", 1, False, True), ("ours, fused cell", 1, True, True)]
         if bert is None:
-            rows += [(f"ours, fused, ensemble of {m}", m, True) for m in args.members]
-        for label, members, fused in rows:
-            ours = time_ours(args.steps, members, fused, bert, bert_input)
+            rows += [(f"ours, fused, ensemble of {m}", m, True, True) for m in args.members]
+            rows.append((f"ours, fused, ensemble of {args.members[-1]}, batch not sorted", args.members[-1], True, False))
+        for label, members, fused, sort in rows:
+            ours = time_ours(args.steps, members, fused, bert, bert_input, sort)
             print(f"[{encoder}] {label}: {ours:.3f} s  -> {plain / ours:.2f}x the plain loop")
 
 
