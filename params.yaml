@@ -92,7 +92,7 @@ bert:
   lr: 0.0001               # peak lr of the pretrained weights; the rest of PVAE-BERT trains at the method's lr
 
 train:
-  iterations: 500          # the paper: 20,000 (PVAE); measured too short in the full run (docs/models.md)
+  iterations: 500          # the paper: 20,000 (PVAE); here 500 steps of the 1,000-step schedule below (docs/models.md)
   batch_size: 100
   lr: 0.003                # 99 % test action->language at step 500 of a 3,000-step cosine (docs/models.md)
   lr_schedule: cosine      # constant, cosine (to zero at the schedule's end) or wsd (constant, then cosine over the last `decay`)

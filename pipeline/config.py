@@ -233,7 +233,7 @@ class TrainConfig(_Strict):
     lr: float = Field(3e-3, gt=0, description="Adam learning rate")
     lr_schedule: Literal["constant", "cosine", "wsd"] = Field(
         "cosine", description="after the warm-up: constant, cosine to zero, or wsd (constant, then cosine to zero "
-        "over the last `decay` of the iterations)")
+        "over the last `decay` of the schedule; see `schedule_steps`)")
     decay: float = Field(0.2, gt=0, le=1, description="wsd: fraction of the schedule spent decaying")
     schedule_steps: int = Field(
         0, ge=0, description="length of the cosine / wsd schedule in steps; training stops at `iterations`, so a "

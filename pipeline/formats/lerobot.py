@@ -187,8 +187,8 @@ def encode_png(image: np.ndarray, level: int = 1) -> bytes:
 
     Faster than pillow's encoder for the same size on these frames; any PNG reader (pillow,
     Hugging Face ``Image``) decodes it. zlib, not ISA-L: ISA-L's output for the same frame
-    changed from run to run (valid, same pixels, other bytes), and the dataset must be
-    byte-identical for the same params (tests/formats: the same frame in fresh processes).
+    changed from run to run (valid, same pixels, other bytes for 73 of 38,700 frames of two
+    conversions of the same MCAP files), and the dataset must be byte-identical for the same params.
     """
     height, width, _ = image.shape
     rows = np.empty((height, 1 + 3 * width), np.uint8)

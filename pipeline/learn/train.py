@@ -165,6 +165,10 @@ class EnsembleTrainer:
         return {"language": language, "targets": on(targets), "vision": on(self.vision[members, index, :steps]),
                 "joints": on(self.joints[members, index, :steps]), "mask": on(mask[..., :steps])}
 
+    def schedule_length(self) -> int:
+        """Steps the cosine / wsd schedule is laid over: ``train.schedule_steps``, at least the run's iterations."""
+        return max(self.runs[0].iterations, self.params.train.schedule_steps)
+
     def lr(self, step: int) -> float:
         """The learning rate at ``step`` (0-based): linear warm-up, then constant, cosine or wsd (see TrainConfig)."""
         run, train = self.runs[0], self.params.train
@@ -172,7 +176,7 @@ class EnsembleTrainer:
             return run.lr * (step + 1) / train.warmup
         if train.lr_schedule == "constant":
             return run.lr
-        length = max(run.iterations, train.schedule_steps)
+        length = self.schedule_length()
         start = train.warmup if train.lr_schedule == "cosine" else length * (1 - train.decay)
         start = max(start, train.warmup)
         progress = max(0.0, (step - start) / max(1, length - start))
@@ -241,7 +245,7 @@ def _save_runs(trainer: EnsembleTrainer, models: Path, curve: list[dict], second
         training = {"iterations": iterations, "lr": run.lr, "seed": run.seed, "seconds": round(seconds, 2),
                     "ensemble_members": len(trainer.runs), "threads": torch.get_num_threads(), "fused": trainer.fused,
                     "schedule": trainer.params.train.lr_schedule,
-                    "schedule_steps": max(iterations, trainer.params.train.schedule_steps),
+                    "schedule_steps": trainer.schedule_length(),
                     "batch_size": trainer.params.train.batch_size,
                     "curve": [row for row in curve if row["method"] == run.method and row["fold"] == run.fold]}
         sidecar = sidecar_for(run, trainer.config, trainer.episodes.vocabulary, trainer.episodes.dataset,

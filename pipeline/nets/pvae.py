@@ -149,7 +149,7 @@ class ActionDecoder(nn.Module):
         that have ended are no longer computed (``row_segments``) and their later steps are zeros.
         """
         cells, vision_size = self.lstm.cells, self.config.vision
-        members, rows, steps = vision.shape[:3]
+        rows, steps = vision.shape[1:3]
         state = _initial_state(self.init, z, len(cells))
         first = cells[0]
         # Per step and layer, one product of [input, h] with the stacked weight rows: layer 1 takes
