@@ -1,4 +1,9 @@
-"""The fused peephole LSTM cell: a C++ kernel for the cell's element-wise maths, forward and backward.
+"""The fused peephole LSTM: C++ kernels for the cell's element-wise maths and for whole recurrences.
+
+``FusedCell`` is one step's element-wise maths. ``FusedLayer`` (an encoder layer over all its
+steps) and ``FusedDecoder`` (the action decoder's layers, fed back their own joints) run the
+whole loop over time in C++, forward and backward: no Python or autograd node per step, and each
+weight gradient is one product over all steps instead of one product and one sum per step.
 
 Compiled on first use with ``torch.utils.cpp_extension`` (gcc and ninja; about a minute, cached
 in ``~/.cache/torch_extensions``). Where it cannot be built, :func:`available` is False and the
@@ -30,11 +35,15 @@ def extension():
         os.environ["PATH"] = f"{scripts}{os.pathsep}{os.environ.get('PATH', '')}"
     try:
         # -march=native is safe: the kernel is built on the machine that runs it
-        return load(name="pvae_fused_cell", sources=[str(SOURCE)], verbose=False,
-                    extra_cflags=["-O3", "-march=native", "-ffast-math", "-fopenmp-simd"], extra_ldflags=["-lmvec"])
+        module = load(name="pvae_fused_cell", sources=[str(SOURCE)], verbose=False,
+                      extra_cflags=["-O3", "-march=native", "-ffast-math", "-fopenmp-simd"], extra_ldflags=["-lmvec"])
     except Exception as err:  # noqa: BLE001 - any build failure falls back to the eager cell
         warnings.warn(f"fused LSTM cell unavailable, using the eager cell ({str(err).splitlines()[0]})", stacklevel=2)
         return None
+    # process-wide, for the recurrences' large per-iteration buffers: freed memory is kept for reuse
+    # instead of being returned to the OS and faulted in again (fused_cell.cpp, keep_freed_memory)
+    module.keep_freed_memory()
+    return module
 
 
 def available() -> bool:
@@ -61,6 +70,71 @@ class FusedCell(torch.autograd.Function):
         d_gates, dc_prev, dh_prev, d_peep = extension().cell_backward(dh, dc, acts, tanh_c, c_prev, c,
                                                                         peep.detach(), valid)
         return d_gates, dc_prev, dh_prev, (d_peep if ctx.has_peep else None), None, None
+
+
+def _tensor(x: torch.Tensor | None) -> torch.Tensor:
+    return _EMPTY if x is None else x
+
+
+def _grad(x: torch.Tensor | None) -> torch.Tensor:
+    return _EMPTY if x is None else x.contiguous()
+
+
+class FusedLayer(torch.autograd.Function):
+    """(gates_x (E, S, n, 4H), h0, c0 (E, n, H), recurrent (E, H, 4H), peep, forget_bias, valid (E, S, n))
+    -> (hs (E, S, n, H), final h, final c); ``valid`` False keeps a row's state through a step."""
+
+    @staticmethod
+    def forward(ctx, gates_x, h0, c0, recurrent, peep, forget_bias, valid):
+        peep_, valid_ = _tensor(peep), _tensor(valid)
+        hs, cs, tcs, acts = extension().layer_forward(gates_x, h0, c0, recurrent.detach(), peep_.detach(),
+                                                      forget_bias, valid_)
+        ctx.save_for_backward(h0, c0, hs, cs, tcs, acts, recurrent, peep_, valid_)
+        ctx.has_peep = peep is not None
+        return hs, hs[:, -1].clone(), cs[:, -1].clone()
+
+    @staticmethod
+    def backward(ctx, d_hs, dh_last, dc_last):
+        h0, c0, hs, cs, tcs, acts, recurrent, peep, valid = ctx.saved_tensors
+        d_gates_x, dh0, dc0, d_recurrent, d_peep = extension().layer_backward(
+            _grad(d_hs), _grad(dh_last), _grad(dc_last), h0, c0, hs, cs, tcs, acts, recurrent.detach(),
+            peep.detach(), valid)
+        return d_gates_x, dh0, dc0, d_recurrent, (d_peep if ctx.has_peep else None), None, None
+
+
+class FusedDecoder(torch.autograd.Function):
+    """The action decoder's recurrence (see ``ActionDecoder.forward``) over S steps:
+    (forget_bias, layers, vision_gates (E, S, n, 4H), joints0 (E, n, J), w_out, b_out, then per layer
+    h0, c0, weight, bias (None for layer 1), peep) -> (joints (E, S, n, J), then per layer final h, c)."""
+
+    @staticmethod
+    def forward(ctx, forget_bias, layers, vision_gates, joints0, w_out, b_out, *per_layer):
+        h0s, c0s, weights, biases, peeps = (list(per_layer[k::5]) for k in range(5))
+        out = extension().decoder_forward(vision_gates, joints0, w_out.detach(), b_out.detach(), h0s, c0s,
+                                          [w.detach() for w in weights],
+                                          [_tensor(b).detach() for b in biases],
+                                          [_tensor(p).detach() for p in peeps], forget_bias)
+        joints, finals, saved = out[0], out[1:1 + 2 * layers], out[1 + 2 * layers:]
+        ctx.save_for_backward(joints, w_out, *c0s, *weights, *(_tensor(p) for p in peeps), *saved)
+        ctx.layers, ctx.has_peep = layers, [p is not None for p in peeps]
+        return (joints, *finals)
+
+    @staticmethod
+    def backward(ctx, d_joints, *d_finals):
+        layers = ctx.layers
+        joints, w_out, *rest = ctx.saved_tensors
+        c0s, weights, peeps, saved = rest[:layers], rest[layers:2 * layers], rest[2 * layers:3 * layers], rest[3 * layers:]
+        xs, hs, cs, tcs, acts = (list(saved[k::5]) for k in range(5))
+        out = extension().decoder_backward(_grad(d_joints), [_grad(d) for d in d_finals[0::2]],
+                                           [_grad(d) for d in d_finals[1::2]], joints, w_out.detach(), list(c0s),
+                                           [w.detach() for w in weights], [p.detach() for p in peeps],
+                                           xs, hs, cs, tcs, acts)
+        d_vision_gates, d_joints0, d_w_out, d_b_out, per_layer = out[0], out[1], out[2], out[3], out[4:]
+        grads = []
+        for k in range(layers):
+            dh0, dc0, d_weight, d_bias, d_peep = per_layer[5 * k:5 * k + 5]
+            grads += [dh0, dc0, d_weight, d_bias, d_peep if ctx.has_peep[k] else None]
+        return (None, None, d_vision_gates, d_joints0, d_w_out, d_b_out, *grads)
 
 
 def set_fused(module: torch.nn.Module, enabled: bool = True) -> bool:

@@ -16,7 +16,8 @@ tensors a leading (E, ...) axis, so several independent models (folds, methods) 
 batched model with one matrix product per step instead of one per model. Members share nothing;
 with ``members=1`` this is a plain LSTM. The input half of each gate product is computed for all
 time steps in one batched product before the recurrence (it does not depend on h), so each step
-only multiplies the hidden state. A (E, B, T) validity mask makes padded steps keep the previous
+only multiplies the hidden state; with the fused kernels (``pipeline.nets.fused``) a layer's
+whole loop over time runs in C++. A (E, B, T) validity mask makes padded steps keep the previous
 state and output zeros, so padding never leaks into encodings — and, unlike the reference, no
 state is detached.
 """
@@ -93,6 +94,26 @@ class PeepholeLSTMCell(nn.Module):
         """One step from raw input ``x`` (E, B, in)."""
         return self.step(self.project(x.unsqueeze(2))[:, :, 0], state)
 
+    def recur(self, gates_x: torch.Tensor, state: tuple[torch.Tensor, torch.Tensor],
+              valid: torch.Tensor | None = None) -> tuple[torch.Tensor, tuple[torch.Tensor, torch.Tensor]]:
+        """Every step of projected inputs ``gates_x`` (E, S, n, 4h), time-major, from ``state``:
+        the outputs (E, S, n, h) and the final state. Rows with ``valid`` (E, S, n) False keep
+        their state through that step. Fused: the whole loop runs in C++ (``FusedLayer``)."""
+        recurrent = self.weight[:, self.input_size:]
+        if self.fused:
+            from pipeline.nets.fused import FusedLayer
+
+            mask = None if valid is None else valid.to(gates_x.dtype)
+            hs, h, c = FusedLayer.apply(gates_x, state[0], state[1], recurrent, self.peephole, self.forget_bias, mask)
+            return hs, (h, c)
+        # unbound per step: indexing per step would write a zero tensor of all steps in backward
+        steps_valid = [None] * gates_x.shape[1] if valid is None else valid.unsqueeze(-1).unbind(1)
+        hs = []
+        for gates, step_valid in zip(gates_x.unbind(1), steps_valid, strict=True):  # padded steps keep the state
+            state = self.step(gates, state, recurrent, step_valid)
+            hs.append(state[0])
+        return torch.stack(hs, 1), state
+
 
 class PeepholeLSTM(nn.Module):
     """A stack of peephole LSTM layers over (E, B, T, input) with an optional (E, B, T) validity mask."""
@@ -115,26 +136,19 @@ class PeepholeLSTM(nn.Module):
         valid step. Rows that have ended are no longer computed where ``row_segments`` allows."""
         members, rows, steps, _ = x.shape
         state = list(state) if state is not None else self.initial_state(x)
-        valid = None if mask is None else mask.unsqueeze(-1).bool()  # (E, B, T, 1)
         segments = row_segments(mask, steps, rows)
         # time-major (E, T, B, in) per segment: only `in` wide, so the transpose is cheap
         chunks = [x[:, :n, a:b].transpose(1, 2).contiguous() for a, b, n in segments]
+        valid = [None if mask is None else mask[:, :n, a:b].transpose(1, 2).bool() for a, b, n in segments]
         for k, cell in enumerate(self.cells):  # layer by layer: each layer's input projection is one product
-            recurrent = cell.weight[:, cell.input_size:]
             h, c = state[k]
             retired, outs = [], []
-            for (a, b, n), inputs in zip(segments, chunks, strict=True):
+            for (_, _, n), inputs, segment_valid in zip(segments, chunks, valid, strict=True):
                 if n < h.shape[1]:  # rows n.. have ended: their state is final
                     retired.append((h[:, n:], c[:, n:]))
                     h, c = h[:, :n], c[:, :n]
-                # unbound per step: indexing per step would write a zero tensor of all steps in backward
-                gates_x = cell.project(inputs).unbind(1)
-                steps_valid = None if valid is None else valid[:, :n, a:b].unbind(2)
-                hs = []
-                for t, gates in enumerate(gates_x):  # padded steps keep the previous state
-                    h, c = cell.step(gates, (h, c), recurrent, None if steps_valid is None else steps_valid[t])
-                    hs.append(h)
-                outs.append(torch.stack(hs, 1))
+                hs, (h, c) = cell.recur(cell.project(inputs), (h, c), segment_valid)
+                outs.append(hs)
             for h_end, c_end in reversed(retired):
                 h, c = torch.cat([h, h_end], 1), torch.cat([c, c_end], 1)
             state[k] = (h, c)

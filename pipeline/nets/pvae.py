@@ -152,10 +152,6 @@ class ActionDecoder(nn.Module):
         rows, steps = vision.shape[1:3]
         state = _initial_state(self.init, z, len(cells))
         first = cells[0]
-        # Per step and layer, one product of [input, h] with the stacked weight rows: layer 1 takes
-        # [previous joints, h] (its vision half is projected per segment below), the others [h below, h].
-        weights = [first.weight[:, vision_size:]] + [cell.weight for cell in cells[1:]]
-        biases = [None] + [cell.bias.unsqueeze(1) for cell in cells[1:]]
         joints, outputs = first_joints, [first_joints.unsqueeze(1)]
         for a, b, n in row_segments(mask, steps, rows):
             a = max(a, 1)  # output step t is computed from the vision and joints of step t - 1
@@ -168,18 +164,43 @@ class ActionDecoder(nn.Module):
             vision_steps = vision[:, :n, a - 1:b - 1].transpose(1, 2).contiguous()  # (E, steps, n, vision)
             vision_gates = torch.baddbmm(first.bias.unsqueeze(1), vision_steps.flatten(1, 2),
                                          first.weight[:, :vision_size]).view(*vision_steps.shape[:3], -1)
-            segment = []
-            for step_gates in vision_gates.unbind(1):
-                below = joints
-                for k, cell in enumerate(cells):
-                    base = step_gates if k == 0 else biases[k]
-                    gates = torch.baddbmm(base, torch.cat([below, state[k][0]], -1), weights[k])
-                    state[k] = cell.activate(gates, state[k])
-                    below = state[k][0]
-                joints = torch.tanh(self.out(below))
-                segment.append(joints)
-            outputs.append(torch.stack(segment, 1))
+            segment, state = (self._fused_segment if first.fused else self._segment)(vision_gates, joints, state)
+            joints = segment[:, -1]
+            outputs.append(segment)
         return pad_rows(outputs, rows).transpose(1, 2)
+
+    def _weights(self) -> list[torch.Tensor]:
+        """Per layer, the weight rows of one product of [input, h] per step: layer 1 takes [previous
+        joints, h] (its vision half is projected per segment), the others [h below, h]."""
+        cells = self.lstm.cells
+        return [cells[0].weight[:, self.config.vision:]] + [cell.weight for cell in cells[1:]]
+
+    def _segment(self, vision_gates: torch.Tensor, joints: torch.Tensor, state: State) -> tuple[torch.Tensor, State]:
+        """Joints (E, S, n, joints) of a segment's steps from its projected vision (E, S, n, 4h),
+        the joints before it and the state, step by step; and the final state."""
+        state, segment, weights = list(state), [], self._weights()
+        for step_gates in vision_gates.unbind(1):
+            below = joints
+            for k, cell in enumerate(self.lstm.cells):
+                base = step_gates if k == 0 else cell.bias.unsqueeze(1)
+                gates = torch.baddbmm(base, torch.cat([below, state[k][0]], -1), weights[k])
+                state[k] = cell.activate(gates, state[k])
+                below = state[k][0]
+            joints = torch.tanh(self.out(below))
+            segment.append(joints)
+        return torch.stack(segment, 1), state
+
+    def _fused_segment(self, vision_gates: torch.Tensor, joints: torch.Tensor,
+                       state: State) -> tuple[torch.Tensor, State]:
+        """The same as ``_segment``, the loop over steps in C++ (``FusedDecoder``)."""
+        from pipeline.nets.fused import FusedDecoder
+
+        cells, weights, per_layer = self.lstm.cells, self._weights(), []
+        for k, cell in enumerate(cells):
+            per_layer += [state[k][0], state[k][1], weights[k], None if k == 0 else cell.bias, cell.peephole]
+        segment, *finals = FusedDecoder.apply(cells[0].forget_bias, len(cells), vision_gates, joints,
+                                              self.out.weight, self.out.bias, *per_layer)
+        return segment, [(finals[2 * k], finals[2 * k + 1]) for k in range(len(cells))]
 
 
 class PairedAutoencoders(nn.Module):

@@ -4,7 +4,7 @@ import pytest
 import torch
 
 from pipeline.nets import fused
-from pipeline.nets.peephole import PeepholeLSTM
+from pipeline.nets.peephole import PeepholeLSTM, row_segments
 from pipeline.nets.pvae import PairedAutoencoders, PVAEConfig
 
 
@@ -54,3 +54,31 @@ def test_fused_pvae_loss_and_gradients_match_eager():
     torch.testing.assert_close(losses[1][0], losses[0][0], rtol=1e-5, atol=1e-6)
     for g_f, g_e in zip(losses[1][1], losses[0][1], strict=True):
         torch.testing.assert_close(g_f, g_e, rtol=1e-4, atol=1e-5)
+
+
+@pytest.mark.parametrize(("peepholes", "layers"), [(True, 2), (False, 3)])
+def test_fused_recurrences_match_eager_across_segments_of_ended_rows(peepholes, layers):
+    # A batch sorted longest first: the encoders and the decoder run several segments, each loop
+    # over steps in C++ (FusedLayer, FusedDecoder), its state carried into the next segment.
+    torch.manual_seed(1)
+    config = PVAEConfig(hidden=12, latent=6, action_layers=layers, peepholes=peepholes)
+    eager = PairedAutoencoders(config, [True, False]).eval()
+    fast = copy.deepcopy(eager)
+    assert fused.set_fused(fast)
+    lengths = torch.tensor([[12, 12, 9, 4, 2], [12, 10, 10, 3, 1]])
+    mask = torch.arange(12).view(1, 1, 12) < lengths.unsqueeze(-1)
+    assert len(row_segments(mask, 12, 5)) == 4
+    words = torch.randint(1, 23, (2, 5, 5))
+    batch = (words, words, torch.randn(2, 5, 12, 30), torch.rand(2, 5, 12, 5) * 2 - 1, mask)
+    results = []
+    for model in (eager, fast):
+        terms = model.losses(*batch)
+        terms["total"].sum().backward()
+        results.append((terms, {name: p.grad for name, p in model.named_parameters()}))
+    (terms_e, grads_e), (terms_f, grads_f) = results
+    for key in ("language", "action", "binding", "total"):
+        torch.testing.assert_close(terms_f[key], terms_e[key], rtol=1e-5, atol=1e-6)
+    assert grads_f.keys() == grads_e.keys()
+    for name, grad in grads_e.items():
+        assert grad is not None and grads_f[name] is not None, name
+        torch.testing.assert_close(grads_f[name], grad, rtol=1e-4, atol=1e-5, msg=name)
