@@ -79,7 +79,9 @@ model:                     # PRAE / PVAE / PVAE-BERT (the study's sizes, shared/
   noise_std: 0.1
   forget_bias: 0.8
   peepholes: true
-  alpha: 1.0               # language reconstruction
+  reverse_input: false     # true: the encoders read each sequence backwards, as the reference code (docs/models.md)
+  encoder_state: last_output  # the latent from the last layer's h; all_layers: every layer's final (h, c), as the reference
+  alpha: 5.0               # language reconstruction; the paper: 1 (at 500 steps 1 lets the binding merge the language latents, docs/models.md)
   beta: 1.0                # action reconstruction
   gamma: 2.0               # binding
   kl_weight: 1.0

@@ -8,9 +8,10 @@
    - ours, an ensemble of E models trained as one (folds x methods), per model,
    for the LSTM language encoder and for the BERT (MiniLM) encoder.        target >= 5x (PVAE)
 2. with ``--to-accuracy EXPERIMENT``: training wall time until one PVAE (the experiment's first
-   PVAE method, fold 0, the params' schedule) reaches 100 % action→language on its training
-   episodes, and until it reaches >= 99 % on its test episodes (target: <= 10 min on 6 colours);
-   needs the converted dataset and features (``dvc repro``).
+   PVAE method, or --method; fold 0, or the --fold list trained as one ensemble as the pipeline
+   does; the params' schedule) reaches 100 % action→language on its training episodes, and until
+   it reaches >= 99 % on its test episodes (target: <= 10 min on 6 colours); needs the converted
+   dataset and features (``dvc repro``).
 
 Usage: python bench/train.py [--steps 4] [--members 4 12] [--to-accuracy exp2 --check-every 100]
 """
@@ -20,6 +21,7 @@ from __future__ import annotations
 import argparse
 import time
 
+import numpy as np
 import torch
 from torch import nn
 from torch.nn import functional as F
@@ -180,8 +182,10 @@ def speed(args) -> None:
 
 
 def to_accuracy(args) -> None:
-    """Train one PVAE with the params' schedule, checking accuracy every ``check_every`` steps, until >= 99 % test."""
+    """Train one PVAE method (its folds as one ensemble) with the params' schedule, checking accuracy every
+    ``check_every`` steps, until every fold reaches >= 99 % test."""
     from pipeline.config import load_params
+    from pipeline.learn.checkpoint import build_model, member_state
     from pipeline.learn.evaluate import evaluate_side, translate
     from pipeline.learn.runs import load_experiment_data, plan_runs
     from pipeline.learn.train import EnsembleTrainer, pick_device
@@ -190,36 +194,51 @@ def to_accuracy(args) -> None:
     episodes = load_experiment_data(params, args.to_accuracy)
     method = args.method or next(m for m in params.experiment(args.to_accuracy).methods
                                  if params.methods[m].model == "pvae")
-    run = plan_runs(params, args.to_accuracy, episodes, [method], [0])[0]
-    trainer = EnsembleTrainer([run], episodes, params, pick_device(params.train.device))
+    runs = plan_runs(params, args.to_accuracy, episodes, [method], args.fold)
+    trainer = EnsembleTrainer(runs, episodes, params, pick_device(params.train.device))
     start, seconds, reached = time.perf_counter(), 0.0, {}
-    for step in range(run.iterations):
+    for step in range(runs[0].iterations):
         trainer.step(step)
-        if (step + 1) % args.check_every == 0 or step + 1 == run.iterations:
-            seconds = time.perf_counter() - start
-            result = {}
-            for side, rows in (("train", run.split.train), ("test", run.split.test)):
-                subset = episodes.subset(rows)
-                translations = translate(trainer.model, subset, run.normaliser, run.config.features)
-                numbers = evaluate_side(translations, subset, run.normaliser)
-                result[side] = numbers["action_to_language"]["accuracy"]
-                result[f"{side} language"] = numbers["language_to_language"]["accuracy"]
-            start += time.perf_counter() - start - seconds  # evaluation time does not count
-            print(f"step {step + 1}: {seconds:.0f} s training, action→language train {100 * result['train']:.2f} %, "
-                  f"test {100 * result['test']:.2f} %; language→language train {100 * result['train language']:.2f} %, "
-                  f"test {100 * result['test language']:.2f} %", flush=True)
-            if result["train"] == 1.0 and "train" not in reached:
-                reached["train"] = (step + 1, seconds, result["test"])
-            if result["test"] >= 0.99 and "test" not in reached:
-                reached["test"] = (step + 1, seconds, result["test"])
-                if not args.whole_schedule:
-                    break
+        if (step + 1) % args.check_every and step + 1 != runs[0].iterations:
+            continue
+        seconds = time.perf_counter() - start
+        results = [_accuracy(trainer, member, run, episodes, build_model, member_state, translate, evaluate_side)
+                   for member, run in enumerate(runs)]
+        start += time.perf_counter() - start - seconds  # evaluation time does not count
+        for run, result in zip(runs, results, strict=True):
+            print(f"step {step + 1}, fold {run.fold}: {seconds:.0f} s training, action→language train "
+                  f"{100 * result['train']:.2f} %, test {100 * result['test']:.2f} %; language→language train "
+                  f"{100 * result['train language']:.2f} %, test {100 * result['test language']:.2f} %", flush=True)
+        test = float(np.mean([r["test"] for r in results]))
+        if len(runs) > 1:
+            print(f"step {step + 1}, mean of {len(runs)} folds: action→language train "
+                  f"{100 * np.mean([r['train'] for r in results]):.2f} %, test {100 * test:.2f} %", flush=True)
+        if all(r["train"] == 1.0 for r in results) and "train" not in reached:
+            reached["train"] = (step + 1, seconds, test)
+        if all(r["test"] >= 0.99 for r in results) and "test" not in reached:
+            reached["test"] = (step + 1, seconds, test)
+            if not args.whole_schedule:
+                break
     for side, target in (("train", "100 % on the training set"), ("test", ">= 99 % on the test set")):
         if side in reached:
             steps, at, test = reached[side]
             print(f"{target} after {steps} steps, {at / 60:.1f} min (test then {100 * test:.2f} %)")
         else:
-            print(f"{target}: not reached in {run.iterations} steps ({seconds / 60:.1f} min)")
+            print(f"{target}: not reached in {runs[0].iterations} steps ({seconds / 60:.1f} min)")
+
+
+def _accuracy(trainer, member, run, episodes, build_model, member_state, translate, evaluate_side) -> dict:
+    """Action→language and language→language accuracy of one ensemble member on its train and test side."""
+    model = build_model(trainer.config, [run.variational], trainer.bert)
+    model.load_state_dict(member_state(trainer.model, member))
+    model.eval()
+    result = {}
+    for side, rows in (("train", run.split.train), ("test", run.split.test)):
+        subset = episodes.subset(rows)
+        numbers = evaluate_side(translate(model, subset, run.normaliser, run.config.features), subset, run.normaliser)
+        result[side] = numbers["action_to_language"]["accuracy"]
+        result[f"{side} language"] = numbers["language_to_language"]["accuracy"]
+    return result
 
 
 def main() -> None:
@@ -228,6 +247,8 @@ def main() -> None:
     parser.add_argument("--members", type=int, nargs="*", default=[4, 12])
     parser.add_argument("--to-accuracy", metavar="EXPERIMENT")
     parser.add_argument("--method", help="the experiment's method to train (default: its first PVAE)")
+    parser.add_argument("--fold", type=int, nargs="+", default=[0],
+                        help="the folds to train with --to-accuracy, as one ensemble")
     parser.add_argument("--check-every", type=int, default=100)
     parser.add_argument("--params", default="params.yaml")
     parser.add_argument("--skip-speed", action="store_true")

@@ -193,3 +193,16 @@ def pad_rows(chunks: list[torch.Tensor], rows: int) -> torch.Tensor:
         return chunks[0]
     pad = lambda t: torch.cat([t, t.new_zeros(*t.shape[:2], rows - t.shape[2], *t.shape[3:])], 2)  # noqa: E731
     return torch.cat([pad(t) if t.shape[2] < rows else t for t in chunks], 1)
+
+
+def reverse_steps(x: torch.Tensor, mask: torch.Tensor | None = None) -> torch.Tensor:
+    """Every sequence of ``x`` (E, B, T, D) backwards over its own valid steps; padding stays at the end.
+
+    ``mask`` (E, B, T) marks the valid steps, a prefix of each row (None: every step is valid).
+    """
+    if mask is None:
+        return x.flip(2)
+    lengths = mask.sum(-1, keepdim=True)
+    steps = torch.arange(x.shape[2], device=x.device)
+    index = torch.where(steps < lengths, lengths - 1 - steps, steps)
+    return x.gather(2, index.unsqueeze(-1).expand_as(x))

@@ -23,7 +23,7 @@ from torch import nn
 from torch.nn import functional as F
 
 from pipeline.nets.losses import binding_loss, cross_entropy, kl_divergence, masked_mse
-from pipeline.nets.peephole import PeepholeLSTM, State, pad_rows, row_segments
+from pipeline.nets.peephole import PeepholeLSTM, State, pad_rows, reverse_steps, row_segments
 
 
 @dataclass(frozen=True)
@@ -41,6 +41,8 @@ class PVAEConfig:
     noise_std: float = 0.1  # std of the sampling noise epsilon
     forget_bias: float = 0.8
     peepholes: bool = True  # False: standard LSTM cells
+    reverse_input: bool = False  # True: the encoders read each sequence backwards (the reference code)
+    encoder_state: str = "last_output"  # the last layer's final h, or "all_layers": every layer's (h, c) (the reference)
     alpha: float = 1.0  # language reconstruction weight
     beta: float = 1.0  # action reconstruction weight
     gamma: float = 2.0  # binding weight
@@ -74,16 +76,25 @@ class GaussianHead(nn.Module):
 
 
 class LSTMEncoder(nn.Module):
-    """A peephole LSTM over a sequence; its last layer's final state gives a mean and log-variance."""
+    """A peephole LSTM over a sequence; its final state gives a latent mean and log-variance.
+
+    The reference code reads the sequence backwards (``reverse_input``: its first steps come last,
+    next to the latent, after Sutskever et al. 2014) and the latent from the final (h, c) of every
+    layer (``encoder_state: all_layers``). Both are options; on our data they learn more slowly
+    than the defaults, forwards and the last layer's h (docs/models.md).
+    """
 
     def __init__(self, inputs: int, layers: int, config: PVAEConfig, members: int = 1) -> None:
         super().__init__()
+        self.reverse = config.reverse_input
+        self.all_layers = config.encoder_state == "all_layers"
         self.lstm = PeepholeLSTM(inputs, config.hidden, layers, config.forget_bias, config.peepholes, members)
-        self.head = GaussianHead(config.hidden, config.latent, members)
+        width = 2 * config.hidden * layers if self.all_layers else config.hidden
+        self.head = GaussianHead(width, config.latent, members)
 
     def forward(self, x: torch.Tensor, mask: torch.Tensor | None = None) -> tuple[torch.Tensor, torch.Tensor]:
-        _, state = self.lstm(x, mask, outputs=False)
-        return self.head(state[-1][0])
+        _, state = self.lstm(reverse_steps(x, mask) if self.reverse else x, mask, outputs=False)
+        return self.head(torch.cat([t for h_c in state for t in h_c], -1) if self.all_layers else state[-1][0])
 
 
 class WordEncoder(LSTMEncoder):

@@ -2,7 +2,7 @@ import numpy as np
 import torch
 
 from pipeline.nets.losses import binding_loss, kl_divergence, masked_mse
-from pipeline.nets.peephole import PeepholeLSTM, PeepholeLSTMCell, row_segments
+from pipeline.nets.peephole import PeepholeLSTM, PeepholeLSTMCell, reverse_steps, row_segments
 
 
 def _sigmoid(x):
@@ -98,6 +98,14 @@ def test_binding_loss_by_hand():
     torch.testing.assert_close(binding_loss(close, close.clone()), torch.tensor(1.6))
     both = binding_loss(torch.stack([language, close]), torch.stack([action, close.clone()]))
     torch.testing.assert_close(both, torch.tensor([0.25, 1.6]))  # per ensemble member
+
+
+def test_reverse_steps_reverses_each_row_over_its_own_valid_steps():
+    x = torch.arange(8.0).view(1, 2, 4, 1)
+    mask = torch.tensor([[[True, True, True, False], [True, True, True, True]]])
+    assert reverse_steps(x, mask)[0, :, :, 0].tolist() == [[2.0, 1.0, 0.0, 3.0], [7.0, 6.0, 5.0, 4.0]]
+    assert reverse_steps(x)[0, 0, :, 0].tolist() == [3.0, 2.0, 1.0, 0.0]
+    assert torch.equal(reverse_steps(reverse_steps(x, mask), mask), x)
 
 
 def _prefix_mask(lengths: list[list[int]], steps: int) -> torch.Tensor:

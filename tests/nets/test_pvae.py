@@ -43,9 +43,10 @@ def test_mixed_ensemble_samples_only_its_variational_members():
     assert first["total"][0] == second["total"][0] and first["total"][1] != second["total"][1]
 
 
-def test_padding_does_not_change_a_short_sequence_encoding():
+@pytest.mark.parametrize("reverse_input, encoder_state", [(True, "all_layers"), (False, "last_output")])
+def test_padding_does_not_change_a_short_sequence_encoding(reverse_input, encoder_state):
     torch.manual_seed(0)
-    model = PairedAutoencoders(PVAEConfig()).eval()
+    model = PairedAutoencoders(PVAEConfig(reverse_input=reverse_input, encoder_state=encoder_state)).eval()
     _, _, vision, joints, mask = _batch()
     alone_mean, _ = model.encode_action(vision[:, 1:, :50], joints[:, 1:, :50])
     batched_mean, _ = model.encode_action(vision, joints, mask)
@@ -55,6 +56,20 @@ def test_padding_does_not_change_a_short_sequence_encoding():
     alone = model.losses(words, words, vision[:, 1:, :50], joints[:, 1:, :50], mask[:, 1:, :50])
     batched = model.losses(words, words, vision[:, 1:], joints[:, 1:], mask[:, 1:])
     torch.testing.assert_close(batched["action"], alone["action"])
+
+
+def test_the_encoder_reads_backwards_from_every_layers_final_state():
+    torch.manual_seed(0)
+    config = PVAEConfig(reverse_input=True, encoder_state="all_layers")  # the reference code's encoder
+    model = PairedAutoencoders(config).eval()
+    assert model.action_encoder.head.mean.weight.shape[1] == 2 * config.hidden * config.action_layers
+    _, _, vision, joints, mask = _batch()
+    forwards = PairedAutoencoders(PVAEConfig(encoder_state="all_layers")).eval()
+    forwards.load_state_dict(model.state_dict())
+    backwards_mean, _ = model.encode_action(vision, joints, mask)
+    flipped = torch.cat([vision, joints], -1)[:, :, :50].flip(2)  # the short row, reversed by hand
+    by_hand, _ = forwards.action_encoder(flipped, mask[:, :, :50])
+    torch.testing.assert_close(backwards_mean[:, 1], by_hand[:, 1])
 
 
 @pytest.mark.parametrize("fused", [False, True])
