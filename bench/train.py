@@ -185,8 +185,6 @@ def to_accuracy(args) -> None:
     """Train one PVAE method (its folds as one ensemble) with the params' schedule, checking accuracy every
     ``check_every`` steps, until every fold reaches >= 99 % test."""
     from pipeline.config import load_params
-    from pipeline.learn.checkpoint import build_model, member_state
-    from pipeline.learn.evaluate import evaluate_side, translate
     from pipeline.learn.runs import load_experiment_data, plan_runs
     from pipeline.learn.train import EnsembleTrainer, pick_device
 
@@ -202,8 +200,7 @@ def to_accuracy(args) -> None:
         if (step + 1) % args.check_every and step + 1 != runs[0].iterations:
             continue
         seconds = time.perf_counter() - start
-        results = [_accuracy(trainer, member, run, episodes, build_model, member_state, translate, evaluate_side)
-                   for member, run in enumerate(runs)]
+        results = [_accuracy(trainer, member, run, episodes) for member, run in enumerate(runs)]
         start += time.perf_counter() - start - seconds  # evaluation time does not count
         for run, result in zip(runs, results, strict=True):
             print(f"step {step + 1}, fold {run.fold}: {seconds:.0f} s training, action→language train "
@@ -227,8 +224,11 @@ def to_accuracy(args) -> None:
             print(f"{target}: not reached in {runs[0].iterations} steps ({seconds / 60:.1f} min)")
 
 
-def _accuracy(trainer, member, run, episodes, build_model, member_state, translate, evaluate_side) -> dict:
+def _accuracy(trainer, member: int, run, episodes) -> dict[str, float]:
     """Action→language and language→language accuracy of one ensemble member on its train and test side."""
+    from pipeline.learn.checkpoint import build_model, member_state
+    from pipeline.learn.evaluate import evaluate_side, translate
+
     model = build_model(trainer.config, [run.variational], trainer.bert)
     model.load_state_dict(member_state(trainer.model, member))
     model.eval()
