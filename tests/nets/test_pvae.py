@@ -67,9 +67,11 @@ def test_the_encoder_reads_backwards_from_every_layers_final_state():
     forwards = PairedAutoencoders(PVAEConfig(encoder_state="all_layers")).eval()
     forwards.load_state_dict(model.state_dict())
     backwards_mean, _ = model.encode_action(vision, joints, mask)
-    flipped = torch.cat([vision, joints], -1)[:, :, :50].flip(2)  # the short row, reversed by hand
-    by_hand, _ = forwards.action_encoder(flipped, mask[:, :, :50])
-    torch.testing.assert_close(backwards_mean[:, 1], by_hand[:, 1])
+    inputs = torch.cat([vision, joints], -1)
+    long_by_hand, _ = forwards.action_encoder(inputs.flip(2))  # the full row, reversed by hand
+    short_by_hand, _ = forwards.action_encoder(inputs[:, :, :50].flip(2))  # the short row's 50 valid steps
+    torch.testing.assert_close(backwards_mean[:, 0], long_by_hand[:, 0])
+    torch.testing.assert_close(backwards_mean[:, 1], short_by_hand[:, 1])
 
 
 @pytest.mark.parametrize("fused", [False, True])
