@@ -98,6 +98,7 @@ stages:
         - pipeline/learn/runs.py
         - pipeline/learn/train.py
         - pipeline/learn/checkpoint.py
+        - pipeline/learn/variants.py
         - pipeline/nets
       params:
         - model

@@ -79,8 +79,8 @@ model:                     # PRAE / PVAE / PVAE-BERT (the study's sizes, shared/
   noise_std: 0.1
   forget_bias: 0.8
   peepholes: true
-  reverse_input: false     # true: the encoders read each sequence backwards, as the reference code (docs/models.md)
-  encoder_state: last_output  # the latent from the last layer's h; all_layers: every layer's final (h, c), as the reference
+  reverse_input: true      # the encoders read each sequence backwards, as the reference code (false: forwards; docs/models.md)
+  encoder_state: all_layers  # the latent from every layer's final (h, c), as the reference; last_output: the last layer's h
   alpha: 5.0               # language reconstruction; the paper: 1 (at 500 steps 1 lets the binding merge the language latents, docs/models.md)
   beta: 1.0                # action reconstruction
   gamma: 2.0               # binding
@@ -92,6 +92,7 @@ bert:
   pooling: mean            # mean (over the attention mask), mean_normalized (that mean at unit length) or cls
   freeze_layers: 6         # all 6 MiniLM layers and the embeddings: fine-tuned in 1,000 steps, the encoder forgets speed (docs/models.md)
   lr: 0.0001               # peak lr of the pretrained weights; the rest of PVAE-BERT trains at the method's lr
+  fillers: true            # train with filler words around the descriptions ("now", "go ahead and"; none of Table 5's); docs/models.md
 
 train:
   iterations: 500          # the paper: 20,000 (PVAE); here 500 steps of the 1,000-step schedule below (docs/models.md)

@@ -227,6 +227,8 @@ class BertConfig(_Strict):
     freeze_layers: int = Field(0, ge=0, description="freeze the embeddings and the first n layers (0: fine-tune all)")
     lr: float = Field(1e-4, gt=0, description="peak learning rate of the pretrained weights (the rest of the model "
                                                "uses the method's lr), following the same schedule")
+    fillers: bool = Field(False, description="train on descriptions with random filler words around them "
+                                             "(pipeline/learn/variants.py; none is a word of Table 5)")
 
 
 class TrainConfig(_Strict):

@@ -67,7 +67,10 @@ def load_member(path: str | Path) -> tuple[PairedAutoencoders, dict[str, Any]]:
         raise CheckpointError(f"{err.filename or path}: trained model not found; run `pvae train` first") from None
     except (json.JSONDecodeError, SafetensorError, OSError) as err:
         raise CheckpointError(f"{path}: not a readable trained model ({err})") from None
-    config = PVAEConfig(**sidecar["model"])
+    try:
+        config = PVAEConfig(**sidecar["model"])
+    except (TypeError, ValueError) as err:
+        raise CheckpointError(f"{sidecar_path(path)}: the sidecar's model settings are not valid ({err})") from None
     model = build_model(config, [sidecar["variational"]], sidecar.get("bert"))
     missing, unexpected = model.load_state_dict(state, strict=False)
     if missing or unexpected:

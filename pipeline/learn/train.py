@@ -29,6 +29,7 @@ from pipeline.config import Params, fingerprint
 from pipeline.learn.checkpoint import build_model, load_checkpoint, save_checkpoint, save_member, sidecar_for
 from pipeline.learn.data import EpisodeSet
 from pipeline.learn.runs import MODELS, Run, run_arrays
+from pipeline.learn.variants import FILLER_PREFIXES, FILLER_SUFFIXES, with_fillers
 from pipeline.nets.fused import set_fused
 from pipeline.nets.pvae import PairedAutoencoders, PVAEConfig
 
@@ -156,7 +157,9 @@ class EnsembleTrainer:
         language = targets = self.tokens[index, choice]  # (E, B, 5)
         if other is not None:
             targets = self.tokens[index, other.gather(1, order)]
-        if self.bert_tokens is not None:
+        if self.bert_tokens is not None and self.params.bert.fillers:
+            language = self._filled_tokens(index, choice, order)
+        elif self.bert_tokens is not None:
             flat = index * 8 + choice
             language = {k: v[flat] for k, v in self.bert_tokens.items()}
             language = {k: v[..., :int(language["attention_mask"].sum(-1).max())] for k, v in language.items()}
@@ -164,6 +167,23 @@ class EnsembleTrainer:
         language = {k: on(v) for k, v in language.items()} if isinstance(language, dict) else on(language)
         return {"language": language, "targets": on(targets), "vision": on(self.vision[members, index, :steps]),
                 "joints": on(self.joints[members, index, :steps]), "mask": on(mask[..., :steps])}
+
+    def _filled_tokens(self, index: torch.Tensor, choice: torch.Tensor, order: torch.Tensor) -> dict[str, torch.Tensor]:
+        """Token ids of each row's description; three in four get a random filler after, before or on both sides."""
+        draws = torch.stack([torch.stack([torch.randint(0, 4, (index.shape[1],), generator=g),
+                                          torch.randint(0, len(FILLER_PREFIXES), (index.shape[1],), generator=g),
+                                          torch.randint(0, len(FILLER_SUFFIXES), (index.shape[1],), generator=g)])
+                             for g in self.generators])  # (E, 3, B): mode (0 none, 1 after, 2 before, 3 both), words
+        draws = draws.gather(2, order.unsqueeze(1).expand_as(draws))
+        texts = []
+        for e in range(index.shape[0]):
+            for b in range(index.shape[1]):
+                mode, before, after = draws[e, :, b].tolist()
+                text = self.episodes.texts[int(index[e, b])][int(choice[e, b])]
+                texts.append(with_fillers(text, FILLER_PREFIXES[before] if mode >= 2 else None,
+                                          FILLER_SUFFIXES[after] if mode in (1, 3) else None))
+        tokens = self.model.language_encoder.tokenize(texts)
+        return {k: v.view(*index.shape, -1) for k, v in tokens.items()}
 
     def schedule_length(self) -> int:
         """Steps the cosine / wsd schedule is laid over: ``train.schedule_steps``, at least the run's iterations."""

@@ -32,6 +32,26 @@ TITLES: dict[str, str] = {
 """Kind name -> the row title of Table 5."""
 
 
+FILLER_PREFIXES: tuple[str, ...] = ("now", "okay", "robot,", "go ahead and", "next,", "then", "try to", "now go and")
+FILLER_SUFFIXES: tuple[str, ...] = ("now", "thanks", "again", "for me", "okay", ".")
+"""Words PVAE-BERT may be trained with around its descriptions (``bert.fillers``). None of them is
+a word of a Table 5 template, so every Table 5 kind stays a wording the model never read."""
+
+
+def with_fillers(description: str, prefix: str | None, suffix: str | None) -> str:
+    """``description`` with an optional filler before and after it (``prefix`` / ``suffix`` None: none)."""
+    return " ".join(part for part in (prefix, description, suffix) if part)
+
+
+def template_words() -> set[str]:
+    """Every word of the Table 5 templates other than the description's own (verb, object, speed, noun)."""
+    words = set()
+    for template in KINDS.values():
+        plain = template.replace("?", " ? ").replace(",", " , ")
+        words |= {w for w in plain.split() if not w.startswith("{")}
+    return words
+
+
 def phrase(kind: str, description: str, shape: str | None = None) -> str:
     """``description`` (verb object speed) said as ``kind``; ``shape`` is the noun for colour words."""
     try:

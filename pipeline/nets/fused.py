@@ -50,13 +50,20 @@ def available() -> bool:
     return extension() is not None
 
 
+def _tensor(x: torch.Tensor | None) -> torch.Tensor:
+    return _EMPTY if x is None else x
+
+
+def _grad(x: torch.Tensor | None) -> torch.Tensor:
+    return _EMPTY if x is None else x.contiguous()
+
+
 class FusedCell(torch.autograd.Function):
     """(gates, c_prev, h_prev, peep, forget_bias, valid) -> (h, c); ``valid`` (E, B) keeps masked rows' state."""
 
     @staticmethod
     def forward(ctx, gates, c_prev, h_prev, peep, forget_bias, valid):
-        peep = _EMPTY if peep is None else peep
-        valid = _EMPTY if valid is None else valid
+        peep, valid = _tensor(peep), _tensor(valid)
         h, c, acts, tanh_c = extension().cell_forward(gates, c_prev, h_prev, peep.detach(), forget_bias, valid)
         ctx.save_for_backward(acts, tanh_c, c_prev, c, peep, valid)
         ctx.has_peep = peep.numel() > 0
@@ -72,17 +79,13 @@ class FusedCell(torch.autograd.Function):
         return d_gates, dc_prev, dh_prev, (d_peep if ctx.has_peep else None), None, None
 
 
-def _tensor(x: torch.Tensor | None) -> torch.Tensor:
-    return _EMPTY if x is None else x
-
-
-def _grad(x: torch.Tensor | None) -> torch.Tensor:
-    return _EMPTY if x is None else x.contiguous()
-
-
 class FusedLayer(torch.autograd.Function):
     """(gates_x (E, S, n, 4H), h0, c0 (E, n, H), recurrent (E, H, 4H), peep, forget_bias, valid (E, S, n))
-    -> (hs (E, S, n, H), final h, final c); ``valid`` False keeps a row's state through a step."""
+    -> (hs (E, S, n, H), final h, final c); ``valid`` False keeps a row's state through a step.
+
+    ``gates_x`` is overwritten: each step's recurrent product is added into it in place, which saves
+    a copy of all steps' gates. Callers pass a fresh projection that nothing else reads.
+    """
 
     @staticmethod
     def forward(ctx, gates_x, h0, c0, recurrent, peep, forget_bias, valid):

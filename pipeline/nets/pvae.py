@@ -49,6 +49,11 @@ class PVAEConfig:
     kl_weight: float = 1.0
     margin: float = 1.0  # binding hinge margin
 
+    def __post_init__(self) -> None:
+        # A sidecar is written from validated params, but may be edited by hand: name the bad value.
+        if self.encoder_state not in ("last_output", "all_layers"):
+            raise ValueError(f"model.encoder_state must be 'last_output' or 'all_layers', not {self.encoder_state!r}")
+
 
 class EnsembleLinear(nn.Module):
     """``members`` independent linear maps, (E, B, in) -> (E, B, out); initialised as ``nn.Linear``."""

@@ -99,6 +99,17 @@ def test_a_missing_model_says_to_train_first(trained, tmp_path):
         load_member(tmp_path / "fold-0.safetensors")
 
 
+def test_a_hand_edited_sidecar_with_an_unknown_setting_is_named(trained, tmp_path):
+    source = trained.run("prae", 0).weights_path(trained.models)
+    shutil.copy(source, tmp_path / "fold-0.safetensors")
+    sidecar = json.loads(sidecar_path(source).read_text())
+    sidecar["model"]["encoder_state"] = "first_layer"
+    sidecar_path(tmp_path / "fold-0.safetensors").write_text(json.dumps(sidecar))
+    with pytest.raises(CheckpointError, match=r"fold-0\.json: the sidecar's model settings are not valid "
+                                              r"\(model\.encoder_state must be 'last_output' or 'all_layers'"):
+        load_member(tmp_path / "fold-0.safetensors")
+
+
 RESUME = {"train.iterations": 12, "train.checkpoint_every": 4, "train.log_every": 2, "train.warmup": 3,
           "train.lr_schedule": "cosine"}
 
@@ -176,7 +187,8 @@ def test_pvae_bert_trains_one_run_and_round_trips(learn_data, tmp_path):
     assert all(np.isfinite(v) for v in result.final["pvae-bert/fold-0"].values())
     model, sidecar = load_member(runs[0].weights_path(tmp_path))
     assert sidecar["model_kind"] == "pvae-bert" and sidecar["bert"] == {"model": "", "pooling": "mean",
-                                                                       "freeze_layers": 4, "lr": 5e-5}
+                                                                       "freeze_layers": 4, "lr": 5e-5,
+                                                                       "fillers": False}
     assert type(model.language_encoder).__name__ == "BertLanguageEncoder"
     saved = load_file(runs[0].weights_path(tmp_path))
     assert _tensors_equal(model.state_dict(), saved)
@@ -191,6 +203,26 @@ def test_pvae_bert_trains_one_run_and_round_trips(learn_data, tmp_path):
     rates = [group["lr"] for group in trainer.optimizer.param_groups]
     factor = trainer.lr(0) / runs[0].lr
     assert rates == pytest.approx([runs[0].lr * factor, params.bert.lr * factor]) and rates[0] != rates[1]
+
+
+def test_pvae_bert_with_fillers_reads_its_descriptions_among_filler_words(learn_data):
+    params = make_params({"bert.fillers": True, "bert.freeze_layers": 6})
+    episodes = load_experiment_data(params, "bert", learn_data)
+    runs = plan_runs(params, "bert", episodes, folds=[0])
+    said = []
+    for _ in range(2):  # two trainers from the same seed draw the same fillers
+        trainer = EnsembleTrainer(runs, episodes, params, torch.device("cpu"))
+        batch = trainer.batch()
+        tokenizer = trainer.model.language_encoder.tokenizer
+        said.append([tokenizer.decode(ids, skip_special_tokens=True) for ids in batch["language"]["input_ids"][0]])
+    assert said[0] == said[1]
+    assert len(said[0]) == params.train.batch_size
+    plain = 0
+    for text, target in zip(said[0], batch["targets"][0].tolist(), strict=True):  # the target's words are inside
+        description = "".join(episodes.vocabulary[i] for i in target[1:4])  # the tokenizer splits "move-up": unspaced
+        assert description in text.replace(" ", ""), (description, text)
+        plain += description == text.replace(" ", "")
+    assert 0 < plain < len(said[0]) / 2  # a quarter plain, the rest with fillers
 
 
 def test_methods_with_features_of_different_widths_train_in_one_experiment(learn_data, tmp_path):

@@ -4,7 +4,15 @@ from __future__ import annotations
 
 import pytest
 
-from pipeline.learn.variants import KINDS, phrase, readable
+from pipeline.learn.variants import (
+    FILLER_PREFIXES,
+    FILLER_SUFFIXES,
+    KINDS,
+    phrase,
+    readable,
+    template_words,
+    with_fillers,
+)
 
 
 def test_every_kind_of_a_colour_description_with_its_synonyms():
@@ -33,3 +41,11 @@ def test_bad_input_names_the_problem():
         phrase("shouted", "push red fast")
     with pytest.raises(ValueError, match="'push red': needs 3 words"):
         phrase("standard", "push red")
+
+
+def test_training_fillers_are_no_word_of_any_table_5_kind():
+    assert template_words() == {"the", "please", "could", "you", "?"}
+    fillers = {word for filler in FILLER_PREFIXES + FILLER_SUFFIXES for word in filler.replace(",", " ").split()}
+    assert fillers and not fillers & template_words()
+    assert with_fillers("push red fast", "go ahead and", None) == "go ahead and push red fast"
+    assert with_fillers("push red fast", "now", "thanks") == "now push red fast thanks"
