@@ -53,14 +53,20 @@ class PlainCell(nn.Module):
 
 
 class PlainPVAE(nn.Module):
-    """The same PVAE, time step by time step, the way the reference code runs it."""
+    """The same PVAE, time step by time step, the way the reference code runs it.
 
-    def __init__(self, bert: nn.Module | None = None) -> None:
+    ``reverse`` reads both encoders' input backwards (each row over its own valid steps) and
+    ``all_layers`` takes the latent from every encoder layer's final (h, c): the reference's
+    encoder, as ``model.reverse_input`` / ``model.encoder_state: all_layers``.
+    """
+
+    def __init__(self, bert: nn.Module | None = None, reverse: bool = False, all_layers: bool = False) -> None:
         super().__init__()
-        self.bert = bert
+        self.bert, self.reverse, self.all_layers = bert, reverse, all_layers
         self.lang_enc = PlainCell(V)
         self.act_enc = nn.ModuleList([PlainCell(VISION + JOINTS), PlainCell(H)])
-        self.heads = nn.ModuleList([nn.Linear(H, Z) for _ in range(4)])
+        widths = (2 * H, 2 * H, 4 * H, 4 * H) if all_layers else (H,) * 4  # language: 1 layer, action: 2
+        self.heads = nn.ModuleList([nn.Linear(width, Z) for width in widths])
         self.lang_init, self.act_init = nn.Linear(Z, 2 * H), nn.Linear(Z, 4 * H)
         self.lang_dec, self.lang_out = PlainCell(V), nn.Linear(H, V)
         self.act_dec = nn.ModuleList([PlainCell(VISION + JOINTS), PlainCell(H)])
@@ -72,18 +78,26 @@ class PlainPVAE(nn.Module):
             lm, ll = (t[0] for t in self.bert(bert_input))
         else:
             s = (zero, zero)
-            for t in range(words.shape[1]):
+            for t in (reversed if self.reverse else iter)(range(words.shape[1])):
                 s = self.lang_enc(words[:, t], s)
-            lm, ll = self.heads[0](s[0]), self.heads[1](s[0])
+            read = torch.cat(s, -1) if self.all_layers else s[0]
+            lm, ll = self.heads[0](read), self.heads[1](read)
+        inputs = torch.cat([vision, joints], -1)
+        if self.reverse:  # step t of row b reads step length_b - 1 - t; padding stays at the end
+            lengths = mask.sum(1, keepdim=True).long()
+            steps = torch.arange(mask.shape[1]).unsqueeze(0)
+            source = torch.where(steps < lengths, lengths - 1 - steps, steps)
+            inputs = inputs.gather(1, source.unsqueeze(-1).expand_as(inputs))
         states = [(zero, zero), (zero, zero)]
         for t in range(vision.shape[1]):
             m = mask[:, t:t + 1]
-            x = torch.cat([vision[:, t], joints[:, t]], -1)
+            x = inputs[:, t]
             for k, cell in enumerate(self.act_enc):
                 h, c = cell(x, states[k])
                 states[k] = (m * h + (1 - m) * states[k][0], m * c + (1 - m) * states[k][1])
                 x = states[k][0]
-        am, al = self.heads[2](x), self.heads[3](x)
+        read = torch.cat([v for state in states for v in state], -1) if self.all_layers else x
+        am, al = self.heads[2](read), self.heads[3](read)
         zl = lm + torch.exp(ll / 2) * torch.randn_like(lm) * 0.1
         za = am + torch.exp(al / 2) * torch.randn_like(am) * 0.1
         h, c = self.lang_init(zl).chunk(2, -1)
@@ -135,9 +149,9 @@ def seconds_per_step(step, steps: int) -> float:
     return (time.perf_counter() - start) / steps
 
 
-def time_plain(steps: int, bert: nn.Module | None, bert_input) -> float:
+def time_plain(steps: int, bert: nn.Module | None, bert_input, config: PVAEConfig) -> float:
     torch.manual_seed(0)
-    model = PlainPVAE(bert)
+    model = PlainPVAE(bert, config.reverse_input, config.encoder_state == "all_layers")
     optimiser = torch.optim.Adam(model.parameters(), 1e-4)
     words, vision, joints, mask = batch(1)
     one_hot = F.one_hot(words[0], V).float()
@@ -149,9 +163,10 @@ def time_plain(steps: int, bert: nn.Module | None, bert_input) -> float:
     return seconds_per_step(step, steps)
 
 
-def time_ours(steps: int, members: int, fused: bool, bert: nn.Module | None, bert_input, sort: bool = True) -> float:
+def time_ours(steps: int, members: int, fused: bool, bert: nn.Module | None, bert_input, config: PVAEConfig,
+              sort: bool = True) -> float:
     torch.manual_seed(0)
-    model = PairedAutoencoders(PVAEConfig(), [True] * members, bert)
+    model = PairedAutoencoders(config, [True] * members, bert)
     set_fused(model, fused)
     optimiser = torch.optim.Adam(model.parameters(), 1e-4)
     words, vision, joints, mask = longest_first(*batch(members)) if sort else batch(members)
@@ -164,20 +179,30 @@ def time_ours(steps: int, members: int, fused: bool, bert: nn.Module | None, ber
     return seconds_per_step(step, steps) / members
 
 
+def encoder_config(params_path: str) -> PVAEConfig:
+    """The study's sizes with the params' encoder (reading direction and latent source)."""
+    from pipeline.config import load_params
+
+    model = load_params(params_path).model
+    return PVAEConfig(reverse_input=model.reverse_input, encoder_state=model.encoder_state)
+
+
 def speed(args) -> None:
+    config = encoder_config(args.params)
     print(f"torch {torch.__version__}, {torch.get_num_threads()} threads; batch {B}, episodes of {T} and {T // 2} "
-          "steps; seconds per iteration per model")
+          f"steps; encoders {'backwards' if config.reverse_input else 'forwards'}, latent from "
+          f"{config.encoder_state} ({args.params}); seconds per iteration per model")
     for encoder in ("lstm", "bert"):
         bert = BertLanguageEncoder() if encoder == "bert" else None
         bert_input = bert.tokenize(["push red slowly", "move-up scarlet unhurriedly"] * (B // 2)) if bert else None
-        plain = time_plain(args.steps, bert, bert_input)
+        plain = time_plain(args.steps, bert, bert_input, config)
         print(f"[{encoder}] plain per-step loop (reference's way): {plain:.3f} s")
         rows = [("ours, eager cells", 1, False, True), ("ours, fused cell", 1, True, True)]
         if bert is None:
             rows += [(f"ours, fused, ensemble of {m}", m, True, True) for m in args.members]
             rows.append((f"ours, fused, ensemble of {args.members[-1]}, batch not sorted", args.members[-1], True, False))
         for label, members, fused, sort in rows:
-            ours = time_ours(args.steps, members, fused, bert, bert_input, sort)
+            ours = time_ours(args.steps, members, fused, bert, bert_input, config, sort)
             print(f"[{encoder}] {label}: {ours:.3f} s  -> {plain / ours:.2f}x the plain loop")
 
 
