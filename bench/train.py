@@ -29,6 +29,7 @@ from torch.nn import functional as F
 from pipeline.nets.bert import BertLanguageEncoder
 from pipeline.nets.fused import set_fused
 from pipeline.nets.losses import binding_loss
+from pipeline.nets.peephole import reverse_steps
 from pipeline.nets.pvae import PairedAutoencoders, PVAEConfig
 
 B, T, V, VISION, JOINTS, H, Z = 100, 100, 23, 30, 5, 100, 50
@@ -83,11 +84,8 @@ class PlainPVAE(nn.Module):
             read = torch.cat(s, -1) if self.all_layers else s[0]
             lm, ll = self.heads[0](read), self.heads[1](read)
         inputs = torch.cat([vision, joints], -1)
-        if self.reverse:  # step t of row b reads step length_b - 1 - t; padding stays at the end
-            lengths = mask.sum(1, keepdim=True).long()
-            steps = torch.arange(mask.shape[1]).unsqueeze(0)
-            source = torch.where(steps < lengths, lengths - 1 - steps, steps)
-            inputs = inputs.gather(1, source.unsqueeze(-1).expand_as(inputs))
+        if self.reverse:  # each row over its own valid steps, as the pipeline does
+            inputs = reverse_steps(inputs[None], mask[None].long())[0]
         states = [(zero, zero), (zero, zero)]
         for t in range(vision.shape[1]):
             m = mask[:, t:t + 1]
