@@ -114,7 +114,7 @@ train:
 methods:
   prae-regular: {model: prae, features: regular}
   pvae-regular: {model: pvae, features: regular}
-  pvae-cs: {model: pvae, features: channel_separated}
+  pvae-cs: {model: pvae, features: channel_separated, iterations: 750}  # 750 steps of the 1,000-step cosine: by then exp1b's merged colours have come apart (docs/models.md)
   pvae-bert-cs: {model: pvae-bert, features: channel_separated, iterations: 1000}
 
 experiments:

@@ -7,6 +7,7 @@ datasets:
 cae: {iterations: 100}
 train: {iterations: 100, schedule_steps: 200, warmup: 20, checkpoint_every: 1000}
 methods:
+  pvae-cs: {iterations: 150}
   pvae-bert-cs: {iterations: 200}
 experiments:
   exp1a: {folds: 2}

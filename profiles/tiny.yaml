@@ -6,6 +6,7 @@ datasets:
 cae: {iterations: 4, batch_size: 8, frames_per_episode: 2, log_every: 2}
 train: {iterations: 4, schedule_steps: 8, warmup: 1, batch_size: 8, log_every: 2, checkpoint_every: 1000}
 methods:
+  pvae-cs: {iterations: 6}
   pvae-bert-cs: {iterations: 4}
 experiments:
   exp1a: {folds: 2}

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import os
+from dataclasses import replace
 from pathlib import Path
 from typing import Annotated
 
@@ -50,7 +51,8 @@ def train(
     experiment: ExperimentArg,
     method: Annotated[list[str] | None, typer.Option("--method", help="only these methods (repeatable)")] = None,
     fold: Annotated[list[int] | None, typer.Option("--fold", help="only these folds (repeatable)")] = None,
-    iterations: Annotated[int | None, typer.Option(min=1, help="override train.iterations")] = None,
+    iterations: Annotated[int | None, typer.Option(
+        min=1, help="override every run's iterations (train.iterations and a method's own)")] = None,
     params: ParamsOption = Path("params.yaml"),
 ) -> None:
     """Train an experiment's runs (models/<experiment>/<method>/fold-<k>.safetensors); resumes after a kill."""
@@ -58,8 +60,10 @@ def train(
     from pipeline.learn.train import group_runs, train_group
 
     try:
-        config, episodes = _load(params, experiment, {"train.iterations": iterations} if iterations else None, method)
+        config, episodes = _load(params, experiment, None, method)
         runs = plan_runs(config, experiment, episodes, method, fold)
+        if iterations:
+            runs = [replace(run, iterations=iterations) for run in runs]
         rows = []
         for group in group_runs(runs, config.train.ensemble):
             label = f"{experiment}: {group[0].method}" + (f" +{len(group) - 1} runs" if len(group) > 1 else "")

@@ -89,7 +89,8 @@ class EnsembleTrainer:
         self.joints = torch.from_numpy(np.stack([a["joints"] for a in arrays]))
         self.mask = torch.from_numpy(np.stack([a["mask"] for a in arrays]))
         self.tokens = torch.from_numpy(episodes.tokens)
-        self.bert_tokens = self._bert_tokens() if self.bert else None
+        # with fillers each batch is tokenised as it is drawn; without, every alternative once here
+        self.bert_tokens = self._bert_tokens() if self.bert and not params.bert.fillers else None
         self.order = [np.empty(0, np.int64) for _ in runs]  # current epoch's remaining episodes per member
 
     def _initial_model(self) -> PairedAutoencoders:
@@ -157,7 +158,7 @@ class EnsembleTrainer:
         language = targets = self.tokens[index, choice]  # (E, B, 5)
         if other is not None:
             targets = self.tokens[index, other.gather(1, order)]
-        if self.bert_tokens is not None and self.params.bert.fillers:
+        if self.bert is not None and self.params.bert.fillers:
             language = self._filled_tokens(index, choice, order)
         elif self.bert_tokens is not None:
             flat = index * 8 + choice

@@ -40,7 +40,8 @@ def test_train_names_a_missing_feature_file(trained):
 
 
 def test_train_writes_weights_and_loss_curves(learn_data, tmp_path):
-    write_params(tmp_path / "params.yaml", {"train.log_every": 1})
+    # the method's own iterations are overridden too: 3 steps, not 50
+    write_params(tmp_path / "params.yaml", {"train.log_every": 1, "methods.pvae.iterations": 50})
     (tmp_path / "data").symlink_to(learn_data, target_is_directory=True)
     result = pvae(tmp_path, "train", EXPERIMENT, "--method", "pvae", "--fold", "1", "--iterations", "3")
     assert result.returncode == 0, result.stderr
