@@ -7,6 +7,8 @@
      the trainer batches it, so the recurrences stop computing the ended episodes),
    - ours, an ensemble of E models trained as one (folds x methods), per model,
    for the LSTM language encoder and for the BERT (MiniLM) encoder.        target >= 5x (PVAE)
+   Then, profiled, the seconds the fused step spends in its matrix products alone: the plain
+   loop's time over that is the most any element-wise work could give.
 2. with ``--to-accuracy EXPERIMENT``: training wall time until one PVAE (the experiment's first
    PVAE method, or --method; fold 0, or the --fold list trained as one ensemble as the pipeline
    does; the params' schedule) reaches 100 % action→language on its training episodes, and until
@@ -161,8 +163,8 @@ def time_plain(steps: int, bert: nn.Module | None, bert_input, config: PVAEConfi
     return seconds_per_step(step, steps)
 
 
-def time_ours(steps: int, members: int, fused: bool, bert: nn.Module | None, bert_input, config: PVAEConfig,
-              sort: bool = True) -> float:
+def ours_step(members: int, fused: bool, bert: nn.Module | None, bert_input, config: PVAEConfig, sort: bool = True):
+    """One training step of our PVAE (an ensemble of ``members``) on the bench batch, as a function."""
     torch.manual_seed(0)
     model = PairedAutoencoders(config, [True] * members, bert)
     set_fused(model, fused)
@@ -174,7 +176,29 @@ def time_ours(steps: int, members: int, fused: bool, bert: nn.Module | None, ber
         optimiser.zero_grad()
         model.losses(language, words, vision, joints, mask)["total"].sum().backward()
         optimiser.step()
-    return seconds_per_step(step, steps) / members
+    return step
+
+
+def time_ours(steps: int, members: int, fused: bool, bert: nn.Module | None, bert_input, config: PVAEConfig,
+              sort: bool = True) -> float:
+    return seconds_per_step(ours_step(members, fused, bert, bert_input, config, sort), steps) / members
+
+
+# the matrix products, as the profiler names them (called from the fused kernels too: they dispatch through ATen)
+PRODUCTS = {"aten::mm", "aten::bmm", "aten::addmm", "aten::baddbmm", "aten::baddbmm_", "aten::addmm_", "aten::matmul"}
+
+
+def product_seconds(steps: int, members: int, config: PVAEConfig) -> float:
+    """Seconds per iteration per model that the fused step spends inside matrix products (profiled)."""
+    from torch.profiler import ProfilerActivity, profile
+
+    step = ours_step(members, True, None, None, config)
+    step()  # warm-up
+    with profile(activities=[ProfilerActivity.CPU]) as prof:
+        for _ in range(steps):
+            step()
+    micros = sum(e.self_cpu_time_total for e in prof.key_averages() if e.key in PRODUCTS)
+    return micros / 1e6 / steps / members
 
 
 def encoder_config(params_path: str) -> PVAEConfig:
@@ -202,6 +226,11 @@ def speed(args) -> None:
         for label, members, fused, sort in rows:
             ours = time_ours(args.steps, members, fused, bert, bert_input, config, sort)
             print(f"[{encoder}] {label}: {ours:.3f} s  -> {plain / ours:.2f}x the plain loop")
+        if bert is None:  # the ceiling that the products' own time leaves, measured in the same run
+            for members in (1, *args.members):
+                products = product_seconds(args.steps, members, config)
+                print(f"[{encoder}] matrix products alone, {members} model(s): {products:.3f} s  -> even with "
+                      f"everything else free, at most {plain / products:.2f}x the plain loop")
 
 
 def to_accuracy(args) -> None:

@@ -244,6 +244,17 @@ def test_methods_with_features_of_different_widths_train_in_one_experiment(learn
     assert all(run.weights_path(tmp_path / "models").is_file() for run in runs)
 
 
+def test_a_method_with_its_own_iterations_trains_apart_for_that_many_steps(learn_data, tmp_path):
+    params = make_params({"train.iterations": 2, "methods.prae.iterations": 3})
+    episodes = load_experiment_data(params, EXPERIMENT, learn_data)
+    groups = group_runs(plan_runs(params, EXPERIMENT, episodes, folds=[0, 1]), True)
+    assert sorted((g[0].method, g[0].iterations, len(g)) for g in groups) == [("prae", 3, 2), ("pvae", 2, 2)]
+    results = {g[0].method: train_group(g, episodes, params, tmp_path / "models") for g in groups}
+    assert (results["pvae"].steps, results["prae"].steps) == (2, 3)
+    sidecar = json.loads((tmp_path / "models" / EXPERIMENT / "prae" / "fold-1.json").read_text())
+    assert sidecar["training"]["iterations"] == 3
+
+
 @pytest.mark.parametrize(("schedule", "length", "expected"), [
     # warm-up 10 of 100 steps, peak 1.0: linear up, then each schedule's shape
     ("constant", 0, {0: 0.1, 9: 1.0, 50: 1.0, 99: 1.0}),
