@@ -56,6 +56,9 @@ def test_dvc_repro_on_the_tiny_profile_makes_every_output_and_the_report(tmp_pat
     report = (repo / "reports" / "report.md").read_text()
     for section in SECTIONS:
         assert section in report, section
+    # the tiny profile trains PVAE + channel-separated CAE 6 steps, the others 4; the report says so
+    steps = report.split("Optimiser steps per model", 1)[1].split("\n", 1)[0]
+    assert "PVAE + channel-separated CAE 6" in steps and "PRAE + regular CAE 4" in steps, steps
     for image in ("figure4.png", "figure5-pvae-cs.png", "figure5-pvae-bert-cs.png", "loss.png"):
         assert (repo / "reports" / "figures" / image).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n", image
     html = (repo / "reports" / "report.html").read_text()

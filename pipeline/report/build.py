@@ -70,6 +70,7 @@ def render_markdown(study: Study, images: dict[str, str]) -> str:
         tables.targets_table(study, total),
         f"## Table 3: action→language, Experiments 1a–1c ({_folds(study)}-fold cross-validation, mean ± std)",
         tables.table3(study),
+        _steps_line(study, ("exp1a", "exp1b", "exp1c")),
         "## Which word is wrong (test action→language, all folds)",
         "Each wrong sentence is compared with the alternative it comes closest to; one with two wrong words "
         "counts under both.",
@@ -107,6 +108,19 @@ def render_markdown(study: Study, images: dict[str, str]) -> str:
         "```yaml\n" + study.params_text.rstrip() + "\n```",
     ]
     return "\n\n".join(s for s in sections if s) + "\n"
+
+
+def _steps_line(study: Study, experiments: tuple[str, ...]) -> str:
+    """Which method trained how many steps (from the loss curves), so unequal training is stated beside the table."""
+    by_method: dict[str, set[int]] = {}
+    for experiment in experiments:
+        for method, steps in study.steps.get(experiment, {}).items():
+            by_method.setdefault(method, set()).add(steps)
+    if not by_method:
+        return ""
+    order = sorted(by_method, key=lambda m: (list(METHOD_TITLES).index(m) if m in METHOD_TITLES else len(METHOD_TITLES), m))
+    parts = [f"{METHOD_TITLES.get(m, m)} {'/'.join(f'{n:,}' for n in sorted(by_method[m]))}" for m in order]
+    return "Optimiser steps per model (the loss curves' last step): " + ", ".join(parts) + "."
 
 
 def _folds(study: Study) -> str:

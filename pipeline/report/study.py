@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import csv
 import json
 import subprocess
 from dataclasses import dataclass, field
@@ -28,6 +29,7 @@ class Study:
     params_text: str
     code_version: str
     experiments: dict[str, dict] = field(default_factory=dict)  # experiment -> its params entry
+    steps: dict[str, dict[str, int]] = field(default_factory=dict)  # experiment -> method -> steps trained
 
 
 def load_study(params: dict, params_text: str, root: Path = Path(".")) -> Study:
@@ -43,8 +45,20 @@ def load_study(params: dict, params_text: str, root: Path = Path(".")) -> Study:
             if path.exists():
                 probes[(dataset, kind)] = _json(path, f"pvae cae extract {dataset} --kind {kind}")
     datasets = {name: dataset_statistics(root, name) for name in params.get("datasets", {})}
+    steps = {name: training_steps(reports / "train" / f"{name}.csv") for name in experiments}
     return Study(metrics, execution, probes, datasets, read_timings(reports / "timings"), params_text,
-                 code_version(root), experiments)
+                 code_version(root), experiments, steps)
+
+
+def training_steps(curve: Path) -> dict[str, int]:
+    """Method -> the last step in an experiment's loss curve (``pvae train``'s CSV): the steps its runs trained."""
+    if not curve.exists():
+        return {}
+    steps: dict[str, int] = {}
+    with open(curve, newline="") as handle:
+        for row in csv.DictReader(handle):
+            steps[row["method"]] = max(steps.get(row["method"], 0), int(row["step"]))
+    return steps
 
 
 def dataset_statistics(root: Path, name: str) -> dict:

@@ -1,0 +1,27 @@
+"""The report's statement of how many steps each method trained, from ``pvae train``'s loss curves."""
+
+from __future__ import annotations
+
+from pipeline.report.build import _steps_line
+from pipeline.report.study import Study, training_steps
+
+
+def _curve(path, rows):
+    path.write_text("step,method,fold,total\n" + "".join(f"{s},{m},{f},1.0\n" for s, m, f in rows))
+    return path
+
+
+def test_the_steps_of_each_method_are_read_from_the_loss_curves(tmp_path):
+    curve = _curve(tmp_path / "exp1a.csv", [(50, "prae-regular", 0), (500, "prae-regular", 0), (500, "prae-regular", 1),
+                                            (250, "pvae-cs", 0), (750, "pvae-cs", 0)])
+    assert training_steps(curve) == {"prae-regular": 500, "pvae-cs": 750}
+    assert training_steps(tmp_path / "missing.csv") == {}
+
+
+def test_the_steps_line_names_every_method_and_unequal_counts_across_experiments():
+    study = Study({}, {}, {}, {}, [], "", "abc", {}, {"exp1a": {"prae-regular": 500, "pvae-cs": 750},
+                                                     "exp1b": {"prae-regular": 500, "pvae-cs": 1000}})
+    line = _steps_line(study, ("exp1a", "exp1b", "exp1c"))
+    assert line == ("Optimiser steps per model (the loss curves' last step): PRAE + regular CAE 500, "
+                    "PVAE + channel-separated CAE 750/1,000.")
+    assert _steps_line(Study({}, {}, {}, {}, [], "", "abc"), ("exp1a",)) == ""
