@@ -31,13 +31,13 @@ def _errors():
     return (ConfigError, DataError, FeatureFileError, SplitError, CheckpointError, PretrainedModelError)
 
 
-def _load(params_path: Path, experiment: str, overrides: dict | None = None, methods: list[str] | None = None):
+def _load(params_path: Path, experiment: str, methods: list[str] | None = None):
     """Params and the experiment's episodes; methods named on the command line are checked first."""
     import torch
 
     from pipeline.learn.runs import load_experiment_data
 
-    params = load_params(params_path, overrides)
+    params = load_params(params_path)
     known = params.experiment(experiment).methods
     for method in methods or []:
         if method not in known:
@@ -60,7 +60,7 @@ def train(
     from pipeline.learn.train import group_runs, train_group
 
     try:
-        config, episodes = _load(params, experiment, None, method)
+        config, episodes = _load(params, experiment, method)
         runs = plan_runs(config, experiment, episodes, method, fold)
         if iterations:
             runs = [replace(run, iterations=iterations) for run in runs]

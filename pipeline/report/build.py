@@ -118,7 +118,7 @@ def _steps_line(study: Study, experiments: tuple[str, ...]) -> str:
             by_method.setdefault(method, set()).add(steps)
     if not by_method:
         return ""
-    order = sorted(by_method, key=lambda m: (list(METHOD_TITLES).index(m) if m in METHOD_TITLES else len(METHOD_TITLES), m))
+    order = [m for m in METHOD_TITLES if m in by_method] + sorted(set(by_method) - set(METHOD_TITLES))
     parts = [f"{METHOD_TITLES.get(m, m)} {'/'.join(f'{n:,}' for n in sorted(by_method[m]))}" for m in order]
     return "Optimiser steps per model (the loss curves' last step): " + ", ".join(parts) + "."
 
