@@ -172,7 +172,7 @@ def ours_step(members: int, fused: bool, bert: nn.Module | None, bert_input, con
     torch.manual_seed(0)
     model = PairedAutoencoders(config, [True] * members, bert)
     set_fused(model, fused)
-    optimiser = torch.optim.Adam(model.parameters(), 1e-4)
+    optimiser = torch.optim.Adam(model.parameters(), 1e-4, fused=True)  # as the trainer
     words, vision, joints, mask = longest_first(*batch(members)) if sort else batch(members)
     language = bert_input if bert is not None else words
 

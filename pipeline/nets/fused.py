@@ -115,20 +115,23 @@ class FusedCell(torch.autograd.Function):
 
 
 class FusedLayer(torch.autograd.Function):
-    """(gates_x (E, S, n, 4H), h0, c0 (E, n, H), recurrent (E, H, 4H), peep, forget_bias, valid (E, S, n))
-    -> (hs (E, S, n, H), final h, final c); ``valid`` False keeps a row's state through a step.
+    """(gates_x (E, S, n, 4H), h0, c0 (E, n, H), recurrent (E, H, 4H), bias (E, 4H), peep, forget_bias,
+    valid (E, S, n)) -> (hs (E, S, n, H), final h, final c); ``valid`` False keeps a row's state
+    through a step.
 
-    ``gates_x`` is overwritten: each step's recurrent product is added into it in place and the
-    activations are written over it, which saves two buffers of all steps' gates. Callers pass a
-    fresh projection that nothing else reads.
+    ``gates_x`` is the input product without bias: the kernel adds the bias in the cell's pass and
+    sums its gradient there, which saves writing the bias into every step's gates and summing
+    their gradient again. It is overwritten: each step's recurrent product is added into it in
+    place and the activations are written over it, which saves two buffers of all steps' gates.
+    Callers pass a fresh projection that nothing else reads.
     """
 
     @staticmethod
-    def forward(ctx, gates_x, h0, c0, recurrent, peep, forget_bias, valid):
+    def forward(ctx, gates_x, h0, c0, recurrent, bias, peep, forget_bias, valid):
         peep_, valid_ = _tensor(peep), _tensor(valid)
         ctx.bf16 = bfloat16_products()
-        hs, cs, tcs, acts = extension().layer_forward(gates_x, h0, c0, recurrent.detach(), peep_.detach(),
-                                                      forget_bias, valid_, ctx.bf16)
+        hs, cs, tcs, acts = extension().layer_forward(gates_x, h0, c0, recurrent.detach(), bias.detach(),
+                                                      peep_.detach(), forget_bias, valid_, ctx.bf16)
         ctx.save_for_backward(h0, c0, hs, cs, tcs, acts, recurrent, peep_, valid_)
         ctx.has_peep = peep is not None
         return hs, hs[:, -1].clone(), cs[:, -1].clone()
@@ -136,16 +139,17 @@ class FusedLayer(torch.autograd.Function):
     @staticmethod
     def backward(ctx, d_hs, dh_last, dc_last):
         h0, c0, hs, cs, tcs, acts, recurrent, peep, valid = ctx.saved_tensors
-        d_gates_x, dh0, dc0, d_recurrent, d_peep = extension().layer_backward(
+        d_gates_x, dh0, dc0, d_recurrent, d_bias, d_peep = extension().layer_backward(
             _grad(d_hs), _grad(dh_last), _grad(dc_last), h0, c0, hs, cs, tcs, acts, recurrent.detach(),
             peep.detach(), valid, ctx.bf16)
-        return d_gates_x, dh0, dc0, d_recurrent, (d_peep if ctx.has_peep else None), None, None
+        return d_gates_x, dh0, dc0, d_recurrent, d_bias, (d_peep if ctx.has_peep else None), None, None
 
 
 class FusedDecoder(torch.autograd.Function):
     """The action decoder's recurrence (see ``ActionDecoder.forward``) over S steps:
-    (forget_bias, layers, vision_gates (E, S, n, 4H), joints0 (E, n, J), w_out, b_out, then per layer
-    h0, c0, weight, bias (None for layer 1), peep) -> (joints (E, S, n, J), then per layer final h, c)."""
+    (forget_bias, layers, vision_gates (E, S, n, 4H; layer 1's vision product, without bias),
+    joints0 (E, n, J), w_out, b_out, then per layer h0, c0, weight, bias, peep)
+    -> (joints (E, S, n, J), then per layer final h, c)."""
 
     @staticmethod
     def forward(ctx, forget_bias, layers, vision_gates, joints0, w_out, b_out, *per_layer):
@@ -153,7 +157,7 @@ class FusedDecoder(torch.autograd.Function):
         ctx.bf16 = bfloat16_products()
         out = extension().decoder_forward(vision_gates, joints0, w_out.detach(), b_out.detach(), h0s, c0s,
                                           [w.detach() for w in weights],
-                                          [_tensor(b).detach() for b in biases],
+                                          [b.detach() for b in biases],
                                           [_tensor(p).detach() for p in peeps], forget_bias, ctx.bf16)
         joints, finals, saved = out[0], out[1:1 + 2 * layers], out[1 + 2 * layers:]
         ctx.save_for_backward(joints, w_out, *c0s, *weights, *(_tensor(p) for p in peeps), *saved)

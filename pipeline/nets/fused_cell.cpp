@@ -50,19 +50,19 @@ struct Rows {
   float* at(int64_t e, int64_t b) const { return p + e * se + b * sr; }
 };
 
-// One row's cell forward: gate pre-activations g (4H) -> acts a (i, tanh j, f, o), tanh c, c, h.
-// ``a`` may be ``g`` (each value is read before it is overwritten); ``pass``: a padded step, the
-// state passes through unchanged.
-inline void forward_row(int64_t H, const float* g, const float* cp, const float* hp, const float* pi, float fb,
-                        bool pass, float* a, float* t, float* c, float* h) {
+// One row's cell forward: gate pre-activations g (4H) plus the bias bi (4H) -> acts a (i, tanh j,
+// f, o), tanh c, c, h. ``a`` may be ``g`` (each value is read before it is overwritten); ``pass``:
+// a padded step, the state passes through unchanged.
+inline void forward_row(int64_t H, const float* g, const float* bi, const float* cp, const float* hp, const float* pi,
+                        float fb, bool pass, float* a, float* t, float* c, float* h) {
 #pragma omp simd
   for (int64_t k = 0; k < H; ++k) {
     const float c0 = cp[k];
-    const float i = sigmoid(g[k] + pi[k] * c0);
-    const float j = tanh_(g[H + k]);
-    const float f = sigmoid(g[2 * H + k] + pi[H + k] * c0 + fb);
+    const float i = sigmoid(g[k] + bi[k] + pi[k] * c0);
+    const float j = tanh_(g[H + k] + bi[H + k]);
+    const float f = sigmoid(g[2 * H + k] + bi[2 * H + k] + pi[H + k] * c0 + fb);
     const float c1 = f * c0 + i * j;
-    const float o = sigmoid(g[3 * H + k] + pi[2 * H + k] * c1);
+    const float o = sigmoid(g[3 * H + k] + bi[3 * H + k] + pi[2 * H + k] * c1);
     const float tanh_c = tanh_(c1);
     a[k] = i; a[H + k] = j; a[2 * H + k] = f; a[3 * H + k] = o;
     t[k] = tanh_c;
@@ -74,7 +74,8 @@ inline void forward_row(int64_t H, const float* g, const float* cp, const float*
 
 // One row's cell backward given dh, dc of its outputs: d_gates, dc_prev (``dco``, may be ``dc``)
 // and, where ``dho`` is given (may be ``dh``), dh_prev's pass-through part (zero on a step that
-// was computed); adds the peephole gradient to dp (3H).
+// was computed); adds the peephole gradient to dp[0, 3H) and the bias gradient (d_gates) to
+// dp[3H, 7H).
 inline void backward_row(int64_t H, const float* dh, const float* dc, const float* a, const float* t, const float* cp,
                          const float* cn, const float* pi, bool pass, float* dg, float* dco, float* dho, float* dp) {
   if (pass) {  // the state passed through unchanged
@@ -93,6 +94,7 @@ inline void backward_row(int64_t H, const float* dh, const float* dc, const floa
     dg[k] = d_i; dg[H + k] = d_j; dg[2 * H + k] = d_f; dg[3 * H + k] = d_o;
     dco[k] = d_c * f + d_i * pi[k] + d_f * pi[H + k];
     dp[k] += d_i * c0; dp[H + k] += d_f * c0; dp[2 * H + k] += d_o * cn[k];
+    dp[3 * H + k] += d_i; dp[4 * H + k] += d_j; dp[5 * H + k] += d_f; dp[6 * H + k] += d_o;
   }
   if (dho != nullptr) for (int64_t k = 0; k < H; ++k) dho[k] = 0.f;
 }
@@ -128,18 +130,29 @@ void for_row_blocks(int64_t E, int64_t n, const Body& body) {
   });
 }
 
-// Each task's peephole gradient apart, added in task order: the sum does not depend on the threads.
-void add_partials(const std::vector<float>& partial, int64_t tasks_per_member, int64_t H, float* dp) {
-  const int64_t tasks = static_cast<int64_t>(partial.size()) / (3 * H);
-  for (int64_t task = 0; task < tasks; ++task) {
-    float* dpe = dp + (task / tasks_per_member) * 3 * H; const float* part = partial.data() + task * 3 * H;
-    for (int64_t k = 0; k < 3 * H; ++k) dpe[k] += part[k];
+// The peephole (3H) and bias (4H) gradients that backward_row sums row by row, kept apart per task
+// (7H floats each) and added in task order, so the sums do not depend on the threads.
+constexpr int64_t kPartial = 7;  // floats per hidden unit in a task's partial sums
+struct ParamGrads { at::Tensor peep, bias; };  // (E, 3, H), (E, 4H)
+ParamGrads add_partials(const float* partial, int64_t E, int64_t tasks_per_member, int64_t H,
+                        const at::TensorOptions& options) {
+  auto sums = at::zeros({E, kPartial * H}, options);
+  float* out = sums.data_ptr<float>();
+  for (int64_t task = 0; task < E * tasks_per_member; ++task) {
+    float* member = out + (task / tasks_per_member) * kPartial * H; const float* part = partial + task * kPartial * H;
+    for (int64_t k = 0; k < kPartial * H; ++k) member[k] += part[k];
   }
+  return {sums.narrow(1, 0, 3 * H).reshape({E, 3, H}), sums.narrow(1, 3 * H, 4 * H).contiguous()};
 }
 
 // unconditional loads vectorise: a cell without peepholes peeps through zeros
 at::Tensor peepholes(const at::Tensor& peep, int64_t E, int64_t H, const at::TensorOptions& options) {
   return peep.numel() > 0 ? peep.contiguous() : at::zeros({E, 3, H}, options);
+}
+
+// a layer whose gates already hold their bias adds zeros
+at::Tensor bias_or_zeros(const at::Tensor& bias, int64_t E, int64_t H, const at::TensorOptions& options) {
+  return bias.numel() > 0 ? bias.contiguous() : at::zeros({E, 4 * H}, options);
 }
 
 const float* data_or_null(const at::Tensor& t) { return t.numel() > 0 ? t.data_ptr<float>() : nullptr; }
@@ -247,12 +260,13 @@ std::vector<at::Tensor> cell_forward(at::Tensor gates, at::Tensor c_prev, at::Te
   auto acts = at::empty_like(gates);
   if (valid.numel() > 0) valid = valid.contiguous();
   peep = peepholes(peep, E, H, gates.options());
-  const float* v = data_or_null(valid); const float* p = peep.data_ptr<float>();
+  const auto zero_bias = at::zeros({4 * H}, gates.options());  // the gates hold their bias
+  const float* v = data_or_null(valid); const float* p = peep.data_ptr<float>(); const float* z = zero_bias.data_ptr<float>();
   const Rows g(gates), cp(c_prev), hp(h_prev), a(acts), t(tc), cr(c), hr(h);
   at::parallel_for(0, E * B, 8, [&](int64_t begin, int64_t end) {
     for (int64_t r = begin; r < end; ++r) {
       const int64_t e = r / B, b = r % B;
-      forward_row(H, g.at(e, b), cp.at(e, b), hp.at(e, b), p + e * 3 * H, static_cast<float>(forget_bias),
+      forward_row(H, g.at(e, b), z, cp.at(e, b), hp.at(e, b), p + e * 3 * H, static_cast<float>(forget_bias),
                   v != nullptr && v[r] == 0.f, a.at(e, b), t.at(e, b), cr.at(e, b), hr.at(e, b));
     }
   });
@@ -270,36 +284,37 @@ std::vector<at::Tensor> cell_backward(at::Tensor dh, at::Tensor dc, at::Tensor a
   const int64_t E = acts.size(0), B = acts.size(1), H = c_prev.size(2);
   auto d_gates = at::empty_like(acts), dc_prev = at::empty_like(c_prev), dh_prev = at::empty_like(c_prev);
   peep = peepholes(peep, E, H, acts.options());
-  auto d_peep = at::zeros({E, 3, H}, acts.options());
   const float* v = data_or_null(valid); const float* p = peep.data_ptr<float>();
   const Rows dhr(dh), dcr(dc), a(acts), t(tc), cp(c_prev), cn(c_new), dg(d_gates), dco(dc_prev), dho(dh_prev);
   const Blocks blocks(B);
-  std::vector<float> partial(E * blocks.count * 3 * H, 0.f);
+  std::vector<float> partial(E * blocks.count * kPartial * H, 0.f);
   for_row_blocks(E, B, [&](int64_t task, int64_t e, int64_t first, int64_t last) {
     for (int64_t b = first; b < last; ++b)
       backward_row(H, dhr.at(e, b), dcr.at(e, b), a.at(e, b), t.at(e, b), cp.at(e, b), cn.at(e, b), p + e * 3 * H,
                    v != nullptr && v[e * B + b] == 0.f, dg.at(e, b), dco.at(e, b), dho.at(e, b),
-                   partial.data() + task * 3 * H);
+                   partial.data() + task * kPartial * H);
   });
-  add_partials(partial, blocks.count, H, d_peep.data_ptr<float>());
-  return {d_gates, dc_prev, dh_prev, d_peep};
+  // the bias gradient is left to autograd: these gates came with their bias
+  return {d_gates, dc_prev, dh_prev, add_partials(partial.data(), E, blocks.count, H, acts.options()).peep};
 }
 
 // A whole layer over S steps, the loop in C++: gates_x (E, S, n, 4H) time-major, the input
-// product plus bias of every step, is overwritten: each step's recurrent product is added in
+// product of every step (without bias), is overwritten: each step's recurrent product is added in
 // place and the activations are written over it (returned as acts). h0, c0 (E, n, H); recurrent
-// (E, H, 4H) with contiguous rows; valid (E, S, n) float or empty. Returns hs, cs, tanh_cs
-// (E, S, n, H) and acts (E, S, n, 4H), all kept for backward.
+// (E, H, 4H) with contiguous rows; bias (E, 4H); valid (E, S, n) float or empty. Returns hs, cs,
+// tanh_cs (E, S, n, H) and acts (E, S, n, 4H), all kept for backward.
 std::vector<at::Tensor> layer_forward(at::Tensor gates_x, at::Tensor h0, at::Tensor c0, at::Tensor recurrent,
-                                      at::Tensor peep, double forget_bias, at::Tensor valid, bool bf16) {
+                                      at::Tensor bias, at::Tensor peep, double forget_bias, at::Tensor valid,
+                                      bool bf16) {
   gates_x = gates_x.contiguous(); h0 = h0.contiguous(); c0 = c0.contiguous();
   const int64_t E = gates_x.size(0), S = gates_x.size(1), n = gates_x.size(2), H = h0.size(2), G = 4 * H;
   const auto options = gates_x.options();
   auto hs = at::empty({E, S, n, H}, options), cs = at::empty({E, S, n, H}, options);
   auto tcs = at::empty({E, S, n, H}, options);
   peep = peepholes(peep, E, H, options);
+  bias = bias_or_zeros(bias, E, H, options);
   if (valid.numel() > 0) valid = valid.contiguous();
-  const float* v = data_or_null(valid); const float* P = peep.data_ptr<float>();
+  const float* v = data_or_null(valid); const float* P = peep.data_ptr<float>(); const float* Bi = bias.data_ptr<float>();
   const float *H0 = h0.data_ptr<float>(), *C0 = c0.data_ptr<float>();
   float *X = gates_x.data_ptr<float>(), *Hs = hs.data_ptr<float>(), *Cs = cs.data_ptr<float>();
   float* T = tcs.data_ptr<float>();
@@ -315,7 +330,7 @@ std::vector<at::Tensor> layer_forward(at::Tensor gates_x, at::Tensor h0, at::Ten
       float* g = X + row * G;
       W.apply(e, m, hp, H, g, G, true, scratch);
       for (int64_t b = 0; b < m; ++b)
-        forward_row(H, g + b * G, cp + b * H, hp + b * H, P + e * 3 * H, fb, v != nullptr && v[row + b] == 0.f,
+        forward_row(H, g + b * G, Bi + e * G, cp + b * H, hp + b * H, P + e * 3 * H, fb, v != nullptr && v[row + b] == 0.f,
                     g + b * G, T + (row + b) * H, Cs + (row + b) * H, Hs + (row + b) * H);
     }
     release_tiles(bf16);
@@ -325,7 +340,7 @@ std::vector<at::Tensor> layer_forward(at::Tensor gates_x, at::Tensor h0, at::Ten
 
 // Gradients of layer_forward given d_hs (E, S, n, H; empty: none) and the final state's dh, dc
 // (E, n, H; empty: none). The recurrent weight's gradient is one product over all steps, not one
-// per step. Returns d_gates_x (E, S, n, 4H), dh0, dc0, d_recurrent, d_peep.
+// per step. Returns d_gates_x (E, S, n, 4H), dh0, dc0, d_recurrent, d_bias, d_peep.
 std::vector<at::Tensor> layer_backward(at::Tensor d_hs, at::Tensor dh_last, at::Tensor dc_last, at::Tensor h0,
                                        at::Tensor c0, at::Tensor hs, at::Tensor cs, at::Tensor tcs, at::Tensor acts,
                                        at::Tensor recurrent, at::Tensor peep, at::Tensor valid, bool bf16) {
@@ -335,7 +350,6 @@ std::vector<at::Tensor> layer_backward(at::Tensor d_hs, at::Tensor dh_last, at::
   auto d_gates = at::empty({E, S, n, G}, options);
   auto dh = dh_last.numel() > 0 ? dh_last.contiguous().clone() : at::zeros({E, n, H}, options);
   auto dc = dc_last.numel() > 0 ? dc_last.contiguous().clone() : at::zeros({E, n, H}, options);
-  auto d_peep = at::zeros({E, 3, H}, options);
   peep = peepholes(peep, E, H, options);
   if (valid.numel() > 0) valid = valid.contiguous();
   if (d_hs.numel() > 0) d_hs = d_hs.contiguous();
@@ -346,10 +360,10 @@ std::vector<at::Tensor> layer_backward(at::Tensor d_hs, at::Tensor dh_last, at::
   const float* A = acts.data_ptr<float>();
   float *DG = d_gates.data_ptr<float>(), *DH = dh.data_ptr<float>(), *DC = dc.data_ptr<float>();
   const Blocks blocks(n);
-  std::vector<float> partial(E * blocks.count * 3 * H, 0.f);
+  std::vector<float> partial(E * blocks.count * kPartial * H, 0.f);
   for_row_blocks(E, n, [&](int64_t task, int64_t e, int64_t first, int64_t last) {
     const int64_t m = last - first, start = e * n + first;
-    float* dp = partial.data() + task * 3 * H;
+    float* dp = partial.data() + task * kPartial * H;
     float *dh_b = DH + start * H, *dc_b = DC + start * H;  // the block's running dh, dc, updated in place
     Scratch scratch;
     for (int64_t s = S - 1; s >= 0; --s) {
@@ -364,19 +378,19 @@ std::vector<at::Tensor> layer_backward(at::Tensor d_hs, at::Tensor dh_last, at::
     }
     release_tiles(bf16);
   });
-  add_partials(partial, blocks.count, H, d_peep.data_ptr<float>());
+  const auto grads = add_partials(partial.data(), E, blocks.count, H, options);
   // h(t-1) of every step beside the step's gate gradients: one (H x S n) x (S n x 4H) product
   const auto h_prev = at::cat({h0.unsqueeze(1), hs.narrow(1, 0, S - 1)}, 1).view({E, S * n, H});
   auto d_recurrent = at::bmm(h_prev.transpose(1, 2), d_gates.view({E, S * n, G}));
-  return {d_gates, dh, dc, d_recurrent, d_peep};
+  return {d_gates, dh, dc, d_recurrent, grads.bias, grads.peep};
 }
 
 using Tensors = std::vector<at::Tensor>;
 
 // The action decoder's L layers over S steps, the loop in C++. Layer 1 takes [joints(t-1), h1]
-// (the vision half of its product, with its bias, is vision_gates (E, S, n, 4H), overwritten and
-// returned as its acts), layer k > 1 takes [h_{k-1}(t), h_k] with weights[k] (E, 2H, 4H) and
-// biases[k] (E, 4H); the joints tanh(h_L w_out + b_out) (E, n, J) feed the next step. No mask: the
+// (the vision half of its product, without bias, is vision_gates (E, S, n, 4H), overwritten and
+// returned as its acts), layer k > 1 takes [h_{k-1}(t), h_k] with weights[k] (E, 2H, 4H); each
+// layer adds biases[k] (E, 4H); the joints tanh(h_L w_out + b_out) (E, n, J) feed the next step. No mask: the
 // decoder is causal, and the loss masks the steps past an episode's end. Returns the joints
 // (E, S, n, J), then per layer the final h and c, then per layer the inputs xs (E, S, n, in + H),
 // hs, cs, tanh cs and acts.
@@ -397,7 +411,7 @@ Tensors decoder_forward(at::Tensor vision_gates, at::Tensor joints0, at::Tensor 
     acts.push_back(k == 0 ? vision_gates : at::empty({E, S, n, G}, options));
     peeps[k] = peepholes(peeps[k], E, H, options);
     h0s[k] = h0s[k].contiguous(); c0s[k] = c0s[k].contiguous();
-    if (k > 0) biases[k] = biases[k].contiguous();
+    biases[k] = biases[k].contiguous();
     W.emplace_back(weights[k], bf16);
   }
   auto joints_out = at::empty({E, S, n, J}, options);
@@ -421,11 +435,11 @@ Tensors decoder_forward(at::Tensor vision_gates, at::Tensor joints0, at::Tensor 
         for (int64_t b = 0; b < m; ++b) {
           std::copy_n(below + b * in, in, x + b * width);
           std::copy_n(hp + b * H, H, x + b * width + in);
-          if (k > 0) std::copy_n(biases[k].data_ptr<float>() + e * G, G, g + b * G);
         }
-        W[k].apply(e, m, x, width, g, G, true, scratch);
+        W[k].apply(e, m, x, width, g, G, k == 0, scratch);  // layer 1 adds to its vision product
         for (int64_t b = 0; b < m; ++b)
-          forward_row(H, g + b * G, cp + b * H, hp + b * H, peeps[k].data_ptr<float>() + e * 3 * H, fb, false,
+          forward_row(H, g + b * G, biases[k].data_ptr<float>() + e * G, cp + b * H, hp + b * H,
+                      peeps[k].data_ptr<float>() + e * 3 * H, fb, false,
                       g + b * G, tcs[k].data_ptr<float>() + (row + b) * H,
                       cs[k].data_ptr<float>() + (row + b) * H, hs[k].data_ptr<float>() + (row + b) * H);
       }
@@ -453,8 +467,7 @@ Tensors decoder_forward(at::Tensor vision_gates, at::Tensor joints0, at::Tensor 
 
 // Gradients of decoder_forward given d_joints (E, S, n, J; empty: none) and per layer the final
 // state's dh, dc (empty: none). Every weight gradient is one product over all steps. Returns
-// d_vision_gates, d_joints0, d_w_out, d_b_out, then per layer dh0, dc0, d_weight, d_bias (empty
-// for layer 1, whose bias is in vision_gates) and d_peep.
+// d_vision_gates, d_joints0, d_w_out, d_b_out, then per layer dh0, dc0, d_weight, d_bias and d_peep.
 Tensors decoder_backward(at::Tensor d_joints, Tensors dh_last, Tensors dc_last, at::Tensor joints_out,
                          at::Tensor w_out, Tensors c0s, Tensors weights, Tensors peeps, Tensors xs, Tensors hs,
                          Tensors cs, Tensors tcs, Tensors acts, bool bf16) {
@@ -463,12 +476,11 @@ Tensors decoder_backward(at::Tensor d_joints, Tensors dh_last, Tensors dc_last, 
   const auto options = joints_out.options();
   if (d_joints.numel() > 0) d_joints = d_joints.contiguous();
   const auto w_out_t = w_out.transpose(1, 2).contiguous();  // (E, J, H)
-  Tensors d_gates, dh, dc, d_peep, weights_t;
+  Tensors d_gates, dh, dc, weights_t;
   for (int64_t k = 0; k < L; ++k) {
     d_gates.push_back(at::empty({E, S, n, G}, options));
     dh.push_back(dh_last[k].numel() > 0 ? dh_last[k].contiguous().clone() : at::zeros({E, n, H}, options));
     dc.push_back(dc_last[k].numel() > 0 ? dc_last[k].contiguous().clone() : at::zeros({E, n, H}, options));
-    d_peep.push_back(at::zeros({E, 3, H}, options));
     peeps[k] = peepholes(peeps[k], E, H, options);
     weights_t.push_back(weights[k].transpose(1, 2).contiguous());  // (E, 4H, in + H): d_x = d_gates W^T
     c0s[k] = c0s[k].contiguous();
@@ -481,7 +493,7 @@ Tensors decoder_backward(at::Tensor d_joints, Tensors dh_last, Tensors dc_last, 
   float *DP = d_pre.data_ptr<float>(), *DJN = dj_next.data_ptr<float>();
   const Blocks blocks(n);
   const int64_t tasks = E * blocks.count;
-  std::vector<float> partial(L * tasks * 3 * H, 0.f);  // per layer, per task
+  std::vector<float> partial(L * tasks * kPartial * H, 0.f);  // per layer, per task
   for_row_blocks(E, n, [&](int64_t task, int64_t e, int64_t first, int64_t last) {
     const int64_t m = last - first, start = e * n + first;
     std::vector<float> d_h(m * H), d_x(m * (std::max(J, H) + H));  // this block's dh of the layer at hand, its input gradient
@@ -510,7 +522,7 @@ Tensors decoder_backward(at::Tensor d_joints, Tensors dh_last, Tensors dc_last, 
         const float* cp = s > 0 ? Ck + (row - n) * H : c0s[k].data_ptr<float>() + start * H;
         float* dc_b = dc[k].data_ptr<float>() + start * H;
         float* dg = d_gates[k].data_ptr<float>() + row * G;
-        float* dp = partial.data() + (k * tasks + task) * 3 * H;
+        float* dp = partial.data() + (k * tasks + task) * kPartial * H;
         for (int64_t b = 0; b < m; ++b)
           backward_row(H, d_h.data() + b * H, dc_b + b * H, acts[k].data_ptr<float>() + (row + b) * G,
                        tcs[k].data_ptr<float>() + (row + b) * H, cp + b * H, Ck + (row + b) * H,
@@ -528,18 +540,17 @@ Tensors decoder_backward(at::Tensor d_joints, Tensors dh_last, Tensors dc_last, 
     }
     release_tiles(bf16);
   });
-  for (int64_t k = 0; k < L; ++k) {
-    add_partials(std::vector<float>(partial.begin() + k * tasks * 3 * H, partial.begin() + (k + 1) * tasks * 3 * H),
-                 blocks.count, H, d_peep[k].data_ptr<float>());
-  }
+  std::vector<ParamGrads> grads;
+  for (int64_t k = 0; k < L; ++k) grads.push_back(add_partials(partial.data() + k * tasks * kPartial * H, E,
+                                                               blocks.count, H, options));
   Tensors out{d_gates[0], dj_next,
               at::bmm(hs[L - 1].view({E, S * n, H}).transpose(1, 2), d_pre.view({E, S * n, J})), d_pre.sum({1, 2})};
   for (int64_t k = 0; k < L; ++k) {
     const int64_t width = xs[k].size(3);
     out.push_back(dh[k]); out.push_back(dc[k]);
     out.push_back(at::bmm(xs[k].view({E, S * n, width}).transpose(1, 2), d_gates[k].view({E, S * n, G})));
-    out.push_back(k == 0 ? at::Tensor() : d_gates[k].sum({1, 2}));
-    out.push_back(d_peep[k]);
+    out.push_back(grads[k].bias);
+    out.push_back(grads[k].peep);
   }
   return out;
 }

@@ -46,16 +46,16 @@ class PeepholeLSTMCell(nn.Module):
         if self.peephole is not None:
             nn.init.uniform_(self.peephole, -0.1, 0.1)
 
-    def project(self, x: torch.Tensor) -> torch.Tensor:
-        """The input part of the gates plus bias for all steps at once: (E, S1, S2, in) -> (E, S1, S2, 4h).
+    def project(self, x: torch.Tensor, bias: bool = True) -> torch.Tensor:
+        """The input part of the gates (plus bias) for all steps at once: (E, S1, S2, in) -> (E, S1, S2, 4h).
 
         The two middle axes are batch and time in either order; recurrences pass time first, so
         that each step's (E, B, 4h) slice is one block per member and no 4h-wide tensor is ever
         transposed (that copy cost more than the products themselves).
         """
         members, first, second, _ = x.shape
-        flat = torch.baddbmm(self.bias.unsqueeze(1), x.reshape(members, first * second, -1),
-                             self.weight[:, :self.input_size])
+        flat, weight = x.reshape(members, first * second, -1), self.weight[:, :self.input_size]
+        flat = torch.baddbmm(self.bias.unsqueeze(1), flat, weight) if bias else torch.bmm(flat, weight)
         return flat.view(members, first, second, -1)
 
     def step(self, gates_x: torch.Tensor, state: tuple[torch.Tensor, torch.Tensor],
@@ -94,18 +94,21 @@ class PeepholeLSTMCell(nn.Module):
         """One step from raw input ``x`` (E, B, in)."""
         return self.step(self.project(x.unsqueeze(2))[:, :, 0], state)
 
-    def recur(self, gates_x: torch.Tensor, state: tuple[torch.Tensor, torch.Tensor],
+    def recur(self, inputs: torch.Tensor, state: tuple[torch.Tensor, torch.Tensor],
               valid: torch.Tensor | None = None) -> tuple[torch.Tensor, tuple[torch.Tensor, torch.Tensor]]:
-        """Every step of projected inputs ``gates_x`` (E, S, n, 4h), time-major, from ``state``:
-        the outputs (E, S, n, h) and the final state. Rows with ``valid`` (E, S, n) False keep
-        their state through that step. Fused: the whole loop runs in C++ (``FusedLayer``)."""
+        """Every step of ``inputs`` (E, S, n, in), time-major, from ``state``: the outputs
+        (E, S, n, h) and the final state. Rows with ``valid`` (E, S, n) False keep their state
+        through that step. Fused: the whole loop runs in C++ (``FusedLayer``), which adds the bias
+        itself."""
         recurrent = self.weight[:, self.input_size:]
         if self.fused:
             from pipeline.nets.fused import FusedLayer
 
-            mask = None if valid is None else valid.to(gates_x.dtype)
-            hs, h, c = FusedLayer.apply(gates_x, state[0], state[1], recurrent, self.peephole, self.forget_bias, mask)
+            mask = None if valid is None else valid.to(inputs.dtype)
+            hs, h, c = FusedLayer.apply(self.project(inputs, bias=False), state[0], state[1], recurrent, self.bias,
+                                        self.peephole, self.forget_bias, mask)
             return hs, (h, c)
+        gates_x = self.project(inputs)
         # unbound per step: indexing per step would write a zero tensor of all steps in backward
         steps_valid = [None] * gates_x.shape[1] if valid is None else valid.unsqueeze(-1).unbind(1)
         hs = []
@@ -147,7 +150,7 @@ class PeepholeLSTM(nn.Module):
                 if n < h.shape[1]:  # rows n.. have ended: their state is final
                     retired.append((h[:, n:], c[:, n:]))
                     h, c = h[:, :n], c[:, :n]
-                hs, (h, c) = cell.recur(cell.project(inputs), (h, c), segment_valid)
+                hs, (h, c) = cell.recur(inputs, (h, c), segment_valid)
                 outs.append(hs)
             for h_end, c_end in reversed(retired):
                 h, c = torch.cat([h, h_end], 1), torch.cat([c, c_end], 1)

@@ -176,10 +176,11 @@ class ActionDecoder(nn.Module):
             if n < joints.shape[1]:  # rows n.. have ended
                 joints, state = joints[:, :n], [(h[:, :n], c[:, :n]) for h, c in state]
             # the vision half of layer 1's input product for the segment's steps in one product,
-            # time-major as in PeepholeLSTM.forward
+            # time-major as in PeepholeLSTM.forward; the fused kernel adds the bias itself
             vision_steps = vision[:, :n, a - 1:b - 1].transpose(1, 2).contiguous()  # (E, steps, n, vision)
-            vision_gates = torch.baddbmm(first.bias.unsqueeze(1), vision_steps.flatten(1, 2),
-                                         first.weight[:, :vision_size]).view(*vision_steps.shape[:3], -1)
+            flat, weight = vision_steps.flatten(1, 2), first.weight[:, :vision_size]
+            vision_gates = (torch.bmm(flat, weight) if first.fused else torch.baddbmm(first.bias.unsqueeze(1), flat, weight)
+                            ).view(*vision_steps.shape[:3], -1)
             segment, state = (self._fused_segment if first.fused else self._segment)(vision_gates, joints, state)
             joints = segment[:, -1]
             outputs.append(segment)
@@ -208,12 +209,13 @@ class ActionDecoder(nn.Module):
 
     def _fused_segment(self, vision_gates: torch.Tensor, joints: torch.Tensor,
                        state: State) -> tuple[torch.Tensor, State]:
-        """The same as ``_segment``, the loop over steps in C++ (``FusedDecoder``)."""
+        """The same as ``_segment``, the loop over steps in C++ (``FusedDecoder``); ``vision_gates``
+        come without layer 1's bias, which the kernel adds."""
         from pipeline.nets.fused import FusedDecoder
 
         cells, weights, per_layer = self.lstm.cells, self._weights(), []
         for k, cell in enumerate(cells):
-            per_layer += [state[k][0], state[k][1], weights[k], None if k == 0 else cell.bias, cell.peephole]
+            per_layer += [state[k][0], state[k][1], weights[k], cell.bias, cell.peephole]
         segment, *finals = FusedDecoder.apply(cells[0].forget_bias, len(cells), vision_gates, joints,
                                               self.out.weight, self.out.bias, *per_layer)
         return segment, [(finals[2 * k], finals[2 * k + 1]) for k in range(len(cells))]
