@@ -1,4 +1,5 @@
-"""The report's statement of how many steps each method trained, from ``pvae train``'s loss curves."""
+"""The report's statement of how many steps each method trained (from ``pvae train``'s loss curves) and in which
+precision."""
 
 from __future__ import annotations
 
@@ -19,9 +20,12 @@ def test_the_steps_of_each_method_are_read_from_the_loss_curves(tmp_path):
 
 
 def test_the_steps_line_names_every_method_and_unequal_counts_across_experiments():
-    study = Study({}, {}, {}, {}, [], "", "abc", {}, {"exp1a": {"prae-regular": 500, "pvae-cs": 750},
-                                                     "exp1b": {"prae-regular": 500, "pvae-cs": 1000}})
+    steps = {"exp1a": {"prae-regular": 500, "pvae-cs": 750}, "exp1b": {"prae-regular": 500, "pvae-cs": 1000}}
+    study = Study({}, {}, {}, {}, [], "", "abc", {}, steps, "bfloat16")
     line = _steps_line(study, ("exp1a", "exp1b", "exp1c"))
     assert line == ("Optimiser steps per model (the loss curves' last step): PRAE + regular CAE 500, "
-                    "PVAE + channel-separated CAE 750/1,000.")
+                    "PVAE + channel-separated CAE 750/1,000. Training's matrix products: bfloat16 inputs, float32 "
+                    "sums (`train.matmul_precision: bfloat16`).")
+    assert _steps_line(Study({}, {}, {}, {}, [], "", "abc", {}, steps), ("exp1a",)).endswith(
+        "products: float32 (`train.matmul_precision: float32`).")
     assert _steps_line(Study({}, {}, {}, {}, [], "", "abc"), ("exp1a",)) == ""

@@ -110,8 +110,12 @@ def render_markdown(study: Study, images: dict[str, str]) -> str:
     return "\n\n".join(s for s in sections if s) + "\n"
 
 
+PRECISIONS = {"float32": "float32", "bfloat16": "bfloat16 inputs, float32 sums"}
+
+
 def _steps_line(study: Study, experiments: tuple[str, ...]) -> str:
-    """Which method trained how many steps (from the loss curves), so unequal training is stated beside the table."""
+    """Which method trained how many steps (from the loss curves), so unequal training is stated beside the
+    table, and the precision of training's matrix products."""
     by_method: dict[str, set[int]] = {}
     for experiment in experiments:
         for method, steps in study.steps.get(experiment, {}).items():
@@ -120,7 +124,9 @@ def _steps_line(study: Study, experiments: tuple[str, ...]) -> str:
         return ""
     order = [m for m in METHOD_TITLES if m in by_method] + sorted(set(by_method) - set(METHOD_TITLES))
     parts = [f"{METHOD_TITLES.get(m, m)} {'/'.join(f'{n:,}' for n in sorted(by_method[m]))}" for m in order]
-    return "Optimiser steps per model (the loss curves' last step): " + ", ".join(parts) + "."
+    precision = PRECISIONS.get(study.matmul_precision, study.matmul_precision)
+    return ("Optimiser steps per model (the loss curves' last step): " + ", ".join(parts) + ". Training's matrix "
+            f"products: {precision} (`train.matmul_precision: {study.matmul_precision}`).")
 
 
 def _folds(study: Study) -> str:

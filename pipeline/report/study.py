@@ -30,6 +30,7 @@ class Study:
     code_version: str
     experiments: dict[str, dict] = field(default_factory=dict)  # experiment -> its params entry
     steps: dict[str, dict[str, int]] = field(default_factory=dict)  # experiment -> method -> steps trained
+    matmul_precision: str = "float32"  # train.matmul_precision of the run
 
 
 def load_study(params: dict, params_text: str, root: Path = Path(".")) -> Study:
@@ -46,8 +47,9 @@ def load_study(params: dict, params_text: str, root: Path = Path(".")) -> Study:
                 probes[(dataset, kind)] = _json(path, f"pvae cae extract {dataset} --kind {kind}")
     datasets = {name: dataset_statistics(root, name) for name in params.get("datasets", {})}
     steps = {name: training_steps(reports / "train" / f"{name}.csv") for name in experiments}
+    precision = params.get("train", {}).get("matmul_precision", "float32")
     return Study(metrics, execution, probes, datasets, read_timings(reports / "timings"), params_text,
-                 code_version(root), experiments, steps)
+                 code_version(root), experiments, steps, precision)
 
 
 def training_steps(curve: Path) -> dict[str, int]:
