@@ -108,7 +108,7 @@ train:
   checkpoint_every: 250
   ensemble: true           # an experiment's LSTM runs (methods x folds) train as one batched model
   fused: true              # fused C++ LSTM cell (built on first use; same maths as the eager cell)
-  matmul_precision: bfloat16 # products take bfloat16 inputs and sum in float32 (AMX CPUs); float32: exact float32 products (docs/models.md)
+  matmul_precision: float32  # bfloat16: bfloat16 inputs, float32 sums (AMX CPUs; 1.25-1.4x faster a step; docs/models.md)
   threads: 0
   device: auto
 

@@ -254,9 +254,8 @@ class TrainConfig(_Strict):
     ensemble: bool = Field(True, description="train an experiment's LSTM runs (methods x folds) as one batched model")
     fused: bool = Field(True, description="the fused C++ LSTM cell kernel (same maths; eager PyTorch if it cannot build)")
     matmul_precision: Literal["float32", "bfloat16"] = Field(
-        "bfloat16", description="precision of training's matrix products: bfloat16 inputs with float32 sums "
-        "(oneDNN on AMX CPUs; faster per step, docs/models.md), or float32; weights, states and the optimiser stay "
-        "float32")
+        "float32", description="precision of training's matrix products: float32, or bfloat16 inputs with float32 "
+        "sums (oneDNN on AMX CPUs; faster per step, docs/models.md); weights, states and the optimiser stay float32")
     threads: int = Field(0, ge=0, description="torch CPU threads (0: one per core)")
     device: Literal["auto", "cpu", "cuda"] = Field("auto", description="auto: CUDA when present, else CPU")
 

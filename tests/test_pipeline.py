@@ -59,7 +59,7 @@ def test_dvc_repro_on_the_tiny_profile_makes_every_output_and_the_report(tmp_pat
     # the tiny profile trains PVAE + channel-separated CAE 6 steps, the others 4; the report says so
     steps = report.split("Optimiser steps per model", 1)[1].split("\n", 1)[0]
     assert "PVAE + channel-separated CAE 6" in steps and "PRAE + regular CAE 4" in steps, steps
-    assert "(`train.matmul_precision: bfloat16`)" in steps, steps  # the default
+    assert "(`train.matmul_precision: float32`)" in steps, steps  # the default
     for image in ("figure4.png", "figure5-pvae-cs.png", "figure5-pvae-bert-cs.png", "loss.png"):
         assert (repo / "reports" / "figures" / image).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n", image
     html = (repo / "reports" / "report.html").read_text()
