@@ -83,7 +83,7 @@ class EnsembleTrainer:
         self.model = self._initial_model().to(device)
         self.fused = device.type == "cpu" and params.train.fused and set_fused(self.model)
         # fused: one kernel per parameter for the whole update (the same Adam; about 3x faster than
-        # the per-tensor loop, which costs about 1 ms a step per model on 2 cores)
+        # the per-tensor loop, which cost 1.6-1.9 ms a step per model on 2 cores)
         self.optimizer = torch.optim.Adam(self._param_groups(), lr=runs[0].lr, fused=True)
         self.generators = [torch.Generator().manual_seed(run.seed) for run in runs]
         arrays = [run_arrays(run, episodes) for run in runs]

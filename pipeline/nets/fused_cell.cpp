@@ -1,8 +1,8 @@
 // The peephole LSTM cell's element-wise maths as one fused pass, forward and backward, and whole
 // recurrences (an encoder layer, the action decoder) with their loops over time in C++.
 //
-// Everything after the gate matrix products — peepholes, sigmoids, tanh, state update and the
-// validity mask — reads each value once and writes each result once, instead of the ~20
+// Everything after the gate matrix products — bias, peepholes, sigmoids, tanh, state update and
+// the validity mask — reads each value once and writes each result once, instead of the ~20
 // separate tensor operations (and their autograd nodes) of the eager cell. The maths is that of
 // pipeline/nets/peephole.py (TensorFlow LSTMCell(use_peepholes=True), gate order i, j, f, o);
 // tests/nets/test_fused.py checks forward values and gradients against the eager cell.
