@@ -150,11 +150,6 @@ at::Tensor peepholes(const at::Tensor& peep, int64_t E, int64_t H, const at::Ten
   return peep.numel() > 0 ? peep.contiguous() : at::zeros({E, 3, H}, options);
 }
 
-// a layer whose gates already hold their bias adds zeros
-at::Tensor bias_or_zeros(const at::Tensor& bias, int64_t E, int64_t H, const at::TensorOptions& options) {
-  return bias.numel() > 0 ? bias.contiguous() : at::zeros({E, 4 * H}, options);
-}
-
 const float* data_or_null(const at::Tensor& t) { return t.numel() > 0 ? t.data_ptr<float>() : nullptr; }
 
 // bfloat16 bits with round-to-nearest-even, as PyTorch rounds (finite values: the cell's are);
@@ -312,7 +307,7 @@ std::vector<at::Tensor> layer_forward(at::Tensor gates_x, at::Tensor h0, at::Ten
   auto hs = at::empty({E, S, n, H}, options), cs = at::empty({E, S, n, H}, options);
   auto tcs = at::empty({E, S, n, H}, options);
   peep = peepholes(peep, E, H, options);
-  bias = bias_or_zeros(bias, E, H, options);
+  bias = bias.contiguous();
   if (valid.numel() > 0) valid = valid.contiguous();
   const float* v = data_or_null(valid); const float* P = peep.data_ptr<float>(); const float* Bi = bias.data_ptr<float>();
   const float *H0 = h0.data_ptr<float>(), *C0 = c0.data_ptr<float>();
