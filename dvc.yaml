@@ -49,6 +49,7 @@ stages:
       - pipeline/vision/cae.py
       - pipeline/vision/frames.py
       - pipeline/vision/train.py
+      - pipeline/threads.py
     params:
       - cae
     outs:
@@ -76,6 +77,7 @@ stages:
       - models/cae/${item.dataset}/${item.kind}.json
       - pipeline/vision
       - pipeline/formats/features.py
+      - pipeline/threads.py
     params:
       - cae.extract_batch_size
     outs:
@@ -100,6 +102,7 @@ stages:
         - pipeline/learn/checkpoint.py
         - pipeline/learn/variants.py
         - pipeline/nets
+        - pipeline/threads.py
       params:
         - model
         - bert
@@ -130,6 +133,8 @@ stages:
         - pipeline/learn/variants.py
         - pipeline/learn/data.py
         - pipeline/learn/checkpoint.py
+        - pipeline/nets
+        - pipeline/threads.py
       outs:
         - reports/latents/${key}
       metrics:
@@ -149,7 +154,9 @@ stages:
         - pipeline/learn/execute.py
         - pipeline/learn/evaluate.py
         - pipeline/learn/variants.py
+        - pipeline/nets
         - pipeline/sim
+        - pipeline/threads.py
       params:
         - simulate
         - execute

@@ -33,9 +33,8 @@ def _errors():
 
 def _load(params_path: Path, experiment: str, methods: list[str] | None = None):
     """Params and the experiment's episodes; methods named on the command line are checked first."""
-    import torch
-
     from pipeline.learn.runs import load_experiment_data
+    from pipeline.threads import set_threads
 
     params = load_params(params_path)
     known = params.experiment(experiment).methods
@@ -43,7 +42,7 @@ def _load(params_path: Path, experiment: str, methods: list[str] | None = None):
         if method not in known:
             raise ConfigError(f"--method {method!r}: not a method of experiment {experiment} "
                               f"(its methods: {', '.join(known)})")
-    torch.set_num_threads(params.train.threads or os.cpu_count() or 1)
+    set_threads(params.train.threads)
     return params, load_experiment_data(params, experiment)
 
 

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import json
-import os
 from collections.abc import Callable
 from pathlib import Path
 
@@ -11,6 +10,7 @@ import numpy as np
 import torch
 
 from pipeline.formats.features import FeatureTable, write_features
+from pipeline.threads import set_threads
 from pipeline.vision.frames import iter_frames
 from pipeline.vision.train import load_cae
 
@@ -18,7 +18,7 @@ from pipeline.vision.train import load_cae
 def extract_features(dataset_root: str | Path, weights: str | Path, out: str | Path, batch: int = 256,
                      threads: int = 0, progress: Callable[[int], None] | None = None) -> FeatureTable:
     """Encode every frame of ``dataset_root`` with the CAE at ``weights``; writes and returns the table."""
-    torch.set_num_threads(threads or os.cpu_count() or 1)
+    set_threads(threads)
     model = load_cae(weights)
     episodes, frames, features = [], [], []
     with torch.no_grad():

@@ -17,6 +17,7 @@ from safetensors import SafetensorError, safe_open
 from safetensors.torch import load_file, save_file
 
 from pipeline.config import CAETrainConfig
+from pipeline.threads import set_threads
 from pipeline.vision.cae import CAE, CAEConfig, normalise_kind
 from pipeline.vision.frames import sample_frames
 
@@ -43,7 +44,7 @@ def train_cae(dataset_root: str | Path, kind: str, config: CAETrainConfig, weigh
               progress: Callable[[int, float], None] | None = None) -> TrainResult:
     """Train ``kind`` on ``dataset_root``; writes the weights, the loss curve CSV and a reconstruction PNG."""
     torch.manual_seed(config.seed)
-    torch.set_num_threads(config.threads or os.cpu_count() or 1)
+    set_threads(config.threads)
     images = sample_frames(dataset_root, config.frames_per_episode)
     model = CAE(model_config(kind, config))
     optimiser = torch.optim.Adam(model.parameters(), lr=config.lr)
