@@ -27,11 +27,13 @@ import torch
 from torch import nn
 from torch.nn import functional as F
 
+from pipeline.config import load_params
 from pipeline.nets.bert import BertLanguageEncoder
 from pipeline.nets.fused import bfloat16_kernel, matmul_precision, set_fused
 from pipeline.nets.losses import binding_loss
 from pipeline.nets.peephole import reverse_steps
 from pipeline.nets.pvae import PairedAutoencoders, PVAEConfig
+from pipeline.threads import set_threads
 
 B, T, V, VISION, JOINTS, H, Z = 100, 100, 23, 30, 5, 100, 50
 
@@ -191,8 +193,6 @@ def time_ours(steps: int, members: int, fused: bool, bert: nn.Module | None, ber
 
 def encoder_config(params_path: str) -> PVAEConfig:
     """The study's sizes with the params' encoder (reading direction and latent source)."""
-    from pipeline.config import load_params
-
     model = load_params(params_path).model
     return PVAEConfig(reverse_input=model.reverse_input, encoder_state=model.encoder_state)
 
@@ -227,7 +227,6 @@ def _models(members: int) -> str:
 def to_accuracy(args) -> None:
     """Train one PVAE method (its folds as one ensemble) with the params' schedule, checking accuracy every
     ``check_every`` steps, until every fold reaches >= 99 % test."""
-    from pipeline.config import load_params
     from pipeline.learn.runs import load_experiment_data, plan_runs
     from pipeline.learn.train import EnsembleTrainer, pick_device
 
@@ -297,6 +296,7 @@ def main() -> None:
     parser.add_argument("--skip-speed", action="store_true")
     parser.add_argument("--whole-schedule", action="store_true", help="train on to the end after reaching 99 %%")
     args = parser.parse_args()
+    set_threads(load_params(args.params).train.threads)  # as the pipeline's stages: runs repeat bit for bit
     if not args.skip_speed:
         speed(args)
     if args.to_accuracy:
