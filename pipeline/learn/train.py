@@ -250,7 +250,7 @@ def train_group(runs: list[Run], episodes: EpisodeSet, params: Params, models: P
         if stop_after is not None and done >= stop_after and done < iterations:
             return TrainResult([r.key for r in runs], done, elapsed, 0.0, {}, [])
     seconds = elapsed + time.perf_counter() - begun
-    weights = _save_runs(trainer, models, curve, seconds, iterations)
+    weights = _save_runs(trainer, models, curve, iterations)
     checkpoint.unlink(missing_ok=True)
     final = {r.key: {k: float(last[k][e]) for k in TERMS} for e, r in enumerate(runs)} if last else {}
     return TrainResult([r.key for r in runs], iterations, seconds, seconds / max(1, iterations - start), final, weights)
@@ -261,12 +261,12 @@ def _curve_rows(step: int, runs: list[Run], terms: dict[str, torch.Tensor]) -> l
             for e, r in enumerate(runs)]
 
 
-def _save_runs(trainer: EnsembleTrainer, models: Path, curve: list[dict], seconds: float,
-               iterations: int) -> list[Path]:
+def _save_runs(trainer: EnsembleTrainer, models: Path, curve: list[dict], iterations: int) -> list[Path]:
     paths = []
     model = trainer.model.cpu()
     for e, run in enumerate(trainer.runs):
-        training = {"iterations": iterations, "lr": run.lr, "seed": run.seed, "seconds": round(seconds, 2),
+        # no wall time here: the same params give the same bytes (it is in reports/timings/)
+        training = {"iterations": iterations, "lr": run.lr, "seed": run.seed,
                     "ensemble_members": len(trainer.runs), "threads": torch.get_num_threads(), "fused": trainer.fused,
                     "schedule": trainer.params.train.lr_schedule,
                     "schedule_steps": trainer.schedule_length(),

@@ -131,6 +131,7 @@ def test_a_resumed_run_ends_with_the_same_weights_as_an_uninterrupted_one(learn_
 
     for run, a, b in zip(runs, whole.weights, resumed.weights, strict=True):
         assert a.read_bytes() == b.read_bytes(), run.key
+        assert sidecar_path(a).read_bytes() == sidecar_path(b).read_bytes(), run.key  # no wall time in it
         assert _tensors_equal(load_file(a), load_file(b))
         curve_a = json.loads(sidecar_path(a).read_text())["training"]["curve"]
         curve_b = json.loads(sidecar_path(b).read_text())["training"]["curve"]
