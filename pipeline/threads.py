@@ -13,8 +13,8 @@ def set_threads(threads: int = 0) -> int:
     its first call. When that first call comes from two threads at once, the second thread's share
     of it can come out of other code: in fresh processes on two threads, the latent noise's
     ``exp(log_variance / 2)`` of a training step differed in the half one thread computed (by
-    about 4e-7, several ulp) in 4-8 of 30 processes, and training went on from there to other
-    weights. Set up on one thread first, 30 of 30 agreed (docs/models.md, *Determinism*).
+    about 4e-7, several ulp) in 3 of 12 processes, and training went on from there to other
+    weights. Set up on one thread first, 20 of 20 agreed (docs/models.md, *Determinism*).
     """
     import torch
 
