@@ -8,19 +8,24 @@
    - ours, an ensemble of E models trained as one (folds x methods), per model,
    - the same with ``train.matmul_precision: bfloat16`` (bfloat16 inputs, float32 sums: AMX),
    for the LSTM language encoder and for the BERT (MiniLM) encoder.        target >= 5x (PVAE)
+   With ``--kernel-floors``: the same ratio for builds of the kernels without the cells' maths (the
+   same stores, no loads), without the per-step products, and without both, all interleaved with
+   the plain loop over ``--rounds``: how much each part of the kernels costs, and what is left.
 2. with ``--to-accuracy EXPERIMENT``: training wall time until one PVAE (the experiment's first
    PVAE method, or --method; fold 0, or the --fold list trained as one ensemble as the pipeline
    does; the params' schedule) reaches 100 % action→language on its training episodes, and until
    it reaches >= 99 % on its test episodes (target: <= 10 min on 6 colours); needs the converted
    dataset and features (``dvc repro``).
 
-Usage: python bench/train.py [--steps 5] [--members 4 12] [--to-accuracy exp2 --check-every 100]
+Usage: python bench/train.py [--steps 5] [--members 4 12] [--kernel-floors --rounds 3]
+       [--to-accuracy exp2 --check-every 100]
 """
 
 from __future__ import annotations
 
 import argparse
 import time
+from contextlib import contextmanager
 
 import numpy as np
 import torch
@@ -28,6 +33,7 @@ from torch import nn
 from torch.nn import functional as F
 
 from pipeline.config import load_params
+from pipeline.nets import fused as fused_cells
 from pipeline.nets.bert import BertLanguageEncoder
 from pipeline.nets.fused import bfloat16_kernel, matmul_precision, set_fused
 from pipeline.nets.losses import binding_loss
@@ -220,6 +226,46 @@ def speed(args) -> None:
             print(f"[{encoder}] {label}: {ours:.3f} s  -> {plain / ours:.2f}x the plain loop", flush=True)
 
 
+@contextmanager
+def kernels(module):
+    """Run the fused autograd Functions on another build of fused_cell.cpp (they call fused_cells.extension())."""
+    before = fused_cells.extension
+    fused_cells.extension = lambda: module
+    try:
+        yield
+    finally:
+        fused_cells.extension = before
+
+
+FLOORS = {"as built": (), "cell maths removed": ("PVAE_NO_CELL_MATHS",),
+          "per-step products removed": ("PVAE_NO_STEP_PRODUCTS",),
+          "both removed": ("PVAE_NO_CELL_MATHS", "PVAE_NO_STEP_PRODUCTS")}
+
+
+def kernel_floors(args) -> None:
+    """The ratio to the plain loop of the fused step as built and of builds of its kernels without the cells'
+    maths (the same stores, no loads), without the per-step products, or without both: how much of a step each
+    part takes, and what is left outside the kernels (PyTorch's products over all steps, stores, the rest)."""
+    config = encoder_config(args.params)
+    builds = {label: fused_cells.extension() if not defines else
+              fused_cells.build("pvae_fused_cell_" + "_".join(d.lower() for d in defines), defines)
+              for label, defines in FLOORS.items()}
+    print(f"kernel floors: fastest of {args.steps} steps in each of {args.rounds} interleaved rounds, "
+          "s / iteration / model (LSTM encoder, float32)")
+    for members in [1, *args.members]:
+        times = {"plain": [], **{label: [] for label in builds}}
+        for _ in range(args.rounds):
+            times["plain"].append(time_plain(args.steps, None, None, config))
+            for label, module in builds.items():
+                with kernels(module):
+                    times[label].append(time_ours(args.steps, members, True, None, None, config))
+        plain = min(times["plain"])
+        print(f"[{_models(members)}] plain loop {plain:.3f} s", flush=True)
+        for label in builds:
+            print(f"[{_models(members)}]   fused, {label}: {min(times[label]):.3f} s -> "
+                  f"{plain / min(times[label]):.2f}x", flush=True)
+
+
 def _models(members: int) -> str:
     return "one model" if members == 1 else f"ensemble of {members}"
 
@@ -294,11 +340,16 @@ def main() -> None:
     parser.add_argument("--check-every", type=int, default=100)
     parser.add_argument("--params", default="params.yaml")
     parser.add_argument("--skip-speed", action="store_true")
+    parser.add_argument("--kernel-floors", action="store_true",
+                        help="also time builds of the kernels without their cell maths and/or per-step products")
+    parser.add_argument("--rounds", type=int, default=3, help="interleaved rounds of --kernel-floors")
     parser.add_argument("--whole-schedule", action="store_true", help="train on to the end after reaching 99 %%")
     args = parser.parse_args()
     set_threads(load_params(args.params).train.threads)  # as the pipeline's stages: runs repeat bit for bit
     if not args.skip_speed:
         speed(args)
+    if args.kernel_floors:
+        kernel_floors(args)
     if args.to_accuracy:
         to_accuracy(args)
 

@@ -29,18 +29,24 @@ SOURCE = Path(__file__).with_name("fused_cell.cpp")
 _EMPTY = torch.empty(0)
 
 
-@cache
-def extension():
-    """The compiled kernel module, or None where it cannot be built."""
+def build(name: str = "pvae_fused_cell", defines: tuple[str, ...] = ()):
+    """Compile fused_cell.cpp as the module ``name`` (``defines``: extra ``-D`` macros, for benchmarks)."""
     from torch.utils.cpp_extension import load
 
     scripts = Path(sys.executable).parent  # pip's ninja lives beside the interpreter, maybe not on PATH
     if shutil.which("ninja") is None and (scripts / "ninja").exists():
         os.environ["PATH"] = f"{scripts}{os.pathsep}{os.environ.get('PATH', '')}"
+    # -march=native is safe: the kernel is built on the machine that runs it
+    flags = ["-O3", "-march=native", "-ffast-math", "-fopenmp", *(f"-D{d}" for d in defines)]
+    return load(name=name, sources=[str(SOURCE)], verbose=False, extra_cflags=flags,
+                extra_ldflags=["-lmvec", "-fopenmp"])
+
+
+@cache
+def extension():
+    """The compiled kernel module, or None where it cannot be built."""
     try:
-        # -march=native is safe: the kernel is built on the machine that runs it
-        module = load(name="pvae_fused_cell", sources=[str(SOURCE)], verbose=False,
-                      extra_cflags=["-O3", "-march=native", "-ffast-math", "-fopenmp"], extra_ldflags=["-lmvec", "-fopenmp"])
+        module = build()
     except Exception as err:  # noqa: BLE001 - any build failure falls back to the eager cell
         warnings.warn(f"fused LSTM cell unavailable, using the eager cell ({str(err).splitlines()[0]})", stacklevel=2)
         return None

@@ -55,6 +55,11 @@ struct Rows {
 // a padded step, the state passes through unchanged.
 inline void forward_row(int64_t H, const float* g, const float* bi, const float* cp, const float* hp, const float* pi,
                         float fb, bool pass, float* a, float* t, float* c, float* h) {
+#ifdef PVAE_NO_CELL_MATHS  // bench/train.py --kernel-floors: the same stores, no maths and no loads
+#pragma omp simd
+  for (int64_t k = 0; k < H; ++k) { a[k] = a[H + k] = a[2 * H + k] = a[3 * H + k] = 0.5f; t[k] = c[k] = h[k] = 0.1f; }
+  return;
+#endif
 #pragma omp simd
   for (int64_t k = 0; k < H; ++k) {
     const float c0 = cp[k];
@@ -72,12 +77,24 @@ inline void forward_row(int64_t H, const float* g, const float* bi, const float*
   if (pass) for (int64_t k = 0; k < H; ++k) { c[k] = cp[k]; h[k] = hp[k]; }
 }
 
+// The peephole (3H) and bias (4H) gradient partial sums: floats per hidden unit
+constexpr int64_t kPartial = 7;
+
 // One row's cell backward given dh, dc of its outputs: d_gates, dc_prev (``dco``, may be ``dc``)
 // and, where ``dho`` is given (may be ``dh``), dh_prev's pass-through part (zero on a step that
 // was computed); adds the peephole gradient to dp[0, 3H) and the bias gradient (d_gates) to
 // dp[3H, 7H).
 inline void backward_row(int64_t H, const float* dh, const float* dc, const float* a, const float* t, const float* cp,
                          const float* cn, const float* pi, bool pass, float* dg, float* dco, float* dho, float* dp) {
+#ifdef PVAE_NO_CELL_MATHS  // as in forward_row
+#pragma omp simd
+  for (int64_t k = 0; k < H; ++k) dg[k] = dg[H + k] = dg[2 * H + k] = dg[3 * H + k] = dco[k] = 0.01f;
+  for (int64_t q = 0; q < kPartial; ++q)
+#pragma omp simd
+    for (int64_t k = 0; k < H; ++k) dp[q * H + k] += 0.01f;
+  if (dho != nullptr) for (int64_t k = 0; k < H; ++k) dho[k] = 0.f;
+  return;
+#endif
   if (pass) {  // the state passed through unchanged
     for (int64_t k = 0; k < 4 * H; ++k) dg[k] = 0.f;
     for (int64_t k = 0; k < H; ++k) { dco[k] = dc[k]; if (dho != nullptr) dho[k] = dh[k]; }
@@ -103,6 +120,10 @@ inline void backward_row(int64_t H, const float* dh, const float* dc, const floa
 // batch-reduce GEMM micro-kernel, called per block of rows from inside a parallel loop.
 inline void product(int64_t m, int64_t N, int64_t K, const float* A, int64_t lda, const float* B, int64_t ldb,
                     float* C, int64_t ldc, bool add) {
+#ifdef PVAE_NO_STEP_PRODUCTS  // bench/train.py --kernel-floors: C as if A B were zero
+  if (!add) for (int64_t r = 0; r < m; ++r) std::fill_n(C + r * ldc, N, 0.f);
+  return;
+#endif
   at::native::cpublas::brgemm(m, N, K, lda, ldb, ldc, add, A, B, C, false);
 }
 
@@ -132,7 +153,6 @@ void for_row_blocks(int64_t E, int64_t n, const Body& body) {
 
 // The peephole (3H) and bias (4H) gradients that backward_row sums row by row, kept apart per task
 // (7H floats each) and added in task order, so the sums do not depend on the threads.
-constexpr int64_t kPartial = 7;  // floats per hidden unit in a task's partial sums
 struct ParamGrads { at::Tensor peep, bias; };  // (E, 3, H), (E, 4H)
 ParamGrads add_partials(const float* partial, int64_t E, int64_t tasks_per_member, int64_t H,
                         const at::TensorOptions& options) {

@@ -139,3 +139,31 @@ def test_bfloat16_without_the_amx_kernel_computes_the_same_products(tmp_path):
     loss, grad = _pvae_step("bfloat16", 2)
     torch.testing.assert_close(loss_emulated, loss, rtol=1e-5, atol=0)
     assert (grad_emulated - grad).norm() / grad.norm() < 1e-3
+
+
+@pytest.fixture(scope="module")
+def floor_builds():
+    """The kernels as bench/train.py --kernel-floors builds them."""
+    return {name: fused.build(f"pvae_test_{name.lower()}", (name,)) for name in ("PVAE_NO_CELL_MATHS",
+                                                                                 "PVAE_NO_STEP_PRODUCTS")}
+
+
+def _layer_forward(module, gates_x, recurrent):
+    E, _, n, G = gates_x.shape
+    h0 = torch.zeros(E, n, G // 4)
+    return module.layer_forward(gates_x.clone(), h0, h0, recurrent, torch.zeros(E, G), torch.empty(0), 0.8,
+                                torch.empty(0), False)
+
+
+def test_the_kernel_floor_builds_remove_what_they_say(floor_builds):
+    torch.manual_seed(0)
+    gates_x, recurrent = torch.randn(2, 5, 7, 16), torch.randn(2, 4, 16)
+    # no cell maths: every stored value is the build's constant, whatever the inputs
+    hs, cs, tcs, acts = _layer_forward(floor_builds["PVAE_NO_CELL_MATHS"], gates_x, recurrent)
+    assert (acts == 0.5).all() and (hs == 0.1).all() and (cs == 0.1).all() and (tcs == 0.1).all()
+    # no per-step products: the layer as built with a zero recurrent weight, and not as built with this one
+    no_products = _layer_forward(floor_builds["PVAE_NO_STEP_PRODUCTS"], gates_x, recurrent)
+    built = fused.extension()
+    for got, want in zip(no_products, _layer_forward(built, gates_x, torch.zeros_like(recurrent)), strict=True):
+        torch.testing.assert_close(got, want, rtol=0, atol=0)
+    assert not torch.equal(no_products[0], _layer_forward(built, gates_x, recurrent)[0])
