@@ -22,6 +22,7 @@ from collections.abc import Iterator
 from contextlib import contextmanager
 from functools import cache
 from pathlib import Path
+from types import ModuleType
 
 import torch
 
@@ -29,7 +30,7 @@ SOURCE = Path(__file__).with_name("fused_cell.cpp")
 _EMPTY = torch.empty(0)
 
 
-def build(name: str = "pvae_fused_cell", defines: tuple[str, ...] = ()):
+def build(name: str = "pvae_fused_cell", defines: tuple[str, ...] = ()) -> ModuleType:
     """Compile fused_cell.cpp as the module ``name`` (``defines``: extra ``-D`` macros, for benchmarks)."""
     from torch.utils.cpp_extension import load
 
