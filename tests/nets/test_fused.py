@@ -161,6 +161,12 @@ def test_the_kernel_floor_builds_remove_what_they_say(floor_builds):
     # no cell maths: every stored value is the build's constant, whatever the inputs
     hs, cs, tcs, acts = _layer_forward(floor_builds["PVAE_NO_CELL_MATHS"], gates_x, recurrent)
     assert (acts == 0.5).all() and (hs == 0.1).all() and (cs == 0.1).all() and (tcs == 0.1).all()
+    E, _, n, G = gates_x.shape
+    h0, none = torch.zeros(E, n, G // 4), torch.empty(0)
+    d_gates, *_, d_bias, _ = floor_builds["PVAE_NO_CELL_MATHS"].layer_backward(
+        torch.randn_like(hs), none, none, h0, h0, hs, cs, tcs, acts, recurrent, none, none, False)
+    assert (d_gates == 0.01).all()  # the backward's stores too, whatever the incoming gradient
+    torch.testing.assert_close(d_bias, torch.full_like(d_bias, 0.01 * 5 * n), rtol=1e-6, atol=0)
     # no per-step products: the layer as built with a zero recurrent weight, and not as built with this one
     no_products = _layer_forward(floor_builds["PVAE_NO_STEP_PRODUCTS"], gates_x, recurrent)
     built = fused.extension()
