@@ -127,39 +127,57 @@ inline void product(int64_t m, int64_t N, int64_t K, const float* A, int64_t lda
   at::native::cpublas::brgemm(m, N, K, lda, ldb, ldc, add, A, B, C, false);
 }
 
-// Each member's rows in blocks. Rows never interact in a recurrence, so a block runs all its steps
-// (product and cell) on one thread with its state in cache, and one parallel loop covers the layer.
-// The blocks depend on n only, not on the thread count, so neither do the results; their number
-// per member is even, so two threads share even one member evenly.
-struct Blocks {
+// Each member's rows in groups, for the partial sums of the peephole and bias gradients: each
+// group's rows are summed apart and the groups added in order (add_partials), so those sums depend
+// on n only: not on the thread count, nor on how the rows are split into blocks.
+struct Groups {
   int64_t size, count;
-  explicit Blocks(int64_t n) {
+  explicit Groups(int64_t n) {
     const int64_t wanted = 2 * ((n + 31) / 32);
     size = std::max<int64_t>(1, (n + wanted - 1) / wanted);
     count = (n + size - 1) / size;
   }
+  int64_t of(int64_t row) const { return row / size; }  // a member's row -> its group
 };
 
+// Groups per block: the most, up to 4 (about 50 rows, whose state stays in L2), that still gives
+// every thread its share of the E * blocks (an equal share, or at least 4 each). The per-step
+// products run faster on more rows: 85.0 against 90.1 ms a step per model, ensemble of 4.
+int64_t groups_per_block(int64_t E, int64_t groups) {
+  const int64_t threads = at::get_num_threads();
+  for (int64_t per = 4; per > 1; per /= 2) {
+    const int64_t tasks = E * ((groups + per - 1) / per);
+    if (tasks >= threads && (tasks % threads == 0 || tasks >= 4 * threads)) return per;
+  }
+  return 1;
+}
+
+// Each member's rows in blocks of whole groups. Rows never interact in a recurrence, so a block
+// runs all its steps (product and cell) on one thread with its state in cache, and one parallel
+// loop covers the layer. Results do not depend on the blocks (each row's products and cell maths
+// are the same, and the partial sums are per group).
 template <typename Body>
 void for_row_blocks(int64_t E, int64_t n, const Body& body) {
-  const Blocks blocks(n);
-  at::parallel_for(0, E * blocks.count, 1, [&](int64_t begin, int64_t end) {
+  const Groups groups(n);
+  const int64_t per = groups_per_block(E, groups.count);
+  const int64_t count = (groups.count + per - 1) / per, size = per * groups.size;
+  at::parallel_for(0, E * count, 1, [&](int64_t begin, int64_t end) {
     for (int64_t task = begin; task < end; ++task) {
-      const int64_t e = task / blocks.count, first = (task % blocks.count) * blocks.size;
-      body(task, e, first, std::min(n, first + blocks.size));
+      const int64_t e = task / count, first = (task % count) * size;
+      body(e, first, std::min(n, first + size));
     }
   });
 }
 
-// The peephole (3H) and bias (4H) gradients that backward_row sums row by row, kept apart per task
-// (7H floats each) and added in task order, so the sums do not depend on the threads.
+// The peephole (3H) and bias (4H) gradients that backward_row sums row by row, kept apart per group
+// (7H floats each) and added in group order, so the sums do not depend on the threads.
 struct ParamGrads { at::Tensor peep, bias; };  // (E, 3, H), (E, 4H)
-ParamGrads add_partials(const float* partial, int64_t E, int64_t tasks_per_member, int64_t H,
+ParamGrads add_partials(const float* partial, int64_t E, int64_t groups_per_member, int64_t H,
                         const at::TensorOptions& options) {
   auto sums = at::zeros({E, kPartial * H}, options);
   float* out = sums.data_ptr<float>();
-  for (int64_t task = 0; task < E * tasks_per_member; ++task) {
-    float* member = out + (task / tasks_per_member) * kPartial * H; const float* part = partial + task * kPartial * H;
+  for (int64_t group = 0; group < E * groups_per_member; ++group) {
+    float* member = out + (group / groups_per_member) * kPartial * H; const float* part = partial + group * kPartial * H;
     for (int64_t k = 0; k < kPartial * H; ++k) member[k] += part[k];
   }
   return {sums.narrow(1, 0, 3 * H).reshape({E, 3, H}), sums.narrow(1, 3 * H, 4 * H).contiguous()};
@@ -301,16 +319,16 @@ std::vector<at::Tensor> cell_backward(at::Tensor dh, at::Tensor dc, at::Tensor a
   peep = peepholes(peep, E, H, acts.options());
   const float* v = data_or_null(valid); const float* p = peep.data_ptr<float>();
   const Rows dhr(dh), dcr(dc), a(acts), t(tc), cp(c_prev), cn(c_new), dg(d_gates), dco(dc_prev), dho(dh_prev);
-  const Blocks blocks(B);
-  std::vector<float> partial(E * blocks.count * kPartial * H, 0.f);
-  for_row_blocks(E, B, [&](int64_t task, int64_t e, int64_t first, int64_t last) {
+  const Groups groups(B);
+  std::vector<float> partial(E * groups.count * kPartial * H, 0.f);
+  for_row_blocks(E, B, [&](int64_t e, int64_t first, int64_t last) {
     for (int64_t b = first; b < last; ++b)
       backward_row(H, dhr.at(e, b), dcr.at(e, b), a.at(e, b), t.at(e, b), cp.at(e, b), cn.at(e, b), p + e * 3 * H,
                    v != nullptr && v[e * B + b] == 0.f, dg.at(e, b), dco.at(e, b), dho.at(e, b),
-                   partial.data() + task * kPartial * H);
+                   partial.data() + (e * groups.count + groups.of(b)) * kPartial * H);
   });
   // the bias gradient is left to autograd: these gates came with their bias
-  return {d_gates, dc_prev, dh_prev, add_partials(partial.data(), E, blocks.count, H, acts.options()).peep};
+  return {d_gates, dc_prev, dh_prev, add_partials(partial.data(), E, groups.count, H, acts.options()).peep};
 }
 
 // A whole layer over S steps, the loop in C++: gates_x (E, S, n, 4H) time-major, the input
@@ -335,7 +353,7 @@ std::vector<at::Tensor> layer_forward(at::Tensor gates_x, at::Tensor h0, at::Ten
   float* T = tcs.data_ptr<float>();
   const Weight W(recurrent, bf16);
   const float fb = static_cast<float>(forget_bias);
-  for_row_blocks(E, n, [&](int64_t, int64_t e, int64_t first, int64_t last) {
+  for_row_blocks(E, n, [&](int64_t e, int64_t first, int64_t last) {
     const int64_t m = last - first, start = e * n + first;  // the block's first row in (E, n, ·)
     Scratch scratch;
     for (int64_t s = 0; s < S; ++s) {
@@ -374,11 +392,11 @@ std::vector<at::Tensor> layer_backward(at::Tensor d_hs, at::Tensor dh_last, at::
   const float *C0 = c0.data_ptr<float>(), *Cs = cs.data_ptr<float>(), *T = tcs.data_ptr<float>();
   const float* A = acts.data_ptr<float>();
   float *DG = d_gates.data_ptr<float>(), *DH = dh.data_ptr<float>(), *DC = dc.data_ptr<float>();
-  const Blocks blocks(n);
-  std::vector<float> partial(E * blocks.count * kPartial * H, 0.f);
-  for_row_blocks(E, n, [&](int64_t task, int64_t e, int64_t first, int64_t last) {
+  const Groups groups(n);
+  std::vector<float> partial(E * groups.count * kPartial * H, 0.f);
+  for_row_blocks(E, n, [&](int64_t e, int64_t first, int64_t last) {
     const int64_t m = last - first, start = e * n + first;
-    float* dp = partial.data() + task * kPartial * H;
+    float* dp = partial.data() + e * groups.count * kPartial * H;  // the member's groups
     float *dh_b = DH + start * H, *dc_b = DC + start * H;  // the block's running dh, dc, updated in place
     Scratch scratch;
     for (int64_t s = S - 1; s >= 0; --s) {
@@ -388,12 +406,12 @@ std::vector<at::Tensor> layer_backward(at::Tensor d_hs, at::Tensor dh_last, at::
       for (int64_t b = 0; b < m; ++b)
         backward_row(H, dh_b + b * H, dc_b + b * H, A + (row + b) * G, T + (row + b) * H, cp + b * H,
                      Cs + (row + b) * H, P + e * 3 * H, v != nullptr && v[row + b] == 0.f, DG + (row + b) * G,
-                     dc_b + b * H, dh_b + b * H, dp);
+                     dc_b + b * H, dh_b + b * H, dp + groups.of(first + b) * kPartial * H);
       Wt.apply(e, m, DG + row * G, G, dh_b, H, true, scratch);  // dh_prev: pass-through + product
     }
     release_tiles(bf16);
   });
-  const auto grads = add_partials(partial.data(), E, blocks.count, H, options);
+  const auto grads = add_partials(partial.data(), E, groups.count, H, options);
   // h(t-1) of every step beside the step's gate gradients: one (H x S n) x (S n x 4H) product
   const auto h_prev = at::cat({h0.unsqueeze(1), hs.narrow(1, 0, S - 1)}, 1).view({E, S * n, H});
   auto d_recurrent = at::bmm(h_prev.transpose(1, 2), d_gates.view({E, S * n, G}));
@@ -434,7 +452,7 @@ Tensors decoder_forward(at::Tensor vision_gates, at::Tensor joints0, at::Tensor 
   const float *J0 = joints0.data_ptr<float>(), *WOt = w_out_t.data_ptr<float>(), *BO = b_out.data_ptr<float>();
   float* JO = joints_out.data_ptr<float>();
   const float fb = static_cast<float>(forget_bias);
-  for_row_blocks(E, n, [&](int64_t, int64_t e, int64_t first, int64_t last) {
+  for_row_blocks(E, n, [&](int64_t e, int64_t first, int64_t last) {
     const int64_t m = last - first, start = e * n + first;
     Scratch scratch;
     for (int64_t s = 0; s < S; ++s) {
@@ -506,10 +524,10 @@ Tensors decoder_backward(at::Tensor d_joints, Tensors dh_last, Tensors dc_last, 
   auto dj_next = at::zeros({E, n, J}, options);
   const float *DJ = data_or_null(d_joints), *JO = joints_out.data_ptr<float>(), *WOt = w_out_t.data_ptr<float>();
   float *DP = d_pre.data_ptr<float>(), *DJN = dj_next.data_ptr<float>();
-  const Blocks blocks(n);
-  const int64_t tasks = E * blocks.count;
-  std::vector<float> partial(L * tasks * kPartial * H, 0.f);  // per layer, per task
-  for_row_blocks(E, n, [&](int64_t task, int64_t e, int64_t first, int64_t last) {
+  const Groups groups(n);
+  const int64_t per_layer = E * groups.count * kPartial * H;
+  std::vector<float> partial(L * per_layer, 0.f);  // per layer, per group
+  for_row_blocks(E, n, [&](int64_t e, int64_t first, int64_t last) {
     const int64_t m = last - first, start = e * n + first;
     std::vector<float> d_h(m * H), d_x(m * (std::max(J, H) + H));  // this block's dh of the layer at hand, its input gradient
     Scratch scratch;
@@ -537,11 +555,12 @@ Tensors decoder_backward(at::Tensor d_joints, Tensors dh_last, Tensors dc_last, 
         const float* cp = s > 0 ? Ck + (row - n) * H : c0s[k].data_ptr<float>() + start * H;
         float* dc_b = dc[k].data_ptr<float>() + start * H;
         float* dg = d_gates[k].data_ptr<float>() + row * G;
-        float* dp = partial.data() + (k * tasks + task) * kPartial * H;
+        float* dp = partial.data() + k * per_layer + e * groups.count * kPartial * H;  // the member's groups
         for (int64_t b = 0; b < m; ++b)
           backward_row(H, d_h.data() + b * H, dc_b + b * H, acts[k].data_ptr<float>() + (row + b) * G,
                        tcs[k].data_ptr<float>() + (row + b) * H, cp + b * H, Ck + (row + b) * H,
-                       peeps[k].data_ptr<float>() + e * 3 * H, false, dg + b * G, dc_b + b * H, nullptr, dp);
+                       peeps[k].data_ptr<float>() + e * 3 * H, false, dg + b * G, dc_b + b * H, nullptr,
+                       dp + groups.of(first + b) * kPartial * H);
         Wt[k].apply(e, m, dg, G, d_x.data(), width, false, scratch);
         float* dh_b = dh[k].data_ptr<float>() + start * H;
         const float* dh_below = k > 0 ? dh[k - 1].data_ptr<float>() + start * H : nullptr;
@@ -556,8 +575,8 @@ Tensors decoder_backward(at::Tensor d_joints, Tensors dh_last, Tensors dc_last, 
     release_tiles(bf16);
   });
   std::vector<ParamGrads> grads;
-  for (int64_t k = 0; k < L; ++k) grads.push_back(add_partials(partial.data() + k * tasks * kPartial * H, E,
-                                                               blocks.count, H, options));
+  for (int64_t k = 0; k < L; ++k) grads.push_back(add_partials(partial.data() + k * per_layer, E, groups.count, H,
+                                                               options));
   Tensors out{d_gates[0], dj_next,
               at::bmm(hs[L - 1].view({E, S * n, H}).transpose(1, 2), d_pre.view({E, S * n, J})), d_pre.sum({1, 2})};
   for (int64_t k = 0; k < L; ++k) {
