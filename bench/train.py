@@ -7,17 +7,18 @@
      the trainer batches it, so the recurrences stop computing the ended episodes),
    - ours, an ensemble of E models trained as one (folds x methods), per model,
    - the same with ``train.matmul_precision: bfloat16`` (bfloat16 inputs, float32 sums: AMX),
-   for the LSTM language encoder and for the BERT (MiniLM) encoder.        target >= 5x (PVAE)
+   for the LSTM language encoder and for the BERT (MiniLM) encoder, every row timed in turn with
+   the plain loop over ``--rounds``, the fastest round counting.           target >= 5x (PVAE)
    With ``--kernel-floors``: the same ratio for builds of the kernels without the cells' maths (the
-   same stores, no loads), without the per-step products, and without both, all interleaved with
-   the plain loop over ``--rounds``: how much each part of the kernels costs, and what is left.
+   same stores, no loads), without the per-step products, and without both, likewise interleaved
+   with the plain loop: how much each part of the kernels costs, and what is left.
 2. with ``--to-accuracy EXPERIMENT``: training wall time until one PVAE (the experiment's first
    PVAE method, or --method; fold 0, or the --fold list trained as one ensemble as the pipeline
    does; the params' schedule) reaches 100 % action→language on its training episodes, and until
    it reaches >= 99 % on its test episodes (target: <= 10 min on 6 colours); needs the converted
    dataset and features (``dvc repro``).
 
-Usage: python bench/train.py [--steps 5] [--members 4 12] [--kernel-floors --rounds 3]
+Usage: python bench/train.py [--steps 5] [--rounds 3] [--members 4 12] [--kernel-floors]
        [--to-accuracy exp2 --check-every 100]
 """
 
@@ -160,7 +161,8 @@ def seconds_per_step(step, steps: int) -> float:
     return min(times)
 
 
-def time_plain(steps: int, bert: nn.Module | None, bert_input, config: PVAEConfig) -> float:
+def plain_step(bert: nn.Module | None, bert_input, config: PVAEConfig):
+    """One training step of the plain per-step loop (``PlainPVAE``) on the bench batch, as a function."""
     torch.manual_seed(0)
     model = PlainPVAE(bert, config.reverse_input, config.encoder_state == "all_layers")
     optimiser = torch.optim.Adam(model.parameters(), 1e-4)
@@ -171,7 +173,7 @@ def time_plain(steps: int, bert: nn.Module | None, bert_input, config: PVAEConfi
         optimiser.zero_grad()
         model.loss(one_hot, vision[0], joints[0], mask[0].float(), bert_input).backward()
         optimiser.step()
-    return seconds_per_step(step, steps)
+    return step
 
 
 def ours_step(members: int, fused: bool, bert: nn.Module | None, bert_input, config: PVAEConfig, sort: bool = True,
@@ -192,9 +194,15 @@ def ours_step(members: int, fused: bool, bert: nn.Module | None, bert_input, con
     return step
 
 
-def time_ours(steps: int, members: int, fused: bool, bert: nn.Module | None, bert_input, config: PVAEConfig,
-              sort: bool = True, precision: str = "float32") -> float:
-    return seconds_per_step(ours_step(members, fused, bert, bert_input, config, sort, precision), steps) / members
+def interleaved(steps: dict[str, tuple], repeats: int, rounds: int) -> dict[str, float]:
+    """Seconds per iteration per model of each ``label: (step function, models)``, timed in turn over
+    ``rounds`` (each the fastest of ``repeats`` steps), the fastest round counting: a busy or slow spell
+    of the shared machine then falls on every row of a round alike, not on one side of a ratio."""
+    best = {label: float("inf") for label in steps}
+    for _ in range(rounds):
+        for label, (step, models) in steps.items():
+            best[label] = min(best[label], seconds_per_step(step, repeats) / models)
+    return best
 
 
 def encoder_config(params_path: str) -> PVAEConfig:
@@ -207,13 +215,12 @@ def speed(args) -> None:
     config = encoder_config(args.params)
     print(f"torch {torch.__version__}, {torch.get_num_threads()} threads; batch {B}, episodes of {T} and {T // 2} "
           f"steps; encoders {'backwards' if config.reverse_input else 'forwards'}, latent from "
-          f"{config.encoder_state} ({args.params}); seconds per iteration per model; bfloat16 products on "
+          f"{config.encoder_state} ({args.params}); seconds per iteration per model, the fastest of {args.steps} "
+          f"steps in the fastest of {args.rounds} interleaved rounds; bfloat16 products on "
           f"{'oneDNN (AMX)' if bfloat16_kernel() else 'float32 emulation (no bfloat16 kernel here)'}")
     for encoder in ("lstm", "bert"):
         bert = BertLanguageEncoder() if encoder == "bert" else None
         bert_input = bert.tokenize(["push red slowly", "move-up scarlet unhurriedly"] * (B // 2)) if bert else None
-        plain = time_plain(args.steps, bert, bert_input, config)
-        print(f"[{encoder}] plain per-step loop (reference's way): {plain:.3f} s")
         rows = [("ours, eager cells", 1, False, True, "float32"), ("ours, fused cell", 1, True, True, "float32")]
         if bert is None:
             rows += [(f"ours, fused, ensemble of {m}", m, True, True, "float32") for m in args.members]
@@ -221,8 +228,13 @@ def speed(args) -> None:
                          False, "float32"))
         sizes = [1, *args.members] if bert is None else [1]
         rows += [(f"ours, fused, bfloat16 products, {_models(m)}", m, True, True, "bfloat16") for m in sizes]
-        for label, members, fused, sort, precision in rows:
-            ours = time_ours(args.steps, members, fused, bert, bert_input, config, sort, precision)
+        steps = {"plain": (plain_step(bert, bert_input, config), 1)}
+        steps |= {label: (ours_step(members, fused, bert, bert_input, config, sort, precision), members)
+                  for label, members, fused, sort, precision in rows}
+        best = interleaved(steps, args.steps, args.rounds)
+        plain = best.pop("plain")
+        print(f"[{encoder}] plain per-step loop (reference's way): {plain:.3f} s")
+        for label, ours in best.items():
             print(f"[{encoder}] {label}: {ours:.3f} s  -> {plain / ours:.2f}x the plain loop", flush=True)
 
 
@@ -250,20 +262,26 @@ def kernel_floors(args) -> None:
     builds = {label: fused_cells.extension() if not defines else
               fused_cells.build("pvae_fused_cell_" + "_".join(d.lower() for d in defines), defines)
               for label, defines in FLOORS.items()}
-    print(f"kernel floors: fastest of {args.steps} steps in each of {args.rounds} interleaved rounds, "
+    print(f"kernel floors: the fastest of {args.steps} steps in the fastest of {args.rounds} interleaved rounds, "
           "s / iteration / model (LSTM encoder, float32)")
     for members in [1, *args.members]:
-        times = {"plain": [], **{label: [] for label in builds}}
-        for _ in range(args.rounds):
-            times["plain"].append(time_plain(args.steps, None, None, config))
-            for label, module in builds.items():
-                with kernels(module):
-                    times[label].append(time_ours(args.steps, members, True, None, None, config))
-        plain = min(times["plain"])
+        steps = {"plain": (plain_step(None, None, config), 1)}
+        for label, module in builds.items():
+            with kernels(module):
+                steps[label] = (_on(module, ours_step(members, True, None, None, config)), members)
+        best = interleaved(steps, args.steps, args.rounds)
+        plain = best.pop("plain")
         print(f"[{_models(members)}] plain loop {plain:.3f} s", flush=True)
-        for label in builds:
-            print(f"[{_models(members)}]   fused, {label}: {min(times[label]):.3f} s -> "
-                  f"{plain / min(times[label]):.2f}x", flush=True)
+        for label, seconds in best.items():
+            print(f"[{_models(members)}]   fused, {label}: {seconds:.3f} s -> {plain / seconds:.2f}x", flush=True)
+
+
+def _on(module, step):
+    """``step`` run on the kernel build ``module``."""
+    def run():
+        with kernels(module):
+            step()
+    return run
 
 
 def _models(members: int) -> str:
@@ -342,7 +360,7 @@ def main() -> None:
     parser.add_argument("--skip-speed", action="store_true")
     parser.add_argument("--kernel-floors", action="store_true",
                         help="also time builds of the kernels without their cell maths and/or per-step products")
-    parser.add_argument("--rounds", type=int, default=3, help="interleaved rounds of --kernel-floors")
+    parser.add_argument("--rounds", type=int, default=3, help="interleaved rounds of the rows (and of --kernel-floors)")
     parser.add_argument("--whole-schedule", action="store_true", help="train on to the end after reaching 99 %%")
     args = parser.parse_args()
     set_threads(load_params(args.params).train.threads)  # as the pipeline's stages: runs repeat bit for bit
