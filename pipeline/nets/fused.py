@@ -122,50 +122,51 @@ class FusedCell(torch.autograd.Function):
 
 
 class FusedLayer(torch.autograd.Function):
-    """(gates_x (E, S, n, 4H), h0, c0 (E, n, H), recurrent (E, H, 4H), bias (E, 4H), peep, forget_bias,
+    """(inputs (E, S, n, in), h0, c0 (E, n, H), weight (E, in + H, 4H), bias (E, 4H), peep, forget_bias,
     valid (E, S, n)) -> (hs (E, S, n, H), final h, final c); ``valid`` False keeps a row's state
     through a step.
 
-    ``gates_x`` is the input product without bias: the kernel adds the bias in the cell's pass and
-    sums its gradient there, which saves writing the bias into every step's gates and summing
-    their gradient again. It is overwritten: each step's recurrent product is added into it in
-    place and the activations are written over it, which saves two buffers of all steps' gates.
-    Callers pass a fresh projection that nothing else reads.
+    Each step's gates are one product of [x(t), h(t-1)] inside the kernel, which adds the bias in
+    the cell's pass and sums its gradient there: no input projection of all steps is written and
+    read back, and the weight's gradient is one product over all steps. The inputs get a gradient
+    only where they need one.
     """
 
     @staticmethod
-    def forward(ctx, gates_x, h0, c0, recurrent, bias, peep, forget_bias, valid):
+    def forward(ctx, inputs, h0, c0, weight, bias, peep, forget_bias, valid):
         peep_, valid_ = _tensor(peep), _tensor(valid)
         ctx.bf16 = bfloat16_products()
-        hs, cs, tcs, acts = extension().layer_forward(gates_x, h0, c0, recurrent.detach(), bias.detach(),
-                                                      peep_.detach(), forget_bias, valid_, ctx.bf16)
-        ctx.save_for_backward(h0, c0, hs, cs, tcs, acts, recurrent, peep_, valid_)
+        hs, cs, tcs, acts, xs = extension().layer_forward(inputs, h0, c0, weight.detach(), bias.detach(),
+                                                            peep_.detach(), forget_bias, valid_, ctx.bf16)
+        ctx.save_for_backward(c0, xs, cs, tcs, acts, weight, peep_, valid_)
         ctx.has_peep = peep is not None
         return hs, hs[:, -1].clone(), cs[:, -1].clone()
 
     @staticmethod
     def backward(ctx, d_hs, dh_last, dc_last):
-        h0, c0, hs, cs, tcs, acts, recurrent, peep, valid = ctx.saved_tensors
-        d_gates_x, dh0, dc0, d_recurrent, d_bias, d_peep = extension().layer_backward(
-            _grad(d_hs), _grad(dh_last), _grad(dc_last), h0, c0, hs, cs, tcs, acts, recurrent.detach(),
-            peep.detach(), valid, ctx.bf16)
-        return d_gates_x, dh0, dc0, d_recurrent, d_bias, (d_peep if ctx.has_peep else None), None, None
+        c0, xs, cs, tcs, acts, weight, peep, valid = ctx.saved_tensors
+        input_grad = ctx.needs_input_grad[0]
+        d_inputs, dh0, dc0, d_weight, d_bias, d_peep = extension().layer_backward(
+            _grad(d_hs), _grad(dh_last), _grad(dc_last), c0, xs, cs, tcs, acts, weight.detach(),
+            peep.detach(), valid, input_grad, ctx.bf16)
+        return ((d_inputs if input_grad else None), dh0, dc0, d_weight, d_bias, (d_peep if ctx.has_peep else None),
+                None, None)
 
 
 class FusedDecoder(torch.autograd.Function):
     """The action decoder's recurrence (see ``ActionDecoder.forward``) over S steps:
-    (forget_bias, layers, vision_gates (E, S, n, 4H; layer 1's vision product, without bias),
-    joints0 (E, n, J), w_out, b_out, then per layer h0, c0, weight, bias, peep)
-    -> (joints (E, S, n, J), then per layer final h, c)."""
+    (forget_bias, layers, vision (E, S, n, V), joints0 (E, n, J), w_out, b_out, then per layer h0, c0,
+    weight (layer 1's for [vision(t), joints(t-1), h]: (E, V + J + H, 4H)), bias, peep)
+    -> (joints (E, S, n, J), then per layer final h, c). The vision gets no gradient."""
 
     @staticmethod
-    def forward(ctx, forget_bias, layers, vision_gates, joints0, w_out, b_out, *per_layer):
+    def forward(ctx, forget_bias, layers, vision, joints0, w_out, b_out, *per_layer):
         h0s, c0s, weights, biases, peeps = (list(per_layer[k::5]) for k in range(5))
         ctx.bf16 = bfloat16_products()
-        out = extension().decoder_forward(vision_gates, joints0, w_out.detach(), b_out.detach(), h0s, c0s,
-                                          [w.detach() for w in weights],
-                                          [b.detach() for b in biases],
-                                          [_tensor(p).detach() for p in peeps], forget_bias, ctx.bf16)
+        out = extension().decoder_forward(vision, joints0, w_out.detach(), b_out.detach(), h0s, c0s,
+                                            [w.detach() for w in weights],
+                                            [b.detach() for b in biases],
+                                            [_tensor(p).detach() for p in peeps], forget_bias, ctx.bf16)
         joints, finals, saved = out[0], out[1:1 + 2 * layers], out[1 + 2 * layers:]
         ctx.save_for_backward(joints, w_out, *c0s, *weights, *(_tensor(p) for p in peeps), *saved)
         ctx.layers, ctx.has_peep = layers, [p is not None for p in peeps]
@@ -178,15 +179,15 @@ class FusedDecoder(torch.autograd.Function):
         c0s, weights, peeps, saved = rest[:layers], rest[layers:2 * layers], rest[2 * layers:3 * layers], rest[3 * layers:]
         xs, hs, cs, tcs, acts = (list(saved[k::5]) for k in range(5))
         out = extension().decoder_backward(_grad(d_joints), [_grad(d) for d in d_finals[0::2]],
-                                           [_grad(d) for d in d_finals[1::2]], joints, w_out.detach(), list(c0s),
-                                           [w.detach() for w in weights], [p.detach() for p in peeps],
-                                           xs, hs, cs, tcs, acts, ctx.bf16)
-        d_vision_gates, d_joints0, d_w_out, d_b_out, per_layer = out[0], out[1], out[2], out[3], out[4:]
+                                             [_grad(d) for d in d_finals[1::2]], joints, w_out.detach(), list(c0s),
+                                             [w.detach() for w in weights], [p.detach() for p in peeps],
+                                             xs, hs, cs, tcs, acts, ctx.bf16)
+        d_joints0, d_w_out, d_b_out, per_layer = out[0], out[1], out[2], out[3:]
         grads = []
         for k in range(layers):
             dh0, dc0, d_weight, d_bias, d_peep = per_layer[5 * k:5 * k + 5]
             grads += [dh0, dc0, d_weight, d_bias, d_peep if ctx.has_peep[k] else None]
-        return (None, None, d_vision_gates, d_joints0, d_w_out, d_b_out, *grads)
+        return (None, None, None, d_joints0, d_w_out, d_b_out, *grads)
 
 
 def set_fused(module: torch.nn.Module, enabled: bool = True) -> bool:

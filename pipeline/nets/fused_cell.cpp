@@ -331,73 +331,87 @@ std::vector<at::Tensor> cell_backward(at::Tensor dh, at::Tensor dc, at::Tensor a
   return {d_gates, dc_prev, dh_prev, add_partials(partial.data(), E, groups.count, H, acts.options()).peep};
 }
 
-// A whole layer over S steps, the loop in C++: gates_x (E, S, n, 4H) time-major, the input
-// product of every step (without bias), is overwritten: each step's recurrent product is added in
-// place and the activations are written over it (returned as acts). h0, c0 (E, n, H); recurrent
-// (E, H, 4H) with contiguous rows; bias (E, 4H); valid (E, S, n) float or empty. Returns hs, cs,
-// tanh_cs (E, S, n, H) and acts (E, S, n, 4H), all kept for backward.
-std::vector<at::Tensor> layer_forward(at::Tensor gates_x, at::Tensor h0, at::Tensor c0, at::Tensor recurrent,
+// A whole layer over S steps, the loop in C++: inputs (E, S, n, in) time-major; weight
+// (E, in + H, 4H) with contiguous rows. Each step's gates are one product of [x(t), h(t-1)],
+// copied into xs (E, S, n, in + H): no input projection of all steps is written and read back,
+// and backward's weight gradient is one product over xs. bias (E, 4H) is added in the cell's
+// pass; valid (E, S, n) float or empty. Returns hs, cs, tanh_cs (E, S, n, H), acts (E, S, n, 4H)
+// and xs, all kept for backward.
+std::vector<at::Tensor> layer_forward(at::Tensor inputs, at::Tensor h0, at::Tensor c0, at::Tensor weight,
                                       at::Tensor bias, at::Tensor peep, double forget_bias, at::Tensor valid,
                                       bool bf16) {
-  gates_x = gates_x.contiguous(); h0 = h0.contiguous(); c0 = c0.contiguous();
-  const int64_t E = gates_x.size(0), S = gates_x.size(1), n = gates_x.size(2), H = h0.size(2), G = 4 * H;
-  const auto options = gates_x.options();
+  inputs = inputs.contiguous(); h0 = h0.contiguous(); c0 = c0.contiguous();
+  const int64_t E = inputs.size(0), S = inputs.size(1), n = inputs.size(2), in = inputs.size(3);
+  const int64_t H = h0.size(2), G = 4 * H, width = in + H;
+  const auto options = inputs.options();
   auto hs = at::empty({E, S, n, H}, options), cs = at::empty({E, S, n, H}, options);
-  auto tcs = at::empty({E, S, n, H}, options);
+  auto tcs = at::empty({E, S, n, H}, options), acts = at::empty({E, S, n, G}, options);
+  auto xs = at::empty({E, S, n, width}, options);
   peep = peepholes(peep, E, H, options);
   bias = bias.contiguous();
   if (valid.numel() > 0) valid = valid.contiguous();
   const float* v = data_or_null(valid); const float* P = peep.data_ptr<float>(); const float* Bi = bias.data_ptr<float>();
-  const float *H0 = h0.data_ptr<float>(), *C0 = c0.data_ptr<float>();
-  float *X = gates_x.data_ptr<float>(), *Hs = hs.data_ptr<float>(), *Cs = cs.data_ptr<float>();
+  const float *H0 = h0.data_ptr<float>(), *C0 = c0.data_ptr<float>(), *X = inputs.data_ptr<float>();
+  float *XS = xs.data_ptr<float>(), *A = acts.data_ptr<float>(), *Hs = hs.data_ptr<float>(), *Cs = cs.data_ptr<float>();
   float* T = tcs.data_ptr<float>();
-  const Weight W(recurrent, bf16);
+  const Weight W(weight, bf16);
   const float fb = static_cast<float>(forget_bias);
   for_row_blocks(E, n, [&](int64_t e, int64_t first, int64_t last) {
-    const int64_t m = last - first, start = e * n + first;  // the block's first row in (E, n, ·)
+    const int64_t m = last - first, start = e * n + first;
     Scratch scratch;
     for (int64_t s = 0; s < S; ++s) {
-      const int64_t row = (e * S + s) * n + first;  // the block's first row in (E, S, n, ·)
+      const int64_t row = (e * S + s) * n + first;
       const float* hp = s > 0 ? Hs + (row - n) * H : H0 + start * H;
       const float* cp = s > 0 ? Cs + (row - n) * H : C0 + start * H;
-      float* g = X + row * G;
-      W.apply(e, m, hp, H, g, G, true, scratch);
+      float* x = XS + row * width;
+      for (int64_t b = 0; b < m; ++b) {
+        std::copy_n(X + (row + b) * in, in, x + b * width);
+        std::copy_n(hp + b * H, H, x + b * width + in);
+      }
+      float* g = A + row * G;
+      W.apply(e, m, x, width, g, G, false, scratch);
       for (int64_t b = 0; b < m; ++b)
         forward_row(H, g + b * G, Bi + e * G, cp + b * H, hp + b * H, P + e * 3 * H, fb, v != nullptr && v[row + b] == 0.f,
                     g + b * G, T + (row + b) * H, Cs + (row + b) * H, Hs + (row + b) * H);
     }
     release_tiles(bf16);
   });
-  return {hs, cs, tcs, gates_x};
+  return {hs, cs, tcs, acts, xs};
 }
 
 // Gradients of layer_forward given d_hs (E, S, n, H; empty: none) and the final state's dh, dc
-// (E, n, H; empty: none). The recurrent weight's gradient is one product over all steps, not one
-// per step. Returns d_gates_x (E, S, n, 4H), dh0, dc0, d_recurrent, d_bias, d_peep.
-std::vector<at::Tensor> layer_backward(at::Tensor d_hs, at::Tensor dh_last, at::Tensor dc_last, at::Tensor h0,
-                                       at::Tensor c0, at::Tensor hs, at::Tensor cs, at::Tensor tcs, at::Tensor acts,
-                                       at::Tensor recurrent, at::Tensor peep, at::Tensor valid, bool bf16) {
-  h0 = h0.contiguous(); c0 = c0.contiguous();
-  const int64_t E = acts.size(0), S = acts.size(1), n = acts.size(2), H = h0.size(2), G = 4 * H;
+// (E, n, H; empty: none). Each step's d[x, h(t-1)] is one product; without ``input_grad`` (the
+// data layer) only its h part. The weight's gradient is one product over all steps. Returns
+// d_inputs (E, S, n, in; empty without ``input_grad``), dh0, dc0, d_weight, d_bias, d_peep.
+std::vector<at::Tensor> layer_backward(at::Tensor d_hs, at::Tensor dh_last, at::Tensor dc_last, at::Tensor c0,
+                                       at::Tensor xs, at::Tensor cs, at::Tensor tcs, at::Tensor acts,
+                                       at::Tensor weight, at::Tensor peep, at::Tensor valid, bool input_grad,
+                                       bool bf16) {
+  c0 = c0.contiguous();
+  const int64_t E = acts.size(0), S = acts.size(1), n = acts.size(2), H = c0.size(2), G = 4 * H;
+  const int64_t width = xs.size(3), in = width - H;
   const auto options = acts.options();
   auto d_gates = at::empty({E, S, n, G}, options);
+  auto d_inputs = input_grad ? at::empty({E, S, n, in}, options) : at::Tensor();
   auto dh = dh_last.numel() > 0 ? dh_last.contiguous().clone() : at::zeros({E, n, H}, options);
   auto dc = dc_last.numel() > 0 ? dc_last.contiguous().clone() : at::zeros({E, n, H}, options);
   peep = peepholes(peep, E, H, options);
   if (valid.numel() > 0) valid = valid.contiguous();
   if (d_hs.numel() > 0) d_hs = d_hs.contiguous();
-  const auto recurrent_t = recurrent.transpose(1, 2).contiguous();  // (E, 4H, H): dh_prev = d_gates W^T
-  const Weight Wt(recurrent_t, bf16);
+  const auto weight_t = weight.transpose(1, 2).contiguous();  // (E, 4H, in + H): d[x, h_prev] = d_gates W^T
+  const Weight Wt(input_grad ? weight_t : weight_t.narrow(2, in, H), bf16);  // without input_grad: dh_prev only
   const float* v = data_or_null(valid); const float* DHs = data_or_null(d_hs); const float* P = peep.data_ptr<float>();
   const float *C0 = c0.data_ptr<float>(), *Cs = cs.data_ptr<float>(), *T = tcs.data_ptr<float>();
   const float* A = acts.data_ptr<float>();
   float *DG = d_gates.data_ptr<float>(), *DH = dh.data_ptr<float>(), *DC = dc.data_ptr<float>();
+  float* DX = input_grad ? d_inputs.data_ptr<float>() : nullptr;
   const Groups groups(n);
   std::vector<float> partial(E * groups.count * kPartial * H, 0.f);
   for_row_blocks(E, n, [&](int64_t e, int64_t first, int64_t last) {
     const int64_t m = last - first, start = e * n + first;
     float* dp = partial.data() + e * groups.count * kPartial * H;  // the member's groups
     float *dh_b = DH + start * H, *dc_b = DC + start * H;  // the block's running dh, dc, updated in place
+    std::vector<float> d_x(input_grad ? m * width : 0);
     Scratch scratch;
     for (int64_t s = S - 1; s >= 0; --s) {
       const int64_t row = (e * S + s) * n + first;
@@ -407,41 +421,49 @@ std::vector<at::Tensor> layer_backward(at::Tensor d_hs, at::Tensor dh_last, at::
         backward_row(H, dh_b + b * H, dc_b + b * H, A + (row + b) * G, T + (row + b) * H, cp + b * H,
                      Cs + (row + b) * H, P + e * 3 * H, v != nullptr && v[row + b] == 0.f, DG + (row + b) * G,
                      dc_b + b * H, dh_b + b * H, dp + groups.of(first + b) * kPartial * H);
-      Wt.apply(e, m, DG + row * G, G, dh_b, H, true, scratch);  // dh_prev: pass-through + product
+      if (!input_grad) {
+        Wt.apply(e, m, DG + row * G, G, dh_b, H, true, scratch);  // dh_prev: pass-through + product
+        continue;
+      }
+      Wt.apply(e, m, DG + row * G, G, d_x.data(), width, false, scratch);
+      for (int64_t b = 0; b < m; ++b) {
+        const float* dx = d_x.data() + b * width;
+        std::copy_n(dx, in, DX + (row + b) * in);
+#pragma omp simd
+        for (int64_t k = 0; k < H; ++k) dh_b[b * H + k] += dx[in + k];
+      }
     }
     release_tiles(bf16);
   });
   const auto grads = add_partials(partial.data(), E, groups.count, H, options);
-  // h(t-1) of every step beside the step's gate gradients: one (H x S n) x (S n x 4H) product
-  const auto h_prev = at::cat({h0.unsqueeze(1), hs.narrow(1, 0, S - 1)}, 1).view({E, S * n, H});
-  auto d_recurrent = at::bmm(h_prev.transpose(1, 2), d_gates.view({E, S * n, G}));
-  return {d_gates, dh, dc, d_recurrent, grads.bias, grads.peep};
+  auto d_weight = at::bmm(xs.view({E, S * n, width}).transpose(1, 2), d_gates.view({E, S * n, G}));
+  return {d_inputs.defined() ? d_inputs : at::empty({0}, options), dh, dc, d_weight, grads.bias, grads.peep};
 }
 
 using Tensors = std::vector<at::Tensor>;
 
-// The action decoder's L layers over S steps, the loop in C++. Layer 1 takes [joints(t-1), h1]
-// (the vision half of its product, without bias, is vision_gates (E, S, n, 4H), overwritten and
-// returned as its acts), layer k > 1 takes [h_{k-1}(t), h_k] with weights[k] (E, 2H, 4H); each
-// layer adds biases[k] (E, 4H); the joints tanh(h_L w_out + b_out) (E, n, J) feed the next step. No mask: the
-// decoder is causal, and the loss masks the steps past an episode's end. Returns the joints
-// (E, S, n, J), then per layer the final h and c, then per layer the inputs xs (E, S, n, in + H),
-// hs, cs, tanh cs and acts.
-Tensors decoder_forward(at::Tensor vision_gates, at::Tensor joints0, at::Tensor w_out, at::Tensor b_out,
+// The action decoder's L layers over S steps, the loop in C++. Layer 1 takes [vision(t), joints(t-1),
+// h1] with weights[0] (E, V + J + H, 4H), layer k > 1 takes [h_{k-1}(t), h_k] with weights[k]
+// (E, 2H, 4H), each as one product per step; each layer adds biases[k] (E, 4H); the joints
+// tanh(h_L w_out + b_out) (E, n, J) feed the next step. No mask: the decoder is causal, and the
+// loss masks the steps past an episode's end. Returns the joints (E, S, n, J), then per layer the
+// final h and c, then per layer the inputs xs (E, S, n, width), hs, cs, tanh cs and acts.
+Tensors decoder_forward(at::Tensor vision, at::Tensor joints0, at::Tensor w_out, at::Tensor b_out,
                         Tensors h0s, Tensors c0s, Tensors weights, Tensors biases, Tensors peeps, double forget_bias,
                         bool bf16) {
-  vision_gates = vision_gates.contiguous(); joints0 = joints0.contiguous(); b_out = b_out.contiguous();
-  const int64_t L = weights.size(), E = vision_gates.size(0), S = vision_gates.size(1), n = vision_gates.size(2);
+  vision = vision.contiguous(); joints0 = joints0.contiguous(); b_out = b_out.contiguous();
+  const int64_t L = weights.size(), E = vision.size(0), S = vision.size(1), n = vision.size(2), V = vision.size(3);
   const int64_t H = h0s[0].size(2), J = joints0.size(2), G = 4 * H;
-  const auto options = vision_gates.options();
+  const auto options = vision.options();
+  const float* VI = vision.data_ptr<float>();
   Tensors xs, hs, cs, tcs, acts;
   std::vector<Weight> W;
   for (int64_t k = 0; k < L; ++k) {
-    const int64_t in = k == 0 ? J : H;
+    const int64_t in = k == 0 ? V + J : H;
     xs.push_back(at::empty({E, S, n, in + H}, options));
     hs.push_back(at::empty({E, S, n, H}, options)); cs.push_back(at::empty({E, S, n, H}, options));
     tcs.push_back(at::empty({E, S, n, H}, options));
-    acts.push_back(k == 0 ? vision_gates : at::empty({E, S, n, G}, options));
+    acts.push_back(at::empty({E, S, n, G}, options));
     peeps[k] = peepholes(peeps[k], E, H, options);
     h0s[k] = h0s[k].contiguous(); c0s[k] = c0s[k].contiguous();
     biases[k] = biases[k].contiguous();
@@ -458,7 +480,7 @@ Tensors decoder_forward(at::Tensor vision_gates, at::Tensor joints0, at::Tensor 
     for (int64_t s = 0; s < S; ++s) {
       const int64_t row = (e * S + s) * n + first;
       for (int64_t k = 0; k < L; ++k) {
-        const int64_t in = k == 0 ? J : H, width = in + H;
+        const int64_t in = k == 0 ? J : H, lead = k == 0 ? V : 0, width = lead + in + H;
         const float* below = k > 0 ? hs[k - 1].data_ptr<float>() + row * H : s > 0 ? JO + (row - n) * J : J0 + start * J;
         const float* Hk = hs[k].data_ptr<float>(); const float* Ck = cs[k].data_ptr<float>();
         const float* hp = s > 0 ? Hk + (row - n) * H : h0s[k].data_ptr<float>() + start * H;
@@ -466,10 +488,11 @@ Tensors decoder_forward(at::Tensor vision_gates, at::Tensor joints0, at::Tensor 
         float* x = xs[k].data_ptr<float>() + row * width;
         float* g = acts[k].data_ptr<float>() + row * G;
         for (int64_t b = 0; b < m; ++b) {
-          std::copy_n(below + b * in, in, x + b * width);
-          std::copy_n(hp + b * H, H, x + b * width + in);
+          if (lead > 0) std::copy_n(VI + (row + b) * V, V, x + b * width);
+          std::copy_n(below + b * in, in, x + b * width + lead);
+          std::copy_n(hp + b * H, H, x + b * width + lead + in);
         }
-        W[k].apply(e, m, x, width, g, G, k == 0, scratch);  // layer 1 adds to its vision product
+        W[k].apply(e, m, x, width, g, G, false, scratch);
         for (int64_t b = 0; b < m; ++b)
           forward_row(H, g + b * G, biases[k].data_ptr<float>() + e * G, cp + b * H, hp + b * H,
                       peeps[k].data_ptr<float>() + e * 3 * H, fb, false,
@@ -499,13 +522,14 @@ Tensors decoder_forward(at::Tensor vision_gates, at::Tensor joints0, at::Tensor 
 }
 
 // Gradients of decoder_forward given d_joints (E, S, n, J; empty: none) and per layer the final
-// state's dh, dc (empty: none). Every weight gradient is one product over all steps. Returns
-// d_vision_gates, d_joints0, d_w_out, d_b_out, then per layer dh0, dc0, d_weight, d_bias and d_peep.
+// state's dh, dc (empty: none). Every weight gradient is one product over all steps; the vision
+// gets none (it is data). Returns d_joints0, d_w_out, d_b_out, then per layer dh0, dc0, d_weight,
+// d_bias and d_peep.
 Tensors decoder_backward(at::Tensor d_joints, Tensors dh_last, Tensors dc_last, at::Tensor joints_out,
                          at::Tensor w_out, Tensors c0s, Tensors weights, Tensors peeps, Tensors xs, Tensors hs,
                          Tensors cs, Tensors tcs, Tensors acts, bool bf16) {
   const int64_t L = weights.size(), E = joints_out.size(0), S = joints_out.size(1), n = joints_out.size(2);
-  const int64_t H = hs[0].size(3), J = joints_out.size(3), G = 4 * H;
+  const int64_t H = hs[0].size(3), J = joints_out.size(3), G = 4 * H, V = xs[0].size(3) - J - H;
   const auto options = joints_out.options();
   if (d_joints.numel() > 0) d_joints = d_joints.contiguous();
   const auto w_out_t = w_out.transpose(1, 2).contiguous();  // (E, J, H)
@@ -515,7 +539,8 @@ Tensors decoder_backward(at::Tensor d_joints, Tensors dh_last, Tensors dc_last, 
     dh.push_back(dh_last[k].numel() > 0 ? dh_last[k].contiguous().clone() : at::zeros({E, n, H}, options));
     dc.push_back(dc_last[k].numel() > 0 ? dc_last[k].contiguous().clone() : at::zeros({E, n, H}, options));
     peeps[k] = peepholes(peeps[k], E, H, options);
-    weights_t.push_back(weights[k].transpose(1, 2).contiguous());  // (E, 4H, in + H): d_x = d_gates W^T
+    weights_t.push_back(weights[k].transpose(1, 2).contiguous());  // (E, 4H, [V +] in + H): d_x = d_gates W^T
+    if (k == 0) weights_t[0] = weights_t[0].narrow(2, V, J + H);  // the vision needs no gradient
     c0s[k] = c0s[k].contiguous();
   }
   std::vector<Weight> Wt;
@@ -577,7 +602,7 @@ Tensors decoder_backward(at::Tensor d_joints, Tensors dh_last, Tensors dc_last, 
   std::vector<ParamGrads> grads;
   for (int64_t k = 0; k < L; ++k) grads.push_back(add_partials(partial.data() + k * per_layer, E, groups.count, H,
                                                                options));
-  Tensors out{d_gates[0], dj_next,
+  Tensors out{dj_next,
               at::bmm(hs[L - 1].view({E, S * n, H}).transpose(1, 2), d_pre.view({E, S * n, J})), d_pre.sum({1, 2})};
   for (int64_t k = 0; k < L; ++k) {
     const int64_t width = xs[k].size(3);
@@ -620,6 +645,8 @@ PYBIND11_MODULE(TORCH_EXTENSION_NAME, m) {
   m.def("cell_backward", &cell_backward, "fused peephole LSTM cell, backward");
   m.def("layer_forward", &layer_forward, "fused peephole LSTM layer over all steps, forward");
   m.def("layer_backward", &layer_backward, "fused peephole LSTM layer over all steps, backward");
+
   m.def("decoder_forward", &decoder_forward, "fused action decoder over all steps, forward");
   m.def("decoder_backward", &decoder_backward, "fused action decoder over all steps, backward");
+
 }

@@ -14,10 +14,11 @@ study) is added to the forget gate's pre-activation.
 Every module here is an *ensemble*: its parameters carry a leading ``members`` axis and its
 tensors a leading (E, ...) axis, so several independent models (folds, methods) train as one
 batched model with one matrix product per step instead of one per model. Members share nothing;
-with ``members=1`` this is a plain LSTM. The input half of each gate product is computed for all
-time steps in one batched product before the recurrence (it does not depend on h), so each step
-only multiplies the hidden state; with the fused kernels (``pipeline.nets.fused``) a layer's
-whole loop over time runs in C++. A (E, B, T) validity mask makes padded steps keep the previous
+with ``members=1`` this is a plain LSTM. In the eager cells the input half of each gate product is
+computed for all time steps in one batched product before the recurrence (it does not depend on
+h), so each step only multiplies the hidden state; with the fused kernels (``pipeline.nets.fused``)
+a layer's whole loop over time runs in C++, each step one product of [x, h] whose inputs stay in
+cache. A (E, B, T) validity mask makes padded steps keep the previous
 state and output zeros, so padding never leaks into encodings — and, unlike the reference, no
 state is detached.
 """
@@ -98,16 +99,16 @@ class PeepholeLSTMCell(nn.Module):
               valid: torch.Tensor | None = None) -> tuple[torch.Tensor, tuple[torch.Tensor, torch.Tensor]]:
         """Every step of ``inputs`` (E, S, n, in), time-major, from ``state``: the outputs
         (E, S, n, h) and the final state. Rows with ``valid`` (E, S, n) False keep their state
-        through that step. Fused: the whole loop runs in C++ (``FusedLayer``), which adds the bias
-        itself."""
-        recurrent = self.weight[:, self.input_size:]
+        through that step. Fused: the whole loop runs in C++ (``FusedLayer``), each step's input
+        and recurrent products as one product of [x, h] inside it."""
         if self.fused:
             from pipeline.nets.fused import FusedLayer
 
             mask = None if valid is None else valid.to(inputs.dtype)
-            hs, h, c = FusedLayer.apply(self.project(inputs, bias=False), state[0], state[1], recurrent, self.bias,
-                                        self.peephole, self.forget_bias, mask)
+            hs, h, c = FusedLayer.apply(inputs, state[0], state[1], self.weight, self.bias, self.peephole,
+                                        self.forget_bias, mask)
             return hs, (h, c)
+        recurrent = self.weight[:, self.input_size:]
         gates_x = self.project(inputs)
         # unbound per step: indexing per step would write a zero tensor of all steps in backward
         steps_valid = [None] * gates_x.shape[1] if valid is None else valid.unsqueeze(-1).unbind(1)

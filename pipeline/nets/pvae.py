@@ -175,20 +175,20 @@ class ActionDecoder(nn.Module):
                 continue
             if n < joints.shape[1]:  # rows n.. have ended
                 joints, state = joints[:, :n], [(h[:, :n], c[:, :n]) for h, c in state]
-            # the vision half of layer 1's input product for the segment's steps in one product,
-            # time-major as in PeepholeLSTM.forward; the fused kernel adds the bias itself
-            vision_steps = vision[:, :n, a - 1:b - 1].transpose(1, 2).contiguous()  # (E, steps, n, vision)
-            flat, weight = vision_steps.flatten(1, 2), first.weight[:, :vision_size]
-            vision_gates = (torch.bmm(flat, weight) if first.fused else torch.baddbmm(first.bias.unsqueeze(1), flat, weight)
-                            ).view(*vision_steps.shape[:3], -1)
-            segment, state = (self._fused_segment if first.fused else self._segment)(vision_gates, joints, state)
+            vision_steps = vision[:, :n, a - 1:b - 1].transpose(1, 2).contiguous()  # (E, steps, n, vision), time-major
+            if first.fused:  # each step's whole product of [vision, joints, h] inside the kernel
+                segment, state = self._fused_segment(vision_steps, joints, state)
+            else:  # the vision half of layer 1's input product for the segment's steps in one product
+                flat, weight = vision_steps.flatten(1, 2), first.weight[:, :vision_size]
+                vision_gates = torch.baddbmm(first.bias.unsqueeze(1), flat, weight).view(*vision_steps.shape[:3], -1)
+                segment, state = self._segment(vision_gates, joints, state)
             joints = segment[:, -1]
             outputs.append(segment)
         return pad_rows(outputs, rows).transpose(1, 2)
 
     def _weights(self) -> list[torch.Tensor]:
-        """Per layer, the weight rows of one product of [input, h] per step: layer 1 takes [previous
-        joints, h] (its vision half is projected per segment), the others [h below, h]."""
+        """Per layer, the weight rows of the eager decoder's product of [input, h] per step: layer 1
+        takes [previous joints, h] (its vision half is projected per segment), the others [h below, h]."""
         cells = self.lstm.cells
         return [cells[0].weight[:, self.config.vision:]] + [cell.weight for cell in cells[1:]]
 
@@ -207,16 +207,16 @@ class ActionDecoder(nn.Module):
             segment.append(joints)
         return torch.stack(segment, 1), state
 
-    def _fused_segment(self, vision_gates: torch.Tensor, joints: torch.Tensor,
+    def _fused_segment(self, vision_steps: torch.Tensor, joints: torch.Tensor,
                        state: State) -> tuple[torch.Tensor, State]:
-        """The same as ``_segment``, the loop over steps in C++ (``FusedDecoder``); ``vision_gates``
-        come without layer 1's bias, which the kernel adds."""
+        """The same as ``_segment``, the loop over steps in C++ (``FusedDecoder``), from the segment's
+        vision (E, S, n, vision): layer 1's whole weight multiplies [vision, joints, h] at each step."""
         from pipeline.nets.fused import FusedDecoder
 
-        cells, weights, per_layer = self.lstm.cells, self._weights(), []
+        cells, per_layer = self.lstm.cells, []
         for k, cell in enumerate(cells):
-            per_layer += [state[k][0], state[k][1], weights[k], cell.bias, cell.peephole]
-        segment, *finals = FusedDecoder.apply(cells[0].forget_bias, len(cells), vision_gates, joints,
+            per_layer += [state[k][0], state[k][1], cell.weight, cell.bias, cell.peephole]
+        segment, *finals = FusedDecoder.apply(cells[0].forget_bias, len(cells), vision_steps, joints,
                                               self.out.weight, self.out.bias, *per_layer)
         return segment, [(finals[2 * k], finals[2 * k + 1]) for k in range(len(cells))]
 

@@ -150,28 +150,30 @@ def floor_builds():
                                                                                  "PVAE_NO_STEP_PRODUCTS")}
 
 
-def _layer_forward(module, gates_x, recurrent):
-    E, _, n, G = gates_x.shape
-    h0 = torch.zeros(E, n, G // 4)
-    return module.layer_forward(gates_x.clone(), h0, h0, recurrent, torch.zeros(E, G), torch.empty(0), 0.8,
+def _layer_forward(module, inputs, weight):
+    E, _, n, _ = inputs.shape
+    h0 = torch.zeros(E, n, weight.shape[2] // 4)
+    return module.layer_forward(inputs, h0, h0, weight, torch.zeros(E, weight.shape[2]), torch.empty(0), 0.8,
                                 torch.empty(0), False)
 
 
 def test_the_kernel_floor_builds_remove_what_they_say(floor_builds):
     torch.manual_seed(0)
-    gates_x, recurrent = torch.randn(2, 5, 7, 16), torch.randn(2, 4, 16)
+    inputs, weight = torch.randn(2, 5, 7, 3), torch.randn(2, 3 + 4, 16)  # 3 inputs, 4 hidden
     # no cell maths: every stored value is the build's constant, whatever the inputs
-    hs, cs, tcs, acts = _layer_forward(floor_builds["PVAE_NO_CELL_MATHS"], gates_x, recurrent)
+    hs, cs, tcs, acts, xs = _layer_forward(floor_builds["PVAE_NO_CELL_MATHS"], inputs, weight)
     assert (acts == 0.5).all() and (hs == 0.1).all() and (cs == 0.1).all() and (tcs == 0.1).all()
-    E, _, n, G = gates_x.shape
-    h0, none = torch.zeros(E, n, G // 4), torch.empty(0)
-    d_gates, *_, d_bias, _ = floor_builds["PVAE_NO_CELL_MATHS"].layer_backward(
-        torch.randn_like(hs), none, none, h0, h0, hs, cs, tcs, acts, recurrent, none, none, False)
-    assert (d_gates == 0.01).all()  # the backward's stores too, whatever the incoming gradient
+    E, _, n, _ = inputs.shape
+    c0, none = torch.zeros(E, n, 4), torch.empty(0)
+    d_inputs, *_, d_bias, _ = floor_builds["PVAE_NO_CELL_MATHS"].layer_backward(
+        torch.randn_like(hs), none, none, c0, xs, cs, tcs, acts, weight, none, none, True, False)
+    # the backward's stores too, whatever the incoming gradient: every gate gradient 0.01
     torch.testing.assert_close(d_bias, torch.full_like(d_bias, 0.01 * 5 * n), rtol=1e-6, atol=0)
-    # no per-step products: the layer as built with a zero recurrent weight, and not as built with this one
-    no_products = _layer_forward(floor_builds["PVAE_NO_STEP_PRODUCTS"], gates_x, recurrent)
+    torch.testing.assert_close(d_inputs, (torch.full((16,), 0.01) @ weight[:, :3].transpose(1, 2)).view(2, 1, 1, 3)
+                               .expand_as(d_inputs), rtol=1e-5, atol=1e-6)
+    # no products: the layer as built with a zero weight, and not as built with this one
+    no_products = _layer_forward(floor_builds["PVAE_NO_STEP_PRODUCTS"], inputs, weight)
     built = fused.extension()
-    for got, want in zip(no_products, _layer_forward(built, gates_x, torch.zeros_like(recurrent)), strict=True):
+    for got, want in zip(no_products, _layer_forward(built, inputs, torch.zeros_like(weight)), strict=True):
         torch.testing.assert_close(got, want, rtol=0, atol=0)
-    assert not torch.equal(no_products[0], _layer_forward(built, gates_x, recurrent)[0])
+    assert not torch.equal(no_products[0], _layer_forward(built, inputs, weight)[0])
