@@ -137,7 +137,7 @@ class FusedLayer(torch.autograd.Function):
         peep_, valid_ = _tensor(peep), _tensor(valid)
         ctx.bf16 = bfloat16_products()
         hs, cs, tcs, acts, xs = extension().layer_forward(inputs, h0, c0, weight.detach(), bias.detach(),
-                                                            peep_.detach(), forget_bias, valid_, ctx.bf16)
+                                                          peep_.detach(), forget_bias, valid_, ctx.bf16)
         ctx.save_for_backward(c0, xs, cs, tcs, acts, weight, peep_, valid_)
         ctx.has_peep = peep is not None
         return hs, hs[:, -1].clone(), cs[:, -1].clone()
@@ -164,9 +164,8 @@ class FusedDecoder(torch.autograd.Function):
         h0s, c0s, weights, biases, peeps = (list(per_layer[k::5]) for k in range(5))
         ctx.bf16 = bfloat16_products()
         out = extension().decoder_forward(vision, joints0, w_out.detach(), b_out.detach(), h0s, c0s,
-                                            [w.detach() for w in weights],
-                                            [b.detach() for b in biases],
-                                            [_tensor(p).detach() for p in peeps], forget_bias, ctx.bf16)
+                                          [w.detach() for w in weights], [b.detach() for b in biases],
+                                          [_tensor(p).detach() for p in peeps], forget_bias, ctx.bf16)
         joints, finals, saved = out[0], out[1:1 + 2 * layers], out[1 + 2 * layers:]
         ctx.save_for_backward(joints, w_out, *c0s, *weights, *(_tensor(p) for p in peeps), *saved)
         ctx.layers, ctx.has_peep = layers, [p is not None for p in peeps]
@@ -179,9 +178,9 @@ class FusedDecoder(torch.autograd.Function):
         c0s, weights, peeps, saved = rest[:layers], rest[layers:2 * layers], rest[2 * layers:3 * layers], rest[3 * layers:]
         xs, hs, cs, tcs, acts = (list(saved[k::5]) for k in range(5))
         out = extension().decoder_backward(_grad(d_joints), [_grad(d) for d in d_finals[0::2]],
-                                             [_grad(d) for d in d_finals[1::2]], joints, w_out.detach(), list(c0s),
-                                             [w.detach() for w in weights], [p.detach() for p in peeps],
-                                             xs, hs, cs, tcs, acts, ctx.bf16)
+                                           [_grad(d) for d in d_finals[1::2]], joints, w_out.detach(), list(c0s),
+                                           [w.detach() for w in weights], [p.detach() for p in peeps],
+                                           xs, hs, cs, tcs, acts, ctx.bf16)
         d_joints0, d_w_out, d_b_out, per_layer = out[0], out[1], out[2], out[3:]
         grads = []
         for k in range(layers):

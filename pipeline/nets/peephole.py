@@ -144,7 +144,7 @@ class PeepholeLSTM(nn.Module):
         # time-major (E, T, B, in) per segment: only `in` wide, so the transpose is cheap
         chunks = [x[:, :n, a:b].transpose(1, 2).contiguous() for a, b, n in segments]
         valid = [None if mask is None else mask[:, :n, a:b].transpose(1, 2).bool() for a, b, n in segments]
-        for k, cell in enumerate(self.cells):  # layer by layer: each layer's input projection is one product
+        for k, cell in enumerate(self.cells):  # layer by layer: a layer's every step runs in one call
             h, c = state[k]
             retired, outs = [], []
             for (_, _, n), inputs, segment_valid in zip(segments, chunks, valid, strict=True):
