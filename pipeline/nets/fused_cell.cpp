@@ -357,10 +357,10 @@ std::vector<at::Tensor> layer_forward(at::Tensor inputs, at::Tensor h0, at::Tens
   const Weight W(weight, bf16);
   const float fb = static_cast<float>(forget_bias);
   for_row_blocks(E, n, [&](int64_t e, int64_t first, int64_t last) {
-    const int64_t m = last - first, start = e * n + first;
+    const int64_t m = last - first, start = e * n + first;  // the block's first row in (E, n, ·)
     Scratch scratch;
     for (int64_t s = 0; s < S; ++s) {
-      const int64_t row = (e * S + s) * n + first;
+      const int64_t row = (e * S + s) * n + first;  // the block's first row in (E, S, n, ·)
       const float* hp = s > 0 ? Hs + (row - n) * H : H0 + start * H;
       const float* cp = s > 0 ? Cs + (row - n) * H : C0 + start * H;
       float* x = XS + row * width;
