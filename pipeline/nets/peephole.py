@@ -18,9 +18,8 @@ with ``members=1`` this is a plain LSTM. In the eager cells the input half of ea
 computed for all time steps in one batched product before the recurrence (it does not depend on
 h), so each step only multiplies the hidden state; with the fused kernels (``pipeline.nets.fused``)
 a layer's whole loop over time runs in C++, each step one product of [x, h] whose inputs stay in
-cache. A (E, B, T) validity mask makes padded steps keep the previous
-state and output zeros, so padding never leaks into encodings — and, unlike the reference, no
-state is detached.
+cache. A (E, B, T) validity mask makes padded steps keep the previous state and output zeros, so
+padding never leaks into encodings — and, unlike the reference, no state is detached.
 """
 
 from __future__ import annotations
@@ -47,8 +46,9 @@ class PeepholeLSTMCell(nn.Module):
         if self.peephole is not None:
             nn.init.uniform_(self.peephole, -0.1, 0.1)
 
-    def project(self, x: torch.Tensor, bias: bool = True) -> torch.Tensor:
-        """The input part of the gates (plus bias) for all steps at once: (E, S1, S2, in) -> (E, S1, S2, 4h).
+    def project(self, x: torch.Tensor) -> torch.Tensor:
+        """The input part of the gates plus bias for all steps at once (the eager cells):
+        (E, S1, S2, in) -> (E, S1, S2, 4h).
 
         The two middle axes are batch and time in either order; recurrences pass time first, so
         that each step's (E, B, 4h) slice is one block per member and no 4h-wide tensor is ever
@@ -56,8 +56,7 @@ class PeepholeLSTMCell(nn.Module):
         """
         members, first, second, _ = x.shape
         flat, weight = x.reshape(members, first * second, -1), self.weight[:, :self.input_size]
-        flat = torch.baddbmm(self.bias.unsqueeze(1), flat, weight) if bias else torch.bmm(flat, weight)
-        return flat.view(members, first, second, -1)
+        return torch.baddbmm(self.bias.unsqueeze(1), flat, weight).view(members, first, second, -1)
 
     def step(self, gates_x: torch.Tensor, state: tuple[torch.Tensor, torch.Tensor],
              recurrent: torch.Tensor | None = None,
