@@ -3,7 +3,8 @@
 ``FusedCell`` is one step's element-wise maths. ``FusedLayer`` (an encoder layer over all its
 steps) and ``FusedDecoder`` (the action decoder's layers, fed back their own joints) run the
 whole loop over time in C++, forward and backward: no Python or autograd node per step, and each
-weight gradient is one product over all steps instead of one product and one sum per step.
+weight gradient is summed inside the backward loop, step by step in each block of rows (float32),
+or is one product over all steps (bfloat16), instead of one product and one sum per step.
 Inside :func:`matmul_precision` ("bfloat16") their per-step products take bfloat16 inputs and sum
 in float32, as PyTorch's own products then do.
 
@@ -128,27 +129,29 @@ class FusedLayer(torch.autograd.Function):
 
     Each step's gates are one product of [x(t), h(t-1)] inside the kernel, which adds the bias in
     the cell's pass and sums its gradient there: no input projection of all steps is written and
-    read back, and the weight's gradient is one product over all steps. The inputs get a gradient
-    only where they need one.
+    read back. In backward the weight's gradient is summed step by step inside the kernel too
+    (float32; bfloat16: one product over all steps). The inputs get a gradient only where they
+    need one.
     """
 
     @staticmethod
     def forward(ctx, inputs, h0, c0, weight, bias, peep, forget_bias, valid):
+        inputs, h0, c0 = inputs.contiguous(), h0.contiguous(), c0.contiguous()  # as backward reads them again
         peep_, valid_ = _tensor(peep), _tensor(valid)
         ctx.bf16 = bfloat16_products()
-        hs, cs, tcs, acts, xs = extension().layer_forward(inputs, h0, c0, weight.detach(), bias.detach(),
-                                                          peep_.detach(), forget_bias, valid_, ctx.bf16)
-        ctx.save_for_backward(c0, xs, cs, tcs, acts, weight, peep_, valid_)
+        hs, cs, tcs, acts = extension().layer_forward(inputs, h0, c0, weight.detach(), bias.detach(),
+                                                      peep_.detach(), forget_bias, valid_, ctx.bf16)
+        ctx.save_for_backward(inputs, h0, c0, hs, cs, tcs, acts, weight, peep_, valid_)
         ctx.has_peep = peep is not None
         return hs, hs[:, -1].clone(), cs[:, -1].clone()
 
     @staticmethod
     def backward(ctx, d_hs, dh_last, dc_last):
-        c0, xs, cs, tcs, acts, weight, peep, valid = ctx.saved_tensors
+        inputs, h0, c0, hs, cs, tcs, acts, weight, peep, valid = ctx.saved_tensors
         input_grad = ctx.needs_input_grad[0]
         d_inputs, dh0, dc0, d_weight, d_bias, d_peep = extension().layer_backward(
-            _grad(d_hs), _grad(dh_last), _grad(dc_last), c0, xs, cs, tcs, acts, weight.detach(),
-            peep.detach(), valid, input_grad, ctx.bf16)
+            _grad(d_hs), _grad(dh_last), _grad(dc_last), inputs.detach(), h0.detach(), c0, hs.detach(), cs, tcs,
+            acts, weight.detach(), peep.detach(), valid, input_grad, ctx.bf16)
         return ((d_inputs if input_grad else None), dh0, dc0, d_weight, d_bias, (d_peep if ctx.has_peep else None),
                 None, None)
 
@@ -157,30 +160,36 @@ class FusedDecoder(torch.autograd.Function):
     """The action decoder's recurrence (see ``ActionDecoder.forward``) over S steps:
     (forget_bias, layers, vision (E, S, n, V), joints0 (E, n, J), w_out, b_out, then per layer h0, c0,
     weight (layer 1's for [vision(t), joints(t-1), h]: (E, V + J + H, 4H)), bias, peep)
-    -> (joints (E, S, n, J), then per layer final h, c). The vision gets no gradient."""
+    -> (joints (E, S, n, J), then per layer final h, c). The vision gets no gradient. Backward reads
+    each step's inputs [vision(t), joints(t-1), h(t-1)] again from the saved vision, joints and states."""
 
     @staticmethod
     def forward(ctx, forget_bias, layers, vision, joints0, w_out, b_out, *per_layer):
         h0s, c0s, weights, biases, peeps = (list(per_layer[k::5]) for k in range(5))
+        vision, joints0 = vision.contiguous(), joints0.contiguous()  # as backward reads them again
+        h0s, c0s = [h.contiguous() for h in h0s], [c.contiguous() for c in c0s]
         ctx.bf16 = bfloat16_products()
         out = extension().decoder_forward(vision, joints0, w_out.detach(), b_out.detach(), h0s, c0s,
                                           [w.detach() for w in weights], [b.detach() for b in biases],
                                           [_tensor(p).detach() for p in peeps], forget_bias, ctx.bf16)
         joints, finals, saved = out[0], out[1:1 + 2 * layers], out[1 + 2 * layers:]
-        ctx.save_for_backward(joints, w_out, *c0s, *weights, *(_tensor(p) for p in peeps), *saved)
+        ctx.save_for_backward(vision, joints0, joints, w_out, *h0s, *c0s, *weights, *(_tensor(p) for p in peeps),
+                              *saved)
         ctx.layers, ctx.has_peep = layers, [p is not None for p in peeps]
         return (joints, *finals)
 
     @staticmethod
     def backward(ctx, d_joints, *d_finals):
         layers = ctx.layers
-        joints, w_out, *rest = ctx.saved_tensors
-        c0s, weights, peeps, saved = rest[:layers], rest[layers:2 * layers], rest[2 * layers:3 * layers], rest[3 * layers:]
-        xs, hs, cs, tcs, acts = (list(saved[k::5]) for k in range(5))
+        vision, joints0, joints, w_out, *rest = ctx.saved_tensors
+        h0s, c0s, weights, peeps = (rest[k * layers:(k + 1) * layers] for k in range(4))
+        saved = rest[4 * layers:]
+        hs, cs, tcs, acts = (list(saved[k::4]) for k in range(4))
         out = extension().decoder_backward(_grad(d_joints), [_grad(d) for d in d_finals[0::2]],
-                                           [_grad(d) for d in d_finals[1::2]], joints, w_out.detach(), list(c0s),
+                                           [_grad(d) for d in d_finals[1::2]], vision.detach(), joints0.detach(),
+                                           joints, w_out.detach(), [h.detach() for h in h0s], list(c0s),
                                            [w.detach() for w in weights], [p.detach() for p in peeps],
-                                           xs, hs, cs, tcs, acts, ctx.bf16)
+                                           hs, cs, tcs, acts, ctx.bf16)
         d_joints0, d_w_out, d_b_out, per_layer = out[0], out[1], out[2], out[3:]
         grads = []
         for k in range(layers):

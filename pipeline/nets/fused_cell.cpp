@@ -13,6 +13,7 @@
 #include <algorithm>
 #include <cstdint>
 #include <cstdlib>
+#include <initializer_list>
 #include <string>
 #ifdef __GLIBC__
 #include <malloc.h>
@@ -140,31 +141,45 @@ struct Groups {
   int64_t of(int64_t row) const { return row / size; }  // a member's row -> its group
 };
 
+// The thread count the blocks are cut for, whatever the threads at hand: the weight gradients are
+// summed per block (WeightGrads), so the blocks, like the groups, must not depend on the threads
+// for the results not to. Two: the pipeline's machines.
+constexpr int64_t kBlockThreads = 2;
+
 // Groups per block: the most, up to 4 (about 50 rows, whose state stays in L2), that still gives
-// every thread its share of the E * blocks (an equal share, or at least 4 each). The per-step
-// products run faster on more rows: 85.0 against 90.1 ms a step per model, ensemble of 4.
+// each of kBlockThreads its share of the E * blocks (an equal share, or at least 4 each). The
+// per-step products run faster on more rows: 85.0 against 90.1 ms a step per model, ensemble of 4.
 int64_t groups_per_block(int64_t E, int64_t groups) {
-  const int64_t threads = at::get_num_threads();
   for (int64_t per = 4; per > 1; per /= 2) {
     const int64_t tasks = E * ((groups + per - 1) / per);
-    if (tasks >= threads && (tasks % threads == 0 || tasks >= 4 * threads)) return per;
+    if (tasks >= kBlockThreads && (tasks % kBlockThreads == 0 || tasks >= 4 * kBlockThreads)) return per;
   }
   return 1;
 }
 
-// Each member's rows in blocks of whole groups. Rows never interact in a recurrence, so a block
-// runs all its steps (product and cell) on one thread with its state in cache, and one parallel
-// loop covers the layer. Results do not depend on the blocks (each row's products and cell maths
-// are the same, and the partial sums are per group).
+// Each member's rows in blocks of whole groups: ``count`` blocks of ``size`` rows (the last may be
+// shorter); a block's index is its first row / size.
+struct Blocks {
+  int64_t size, count;
+  Blocks(int64_t E, int64_t n) {
+    const Groups groups(n);
+    const int64_t per = groups_per_block(E, groups.count);
+    size = per * groups.size;
+    count = (groups.count + per - 1) / per;
+  }
+};
+
+// Each member's rows in Blocks. Rows never interact in a recurrence, so a block runs all its steps
+// (product and cell) on one thread with its state in cache, and one parallel loop covers the layer.
+// Results do not depend on the threads (each row's products and cell maths are the same, and the
+// partial sums are per group or per block).
 template <typename Body>
 void for_row_blocks(int64_t E, int64_t n, const Body& body) {
-  const Groups groups(n);
-  const int64_t per = groups_per_block(E, groups.count);
-  const int64_t count = (groups.count + per - 1) / per, size = per * groups.size;
-  at::parallel_for(0, E * count, 1, [&](int64_t begin, int64_t end) {
+  const Blocks blocks(E, n);
+  at::parallel_for(0, E * blocks.count, 1, [&](int64_t begin, int64_t end) {
     for (int64_t task = begin; task < end; ++task) {
-      const int64_t e = task / count, first = (task % count) * size;
-      body(e, first, std::min(n, first + size));
+      const int64_t e = task / blocks.count, first = (task % blocks.count) * blocks.size;
+      body(e, first, std::min(n, first + blocks.size));
     }
   });
 }
@@ -278,6 +293,55 @@ struct Weight {
   }
 };
 
+// ``width`` floats of each of a block's rows, the rows ``ld`` apart: one part of a step's inputs
+struct Part { const float* p; int64_t ld, width; };
+
+// A step's inputs [x(t), h(t-1)] (m x width) from their ``parts``, for its product
+inline void gather_rows(int64_t m, std::initializer_list<Part> parts, float* x, int64_t width) {
+  for (int64_t b = 0; b < m; ++b) {
+    float* row = x + b * width;
+    for (const Part& part : parts) row = std::copy_n(part.p + b * part.ld, part.width, row);
+  }
+}
+
+// A float32 weight's gradient summed inside a backward loop: each block adds, step by step, the
+// product xs(t)^T d_gates(t) of its rows to its own sum (E, blocks, width, 4H), so the gate
+// gradients stay in the block's cache instead of going to memory for one product over all steps
+// afterwards; total() adds the blocks' sums in block order. Not ``used`` with bfloat16 products,
+// which keep that product over all steps, on oneDNN's bfloat16 kernel.
+struct WeightGrads {
+  Blocks blocks; int64_t width, G;
+  at::Tensor sums;
+  WeightGrads(int64_t E, int64_t n, int64_t width_, int64_t G_, const at::TensorOptions& options, bool used)
+      : blocks(E, n), width(width_), G(G_),
+        sums(used ? at::empty({E, blocks.count, width_, G_}, options) : at::Tensor()) {}
+  // the block of member e from row ``first`` adds xs^T dg (m x G), xs (m x width) being the step's
+  // inputs [x(t), h(t-1)] in ``parts``; ``xs_t`` is the block's scratch for xs^T (brgemm takes no
+  // transposed operand)
+  void add(int64_t e, int64_t first, int64_t m, std::initializer_list<Part> parts, const float* dg,
+           bool first_step, std::vector<float>& xs_t) const {
+    xs_t.resize(std::max<size_t>(xs_t.size(), m * width));
+    int64_t column = 0;
+    for (const Part& part : parts) {
+      for (int64_t b = 0; b < m; ++b)
+        for (int64_t i = 0; i < part.width; ++i) xs_t[(column + i) * m + b] = part.p[b * part.ld + i];
+      column += part.width;
+    }
+    float* sum = sums.data_ptr<float>() + (e * blocks.count + first / blocks.size) * width * G;
+    product(width, G, m, xs_t.data(), m, dg, G, sum, G, !first_step);
+  }
+  at::Tensor total() const {
+    auto out = sums.select(1, 0).clone();
+    for (int64_t k = 1; k < blocks.count; ++k) out.add_(sums.select(1, k));
+    return out;
+  }
+};
+
+// (E, S, n, ·) of the step before: x0 (E, n, ·) at step 0, then xs(0) .. xs(S - 2)
+at::Tensor previous(const at::Tensor& x0, const at::Tensor& xs) {
+  return at::cat({x0.unsqueeze(1), xs.narrow(1, 0, xs.size(1) - 1)}, 1);
+}
+
 // brgemm's bfloat16 kernel holds AMX tile state on each thread that used it
 inline void release_tiles(bool bf16) { if (bf16 && bf16_kernel()) at::native::cpublas::brgemm_release(true); }
 
@@ -333,10 +397,9 @@ std::vector<at::Tensor> cell_backward(at::Tensor dh, at::Tensor dc, at::Tensor a
 
 // A whole layer over S steps, the loop in C++: inputs (E, S, n, in) time-major; weight
 // (E, in + H, 4H) with contiguous rows. Each step's gates are one product of [x(t), h(t-1)],
-// copied into xs (E, S, n, in + H): no input projection of all steps is written and read back,
-// and backward's weight gradient is one product over xs. bias (E, 4H) is added in the cell's
-// pass; valid (E, S, n) float or empty. Returns hs, cs, tanh_cs (E, S, n, H), acts (E, S, n, 4H)
-// and xs, all kept for backward.
+// gathered into a block's scratch: no input projection of all steps is written and read back.
+// bias (E, 4H) is added in the cell's pass; valid (E, S, n) float or empty. Returns hs, cs,
+// tanh_cs (E, S, n, H) and acts (E, S, n, 4H), kept for backward.
 std::vector<at::Tensor> layer_forward(at::Tensor inputs, at::Tensor h0, at::Tensor c0, at::Tensor weight,
                                       at::Tensor bias, at::Tensor peep, double forget_bias, at::Tensor valid,
                                       bool bf16) {
@@ -346,52 +409,50 @@ std::vector<at::Tensor> layer_forward(at::Tensor inputs, at::Tensor h0, at::Tens
   const auto options = inputs.options();
   auto hs = at::empty({E, S, n, H}, options), cs = at::empty({E, S, n, H}, options);
   auto tcs = at::empty({E, S, n, H}, options), acts = at::empty({E, S, n, G}, options);
-  auto xs = at::empty({E, S, n, width}, options);
   peep = peepholes(peep, E, H, options);
   bias = bias.contiguous();
   if (valid.numel() > 0) valid = valid.contiguous();
   const float* v = data_or_null(valid); const float* P = peep.data_ptr<float>(); const float* Bi = bias.data_ptr<float>();
   const float *H0 = h0.data_ptr<float>(), *C0 = c0.data_ptr<float>(), *X = inputs.data_ptr<float>();
-  float *XS = xs.data_ptr<float>(), *A = acts.data_ptr<float>(), *Hs = hs.data_ptr<float>(), *Cs = cs.data_ptr<float>();
+  float *A = acts.data_ptr<float>(), *Hs = hs.data_ptr<float>(), *Cs = cs.data_ptr<float>();
   float* T = tcs.data_ptr<float>();
   const Weight W(weight, bf16);
   const float fb = static_cast<float>(forget_bias);
   for_row_blocks(E, n, [&](int64_t e, int64_t first, int64_t last) {
     const int64_t m = last - first, start = e * n + first;  // the block's first row in (E, n, ·)
     Scratch scratch;
+    std::vector<float> x(m * width);
     for (int64_t s = 0; s < S; ++s) {
       const int64_t row = (e * S + s) * n + first;  // the block's first row in (E, S, n, ·)
       const float* hp = s > 0 ? Hs + (row - n) * H : H0 + start * H;
       const float* cp = s > 0 ? Cs + (row - n) * H : C0 + start * H;
-      float* x = XS + row * width;
-      for (int64_t b = 0; b < m; ++b) {
-        std::copy_n(X + (row + b) * in, in, x + b * width);
-        std::copy_n(hp + b * H, H, x + b * width + in);
-      }
+      gather_rows(m, {{X + row * in, in, in}, {hp, H, H}}, x.data(), width);
       float* g = A + row * G;
-      W.apply(e, m, x, width, g, G, false, scratch);
+      W.apply(e, m, x.data(), width, g, G, false, scratch);
       for (int64_t b = 0; b < m; ++b)
         forward_row(H, g + b * G, Bi + e * G, cp + b * H, hp + b * H, P + e * 3 * H, fb, v != nullptr && v[row + b] == 0.f,
                     g + b * G, T + (row + b) * H, Cs + (row + b) * H, Hs + (row + b) * H);
     }
     release_tiles(bf16);
   });
-  return {hs, cs, tcs, acts, xs};
+  return {hs, cs, tcs, acts};
 }
 
 // Gradients of layer_forward given d_hs (E, S, n, H; empty: none) and the final state's dh, dc
 // (E, n, H; empty: none). Each step's d[x, h(t-1)] is one product; without ``input_grad`` (the
-// data layer) only its h part. The weight's gradient is one product over all steps. Returns
-// d_inputs (E, S, n, in; empty without ``input_grad``), dh0, dc0, d_weight, d_bias, d_peep.
-std::vector<at::Tensor> layer_backward(at::Tensor d_hs, at::Tensor dh_last, at::Tensor dc_last, at::Tensor c0,
-                                       at::Tensor xs, at::Tensor cs, at::Tensor tcs, at::Tensor acts,
-                                       at::Tensor weight, at::Tensor peep, at::Tensor valid, bool input_grad,
-                                       bool bf16) {
-  c0 = c0.contiguous();
+// data layer) only its h part. The weight's gradient is summed step by step per block in float32
+// (WeightGrads), one product over all steps in bfloat16. Returns d_inputs (E, S, n, in; empty
+// without ``input_grad``), dh0, dc0, d_weight, d_bias, d_peep.
+std::vector<at::Tensor> layer_backward(at::Tensor d_hs, at::Tensor dh_last, at::Tensor dc_last, at::Tensor inputs,
+                                       at::Tensor h0, at::Tensor c0, at::Tensor hs, at::Tensor cs, at::Tensor tcs,
+                                       at::Tensor acts, at::Tensor weight, at::Tensor peep, at::Tensor valid,
+                                       bool input_grad, bool bf16) {
+  inputs = inputs.contiguous(); h0 = h0.contiguous(); c0 = c0.contiguous();
   const int64_t E = acts.size(0), S = acts.size(1), n = acts.size(2), H = c0.size(2), G = 4 * H;
-  const int64_t width = xs.size(3), in = width - H;
+  const int64_t in = inputs.size(3), width = in + H;
   const auto options = acts.options();
-  auto d_gates = at::empty({E, S, n, G}, options);
+  auto d_gates = bf16 ? at::empty({E, S, n, G}, options) : at::Tensor();  // float32: per block, per step
+  const WeightGrads d_weights(E, n, width, G, options, !bf16);
   auto d_inputs = input_grad ? at::empty({E, S, n, in}, options) : at::Tensor();
   auto dh = dh_last.numel() > 0 ? dh_last.contiguous().clone() : at::zeros({E, n, H}, options);
   auto dc = dc_last.numel() > 0 ? dc_last.contiguous().clone() : at::zeros({E, n, H}, options);
@@ -403,7 +464,8 @@ std::vector<at::Tensor> layer_backward(at::Tensor d_hs, at::Tensor dh_last, at::
   const float* v = data_or_null(valid); const float* DHs = data_or_null(d_hs); const float* P = peep.data_ptr<float>();
   const float *C0 = c0.data_ptr<float>(), *Cs = cs.data_ptr<float>(), *T = tcs.data_ptr<float>();
   const float* A = acts.data_ptr<float>();
-  float *DG = d_gates.data_ptr<float>(), *DH = dh.data_ptr<float>(), *DC = dc.data_ptr<float>();
+  const float *X = inputs.data_ptr<float>(), *H0 = h0.data_ptr<float>(), *Hs = hs.data_ptr<float>();
+  float *DG = bf16 ? d_gates.data_ptr<float>() : nullptr, *DH = dh.data_ptr<float>(), *DC = dc.data_ptr<float>();
   float* DX = input_grad ? d_inputs.data_ptr<float>() : nullptr;
   const Groups groups(n);
   std::vector<float> partial(E * groups.count * kPartial * H, 0.f);
@@ -411,21 +473,24 @@ std::vector<at::Tensor> layer_backward(at::Tensor d_hs, at::Tensor dh_last, at::
     const int64_t m = last - first, start = e * n + first;
     float* dp = partial.data() + e * groups.count * kPartial * H;  // the member's groups
     float *dh_b = DH + start * H, *dc_b = DC + start * H;  // the block's running dh, dc, updated in place
-    std::vector<float> d_x(input_grad ? m * width : 0);
+    std::vector<float> d_x(input_grad ? m * width : 0), dg_step(bf16 ? 0 : m * G), xs_t;
     Scratch scratch;
     for (int64_t s = S - 1; s >= 0; --s) {
       const int64_t row = (e * S + s) * n + first;
       if (DHs != nullptr) for (int64_t k = 0; k < m * H; ++k) dh_b[k] += DHs[row * H + k];
       const float* cp = s > 0 ? Cs + (row - n) * H : C0 + start * H;
+      const float* hp = s > 0 ? Hs + (row - n) * H : H0 + start * H;
+      float* dg = bf16 ? DG + row * G : dg_step.data();
       for (int64_t b = 0; b < m; ++b)
         backward_row(H, dh_b + b * H, dc_b + b * H, A + (row + b) * G, T + (row + b) * H, cp + b * H,
-                     Cs + (row + b) * H, P + e * 3 * H, v != nullptr && v[row + b] == 0.f, DG + (row + b) * G,
+                     Cs + (row + b) * H, P + e * 3 * H, v != nullptr && v[row + b] == 0.f, dg + b * G,
                      dc_b + b * H, dh_b + b * H, dp + groups.of(first + b) * kPartial * H);
+      if (!bf16) d_weights.add(e, first, m, {{X + row * in, in, in}, {hp, H, H}}, dg, s == S - 1, xs_t);
       if (!input_grad) {
-        Wt.apply(e, m, DG + row * G, G, dh_b, H, true, scratch);  // dh_prev: pass-through + product
+        Wt.apply(e, m, dg, G, dh_b, H, true, scratch);  // dh_prev: pass-through + product
         continue;
       }
-      Wt.apply(e, m, DG + row * G, G, d_x.data(), width, false, scratch);
+      Wt.apply(e, m, dg, G, d_x.data(), width, false, scratch);
       for (int64_t b = 0; b < m; ++b) {
         const float* dx = d_x.data() + b * width;
         std::copy_n(dx, in, DX + (row + b) * in);
@@ -436,7 +501,9 @@ std::vector<at::Tensor> layer_backward(at::Tensor d_hs, at::Tensor dh_last, at::
     release_tiles(bf16);
   });
   const auto grads = add_partials(partial.data(), E, groups.count, H, options);
-  auto d_weight = at::bmm(xs.view({E, S * n, width}).transpose(1, 2), d_gates.view({E, S * n, G}));
+  const auto d_weight = bf16 ? at::bmm(at::cat({inputs, previous(h0, hs)}, 3).view({E, S * n, width}).transpose(1, 2),
+                                      d_gates.view({E, S * n, G}))
+                             : d_weights.total();
   return {d_inputs.defined() ? d_inputs : at::empty({0}, options), dh, dc, d_weight, grads.bias, grads.peep};
 }
 
@@ -447,7 +514,7 @@ using Tensors = std::vector<at::Tensor>;
 // (E, 2H, 4H), each as one product per step; each layer adds biases[k] (E, 4H); the joints
 // tanh(h_L w_out + b_out) (E, n, J) feed the next step. No mask: the decoder is causal, and the
 // loss masks the steps past an episode's end. Returns the joints (E, S, n, J), then per layer the
-// final h and c, then per layer the inputs xs (E, S, n, width), hs, cs, tanh cs and acts.
+// final h and c, then per layer hs, cs, tanh cs and acts.
 Tensors decoder_forward(at::Tensor vision, at::Tensor joints0, at::Tensor w_out, at::Tensor b_out,
                         Tensors h0s, Tensors c0s, Tensors weights, Tensors biases, Tensors peeps, double forget_bias,
                         bool bf16) {
@@ -456,11 +523,10 @@ Tensors decoder_forward(at::Tensor vision, at::Tensor joints0, at::Tensor w_out,
   const int64_t H = h0s[0].size(2), J = joints0.size(2), G = 4 * H;
   const auto options = vision.options();
   const float* VI = vision.data_ptr<float>();
-  Tensors xs, hs, cs, tcs, acts;
+  Tensors hs, cs, tcs, acts;
   std::vector<Weight> W;
   for (int64_t k = 0; k < L; ++k) {
     const int64_t in = k == 0 ? V + J : H;
-    xs.push_back(at::empty({E, S, n, in + H}, options));
     hs.push_back(at::empty({E, S, n, H}, options)); cs.push_back(at::empty({E, S, n, H}, options));
     tcs.push_back(at::empty({E, S, n, H}, options));
     acts.push_back(at::empty({E, S, n, G}, options));
@@ -477,6 +543,7 @@ Tensors decoder_forward(at::Tensor vision, at::Tensor joints0, at::Tensor w_out,
   for_row_blocks(E, n, [&](int64_t e, int64_t first, int64_t last) {
     const int64_t m = last - first, start = e * n + first;
     Scratch scratch;
+    std::vector<float> x(m * std::max(V + J + H, 2 * H));  // a layer's step inputs [(vision,) below, h]
     for (int64_t s = 0; s < S; ++s) {
       const int64_t row = (e * S + s) * n + first;
       for (int64_t k = 0; k < L; ++k) {
@@ -485,14 +552,10 @@ Tensors decoder_forward(at::Tensor vision, at::Tensor joints0, at::Tensor w_out,
         const float* Hk = hs[k].data_ptr<float>(); const float* Ck = cs[k].data_ptr<float>();
         const float* hp = s > 0 ? Hk + (row - n) * H : h0s[k].data_ptr<float>() + start * H;
         const float* cp = s > 0 ? Ck + (row - n) * H : c0s[k].data_ptr<float>() + start * H;
-        float* x = xs[k].data_ptr<float>() + row * width;
         float* g = acts[k].data_ptr<float>() + row * G;
-        for (int64_t b = 0; b < m; ++b) {
-          if (lead > 0) std::copy_n(VI + (row + b) * V, V, x + b * width);
-          std::copy_n(below + b * in, in, x + b * width + lead);
-          std::copy_n(hp + b * H, H, x + b * width + lead + in);
-        }
-        W[k].apply(e, m, x, width, g, G, false, scratch);
+        if (k == 0) gather_rows(m, {{VI + row * V, V, V}, {below, in, in}, {hp, H, H}}, x.data(), width);
+        else gather_rows(m, {{below, in, in}, {hp, H, H}}, x.data(), width);
+        W[k].apply(e, m, x.data(), width, g, G, false, scratch);
         for (int64_t b = 0; b < m; ++b)
           forward_row(H, g + b * G, biases[k].data_ptr<float>() + e * G, cp + b * H, hp + b * H,
                       peeps[k].data_ptr<float>() + e * 3 * H, fb, false,
@@ -516,38 +579,42 @@ Tensors decoder_forward(at::Tensor vision, at::Tensor joints0, at::Tensor w_out,
   Tensors out{joints_out};
   for (int64_t k = 0; k < L; ++k) { out.push_back(hs[k].select(1, S - 1).clone()); out.push_back(cs[k].select(1, S - 1).clone()); }
   for (int64_t k = 0; k < L; ++k) {
-    out.push_back(xs[k]); out.push_back(hs[k]); out.push_back(cs[k]); out.push_back(tcs[k]); out.push_back(acts[k]);
+    out.push_back(hs[k]); out.push_back(cs[k]); out.push_back(tcs[k]); out.push_back(acts[k]);
   }
   return out;
 }
 
 // Gradients of decoder_forward given d_joints (E, S, n, J; empty: none) and per layer the final
-// state's dh, dc (empty: none). Every weight gradient is one product over all steps; the vision
-// gets none (it is data). Returns d_joints0, d_w_out, d_b_out, then per layer dh0, dc0, d_weight,
-// d_bias and d_peep.
-Tensors decoder_backward(at::Tensor d_joints, Tensors dh_last, Tensors dc_last, at::Tensor joints_out,
-                         at::Tensor w_out, Tensors c0s, Tensors weights, Tensors peeps, Tensors xs, Tensors hs,
-                         Tensors cs, Tensors tcs, Tensors acts, bool bf16) {
+// state's dh, dc (empty: none). The layers' weight gradients are summed as in layer_backward, the
+// output weight's is one product over all steps; the vision gets no gradient (it is data).
+// Returns d_joints0, d_w_out, d_b_out, then per layer dh0, dc0, d_weight, d_bias and d_peep.
+Tensors decoder_backward(at::Tensor d_joints, Tensors dh_last, Tensors dc_last, at::Tensor vision, at::Tensor joints0,
+                         at::Tensor joints_out, at::Tensor w_out, Tensors h0s, Tensors c0s, Tensors weights,
+                         Tensors peeps, Tensors hs, Tensors cs, Tensors tcs, Tensors acts, bool bf16) {
+  vision = vision.contiguous(); joints0 = joints0.contiguous();
   const int64_t L = weights.size(), E = joints_out.size(0), S = joints_out.size(1), n = joints_out.size(2);
-  const int64_t H = hs[0].size(3), J = joints_out.size(3), G = 4 * H, V = xs[0].size(3) - J - H;
+  const int64_t H = hs[0].size(3), J = joints_out.size(3), G = 4 * H, V = vision.size(3);
   const auto options = joints_out.options();
   if (d_joints.numel() > 0) d_joints = d_joints.contiguous();
   const auto w_out_t = w_out.transpose(1, 2).contiguous();  // (E, J, H)
   Tensors d_gates, dh, dc, weights_t;
+  std::vector<WeightGrads> d_weights;
   for (int64_t k = 0; k < L; ++k) {
-    d_gates.push_back(at::empty({E, S, n, G}, options));
+    if (bf16) d_gates.push_back(at::empty({E, S, n, G}, options));  // float32: per block, per step
+    d_weights.emplace_back(E, n, (k == 0 ? V + J : H) + H, G, options, !bf16);
     dh.push_back(dh_last[k].numel() > 0 ? dh_last[k].contiguous().clone() : at::zeros({E, n, H}, options));
     dc.push_back(dc_last[k].numel() > 0 ? dc_last[k].contiguous().clone() : at::zeros({E, n, H}, options));
     peeps[k] = peepholes(peeps[k], E, H, options);
     weights_t.push_back(weights[k].transpose(1, 2).contiguous());  // (E, 4H, [V +] in + H): d_x = d_gates W^T
     if (k == 0) weights_t[0] = weights_t[0].narrow(2, V, J + H);  // the vision needs no gradient
-    c0s[k] = c0s[k].contiguous();
+    h0s[k] = h0s[k].contiguous(); c0s[k] = c0s[k].contiguous();
   }
   std::vector<Weight> Wt;
   for (int64_t k = 0; k < L; ++k) Wt.emplace_back(weights_t[k], bf16);
   auto d_pre = at::empty({E, S, n, J}, options);
   auto dj_next = at::zeros({E, n, J}, options);
   const float *DJ = data_or_null(d_joints), *JO = joints_out.data_ptr<float>(), *WOt = w_out_t.data_ptr<float>();
+  const float *VI = vision.data_ptr<float>(), *J0 = joints0.data_ptr<float>();
   float *DP = d_pre.data_ptr<float>(), *DJN = dj_next.data_ptr<float>();
   const Groups groups(n);
   const int64_t per_layer = E * groups.count * kPartial * H;
@@ -555,6 +622,7 @@ Tensors decoder_backward(at::Tensor d_joints, Tensors dh_last, Tensors dc_last, 
   for_row_blocks(E, n, [&](int64_t e, int64_t first, int64_t last) {
     const int64_t m = last - first, start = e * n + first;
     std::vector<float> d_h(m * H), d_x(m * (std::max(J, H) + H));  // this block's dh of the layer at hand, its input gradient
+    std::vector<float> dg_step(bf16 ? 0 : m * G), xs_t;
     Scratch scratch;
     for (int64_t s = S - 1; s >= 0; --s) {
       const int64_t row = (e * S + s) * n + first;
@@ -578,14 +646,22 @@ Tensors decoder_backward(at::Tensor d_joints, Tensors dh_last, Tensors dc_last, 
         const int64_t in = k == 0 ? J : H, width = in + H;
         const float* Ck = cs[k].data_ptr<float>();
         const float* cp = s > 0 ? Ck + (row - n) * H : c0s[k].data_ptr<float>() + start * H;
+        const float* Hk = hs[k].data_ptr<float>();
+        const float* hp = s > 0 ? Hk + (row - n) * H : h0s[k].data_ptr<float>() + start * H;
         float* dc_b = dc[k].data_ptr<float>() + start * H;
-        float* dg = d_gates[k].data_ptr<float>() + row * G;
+        float* dg = bf16 ? d_gates[k].data_ptr<float>() + row * G : dg_step.data();
         float* dp = partial.data() + k * per_layer + e * groups.count * kPartial * H;  // the member's groups
         for (int64_t b = 0; b < m; ++b)
           backward_row(H, d_h.data() + b * H, dc_b + b * H, acts[k].data_ptr<float>() + (row + b) * G,
                        tcs[k].data_ptr<float>() + (row + b) * H, cp + b * H, Ck + (row + b) * H,
                        peeps[k].data_ptr<float>() + e * 3 * H, false, dg + b * G, dc_b + b * H, nullptr,
                        dp + groups.of(first + b) * kPartial * H);
+        if (!bf16 && k == 0) {
+          const float* jp = s > 0 ? JO + (row - n) * J : J0 + start * J;  // the joints fed to step t
+          d_weights[0].add(e, first, m, {{VI + row * V, V, V}, {jp, J, J}, {hp, H, H}}, dg, s == S - 1, xs_t);
+        } else if (!bf16) {
+          d_weights[k].add(e, first, m, {{hs[k - 1].data_ptr<float>() + row * H, H, H}, {hp, H, H}}, dg, s == S - 1, xs_t);
+        }
         Wt[k].apply(e, m, dg, G, d_x.data(), width, false, scratch);
         float* dh_b = dh[k].data_ptr<float>() + start * H;
         const float* dh_below = k > 0 ? dh[k - 1].data_ptr<float>() + start * H : nullptr;
@@ -605,9 +681,14 @@ Tensors decoder_backward(at::Tensor d_joints, Tensors dh_last, Tensors dc_last, 
   Tensors out{dj_next,
               at::bmm(hs[L - 1].view({E, S * n, H}).transpose(1, 2), d_pre.view({E, S * n, J})), d_pre.sum({1, 2})};
   for (int64_t k = 0; k < L; ++k) {
-    const int64_t width = xs[k].size(3);
     out.push_back(dh[k]); out.push_back(dc[k]);
-    out.push_back(at::bmm(xs[k].view({E, S * n, width}).transpose(1, 2), d_gates[k].view({E, S * n, G})));
+    if (bf16) {  // the step inputs [(vision,) below, h(t-1)] of all steps, for one product
+      const auto below = k == 0 ? at::cat({vision, previous(joints0, joints_out)}, 3) : hs[k - 1];
+      const auto xs = at::cat({below, previous(h0s[k], hs[k])}, 3);
+      out.push_back(at::bmm(xs.view({E, S * n, xs.size(3)}).transpose(1, 2), d_gates[k].view({E, S * n, G})));
+    } else {
+      out.push_back(d_weights[k].total());
+    }
     out.push_back(grads[k].bias);
     out.push_back(grads[k].peep);
   }

@@ -161,16 +161,19 @@ def test_the_kernel_floor_builds_remove_what_they_say(floor_builds):
     torch.manual_seed(0)
     inputs, weight = torch.randn(2, 5, 7, 3), torch.randn(2, 3 + 4, 16)  # 3 inputs, 4 hidden
     # no cell maths: every stored value is the build's constant, whatever the inputs
-    hs, cs, tcs, acts, xs = _layer_forward(floor_builds["PVAE_NO_CELL_MATHS"], inputs, weight)
+    hs, cs, tcs, acts = _layer_forward(floor_builds["PVAE_NO_CELL_MATHS"], inputs, weight)
     assert (acts == 0.5).all() and (hs == 0.1).all() and (cs == 0.1).all() and (tcs == 0.1).all()
-    E, _, n, _ = inputs.shape
-    c0, none = torch.zeros(E, n, 4), torch.empty(0)
-    d_inputs, *_, d_bias, _ = floor_builds["PVAE_NO_CELL_MATHS"].layer_backward(
-        torch.randn_like(hs), none, none, c0, xs, cs, tcs, acts, weight, none, none, True, False)
+    E, S, n, _ = inputs.shape
+    h0, none = torch.zeros(E, n, 4), torch.empty(0)
+    d_inputs, _, _, d_weight, d_bias, _ = floor_builds["PVAE_NO_CELL_MATHS"].layer_backward(
+        torch.randn_like(hs), none, none, inputs, h0, h0, hs, cs, tcs, acts, weight, none, none, True, False)
     # the backward's stores too, whatever the incoming gradient: every gate gradient 0.01
-    torch.testing.assert_close(d_bias, torch.full_like(d_bias, 0.01 * 5 * n), rtol=1e-6, atol=0)
+    torch.testing.assert_close(d_bias, torch.full_like(d_bias, 0.01 * S * n), rtol=1e-6, atol=0)
     torch.testing.assert_close(d_inputs, (torch.full((16,), 0.01) @ weight[:, :3].transpose(1, 2)).view(2, 1, 1, 3)
                                .expand_as(d_inputs), rtol=1e-5, atol=1e-6)
+    # the weight's gradient, summed inside the kernel: [x(t), h(t-1)] summed over rows and steps, times 0.01
+    xs_sum = torch.cat([inputs.sum((1, 2)), torch.full((E, 4), 0.1 * (S - 1) * n)], 1)  # h(-1) = h0 = 0
+    torch.testing.assert_close(d_weight, 0.01 * xs_sum.unsqueeze(-1).expand_as(d_weight), rtol=1e-5, atol=1e-6)
     # no products: the layer as built with a zero weight, and not as built with this one
     no_products = _layer_forward(floor_builds["PVAE_NO_STEP_PRODUCTS"], inputs, weight)
     built = fused.extension()
