@@ -10,7 +10,8 @@
    for the LSTM language encoder and for the BERT (MiniLM) encoder, every row timed in turn with
    the plain loop over ``--rounds``, the fastest round counting.           target >= 5x (PVAE)
    With ``--kernel-floors``: the same ratio for builds of the kernels without the cells' maths (the
-   same stores, no loads), without the per-step products, and without both, likewise interleaved
+   same stores, no loads), without the per-step products (in float32 the weight gradients' too,
+   summed inside the backward kernels), and without both, likewise interleaved
    with the plain loop: how much each part of the kernels costs, and what is left.
 2. with ``--to-accuracy EXPERIMENT``: training wall time until one PVAE (the experiment's first
    PVAE method, or --method; fold 0, or the --fold list trained as one ensemble as the pipeline
@@ -256,8 +257,8 @@ FLOORS = {"as built": (), "cell maths removed": ("PVAE_NO_CELL_MATHS",),
 
 def kernel_floors(args) -> None:
     """The ratio to the plain loop of the fused step as built and of builds of its kernels without the cells'
-    maths (the same stores, no loads), without the per-step products, or without both: how much of a step each
-    part takes, and what is left outside the kernels (PyTorch's products over all steps, stores, the rest)."""
+    maths (the same stores, no loads), without the per-step products (the weight gradients' included), or without
+    both: how much of a step each part takes, and what is left (stores, the language side, the rest)."""
     config = encoder_config(args.params)
     builds = {label: fused_cells.extension() if not defines else
               fused_cells.build("pvae_fused_cell_" + "_".join(d.lower() for d in defines), defines)
