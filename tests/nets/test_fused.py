@@ -111,9 +111,10 @@ def _pvae_step(precision: str, threads: int, members: int = 3) -> tuple[torch.Te
 
 @pytest.mark.parametrize("precision", ["float32", "bfloat16"])
 def test_fused_results_do_not_depend_on_the_thread_count(precision):
-    # one thread runs each member's 7 rows as one block, two threads as two: every row's products and
-    # cell maths are the same, and the partial sums of the bias and peephole gradients are per group of
-    # rows (fixed by the batch), so 1 and 2 threads agree bit for bit
+    # the rows are cut into blocks for two threads whatever the thread count, and the threads only share
+    # the blocks out: every row's products and cell maths are the same, the partial sums of the bias and
+    # peephole gradients are per group of rows and the weight gradients' per block (both fixed by the
+    # batch), so 1 and 2 threads agree bit for bit
     (loss_1, grad_1), (loss_2, grad_2) = _pvae_step(precision, 1), _pvae_step(precision, 2)
     assert torch.equal(loss_1, loss_2) and torch.equal(grad_1, grad_2)
 
