@@ -547,7 +547,7 @@ Tensors decoder_forward(at::Tensor vision, at::Tensor joints0, at::Tensor w_out,
     for (int64_t s = 0; s < S; ++s) {
       const int64_t row = (e * S + s) * n + first;
       for (int64_t k = 0; k < L; ++k) {
-        const int64_t in = k == 0 ? J : H, lead = k == 0 ? V : 0, width = lead + in + H;
+        const int64_t in = k == 0 ? J : H, width = (k == 0 ? V : 0) + in + H;
         const float* below = k > 0 ? hs[k - 1].data_ptr<float>() + row * H : s > 0 ? JO + (row - n) * J : J0 + start * J;
         const float* Hk = hs[k].data_ptr<float>(); const float* Ck = cs[k].data_ptr<float>();
         const float* hp = s > 0 ? Hk + (row - n) * H : h0s[k].data_ptr<float>() + start * H;
@@ -656,11 +656,11 @@ Tensors decoder_backward(at::Tensor d_joints, Tensors dh_last, Tensors dc_last, 
                        tcs[k].data_ptr<float>() + (row + b) * H, cp + b * H, Ck + (row + b) * H,
                        peeps[k].data_ptr<float>() + e * 3 * H, false, dg + b * G, dc_b + b * H, nullptr,
                        dp + groups.of(first + b) * kPartial * H);
-        if (!bf16 && k == 0) {
+        if (!bf16) {  // this step's inputs, as decoder_forward gathered them
           const float* jp = s > 0 ? JO + (row - n) * J : J0 + start * J;  // the joints fed to step t
-          d_weights[0].add(e, first, m, {{VI + row * V, V, V}, {jp, J, J}, {hp, H, H}}, dg, s == S - 1, xs_t);
-        } else if (!bf16) {
-          d_weights[k].add(e, first, m, {{hs[k - 1].data_ptr<float>() + row * H, H, H}, {hp, H, H}}, dg, s == S - 1, xs_t);
+          if (k == 0) d_weights[0].add(e, first, m, {{VI + row * V, V, V}, {jp, J, J}, {hp, H, H}}, dg, s == S - 1, xs_t);
+          else d_weights[k].add(e, first, m, {{hs[k - 1].data_ptr<float>() + row * H, H, H}, {hp, H, H}}, dg,
+                                s == S - 1, xs_t);
         }
         Wt[k].apply(e, m, dg, G, d_x.data(), width, false, scratch);
         float* dh_b = dh[k].data_ptr<float>() + start * H;
@@ -726,8 +726,6 @@ PYBIND11_MODULE(TORCH_EXTENSION_NAME, m) {
   m.def("cell_backward", &cell_backward, "fused peephole LSTM cell, backward");
   m.def("layer_forward", &layer_forward, "fused peephole LSTM layer over all steps, forward");
   m.def("layer_backward", &layer_backward, "fused peephole LSTM layer over all steps, backward");
-
   m.def("decoder_forward", &decoder_forward, "fused action decoder over all steps, forward");
   m.def("decoder_backward", &decoder_backward, "fused action decoder over all steps, backward");
-
 }
