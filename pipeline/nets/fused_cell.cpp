@@ -9,6 +9,10 @@
 #include <torch/extension.h>
 #include <ATen/Parallel.h>
 #include <ATen/native/CPUBlas.h>
+#if defined(__x86_64__) && __has_include(<fbgemm/Utils.h>)
+#include <fbgemm/Utils.h>  // PyTorch's x86 builds carry FBGEMM and export its transposes
+#define PVAE_FBGEMM_TRANSPOSE 1
+#endif
 #include <cmath>
 #include <algorithm>
 #include <cstdint>
@@ -304,6 +308,17 @@ inline void gather_rows(int64_t m, std::initializer_list<Part> parts, float* x, 
   }
 }
 
+// src (m x width, rows ld apart) -> dst (width x m, contiguous): FBGEMM's vectorised transpose where
+// PyTorch has it (a third of the scalar loop's time, which was about 3 ms of a step per model)
+inline void transpose(int64_t m, int64_t width, const float* src, int64_t ld, float* dst) {
+#ifdef PVAE_FBGEMM_TRANSPOSE
+  fbgemm::transpose_simd<float>(m, width, src, ld, dst, m);
+#else
+  for (int64_t b = 0; b < m; ++b)
+    for (int64_t i = 0; i < width; ++i) dst[i * m + b] = src[b * ld + i];
+#endif
+}
+
 // A float32 weight's gradient summed inside a backward loop: each block adds, step by step, the
 // product xs(t)^T d_gates(t) of its rows to its own sum (E, blocks, width, 4H), so the gate
 // gradients stay in the block's cache instead of going to memory for one product over all steps
@@ -323,8 +338,7 @@ struct WeightGrads {
     xs_t.resize(std::max<size_t>(xs_t.size(), m * width));
     int64_t column = 0;
     for (const Part& part : parts) {
-      for (int64_t b = 0; b < m; ++b)
-        for (int64_t i = 0; i < part.width; ++i) xs_t[(column + i) * m + b] = part.p[b * part.ld + i];
+      transpose(m, part.width, part.p, part.ld, xs_t.data() + column * m);
       column += part.width;
     }
     float* sum = sums.data_ptr<float>() + (e * blocks.count + first / blocks.size) * width * G;
