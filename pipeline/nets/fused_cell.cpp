@@ -300,8 +300,18 @@ struct Weight {
 // ``width`` floats of each of a block's rows, the rows ``ld`` apart: one part of a step's inputs
 struct Part { const float* p; int64_t ld, width; };
 
-// A step's inputs [x(t), h(t-1)] (m x width) from their ``parts``, for its product
-inline void gather_rows(int64_t m, std::initializer_list<Part> parts, float* x, int64_t width) {
+// A step's inputs [x(t), h(t-1)] of a block, in two or three Parts: forward gathers them for the
+// step's product, float32 backward transposes them again for the weight's gradient
+struct StepInputs {
+  Part parts[3]; int count = 0;
+  StepInputs(std::initializer_list<Part> list) { for (const Part& part : list) parts[count++] = part; }
+  const Part* begin() const { return parts; }
+  const Part* end() const { return parts + count; }
+  const float* h_prev() const { return parts[count - 1].p; }  // h(t-1), always the last part
+};
+
+// The step's inputs (m x width) gathered from their parts, for its product
+inline void gather_rows(int64_t m, const StepInputs& parts, float* x, int64_t width) {
   for (int64_t b = 0; b < m; ++b) {
     float* row = x + b * width;
     for (const Part& part : parts) row = std::copy_n(part.p + b * part.ld, part.width, row);
@@ -333,7 +343,7 @@ struct WeightGrads {
   // the block of member e from row ``first`` adds xs^T dg (m x G), xs (m x width) being the step's
   // inputs [x(t), h(t-1)] in ``parts``; ``xs_t`` is the block's scratch for xs^T (brgemm takes no
   // transposed operand)
-  void add(int64_t e, int64_t first, int64_t m, std::initializer_list<Part> parts, const float* dg,
+  void add(int64_t e, int64_t first, int64_t m, const StepInputs& parts, const float* dg,
            bool first_step, std::vector<float>& xs_t) const {
     xs_t.resize(std::max<size_t>(xs_t.size(), m * width));
     int64_t column = 0;
@@ -523,6 +533,21 @@ std::vector<at::Tensor> layer_backward(at::Tensor d_hs, at::Tensor dh_last, at::
 
 using Tensors = std::vector<at::Tensor>;
 
+// Where the action decoder's step inputs are: layer 1 takes [vision(t), joints(t-1), h1(t-1)] (the
+// joints of step t-1 are joints0 at step 0), layer k > 1 [h_{k-1}(t), h_k(t-1)]. One definition for
+// decoder_forward's products and decoder_backward's weight gradients.
+struct DecoderInputs {
+  const float *vision, *joints0, *joints; int64_t V, J, H, n;
+  const Tensors &hs, &h0s;
+  // layer k's inputs at step s for the block whose first row is ``row`` in (E, S, n, ·), ``start`` in (E, n, ·)
+  StepInputs at(int64_t k, int64_t s, int64_t row, int64_t start) const {
+    const float* hp = s > 0 ? hs[k].data_ptr<float>() + (row - n) * H : h0s[k].data_ptr<float>() + start * H;
+    if (k > 0) return {{hs[k - 1].data_ptr<float>() + row * H, H, H}, {hp, H, H}};
+    const float* jp = s > 0 ? joints + (row - n) * J : joints0 + start * J;
+    return {{vision + row * V, V, V}, {jp, J, J}, {hp, H, H}};
+  }
+};
+
 // The action decoder's L layers over S steps, the loop in C++. Layer 1 takes [vision(t), joints(t-1),
 // h1] with weights[0] (E, V + J + H, 4H), layer k > 1 takes [h_{k-1}(t), h_k] with weights[k]
 // (E, 2H, 4H), each as one product per step; each layer adds biases[k] (E, 4H); the joints
@@ -553,6 +578,7 @@ Tensors decoder_forward(at::Tensor vision, at::Tensor joints0, at::Tensor w_out,
   const auto w_out_t = w_out.transpose(1, 2).contiguous();  // (E, J, H): a contiguous row per joint
   const float *J0 = joints0.data_ptr<float>(), *WOt = w_out_t.data_ptr<float>(), *BO = b_out.data_ptr<float>();
   float* JO = joints_out.data_ptr<float>();
+  const DecoderInputs step_inputs{VI, J0, JO, V, J, H, n, hs, h0s};
   const float fb = static_cast<float>(forget_bias);
   for_row_blocks(E, n, [&](int64_t e, int64_t first, int64_t last) {
     const int64_t m = last - first, start = e * n + first;
@@ -561,14 +587,13 @@ Tensors decoder_forward(at::Tensor vision, at::Tensor joints0, at::Tensor w_out,
     for (int64_t s = 0; s < S; ++s) {
       const int64_t row = (e * S + s) * n + first;
       for (int64_t k = 0; k < L; ++k) {
-        const int64_t in = k == 0 ? J : H, width = (k == 0 ? V : 0) + in + H;
-        const float* below = k > 0 ? hs[k - 1].data_ptr<float>() + row * H : s > 0 ? JO + (row - n) * J : J0 + start * J;
-        const float* Hk = hs[k].data_ptr<float>(); const float* Ck = cs[k].data_ptr<float>();
-        const float* hp = s > 0 ? Hk + (row - n) * H : h0s[k].data_ptr<float>() + start * H;
+        const int64_t width = W[k].K;  // the weight's rows: the step inputs' width
+        const StepInputs inputs = step_inputs.at(k, s, row, start);
+        const float* hp = inputs.h_prev();
+        const float* Ck = cs[k].data_ptr<float>();
         const float* cp = s > 0 ? Ck + (row - n) * H : c0s[k].data_ptr<float>() + start * H;
         float* g = acts[k].data_ptr<float>() + row * G;
-        if (k == 0) gather_rows(m, {{VI + row * V, V, V}, {below, in, in}, {hp, H, H}}, x.data(), width);
-        else gather_rows(m, {{below, in, in}, {hp, H, H}}, x.data(), width);
+        gather_rows(m, inputs, x.data(), width);
         W[k].apply(e, m, x.data(), width, g, G, false, scratch);
         for (int64_t b = 0; b < m; ++b)
           forward_row(H, g + b * G, biases[k].data_ptr<float>() + e * G, cp + b * H, hp + b * H,
@@ -629,6 +654,7 @@ Tensors decoder_backward(at::Tensor d_joints, Tensors dh_last, Tensors dc_last, 
   auto dj_next = at::zeros({E, n, J}, options);
   const float *DJ = data_or_null(d_joints), *JO = joints_out.data_ptr<float>(), *WOt = w_out_t.data_ptr<float>();
   const float *VI = vision.data_ptr<float>(), *J0 = joints0.data_ptr<float>();
+  const DecoderInputs step_inputs{VI, J0, JO, V, J, H, n, hs, h0s};
   float *DP = d_pre.data_ptr<float>(), *DJN = dj_next.data_ptr<float>();
   const Groups groups(n);
   const int64_t per_layer = E * groups.count * kPartial * H;
@@ -660,8 +686,6 @@ Tensors decoder_backward(at::Tensor d_joints, Tensors dh_last, Tensors dc_last, 
         const int64_t in = k == 0 ? J : H, width = in + H;
         const float* Ck = cs[k].data_ptr<float>();
         const float* cp = s > 0 ? Ck + (row - n) * H : c0s[k].data_ptr<float>() + start * H;
-        const float* Hk = hs[k].data_ptr<float>();
-        const float* hp = s > 0 ? Hk + (row - n) * H : h0s[k].data_ptr<float>() + start * H;
         float* dc_b = dc[k].data_ptr<float>() + start * H;
         float* dg = bf16 ? d_gates[k].data_ptr<float>() + row * G : dg_step.data();
         float* dp = partial.data() + k * per_layer + e * groups.count * kPartial * H;  // the member's groups
@@ -670,12 +694,7 @@ Tensors decoder_backward(at::Tensor d_joints, Tensors dh_last, Tensors dc_last, 
                        tcs[k].data_ptr<float>() + (row + b) * H, cp + b * H, Ck + (row + b) * H,
                        peeps[k].data_ptr<float>() + e * 3 * H, false, dg + b * G, dc_b + b * H, nullptr,
                        dp + groups.of(first + b) * kPartial * H);
-        if (!bf16) {  // this step's inputs, as decoder_forward gathered them
-          const float* jp = s > 0 ? JO + (row - n) * J : J0 + start * J;  // the joints fed to step t
-          if (k == 0) d_weights[0].add(e, first, m, {{VI + row * V, V, V}, {jp, J, J}, {hp, H, H}}, dg, s == S - 1, xs_t);
-          else d_weights[k].add(e, first, m, {{hs[k - 1].data_ptr<float>() + row * H, H, H}, {hp, H, H}}, dg,
-                                s == S - 1, xs_t);
-        }
+        if (!bf16) d_weights[k].add(e, first, m, step_inputs.at(k, s, row, start), dg, s == S - 1, xs_t);
         Wt[k].apply(e, m, dg, G, d_x.data(), width, false, scratch);
         float* dh_b = dh[k].data_ptr<float>() + start * H;
         const float* dh_below = k > 0 ? dh[k - 1].data_ptr<float>() + start * H : nullptr;
