@@ -19,10 +19,11 @@ import torch
 from safetensors.torch import load_file
 
 from pipeline.formats.features import read_features, write_features
+from pipeline.learn import train as train_module
 from pipeline.learn.checkpoint import CheckpointError, load_member, save_member, sidecar_path
 from pipeline.learn.evaluate import evaluate_run
 from pipeline.learn.runs import load_experiment_data, plan_runs
-from pipeline.learn.train import EnsembleTrainer, group_runs, train_group
+from pipeline.learn.train import EnsembleTrainer, group_runs, train_group, warn_emulated_bfloat16
 from tests.learn.common import EXPERIMENT, make_params
 
 
@@ -269,6 +270,17 @@ def test_pvae_learns_with_bfloat16_products_too(learn_data, tmp_path):
         sidecar = json.loads(sidecar_path(run.weights_path(tmp_path / "models")).read_text())
         assert sidecar["training"]["matmul_precision"] == "bfloat16"
     assert torch.get_float32_matmul_precision() == "highest"  # restored after each step
+
+
+@pytest.mark.parametrize(("precision", "kernel", "device", "warned"), [
+    ("bfloat16", False, "cpu", True),  # rounded inputs on float32 products: no faster, so say so
+    ("bfloat16", True, "cpu", False), ("float32", False, "cpu", False), ("bfloat16", False, "cuda", False),
+])
+def test_bfloat16_without_its_kernel_is_named_as_emulated(monkeypatch, recwarn, precision, kernel, device, warned):
+    monkeypatch.setattr(train_module, "bfloat16_kernel", lambda: kernel)
+    warn_emulated_bfloat16(precision, torch.device(device))
+    messages = [str(w.message) for w in recwarn]
+    assert any("no bfloat16 kernel" in m for m in messages) == warned, messages
 
 
 @pytest.mark.parametrize(("schedule", "length", "expected"), [
