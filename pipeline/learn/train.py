@@ -31,6 +31,7 @@ from pipeline.learn.checkpoint import build_model, load_checkpoint, save_checkpo
 from pipeline.learn.data import EpisodeSet
 from pipeline.learn.runs import MODELS, Run, run_arrays
 from pipeline.learn.variants import FILLER_PREFIXES, FILLER_SUFFIXES, with_fillers
+from pipeline.nets.fused import available as fused_available
 from pipeline.nets.fused import bfloat16_kernel, matmul_precision, set_fused
 from pipeline.nets.pvae import PairedAutoencoders, PVAEConfig
 
@@ -222,10 +223,10 @@ class EnsembleTrainer:
         return {k: v.detach().cpu() for k, v in terms.items()}
 
 
-def warn_emulated_bfloat16(precision: str, device: torch.device) -> None:
-    """bfloat16 products on a CPU without oneDNN's bfloat16 kernel are rounded, then done in float32: say
-    so, as they then train no faster than float32 (docs/models.md, *An AVX2 machine*)."""
-    if precision == "bfloat16" and device.type == "cpu" and not bfloat16_kernel():
+def warn_emulated_bfloat16(precision: str, fused: bool, device: torch.device) -> None:
+    """The fused kernels' bfloat16 products on a CPU without oneDNN's bfloat16 kernel are rounded, then done
+    in float32: say so, as they then train no faster than float32 (docs/models.md, *An AVX2 machine*)."""
+    if precision == "bfloat16" and fused and device.type == "cpu" and fused_available() and not bfloat16_kernel():
         warnings.warn("train.matmul_precision: bfloat16, but this CPU has no bfloat16 kernel (AMX or AVX-512 BF16): "
                       "the products take bfloat16-rounded inputs and run in float32, no faster than float32",
                       stacklevel=2)
@@ -235,7 +236,7 @@ def train_group(runs: list[Run], episodes: EpisodeSet, params: Params, models: P
                 progress: Progress | None = None, stop_after: int | None = None) -> TrainResult:
     """Train one group of runs to the end (or, for tests of resuming, until ``stop_after`` steps)."""
     device = pick_device(params.train.device)
-    warn_emulated_bfloat16(params.train.matmul_precision, device)
+    warn_emulated_bfloat16(params.train.matmul_precision, params.train.fused, device)
     trainer = EnsembleTrainer(runs, episodes, params, device)
     iterations, train = runs[0].iterations, params.train
     checkpoint = models / runs[0].experiment / f".checkpoint-{_group_id(runs, params)}.safetensors"
