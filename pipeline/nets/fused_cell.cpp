@@ -134,7 +134,7 @@ inline void product(int64_t m, int64_t N, int64_t K, const float* A, int64_t lda
 #else
   // oneDNN's AVX2 kernel slows down past a K of about 64: on a Zen 3 core the steps' products (K of
   // 135-400) ran at 51-82 GFLOP/s in one call, at 72-86 in even chunks of at most 64, so here each is
-  // a sum of K chunks. AVX-512 builds keep the one call (about 270 of 290 GFLOP/s) and its bits.
+  // a sum of K chunks. AVX-512 builds keep the one call (at about 93 % of their peak) and its bits.
   const int64_t chunks = (K + 63) / 64, kc = (K + chunks - 1) / chunks;
   for (int64_t k0 = 0; k0 < K; k0 += kc)
     at::native::cpublas::brgemm(m, N, std::min(kc, K - k0), lda, ldb, ldc, add || k0 > 0, A + k0, B + k0 * ldb, C,
