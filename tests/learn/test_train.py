@@ -272,14 +272,15 @@ def test_pvae_learns_with_bfloat16_products_too(learn_data, tmp_path):
     assert torch.get_float32_matmul_precision() == "highest"  # restored after each step
 
 
-@pytest.mark.parametrize(("precision", "fused", "kernel", "device", "warned"), [
-    ("bfloat16", True, False, "cpu", True),  # rounded inputs on float32 products: no faster, so say so
-    ("bfloat16", True, True, "cpu", False), ("float32", True, False, "cpu", False),
-    ("bfloat16", False, False, "cpu", False), ("bfloat16", True, False, "cuda", False),
+@pytest.mark.parametrize(("precision", "fused", "built", "kernel", "device", "warned"), [
+    ("bfloat16", True, True, False, "cpu", True),  # rounded inputs on float32 products: no faster, so say so
+    ("bfloat16", True, True, True, "cpu", False), ("float32", True, True, False, "cpu", False),
+    ("bfloat16", False, True, False, "cpu", False), ("bfloat16", True, True, False, "cuda", False),
+    ("bfloat16", True, False, False, "cpu", False),  # no extension: its build failure has its own warning
 ])
-def test_bfloat16_without_its_kernel_is_named_as_emulated(monkeypatch, recwarn, precision, fused, kernel, device,
-                                                         warned):
-    monkeypatch.setattr(train_module, "fused_available", lambda: True)
+def test_bfloat16_without_its_kernel_is_named_as_emulated(monkeypatch, recwarn, precision, fused, built, kernel,
+                                                         device, warned):
+    monkeypatch.setattr(train_module, "fused_available", lambda: built)
     monkeypatch.setattr(train_module, "bfloat16_kernel", lambda: kernel)
     warn_emulated_bfloat16(precision, fused, torch.device(device))
     messages = [str(w.message) for w in recwarn]
