@@ -3,7 +3,12 @@ PY ?= python3.11
 VENV ?= .venv
 BIN := $(VENV)/bin
 
-.PHONY: setup repro quick test lint bench
+# LeRobot 0.6.1 needs Python >= 3.12 (and torch < 2.12, a CUDA build from PyPI there: about 3 GB).
+PY312 ?= $(shell for p in python3.12 $(HOME)/.pyenv/versions/3.12*/bin/python3.12; do $$p -c '' 2>/dev/null && echo $$p && break; done)
+LEROBOT_VENV ?= .venv-lerobot
+LEROBOT_BIN := $(LEROBOT_VENV)/bin
+
+.PHONY: setup repro quick test lint bench lerobot-setup lerobot-check test-py312
 
 $(BIN)/python:
 	$(PY) -m venv $(VENV)
@@ -32,3 +37,20 @@ bench: setup
 	$(BIN)/python bench/convert.py
 	$(BIN)/python bench/cae.py
 	$(BIN)/python bench/train.py
+
+# One Python 3.12 environment with this package and LeRobot 0.6.1 side by side.
+$(LEROBOT_BIN)/python:
+	@test -n "$(PY312)" || { echo "Python 3.12 is required for LeRobot 0.6.1 (set PY312=...)" >&2; exit 1; }
+	$(PY312) -m venv $(LEROBOT_VENV)
+	$(LEROBOT_BIN)/pip install --quiet --upgrade pip
+
+lerobot-setup: $(LEROBOT_BIN)/python
+	$(LEROBOT_BIN)/pip install --quiet -e '.[dev]' 'lerobot[dataset]==0.6.1'
+
+# Our dataset read, normalised, trained on, edited and viewed by LeRobot's own API and tools.
+lerobot-check: lerobot-setup
+	PATH="$(abspath $(LEROBOT_BIN)):$$PATH" $(LEROBOT_BIN)/python conformance/lerobot_check.py .lerobot-check
+
+# The test suite on Python 3.12, in the same environment as LeRobot.
+test-py312: lerobot-setup
+	$(LEROBOT_BIN)/python -m pytest -q

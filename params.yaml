@@ -57,7 +57,6 @@ convert:
   data_file_size_mb: 100   # roll data/chunk-*/file-*.parquet over at this size
   chunks_size: 1000        # data files per chunk folder
   png_compress_level: 1    # zlib deflate level of the PNG frames, 0-9 (1: fast, files already small)
-  image_stats_every: 5     # image stats (stats.json) from every 5th frame, as LeRobot samples; 1 = all
 
 cae:
   iterations: 600          # Adam steps per CAE: the loss changes by < 0.1 % from step 600 to 1,000 (docs/vision.md)

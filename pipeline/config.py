@@ -179,7 +179,6 @@ class ConvertConfig(_Strict):
     data_file_size_mb: float = Field(100, gt=0, description="start a new data file once one reaches this size (MB)")
     chunks_size: int = Field(1000, ge=1, description="data files per chunk folder")
     png_compress_level: int = Field(1, ge=0, le=9, description="zlib deflate level (0-9) of the PNG-encoded frames")
-    image_stats_every: int = Field(5, ge=1, description="image statistics from every n-th frame of each episode (1: all)")
 
 
 class CAETrainConfig(_Strict):

@@ -18,6 +18,7 @@ import numpy as np
 from pipeline.config import ConvertConfig
 from pipeline.formats.lerobot import DatasetSpec, EpisodeRows, WriteSummary, encode_png, write_dataset
 from pipeline.formats.mcap_episode import EpisodeFileError, read_episode
+from pipeline.formats.stats import sample_indices
 
 
 class ConversionError(RuntimeError):
@@ -42,7 +43,6 @@ def convert_dataset(raw_dir: str | Path, out_dir: str | Path, config: ConvertCon
         vocabulary=manifest["vocabulary"], fps=first.record.fps if first else 20,
         image_shape=tuple(first.images.shape[1:]) if first else (120, 160, 3),
         extra={"source": str(raw), "source_config_hash": manifest["config_hash"],
-               "image_stats_every": config.image_stats_every,
                "manifest_episodes": manifest["num_episodes"]},
     )
     try:
@@ -90,17 +90,20 @@ def episode_rows(path: Path, config: ConvertConfig) -> EpisodeRows:
         episode_index=episode.record.episode_index,
         state=episode.joint_positions.astype(np.float32),
         action=episode.joint_commands.astype(np.float32),
-        metadata=episode_metadata(episode.record.to_dict(), episode.object_poses[0].reshape(-1)),
+        metadata=episode_metadata(episode.record.to_dict()),
         images=[encode_png(image, config.png_compress_level) for image in episode.images],
         environment=episode.object_poses.reshape(episode.num_frames, -1).astype(np.float32),
         source_bytes=path.stat().st_size,
     )
-    rows.image_stats.add(episode.images[:: config.image_stats_every])
+    rows.image_histogram.add(episode.images[sample_indices(episode.num_frames)])
     return rows
 
 
-def episode_metadata(record: dict[str, Any], initial_object_poses: np.ndarray | None) -> dict[str, Any]:
-    """The per-episode columns of ``meta/episodes`` (besides LeRobot's own) from an episode record."""
+def episode_metadata(record: dict[str, Any]) -> dict[str, Any]:
+    """An episode's own facts (its ``pvae.*`` frame columns, and its task) from an episode record.
+
+    The objects' initial poses are not repeated here: they are the first frame's
+    ``observation.environment_state``."""
     objects = record["objects"]
     return {
         "pattern_index": record["pattern_index"], "repetition": record["repetition"],
@@ -110,5 +113,4 @@ def episode_metadata(record: dict[str, Any], initial_object_poses: np.ndarray | 
         "right_colour": objects["right"]["colour"], "action": record["action"], "verb": record["verb"],
         "side": record["side"], "speed": record["speed"], "description": record["description"],
         "alternatives": list(record["alternatives"]), "seed": record["seed"],
-        "initial_object_poses": None if initial_object_poses is None else [float(v) for v in initial_object_poses],
     }

@@ -16,7 +16,7 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 
-from pipeline.formats.lerobot import data_files
+from pipeline.formats.lerobot import data_files, read_pvae_info
 
 METADATA_KEY = b"pvae_features"
 
@@ -76,9 +76,9 @@ def read_features(path: str | Path, dataset_root: str | Path | None = None) -> F
 
 def check_alignment(path: Path, table: FeatureTable, dataset_root: str | Path) -> None:
     """Raise :class:`FeatureFileError` naming the first row where ``table`` and the dataset disagree."""
-    info = json.loads((Path(dataset_root) / "meta" / "info.json").read_text())
-    if table.dataset != info["pvae"]["dataset"]:
-        raise FeatureFileError(f"{path}: features of dataset {table.dataset!r}, not of {info['pvae']['dataset']!r}")
+    dataset = read_pvae_info(dataset_root)["dataset"]
+    if table.dataset != dataset:
+        raise FeatureFileError(f"{path}: features of dataset {table.dataset!r}, not of {dataset!r}")
     columns = [pq.read_table(f, columns=["episode_index", "frame_index"]) for f in data_files(dataset_root)]
     episode_index = np.concatenate([c["episode_index"].to_numpy() for c in columns])
     frame_index = np.concatenate([c["frame_index"].to_numpy() for c in columns])

@@ -2,7 +2,9 @@
 
 ``build_publish_folder`` writes exactly the folder that would be uploaded (used by ``--dry-run``
 and by the tests); ``upload_folder`` sends it with ``huggingface_hub`` using the token of the
-usual login or ``HF_TOKEN`` (never printed).
+usual login or ``HF_TOKEN`` (never printed), and does on the Hub what LeRobot's
+``LeRobotDataset.push_to_hub`` does: the dataset repo, the files with their card, and the tag of
+the codebase version (``v3.0``), which LeRobot's loader needs to find a compatible revision.
 """
 
 from __future__ import annotations
@@ -16,6 +18,7 @@ from typing import Literal
 import yaml
 
 from pipeline import __version__
+from pipeline.formats.lerobot import CODEBASE_VERSION, PVAE_INFO_PATH, frame_schema, read_pvae_info
 
 PublishFormat = Literal["parquet", "arrow"]
 
@@ -45,6 +48,9 @@ def build_publish_folder(dataset_root: str | Path, out: str | Path, repo_id: str
         raise PublishError(f"{root}: not a converted dataset (no meta/info.json); run `pvae convert` first")
     _check_out(root, out)
     info = json.loads(info_path.read_text())
+    pvae = read_pvae_info(root) if (root / PVAE_INFO_PATH).exists() else {}
+    if not pvae:
+        raise PublishError(f"{root}: no {PVAE_INFO_PATH}; publish a dataset written by `pvae convert`")
     tmp = out.with_name(out.name + ".tmp")
     shutil.rmtree(tmp, ignore_errors=True)
     tmp.mkdir(parents=True)
@@ -55,7 +61,7 @@ def build_publish_folder(dataset_root: str | Path, out: str | Path, repo_id: str
     else:
         _save_arrow(root, tmp / "data")
         data_files = "data/*.arrow"
-    (tmp / "README.md").write_text(dataset_card(info, repo_id, data_files, fmt))
+    (tmp / "README.md").write_text(dataset_card(info, pvae, repo_id, data_files, fmt))
     (tmp / MARKER).write_text("made by `pvae publish`; this folder is replaced whole by the next publish\n")
     shutil.rmtree(out, ignore_errors=True)
     os.replace(tmp, out)
@@ -79,13 +85,11 @@ def _save_arrow(root: Path, target: Path) -> None:
     Dataset.from_parquet(files, keep_in_memory=False).save_to_disk(str(target))
 
 
-def dataset_card(info: dict, repo_id: str, data_files: str, fmt: PublishFormat) -> str:
-    """README.md of the Hub dataset: YAML header (license, tags, configs, features) and a description."""
+def dataset_card(info: dict, pvae: dict, repo_id: str, data_files: str, fmt: PublishFormat) -> str:
+    """README.md of the Hub dataset: YAML header (license, tags, configs, features) and a description,
+    with ``meta/info.json`` in full under "Dataset structure", as LeRobot's own card has it."""
     from datasets import Features
 
-    from pipeline.formats.lerobot import frame_schema
-
-    pvae = info["pvae"]
     frames = info["total_frames"]
     header = {
         "license": "mit",
@@ -114,8 +118,10 @@ egocentric head camera records, for language learning with paired variational au
 - {info['total_episodes']} episodes, {frames} frames at {info['fps']} fps, {info['total_tasks']} distinct descriptions
 - per frame: {frame_columns}
   `observation.state` (5 left-arm joints, {pvae.get('state_units', 'rad')}), `action` ({pvae.get('action_is', '5 commanded joint targets')}){env_line}
-- per episode (`meta/episodes/`): arrangement, action (e.g. PUSH-LEFT-SLOWLY), the canonical
-  description (`verb object speed`) and all 8 alternatives with synonyms, seed
+- per episode: the task (the canonical description, `verb object speed`, in `meta/tasks.parquet`),
+  per-episode statistics (`meta/episodes/`); and, as `pvae.*` columns of every frame, the
+  arrangement, the action (e.g. PUSH-LEFT-SLOWLY), all 8 alternative descriptions with synonyms
+  (`pvae.alternatives`, JSON) and the seed
 - vocabulary (index order): {', '.join(pvae['vocabulary'])}
 
 ## Layout
@@ -124,8 +130,17 @@ LeRobot dataset format {info['codebase_version']} (`meta/info.json`, `meta/stats
 `meta/tasks.parquet`, `meta/episodes/`), frames {'as Parquet in `data/chunk-*/`' if fmt == 'parquet' else 'as Arrow (`save_to_disk`) in `data/`'}.
 
 ```python
+from lerobot.datasets import LeRobotDataset
+dataset = LeRobotDataset("{repo_id}")   # dataset[i]["task"] is the description
 from datasets import load_dataset
 frames = load_dataset("{repo_id}", split="train")
+```
+
+## Dataset structure
+
+[meta/info.json](meta/info.json):
+```json
+{json.dumps(info, indent=4)}
 ```
 
 ## How it was made
@@ -154,9 +169,10 @@ def _provenance(pvae: dict) -> str:
 
 
 def upload_folder(folder: str | Path, repo_id: str, private: bool = False) -> str:
-    """Create the dataset repo if needed and upload ``folder``; returns the commit URL."""
+    """Create the dataset repo if needed, upload ``folder`` and tag it with the codebase version; returns
+    the commit URL. The tag moves to this upload, as ``LeRobotDataset.push_to_hub`` moves it."""
     from huggingface_hub import HfApi, get_token
-    from huggingface_hub.errors import HfHubHTTPError, HFValidationError
+    from huggingface_hub.errors import HfHubHTTPError, HFValidationError, RevisionNotFoundError
 
     _check_repo_id(repo_id)
     if not get_token():
@@ -166,6 +182,11 @@ def upload_folder(folder: str | Path, repo_id: str, private: bool = False) -> st
         api.create_repo(repo_id, repo_type="dataset", private=private, exist_ok=True)
         commit = api.upload_folder(repo_id=repo_id, folder_path=str(folder), repo_type="dataset",
                                    commit_message=f"Upload with pvae {__version__}", ignore_patterns=[MARKER])
+        try:
+            api.delete_tag(repo_id, tag=CODEBASE_VERSION, repo_type="dataset")
+        except RevisionNotFoundError:  # the first upload: no tag yet
+            pass
+        api.create_tag(repo_id, tag=CODEBASE_VERSION, revision=commit.oid, repo_type="dataset")
     except (HfHubHTTPError, HFValidationError, OSError) as err:  # HTTP, bad name, no network
         raise PublishError(f"upload to {repo_id} failed: {err}") from None
     return str(commit.commit_url)

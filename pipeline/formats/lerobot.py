@@ -1,12 +1,20 @@
-"""Write (and locate) a Parquet dataset in the LeRobot v3.0 layout, streamed episode by episode.
+"""Write (and read) a Parquet dataset in the LeRobot v3.0 layout, streamed episode by episode.
 
-Layout (``codebase_version: v3.0``)::
+The files, their schemas and their metadata are those LeRobot 0.6.1 writes itself
+(``LeRobotDataset.create`` + ``save_episode``) for the same features, so LeRobot reads, edits
+(``lerobot-edit-dataset``) and re-publishes the dataset as its own (``docs/dataset.md`` has the
+field-by-field comparison)::
 
-    meta/info.json                              features, counts, path templates, our extras ("pvae")
-    meta/stats.json                             min / max / mean / std / count per feature
-    meta/tasks.parquet                          task_index -> task (the canonical description)
-    meta/episodes/chunk-000/file-000.parquet    one row per episode (length, offsets, metadata)
+    meta/info.json                              features, counts, path templates (LeRobot's DatasetInfo)
+    meta/stats.json                             min / max / mean / std / count / q01..q99 per feature
+    meta/tasks.parquet                          task (the pandas index) -> task_index
+    meta/episodes/chunk-CCC/file-FFF.parquet    one row per episode: length, offsets, stats/<feature>/<stat>
+    meta/pvae.json                              ours: dataset name, words, vocabulary, provenance
     data/chunk-CCC/file-FFF.parquet             one row per frame; a new file past the size limit
+
+Each episode's own facts (arrangement, action, the 8 alternative descriptions, seed, ...) are
+per-frame ``pvae.*`` features, constant within the episode: LeRobot's edit tools keep every
+declared feature, while they rebuild ``meta/episodes`` with their own columns only.
 
 Images are stored inside the frame rows as PNG (the Hugging Face ``Image`` feature), so
 ``datasets`` opens the files as they are. Memory is bounded by one episode, never by the dataset;
@@ -33,18 +41,21 @@ import pyarrow.parquet as pq
 from PIL import Image
 
 from pipeline.config import ConvertConfig
-from pipeline.formats.stats import ImageStats, Moments, stats_json
+from pipeline.formats.stats import ImageHistogram, Stats, StatsAggregate, stats_json, vector_stats
 from pipeline.sim.robot import ARM_JOINTS
 
 CODEBASE_VERSION = "v3.0"
 ROBOT_TYPE = "nico_like_left_arm_sim"
 DATA_PATH = "data/chunk-{chunk_index:03d}/file-{file_index:03d}.parquet"
 EPISODES_PATH = "meta/episodes/chunk-{chunk_index:03d}/file-{file_index:03d}.parquet"
+PVAE_INFO_PATH = "meta/pvae.json"
 IMAGE_KEY = "observation.images.head"
 STATE_KEY = "observation.state"
 ACTION_KEY = "action"
 ENV_KEY = "observation.environment_state"
 INDEX_KEYS = ("timestamp", "frame_index", "episode_index", "index", "task_index")
+EPISODE_PREFIX = "pvae."  # per-frame features that hold an episode's own facts
+JSON_COLUMNS = ("alternatives",)  # episode facts that are lists, stored as JSON text
 OBJECT_POSE_NAMES = [f"{side}_object.{axis}" for side in ("left", "right")
                      for axis in ("x", "y", "z", "qx", "qy", "qz", "qw")]
 
@@ -60,10 +71,10 @@ class DatasetSpec:
     fps: int
     image_shape: tuple[int, int, int] | None = (120, 160, 3)  # None: no camera (an imported corpus)
     environment: bool = True  # object poses per frame
-    extra: dict[str, Any] = field(default_factory=dict)  # more keys for info.json's "pvae" section
+    extra: dict[str, Any] = field(default_factory=dict)  # more keys for meta/pvae.json
 
-    def features(self) -> dict[str, dict[str, Any]]:
-        """``info.json`` features, in column order."""
+    def features(self, episode_facts: dict[str, Any]) -> dict[str, dict[str, Any]]:
+        """``info.json`` features, in column order, for episodes whose metadata looks like ``episode_facts``."""
         scalar = lambda dtype: {"dtype": dtype, "shape": [1], "names": None}  # noqa: E731
         out: dict[str, dict[str, Any]] = {}
         if self.image_shape:
@@ -72,6 +83,9 @@ class DatasetSpec:
         out[ACTION_KEY] = {"dtype": "float32", "shape": [len(ARM_JOINTS)], "names": list(ARM_JOINTS)}
         if self.environment:
             out[ENV_KEY] = {"dtype": "float32", "shape": [len(OBJECT_POSE_NAMES)], "names": OBJECT_POSE_NAMES}
+        for key, value in episode_facts.items():
+            if key != "description":  # the description is the episode's task
+                out[EPISODE_PREFIX + key] = scalar("int64" if isinstance(value, int) else "string")
         out["timestamp"] = scalar("float32")
         for key in INDEX_KEYS[1:]:
             out[key] = scalar("int64")
@@ -85,10 +99,10 @@ class EpisodeRows:
     episode_index: int
     state: np.ndarray  # (T, 5) float32
     action: np.ndarray  # (T, 5) float32
-    metadata: dict[str, Any]  # columns of meta/episodes; "description" is the task
+    metadata: dict[str, Any]  # the episode's facts (ints, strings, the alternatives); "description" is the task
     images: list[bytes] | None = None  # PNG per frame
     environment: np.ndarray | None = None  # (T, 14) float32
-    image_stats: ImageStats = field(default_factory=ImageStats)
+    image_histogram: ImageHistogram = field(default_factory=ImageHistogram)  # of the frames LeRobot samples
     source_bytes: int = 0
 
     @property
@@ -117,7 +131,7 @@ def frame_schema(features: dict[str, dict[str, Any]]) -> pa.Schema:
     for key, feature in features.items():
         if feature["dtype"] == "image":
             hf[key] = ImageFeature()
-        elif feature["shape"] == [1]:
+        elif list(feature["shape"]) == [1]:
             hf[key] = Value(feature["dtype"])
         else:
             hf[key] = List(Value(feature["dtype"]), length=feature["shape"][0])
@@ -131,40 +145,43 @@ def write_dataset(episodes: Iterable[EpisodeRows], out_dir: str | Path, spec: Da
     tmp = out.with_name(out.name + ".tmp")
     shutil.rmtree(tmp, ignore_errors=True)
     (tmp / "meta").mkdir(parents=True)
-    features = spec.features()
-    writer = _DataWriter(tmp, config, frame_schema(features))
-    stats = {key: Moments() for key in features if key != IMAGE_KEY}
-    image_stats = ImageStats()
-    rows_meta: list[dict[str, Any]] = []
+    writer = episodes_writer = None
+    features: dict[str, dict[str, Any]] = {}
+    aggregates: dict[str, StatsAggregate] = {}
     tasks: dict[str, int] = {}
-    source_bytes = 0
+    count = source_bytes = 0
     try:
         for rows in episodes:
-            if rows.episode_index != len(rows_meta):
-                raise ValueError(f"episode {rows.episode_index} arrived as number {len(rows_meta)}; episodes must come in order")
+            if rows.episode_index != count:
+                raise ValueError(f"episode {rows.episode_index} arrived as number {count}; episodes must come in order")
+            if writer is None:
+                features = spec.features(rows.metadata)
+                writer = _DataWriter(tmp, DATA_PATH, config, frame_schema(features))
+                episodes_writer = _EpisodesWriter(tmp, config)
+                aggregates = {key: StatsAggregate() for key in features if features[key]["dtype"] != "string"}
             task_index = tasks.setdefault(rows.metadata["description"], len(tasks))
             start = writer.frames
             columns = frame_columns(rows, task_index, start, spec.fps)
-            chunk, file = writer.write(columns, rows)
-            for key, moments in stats.items():
-                moments.add(columns[key])
-            image_stats.merge(rows.image_stats)
-            rows_meta.append(_episode_row(rows, task_index, start, chunk, file))
+            chunk, file = writer.write(_arrow_columns(columns, rows, features))
+            stats = episode_stats(columns, rows, features)
+            for key, aggregate in aggregates.items():
+                aggregate.add(stats[key])
+            episodes_writer.write(_episode_row(rows, start, chunk, file, stats))
+            count += 1
             source_bytes += rows.source_bytes
             progress and progress(rows.length)
-        writer.close()
-        if not rows_meta:
+        if writer is None:
             raise ValueError("no episodes to write")
-        all_stats = {key: stats_json(m) for key, m in stats.items()}
-        if spec.image_shape:
-            all_stats = {IMAGE_KEY: stats_json(image_stats, image=True), **all_stats}
-        _write_meta(tmp, spec, features, rows_meta, tasks, all_stats, writer, config)
-    except BaseException:
         writer.close()
+        episodes_writer.close()
+        _write_meta(tmp, spec, features, count, tasks, {k: a.stats() for k, a in aggregates.items()}, writer, config)
+    except BaseException:
+        for open_writer in (writer, episodes_writer):
+            open_writer and open_writer.close()
         shutil.rmtree(tmp, ignore_errors=True)
         raise
     replace_dir(tmp, out)
-    return WriteSummary(len(rows_meta), writer.frames, writer.files, out, source_bytes)
+    return WriteSummary(count, writer.frames, writer.files, out, source_bytes)
 
 
 def frame_columns(rows: EpisodeRows, task_index: int, start: int, fps: int) -> dict[str, np.ndarray]:
@@ -174,12 +191,48 @@ def frame_columns(rows: EpisodeRows, task_index: int, start: int, fps: int) -> d
     columns = {STATE_KEY: rows.state, ACTION_KEY: rows.action}
     if rows.environment is not None:
         columns[ENV_KEY] = rows.environment
+    for key, value in rows.metadata.items():
+        if isinstance(value, int):
+            columns[EPISODE_PREFIX + key] = np.full(n, value, np.int64)
     columns.update({
         "timestamp": (frame_index / fps).astype(np.float32), "frame_index": frame_index,
         "episode_index": np.full(n, rows.episode_index, np.int64), "index": np.arange(start, start + n, dtype=np.int64),
         "task_index": np.full(n, task_index, np.int64),
     })
     return columns
+
+
+def episode_stats(columns: dict[str, np.ndarray], rows: EpisodeRows, features: dict[str, dict]) -> dict[str, Stats]:
+    """One episode's statistics of every feature LeRobot keeps statistics for (not the strings)."""
+    stats = {key: vector_stats(values) for key, values in columns.items()}
+    if IMAGE_KEY in features:
+        stats[IMAGE_KEY] = rows.image_histogram.stats()
+    return {key: stats[key] for key in features if features[key]["dtype"] != "string"}
+
+
+def episode_fact_text(key: str, value: Any) -> str:
+    """How a non-integer episode fact is stored in its ``pvae.*`` string column."""
+    if key in JSON_COLUMNS:
+        return json.dumps(list(value))
+    if not isinstance(value, str):
+        raise ValueError(f"episode fact {key!r} is a {type(value).__name__}; expected an int, a string or one of "
+                         f"{', '.join(JSON_COLUMNS)}")
+    return value
+
+
+def _arrow_columns(columns: dict[str, np.ndarray], rows: EpisodeRows, features: dict[str, dict]) -> dict[str, pa.Array]:
+    arrays = {key: _fixed_list(v) if v.ndim == 2 else pa.array(v) for key, v in columns.items()}
+    for key, value in rows.metadata.items():
+        name = EPISODE_PREFIX + key
+        if name in features and name not in arrays:
+            arrays[name] = pa.array([episode_fact_text(key, value)] * rows.length, pa.string())
+    if rows.images is not None:
+        arrays[IMAGE_KEY] = pa.StructArray.from_arrays(
+            [pa.array(rows.images, pa.binary()), pa.nulls(rows.length, pa.string())], names=["bytes", "path"])
+    missing = set(features) - set(arrays)
+    if missing:
+        raise ValueError(f"episode {rows.episode_index} lacks {', '.join(sorted(missing))}, which the first episode has")
+    return arrays
 
 
 def encode_png(image: np.ndarray, level: int = 1) -> bytes:
@@ -211,9 +264,9 @@ def decode_png(data: bytes) -> np.ndarray:
     return np.asarray(Image.open(io.BytesIO(data)).convert("RGB"))
 
 
-def episodes_table_path(root: str | Path) -> Path:
-    """Where a dataset's per-episode metadata lives."""
-    return Path(root) / EPISODES_PATH.format(chunk_index=0, file_index=0)
+def episode_files(root: str | Path) -> list[Path]:
+    """A dataset's per-episode metadata files, in order."""
+    return sorted((Path(root) / "meta" / "episodes").glob("chunk-*/file-*.parquet"))
 
 
 def data_files(root: str | Path) -> list[Path]:
@@ -221,53 +274,93 @@ def data_files(root: str | Path) -> list[Path]:
     return sorted((Path(root) / "data").glob("chunk-*/file-*.parquet"))
 
 
-class _DataWriter:
-    """Appends episodes to ``data/chunk-CCC/file-FFF.parquet``, one row group each, rolling over at the size limit."""
+class _RollingParquet:
+    """Parquet files ``template`` (chunk, file), a new one once the current passes the size limit."""
 
-    def __init__(self, root: Path, config: ConvertConfig, schema: pa.Schema) -> None:
-        self.root, self.config, self.schema = root, config, schema
-        # zstd for the numeric columns; PNG bytes are deflated already, so they are stored as they are.
-        self._compression = {name: "zstd" for name in schema.names if name != IMAGE_KEY}
-        if IMAGE_KEY in schema.names:
-            self._compression.update({f"{IMAGE_KEY}.bytes": "none", f"{IMAGE_KEY}.path": "none"})
-        self.frames = self.files = 0
+    def __init__(self, root: Path, template: str, config: ConvertConfig, **options: Any) -> None:
+        self.root, self.template, self.config, self.options = root, template, config, options
+        self.files = 0
         self._writer: pq.ParquetWriter | None = None
         self._stream = None
-        self._location = (0, 0)
+        self.location = (0, 0)
 
-    def write(self, columns: dict[str, np.ndarray], rows: EpisodeRows) -> tuple[int, int]:
-        """Write one episode; returns the (chunk, file) index it went to."""
+    def next_location(self) -> tuple[int, int]:
+        """The (chunk, file) index that the next ``write`` goes to."""
         if self._writer is not None and self._stream.tell() >= self.config.data_file_size_mb * 1024 * 1024:
-            self._close_file()
+            self.close()
+        return self.location if self._writer is not None else divmod(self.files, self.config.chunks_size)
+
+    def write(self, table: pa.Table) -> tuple[int, int]:
+        """Append ``table`` as one row group; returns the (chunk, file) index it went to."""
+        location = self.next_location()
         if self._writer is None:
-            self._open_file()
-        arrays = {key: _fixed_list(v) if v.ndim == 2 else pa.array(v) for key, v in columns.items()}
-        if rows.images is not None:
-            arrays[IMAGE_KEY] = pa.StructArray.from_arrays(
-                [pa.array(rows.images, pa.binary()), pa.nulls(rows.length, pa.string())], names=["bytes", "path"])
-        table = pa.Table.from_pydict({name: arrays[name] for name in self.schema.names}, schema=self.schema)
-        self._writer.write_table(table, row_group_size=rows.length)
-        self.frames += rows.length
-        return self._location
+            self.location = location
+            path = self.root / self.template.format(chunk_index=location[0], file_index=location[1])
+            path.parent.mkdir(parents=True, exist_ok=True)
+            self._stream = open(path, "wb")
+            self._writer = pq.ParquetWriter(self._stream, table.schema, **self.options)
+            self.files += 1
+        self._writer.write_table(table, row_group_size=table.num_rows)
+        return location
 
-    def _open_file(self) -> None:
-        self._location = divmod(self.files, self.config.chunks_size)
-        chunk, index = self._location
-        path = self.root / DATA_PATH.format(chunk_index=chunk, file_index=index)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        self._stream = open(path, "wb")
-        self._writer = pq.ParquetWriter(self._stream, self.schema, compression=self._compression)
-        self.files += 1
-
-    def _close_file(self) -> None:
+    def close(self) -> None:
+        """Finish the current file."""
         if self._writer is not None:
             self._writer.close()
             self._stream.close()
             self._writer = self._stream = None
 
+
+class _DataWriter(_RollingParquet):
+    """Appends episodes to ``data/chunk-CCC/file-FFF.parquet``, one row group each."""
+
+    def __init__(self, root: Path, template: str, config: ConvertConfig, schema: pa.Schema) -> None:
+        # zstd for the numeric columns; PNG bytes are deflated already, so they are stored as they are.
+        compression = {name: "zstd" for name in schema.names if name != IMAGE_KEY}
+        if IMAGE_KEY in schema.names:
+            compression.update({f"{IMAGE_KEY}.bytes": "none", f"{IMAGE_KEY}.path": "none"})
+        super().__init__(root, template, config, compression=compression)
+        self.schema = schema
+        self.frames = 0
+
+    def write(self, arrays: dict[str, pa.Array]) -> tuple[int, int]:
+        """Write one episode's columns; returns the (chunk, file) index it went to."""
+        table = pa.Table.from_pydict({name: arrays[name] for name in self.schema.names}, schema=self.schema)
+        location = super().write(table)
+        self.frames += table.num_rows
+        return location
+
+
+class _EpisodesWriter(_RollingParquet):
+    """``meta/episodes`` rows, buffered and written a row group of ``BUFFER`` episodes at a time (as LeRobot does)."""
+
+    BUFFER = 1000
+
+    def __init__(self, root: Path, config: ConvertConfig) -> None:
+        super().__init__(root, EPISODES_PATH, config, compression="snappy")  # LeRobot's codec for metadata
+        self._rows: list[dict[str, Any]] = []
+        self._schema: pa.Schema | None = None
+
+    def write(self, row: dict[str, Any]) -> None:
+        """Add one episode's row."""
+        self._rows.append(row)
+        if len(self._rows) == self.BUFFER:
+            self._flush()
+
+    def _flush(self) -> None:
+        if not self._rows:
+            return
+        chunk, file = self.next_location()
+        rows = [{**row, "meta/episodes/chunk_index": chunk, "meta/episodes/file_index": file} for row in self._rows]
+        table = pa.Table.from_pylist(rows, schema=self._schema)
+        self._schema = table.schema
+        self._rows = []
+        super().write(table)
+
     def close(self) -> None:
-        """Finish the current file."""
-        self._close_file()
+        """Write what is buffered and finish the file."""
+        self._flush()
+        super().close()
 
 
 def _fixed_list(values: np.ndarray) -> pa.FixedSizeListArray:
@@ -275,47 +368,101 @@ def _fixed_list(values: np.ndarray) -> pa.FixedSizeListArray:
                                              values.shape[1])
 
 
-def _episode_row(rows: EpisodeRows, task_index: int, start: int, chunk: int, file: int) -> dict[str, Any]:
-    return {
+def _episode_row(rows: EpisodeRows, start: int, chunk: int, file: int, stats: dict[str, Stats]) -> dict[str, Any]:
+    """LeRobot's columns of ``meta/episodes``, in its order (without the ``meta/episodes/*`` location)."""
+    row = {
         "episode_index": rows.episode_index, "tasks": [rows.metadata["description"]], "length": rows.length,
         "data/chunk_index": chunk, "data/file_index": file,
         "dataset_from_index": start, "dataset_to_index": start + rows.length,
-        "meta/episodes/chunk_index": 0, "meta/episodes/file_index": 0,
-        "task_index": task_index, **rows.metadata,
     }
+    for key, feature_stats in stats.items():
+        row.update({f"stats/{key}/{name}": value for name, value in stats_json(feature_stats).items()})
+    return row
 
 
-def _write_meta(root: Path, spec: DatasetSpec, features: dict, episodes: list[dict[str, Any]], tasks: dict[str, int],
-                stats: dict[str, Any], writer: _DataWriter, config: ConvertConfig) -> None:
+def _write_meta(root: Path, spec: DatasetSpec, features: dict, episodes: int, tasks: dict[str, int],
+                stats: dict[str, Stats], writer: _DataWriter, config: ConvertConfig) -> None:
+    import pandas as pd  # LeRobot reads the task text from the pandas index of tasks.parquet
+
     meta = root / "meta"
-    tasks_table = pa.table({"task_index": pa.array(list(tasks.values()), pa.int64()),
-                            "task": pa.array(list(tasks), pa.string())})
-    pq.write_table(tasks_table, meta / "tasks.parquet", compression="zstd")
-    episodes_table_path(root).parent.mkdir(parents=True)
-    pq.write_table(pa.Table.from_pylist(episodes), episodes_table_path(root), compression="zstd")
-    _write_json(meta / "stats.json", stats)
-    info = {
+    pd.DataFrame({"task_index": list(tasks.values())}, index=pd.Index(list(tasks), name="task")).to_parquet(
+        meta / "tasks.parquet")
+    _write_json(meta / "stats.json", {key: stats_json(value) for key, value in stats.items()})
+    size = config.data_file_size_mb
+    info = {  # LeRobot's DatasetInfo, field by field
         "codebase_version": CODEBASE_VERSION,
-        "robot_type": ROBOT_TYPE,
-        "total_episodes": len(episodes),
+        "fps": spec.fps,
+        "features": features,
+        "total_episodes": episodes,
         "total_frames": writer.frames,
         "total_tasks": len(tasks),
         "chunks_size": config.chunks_size,
-        "data_files_size_in_mb": config.data_file_size_mb,
+        "data_files_size_in_mb": int(size) if float(size).is_integer() else size,
         "video_files_size_in_mb": 200,
-        "fps": spec.fps,
-        "splits": {"train": f"0:{len(episodes)}"},
         "data_path": DATA_PATH,
         "video_path": None,
-        "features": features,
-        "pvae": {"dataset": spec.name, "named_by": spec.named_by, "objects": spec.objects,
-                 "vocabulary": spec.vocabulary, "data_files": writer.files, **spec.extra},
+        "robot_type": ROBOT_TYPE,
+        "splits": {"train": f"0:{episodes}"},
     }
     _write_json(meta / "info.json", info)
+    _write_json(root / PVAE_INFO_PATH, {"dataset": spec.name, "named_by": spec.named_by, "objects": spec.objects,
+                                        "vocabulary": spec.vocabulary, "data_files": writer.files, **spec.extra})
 
 
 def _write_json(path: Path, data: Any) -> None:
-    path.write_text(json.dumps(data, indent=2) + "\n")
+    path.write_text(json.dumps(data, indent=4) + "\n")
+
+
+def read_info(root: str | Path) -> dict[str, Any]:
+    """``meta/info.json`` of the dataset at ``root`` (FileNotFoundError / JSONDecodeError as they come)."""
+    return json.loads((Path(root) / "meta" / "info.json").read_text())
+
+
+def read_pvae_info(root: str | Path) -> dict[str, Any]:
+    """Our own ``meta/pvae.json`` (dataset, vocabulary, provenance) of the dataset at ``root``."""
+    return json.loads((Path(root) / PVAE_INFO_PATH).read_text())
+
+
+class DatasetReadError(ValueError):
+    """A file of the dataset cannot be read; the message names it."""
+
+    def __init__(self, path: Path, reason: str) -> None:
+        super().__init__(f"{path}: {reason}")
+        self.path, self.reason = path, reason
+
+
+def _read_table(path: Path, columns: list[str] | Callable[[list[str]], list[str]]) -> pa.Table:
+    """``columns`` of the Parquet file ``path`` (or those a function of its column names picks)."""
+    try:
+        names = columns if isinstance(columns, list) else columns(pq.read_schema(path).names)
+        return pq.read_table(path, columns=names)
+    except (OSError, pa.ArrowException) as err:
+        raise DatasetReadError(path, f"cannot be read ({err})") from None
+
+
+def read_episodes(root: str | Path) -> list[dict[str, Any]]:
+    """One dict per episode, in episode order: LeRobot's columns (``length``, ``dataset_from_index``, ...),
+    ``description`` (its task) and its own facts from the ``pvae.*`` frame columns (``alternatives`` as a list)."""
+    root = Path(root)
+    columns = ["episode_index", "tasks", "length", "data/chunk_index", "data/file_index", "dataset_from_index",
+               "dataset_to_index"]
+    if not episode_files(root):
+        raise DatasetReadError(root / "meta" / "episodes", "no episode files")
+    rows = pa.concat_tables([_read_table(path, columns) for path in episode_files(root)]).to_pylist()
+    facts: dict[int, dict[str, Any]] = {}
+    for path in data_files(root):
+        table = _read_table(path, lambda names: ["episode_index", *(n for n in names if n.startswith(EPISODE_PREFIX))])
+        _, first = np.unique(table["episode_index"].to_numpy(), return_index=True)
+        for fact in table.take(pa.array(first)).to_pylist():
+            facts[fact.pop("episode_index")] = {key.removeprefix(EPISODE_PREFIX): value for key, value in fact.items()}
+    out = []
+    for row in sorted(rows, key=lambda r: r["episode_index"]):
+        fact = facts.get(row["episode_index"], {})
+        for key in JSON_COLUMNS:
+            if key in fact:
+                fact[key] = json.loads(fact[key])
+        out.append({**row, "description": row["tasks"][0], **fact})
+    return out
 
 
 def replace_dir(tmp: Path, out: Path) -> None:

@@ -1,4 +1,13 @@
-"""Mergeable feature statistics (min, max, mean, std, count), shared by the converter and validator."""
+"""Feature statistics as LeRobot v3.0 keeps them, shared by the converter and the validator.
+
+Each episode gets ``min / max / mean / std / count / q01 / q10 / q50 / q90 / q99`` per feature
+(the ``stats/<feature>/<stat>`` columns of ``meta/episodes``); ``meta/stats.json`` is their
+aggregate, by the rule LeRobot's own writer and edit tools apply (``aggregate_stats``): min of
+mins, max of maxes, count-weighted mean, pooled variance, count-weighted mean of each quantile.
+Per-episode quantiles are exact (linear interpolation, as ``np.quantile``); LeRobot estimates
+them from a 5,000-bin histogram. The aggregate is streamed: memory does not grow with the
+number of episodes.
+"""
 
 from __future__ import annotations
 
@@ -8,80 +17,99 @@ from typing import Any
 import numpy as np
 from PIL import Image
 
+QUANTILES = (0.01, 0.10, 0.50, 0.90, 0.99)
+QUANTILE_KEYS = tuple(f"q{round(q * 100):02d}" for q in QUANTILES)
+STAT_KEYS = ("min", "max", "mean", "std", "count", *QUANTILE_KEYS)
+IMAGE_STATS_SHAPE = (3, 1, 1)  # per channel, as LeRobot stores image statistics
 
-@dataclass
-class Moments:
-    """Running moments of vector samples (N, D), merged in a fixed order so results are reproducible."""
+Stats = dict[str, np.ndarray]
 
-    total: np.ndarray | None = None
-    squares: np.ndarray | None = None
-    low: np.ndarray | None = None
-    high: np.ndarray | None = None
-    samples: int = 0
-    frames: int = 0
 
-    def add(self, values: np.ndarray, frames: int | None = None) -> None:
-        """Add samples ``values`` (N, D) that came from ``frames`` frames (default N)."""
-        v = np.asarray(values, np.float64).reshape(len(values), -1)
-        self._merge(v.sum(0), np.square(v).sum(0), v.min(0), v.max(0), len(v), len(v) if frames is None else frames)
+def vector_stats(values: np.ndarray) -> Stats:
+    """One episode's statistics of a numeric feature: ``values`` (T,) or (T, D) -> arrays of (1,) or (D,)."""
+    v = np.asarray(values, np.float64).reshape(len(values), -1)
+    out = {"min": v.min(0), "max": v.max(0), "mean": v.mean(0), "std": v.std(0), "count": np.array([len(v)])}
+    out.update(zip(QUANTILE_KEYS, np.quantile(v, QUANTILES, axis=0), strict=True))
+    return out
 
-    def merge(self, other: Moments) -> None:
-        """Add everything ``other`` has seen."""
-        if other.samples:
-            self._merge(other.total, other.squares, other.low, other.high, other.samples, other.frames)
 
-    def _merge(self, total, squares, low, high, samples: int, frames: int) -> None:
-        if self.total is None:
-            self.total, self.squares, self.low, self.high = total, squares, low, high
-        else:
-            self.total = self.total + total
-            self.squares = self.squares + squares
-            self.low = np.minimum(self.low, low)
-            self.high = np.maximum(self.high, high)
-        self.samples += samples
-        self.frames += frames
-
-    def summary(self) -> dict[str, np.ndarray]:
-        """min / max / mean / std (population) of all samples."""
-        mean = self.total / self.samples
-        std = np.sqrt(np.maximum(self.squares / self.samples - mean**2, 0.0))
-        return {"min": self.low, "max": self.high, "mean": mean, "std": std}
+def sample_indices(length: int) -> list[int]:
+    """The frames of an episode whose images LeRobot's writer samples for statistics (all, up to 100)."""
+    count = length if length < 100 else max(100, min(int(length**0.75), 10_000))
+    return np.round(np.linspace(0, length - 1, count)).astype(int).tolist()
 
 
 @dataclass
-class ImageStats:
-    """Exact per-channel statistics of uint8 RGB frames (values scaled to [0, 1]) from histograms."""
+class ImageHistogram:
+    """Exact per-channel counts of the 256 levels of uint8 RGB frames."""
 
-    histogram: np.ndarray = field(default_factory=lambda: np.zeros((3, 256), np.int64))
+    counts: np.ndarray = field(default_factory=lambda: np.zeros((3, 256), np.int64))
     frames: int = 0
 
     def add(self, images: np.ndarray) -> None:
         """Add frames (T, H, W, 3) or one frame (H, W, 3), uint8."""
         frames = images.reshape(-1, *images.shape[-3:])
         for frame in frames:  # pillow's C histogram: exact, and far faster than numpy's bincount here
-            self.histogram += np.asarray(Image.fromarray(frame).histogram(), np.int64).reshape(3, 256)
+            self.counts += np.asarray(Image.fromarray(frame).histogram(), np.int64).reshape(3, 256)
         self.frames += len(frames)
 
-    def merge(self, other: ImageStats) -> None:
-        """Add everything ``other`` has seen."""
-        self.histogram += other.histogram
-        self.frames += other.frames
-
-    def summary(self) -> dict[str, np.ndarray]:
-        """min / max / mean / std per channel, in [0, 1]."""
+    def stats(self) -> Stats:
+        """Statistics per channel in [0, 1], shaped (3, 1, 1); ``count`` is the number of frames."""
         levels = np.arange(256) / 255.0
-        counts = self.histogram.sum(1)
-        mean = (self.histogram * levels).sum(1) / counts
-        std = np.sqrt(np.maximum((self.histogram * levels**2).sum(1) / counts - mean**2, 0.0))
-        present = self.histogram > 0
-        low = np.array([levels[row].min() for row in present])
-        high = np.array([levels[row].max() for row in present])
-        return {"min": low, "max": high, "mean": mean, "std": std}
+        pixels = self.counts.sum(1)
+        mean = (self.counts * levels).sum(1) / pixels
+        std = np.sqrt(np.maximum((self.counts * levels**2).sum(1) / pixels - mean**2, 0.0))
+        present = self.counts > 0
+        out = {"min": np.array([levels[row].min() for row in present]),
+               "max": np.array([levels[row].max() for row in present]), "mean": mean, "std": std}
+        quantiles = np.array([[_histogram_quantile(row, q) for q in QUANTILES] for row in self.counts]) / 255.0
+        out.update({key: quantiles[:, i] for i, key in enumerate(QUANTILE_KEYS)})
+        out = {key: value.reshape(IMAGE_STATS_SHAPE) for key, value in out.items()}
+        out["count"] = np.array([self.frames])
+        return out
 
 
-def stats_json(entry: Moments | ImageStats, image: bool = False) -> dict[str, Any]:
-    """One feature's ``stats.json`` entry (images per channel shaped (3, 1, 1), as in LeRobot)."""
-    shape = (3, 1, 1) if image else (-1,)
-    out = {k: np.round(v, 9).reshape(shape).tolist() for k, v in entry.summary().items()}
-    out["count"] = [int(entry.frames)]
-    return out
+def _histogram_quantile(counts: np.ndarray, q: float) -> float:
+    """``np.quantile(values, q)`` (linear) of the values that ``counts`` (per level) describes."""
+    cumulative = np.cumsum(counts)
+    position = q * (cumulative[-1] - 1)
+    below = int(np.floor(position))
+    low = np.searchsorted(cumulative, below, side="right")
+    high = np.searchsorted(cumulative, min(below + 1, cumulative[-1] - 1), side="right")
+    return float(low + (position - below) * (high - low))
+
+
+@dataclass
+class StatsAggregate:
+    """LeRobot's ``aggregate_feature_stats`` over episodes, streamed: running weighted sums only."""
+
+    count: np.ndarray | None = None
+    low: np.ndarray | None = None
+    high: np.ndarray | None = None
+    sums: dict[str, np.ndarray] = field(default_factory=dict)  # count-weighted mean, mean of squares, quantiles
+
+    def add(self, stats: Stats) -> None:
+        """Add one episode's statistics of this feature."""
+        c = stats["count"].astype(np.float64).reshape(-1, *([1] * (stats["mean"].ndim - 1)))
+        weighted = {"mean": stats["mean"] * c, "squares": (stats["std"] ** 2 + stats["mean"] ** 2) * c,
+                    **{key: stats[key] * c for key in QUANTILE_KEYS}}
+        if self.count is None:
+            self.count, self.low, self.high, self.sums = stats["count"].copy(), stats["min"], stats["max"], weighted
+            return
+        self.count = self.count + stats["count"]
+        self.low, self.high = np.minimum(self.low, stats["min"]), np.maximum(self.high, stats["max"])
+        self.sums = {key: self.sums[key] + value for key, value in weighted.items()}
+
+    def stats(self) -> Stats:
+        """The dataset's statistics of this feature."""
+        total = self.count.astype(np.float64).reshape(-1, *([1] * (self.sums["mean"].ndim - 1)))
+        mean = self.sums["mean"] / total
+        out = {"min": self.low, "max": self.high, "mean": mean,
+               "std": np.sqrt(np.maximum(self.sums["squares"] / total - mean**2, 0.0)), "count": self.count}
+        out.update({key: self.sums[key] / total for key in QUANTILE_KEYS})
+        return {key: out[key] for key in STAT_KEYS}
+
+
+def stats_json(stats: Stats) -> dict[str, Any]:
+    """One feature's statistics as JSON lists (``stats.json`` and the ``meta/episodes`` columns)."""
+    return {key: np.asarray(stats[key]).tolist() for key in STAT_KEYS}

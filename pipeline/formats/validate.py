@@ -1,9 +1,13 @@
-"""Check a converted LeRobot dataset against the MCAP manifest it was made from.
+"""Check a converted LeRobot dataset, and that it matches the MCAP manifest it was made from.
 
-Checks: the layout and ``info.json``; every data file's schema; episode and frame counts against
-the manifest; index continuity (``index``, ``frame_index``, ``episode_index``, episode offsets,
-timestamps); that every image decodes to the declared shape; and ``stats.json`` against
-statistics recomputed from the data. Data files are read one row group at a time.
+Checks: the layout, ``info.json`` and our ``meta/pvae.json``; every data file's schema; episode
+and frame counts against the manifest; index continuity (``index``, ``frame_index``,
+``episode_index``, episode offsets, timestamps); that every image decodes to the declared shape;
+what LeRobot needs of a language dataset (the task text as the index of ``meta/tasks.parquet``,
+every frame's ``task_index`` naming its episode's task, per-episode ``stats/<feature>/<stat>``
+columns with quantiles); the per-episode statistics against statistics recomputed from the frames,
+and ``stats.json`` against their aggregate. Data files are read one row group at a time; memory
+holds one episode.
 """
 
 from __future__ import annotations
@@ -19,13 +23,20 @@ import pyarrow.parquet as pq
 from pipeline.formats.convert import load_manifest
 from pipeline.formats.lerobot import (
     CODEBASE_VERSION,
+    EPISODE_PREFIX,
     IMAGE_KEY,
+    PVAE_INFO_PATH,
+    DatasetReadError,
     data_files,
     decode_png,
-    episodes_table_path,
+    episode_files,
     frame_schema,
+    read_episodes,
 )
-from pipeline.formats.stats import ImageStats, Moments
+from pipeline.formats.stats import STAT_KEYS, ImageHistogram, Stats, StatsAggregate, sample_indices, vector_stats
+
+EPISODE_COLUMNS = ("episode_index", "tasks", "length", "data/chunk_index", "data/file_index", "dataset_from_index",
+                   "dataset_to_index", "meta/episodes/chunk_index", "meta/episodes/file_index")
 
 
 class _Problems(list):
@@ -46,32 +57,34 @@ def validate_dataset(root: str | Path, raw_dir: str | Path | None = None, limit:
     problems = _Problems(limit)
     info = _read_json(root / "meta" / "info.json", problems)
     stats = _read_json(root / "meta" / "stats.json", problems)
+    pvae = _read_json(root / PVAE_INFO_PATH, problems)
     if info is None or stats is None:
         return problems
     if info.get("codebase_version") != CODEBASE_VERSION:
         problems.append(f"meta/info.json: codebase_version is {info.get('codebase_version')!r}, expected {CODEBASE_VERSION!r}")
-    raw = Path(raw_dir) if raw_dir else _source(root, info.get("pvae", {}).get("source", ""))
+    pvae = pvae or {}
     manifest = None
-    if not info.get("pvae", {}).get("imported_corpus"):  # an imported corpus has no MCAP manifest
+    if pvae and not pvae.get("imported_corpus"):  # an imported corpus has no MCAP manifest
         try:
-            manifest = load_manifest(raw)
+            manifest = load_manifest(Path(raw_dir) if raw_dir else _source(root, pvae.get("source", "")))
         except Exception as err:  # reported, not raised: validation lists what it finds
             problems.append(f"manifest: {err}")
-    episodes = _read_episodes(root, problems)
-    if episodes is None:
-        return problems
     try:
-        _check_counts(info, episodes, manifest, problems)
-        recomputed = _check_frames(root, info, episodes, problems)
+        episodes = _read_episodes(root, info, problems)
+        if episodes is None:
+            return problems
+        tasks = _check_tasks(root, episodes, problems)
+        _check_counts(info, pvae, episodes, manifest, problems)
+        recomputed = _check_frames(root, info, episodes, tasks, problems)
         if recomputed is not None and not problems.full:
-            _check_stats(stats, recomputed, problems)
+            _check_stats(stats, episodes, recomputed, problems)
     except KeyError as err:  # a file that parses but lacks a field the layout requires
         problems.append(f"a required key is missing from the metadata: {err}")
     return list(problems)
 
 
 def _source(root: Path, source: str) -> Path:
-    """The MCAP folder recorded in info.json: as given, or relative to the project the dataset is in
+    """The MCAP folder recorded in meta/pvae.json: as given, or relative to the project the dataset is in
     (``<project>/data/lerobot/<name>`` and ``<project>/data/raw/<name>``)."""
     path = Path(source)
     if path.is_absolute() or (path / "manifest.json").exists():
@@ -90,16 +103,59 @@ def _read_json(path: Path, problems: _Problems) -> dict[str, Any] | None:
     return None
 
 
-def _read_episodes(root: Path, problems: _Problems) -> list[dict[str, Any]] | None:
-    path = episodes_table_path(root)
+def _read_episodes(root: Path, info: dict, problems: _Problems) -> list[dict[str, Any]] | None:
+    """Episode rows: LeRobot's columns, the stats columns as arrays, and our facts from the frames."""
+    files = episode_files(root)
+    if not files:
+        problems.append("meta/episodes/: no episode files")
+        return None
     try:
-        return pq.read_table(path).to_pylist()
+        table = pa.concat_tables([pq.read_table(path) for path in files])
+    except (OSError, pa.ArrowException) as err:
+        problems.append(f"meta/episodes: cannot be read ({err})")
+        return None
+    try:
+        episodes = read_episodes(root)
+    except DatasetReadError as err:
+        problems.append(f"{err.path.relative_to(root)}: {err.reason}")
+        return None
+    missing = [c for c in EPISODE_COLUMNS if c not in table.column_names]
+    wanted = [f"stats/{key}/{stat}" for key, feature in info["features"].items() if feature["dtype"] != "string"
+              for stat in STAT_KEYS]
+    missing += [c for c in wanted if c not in table.column_names]
+    if missing:
+        problems.append(f"meta/episodes: no column {', '.join(missing[:4])}{' ...' if len(missing) > 4 else ''} "
+                        f"({len(missing)} missing; LeRobot needs every feature's per-episode statistics)")
+        return None
+    stored = {row["episode_index"]: row for row in table.select(["episode_index", *wanted]).to_pylist()}
+    for episode in episodes:
+        episode["stats"] = {c: np.asarray(stored[episode["episode_index"]][c], np.float64) for c in wanted}
+    return episodes
+
+
+def _check_tasks(root: Path, episodes: list[dict], problems: _Problems) -> dict[str, int]:
+    """task -> task_index of meta/tasks.parquet, with the task text as its pandas index as LeRobot reads it."""
+    path = root / "meta" / "tasks.parquet"
+    try:
+        table = pq.read_table(path)
     except (OSError, pa.ArrowException) as err:
         problems.append(f"{path}: cannot be read ({err})")
-        return None
+        return {}
+    pandas = json.loads((table.schema.metadata or {}).get(b"pandas", b"{}"))
+    if pandas.get("index_columns") != ["task"] or "task" not in table.column_names:
+        problems.append("meta/tasks.parquet: the task text is not its pandas index 'task' (LeRobot would read "
+                        "integers as the tasks)")
+        return {}
+    tasks = dict(zip(table["task"].to_pylist(), table["task_index"].to_pylist(), strict=True))
+    if sorted(tasks.values()) != list(range(len(tasks))):
+        problems.append("meta/tasks.parquet: task_index is not 0, 1, 2, ... once each")
+    unknown = sorted({e["description"] for e in episodes} - set(tasks))
+    if unknown:
+        problems.append(f"meta/tasks.parquet: lacks the task {unknown[0]!r} of an episode")
+    return tasks
 
 
-def _check_counts(info: dict, episodes: list[dict], manifest: dict | None, problems: _Problems) -> None:
+def _check_counts(info: dict, pvae: dict, episodes: list[dict], manifest: dict | None, problems: _Problems) -> None:
     lengths = [e["length"] for e in episodes]
     if [e["episode_index"] for e in episodes] != list(range(len(episodes))):
         problems.append("meta/episodes: episode_index is not 0, 1, 2, ...")
@@ -117,21 +173,50 @@ def _check_counts(info: dict, episodes: list[dict], manifest: dict | None, probl
         return
     # A conversion of the first N episodes (``--limit``) is checked against those N.
     wanted = manifest["episodes"][: info["total_episodes"]] if info["total_episodes"] < manifest["num_episodes"] \
-        and info.get("pvae", {}).get("manifest_episodes") == manifest["num_episodes"] else manifest["episodes"]
+        and pvae.get("manifest_episodes") == manifest["num_episodes"] else manifest["episodes"]
     if len(wanted) != len(episodes):
         problems.append(f"episodes: {len(episodes)} in the dataset, {len(wanted)} in the manifest")
     manifest_frames = sum(m["num_frames"] for m in wanted)
     if manifest_frames != info["total_frames"]:
         problems.append(f"frames: {info['total_frames']} in the dataset, {manifest_frames} in the manifest")
     for e, m in zip(episodes, wanted, strict=False):
-        if e["length"] != m["num_frames"] or e["description"] != m["description"] or e["action"] != m["action"]:
-            problems.append(f"episode {e['episode_index']}: {e['length']} frames '{e['description']}' ({e['action']}), "
-                            f"manifest has {m['num_frames']} frames '{m['description']}' ({m['action']})")
+        if e["length"] != m["num_frames"] or e["description"] != m["description"] or e.get("action") != m["action"]:
+            problems.append(f"episode {e['episode_index']}: {e['length']} frames '{e['description']}' "
+                            f"({e.get('action')}), manifest has {m['num_frames']} frames '{m['description']}' ({m['action']})")
             break
 
 
-def _check_frames(root: Path, info: dict, episodes: list[dict], problems: _Problems) -> dict | None:
-    """Walk every data file row group by row group; returns recomputed statistics."""
+class _EpisodeFrames:
+    """The frames of the episode being read (an episode may span row groups), and its statistics once complete."""
+
+    def __init__(self, info: dict, episode: dict) -> None:
+        self.episode = episode
+        self.columns: dict[str, list[np.ndarray]] = {}
+        self.histogram = ImageHistogram() if IMAGE_KEY in info["features"] else None
+        self.sampled = set(sample_indices(episode["length"]))
+        self.keys = [k for k, f in info["features"].items() if f["dtype"] not in ("string", "image")]
+
+    def add(self, batch: pa.Table, images: list[np.ndarray], frame_index: np.ndarray) -> None:
+        for key in self.keys:
+            column = batch[key].combine_chunks()
+            n = batch.num_rows
+            values = column.flatten().to_numpy().reshape(n, -1) if pa.types.is_fixed_size_list(column.type) else column.to_numpy()
+            self.columns.setdefault(key, []).append(values)
+        if self.histogram is not None:
+            for image, f in zip(images, frame_index, strict=True):
+                if int(f) in self.sampled:
+                    self.histogram.add(image)
+
+    def stats(self) -> dict[str, Stats]:
+        out = {key: vector_stats(np.concatenate(parts)) for key, parts in self.columns.items()}
+        if self.histogram is not None:
+            out[IMAGE_KEY] = self.histogram.stats()
+        return out
+
+
+def _check_frames(root: Path, info: dict, episodes: list[dict], tasks: dict[str, int],
+                  problems: _Problems) -> dict[int, dict[str, Stats]] | None:
+    """Walk every data file row group by row group; returns each episode's statistics recomputed."""
     features = info["features"]
     expected_schema = frame_schema(features)
     files = data_files(root)
@@ -139,13 +224,8 @@ def _check_frames(root: Path, info: dict, episodes: list[dict], problems: _Probl
         problems.append("data/: no data files")
         return None
     shape = tuple(features[IMAGE_KEY]["shape"][:2]) if IMAGE_KEY in features else None
-    fps = info["fps"]
     by_index = {e["episode_index"]: e for e in episodes}
-    acc: dict[str, Moments | ImageStats] = {key: Moments() for key in features if key != IMAGE_KEY}
-    if shape:
-        acc[IMAGE_KEY] = ImageStats()
-    every = info.get("pvae", {}).get("image_stats_every", 1)  # the frames the converter's image stats sample
-    index = 0
+    walk = _Walk(info, by_index, tasks, shape, problems)
     for path in files:
         name = path.relative_to(root)
         try:
@@ -162,62 +242,118 @@ def _check_frames(root: Path, info: dict, episodes: list[dict], problems: _Probl
             except (OSError, pa.ArrowException) as err:
                 problems.append(f"{name}: row group {group} cannot be read ({err})")
                 return None
-            index = _check_batch(name, batch, index, by_index, fps, shape, every, acc, problems)
+            walk.batch(name, batch)
             if problems.full:
                 return None
-    if index != info["total_frames"]:
-        problems.append(f"data/: {index} frames, info.json says {info['total_frames']}")
-    return acc
+    walk.finish()
+    if walk.index != info["total_frames"]:
+        problems.append(f"data/: {walk.index} frames, info.json says {info['total_frames']}")
+    return walk.recomputed
 
 
-def _check_batch(name, batch: pa.Table, start: int, episodes: dict, fps: int, shape: tuple[int, int] | None,
-                 every: int, acc: dict, problems: _Problems) -> int:
-    columns = {key: batch[key].to_numpy() for key in ("index", "frame_index", "episode_index", "task_index", "timestamp")}
-    n = batch.num_rows
-    if not np.array_equal(columns["index"], np.arange(start, start + n)):
-        problems.append(f"{name}: index is not continuous after {start} (a frame is missing or repeated)")
-    for episode_index in np.unique(columns["episode_index"]):
-        meta = episodes.get(int(episode_index))
-        rows = columns["episode_index"] == episode_index
+class _Walk:
+    """State of the walk over the frames: the next expected ``index`` and the episode being read."""
+
+    def __init__(self, info: dict, episodes: dict[int, dict], tasks: dict[str, int], shape: tuple[int, int] | None,
+                 problems: _Problems) -> None:
+        self.info, self.episodes, self.tasks, self.shape, self.problems = info, episodes, tasks, shape, problems
+        self.facts = [k for k in info["features"] if k.startswith(EPISODE_PREFIX)]
+        self.index = 0
+        self.current: _EpisodeFrames | None = None
+        self.recomputed: dict[int, dict[str, Stats]] = {}
+
+    def batch(self, name: Path, batch: pa.Table) -> None:
+        columns = {key: batch[key].to_numpy() for key in ("index", "frame_index", "episode_index", "task_index", "timestamp")}
+        n = batch.num_rows
+        if not np.array_equal(columns["index"], np.arange(self.index, self.index + n)):
+            self.problems.append(f"{name}: index is not continuous after {self.index} (a frame is missing or repeated)")
+        images = self._images(name, batch, columns["index"])
+        in_batch = list(dict.fromkeys(columns["episode_index"].tolist()))
+        if len(in_batch) == 1:  # one row group per episode, as the converter writes them
+            self._episode_rows(name, in_batch[0], batch, columns, images)
+        else:  # a file of LeRobot's own tools may hold several episodes in one row group
+            for episode_index in in_batch:
+                rows = columns["episode_index"] == episode_index
+                self._episode_rows(name, episode_index, batch.filter(pa.array(rows)),
+                                   {k: v[rows] for k, v in columns.items()}, [images[i] for i in np.flatnonzero(rows)])
+        self.index += n
+
+    def _episode_rows(self, name: Path, episode_index: int, batch: pa.Table, columns: dict[str, np.ndarray],
+                      images: list[np.ndarray]) -> None:
+        meta = self.episodes.get(episode_index)
         if meta is None:
-            problems.append(f"{name}: frames of episode {episode_index}, which meta/episodes does not list")
-            continue
-        frame_index = columns["frame_index"][rows]
-        first = columns["index"][rows][0] - meta["dataset_from_index"]
-        if not np.array_equal(frame_index, np.arange(first, first + rows.sum())):
-            problems.append(f"{name}: episode {episode_index} frame_index is not continuous")
-        if not np.allclose(columns["timestamp"][rows], frame_index / fps, atol=1e-5):
-            problems.append(f"{name}: episode {episode_index} timestamps are not frame_index / fps")
-        if np.any(columns["task_index"][rows] != meta["task_index"]):
-            problems.append(f"{name}: episode {episode_index} task_index differs from meta/episodes")
-    for key in (k for k in acc if k != IMAGE_KEY):
-        column = batch[key].combine_chunks()
-        values = column.flatten().to_numpy().reshape(n, -1) if pa.types.is_fixed_size_list(column.type) else column.to_numpy()
-        acc[key].add(values)
-    if shape is None:
-        return start + n
-    for i, cell in enumerate(batch[IMAGE_KEY].to_pylist()):
-        try:
-            image = decode_png(cell["bytes"])
-        except Exception as err:  # any decoder failure is a problem to report
-            problems.append(f"{name}: image of frame {start + i} does not decode ({err})")
-            continue
-        if image.shape != (*shape, 3):
-            problems.append(f"{name}: image of frame {start + i} is {image.shape}, expected {(*shape, 3)}")
-            continue
-        if columns["frame_index"][i] % every == 0:  # the frames the converter's image stats sample
-            acc[IMAGE_KEY].add(image)
-    return start + n
+            self.problems.append(f"{name}: frames of episode {episode_index}, which meta/episodes does not list")
+            return
+        if self.current is None or self.current.episode is not meta:
+            self.finish()
+            self.current = _EpisodeFrames(self.info, meta)
+        frame_index = columns["frame_index"]
+        first = columns["index"][0] - meta["dataset_from_index"]
+        if not np.array_equal(frame_index, np.arange(first, first + len(frame_index))):
+            self.problems.append(f"{name}: episode {episode_index} frame_index is not continuous")
+        if not np.allclose(columns["timestamp"], frame_index / self.info["fps"], atol=1e-5):
+            self.problems.append(f"{name}: episode {episode_index} timestamps are not frame_index / fps")
+        if self.tasks and np.any(columns["task_index"] != self.tasks.get(meta["description"], -1)):
+            self.problems.append(f"{name}: episode {episode_index} task_index is not that of its task "
+                                 f"{meta['description']!r} in meta/tasks.parquet")
+        for key in self.facts:
+            if batch[key].unique().to_pylist() != [_stored(meta.get(key.removeprefix(EPISODE_PREFIX)))]:
+                self.problems.append(f"{name}: episode {episode_index} {key} is not one value throughout")
+        self.current.add(batch, images, frame_index)
+
+    def _images(self, name: Path, batch: pa.Table, index: np.ndarray) -> list[np.ndarray | None]:
+        if self.shape is None:
+            return [None] * batch.num_rows
+        out = []
+        for i, cell in enumerate(batch[IMAGE_KEY].to_pylist()):
+            try:
+                image = decode_png(cell["bytes"])
+            except Exception as err:  # any decoder failure is a problem to report
+                self.problems.append(f"{name}: image of frame {index[i]} does not decode ({err})")
+                image = None
+            if image is not None and image.shape != (*self.shape, 3):
+                self.problems.append(f"{name}: image of frame {index[i]} is {image.shape}, expected {(*self.shape, 3)}")
+                image = None
+            out.append(image if image is not None else np.zeros((*self.shape, 3), np.uint8))
+        return out
+
+    def finish(self) -> None:
+        """Close the episode being read."""
+        if self.current is not None:
+            self.recomputed[self.current.episode["episode_index"]] = self.current.stats()
+            self.current = None
 
 
-def _check_stats(stats: dict, recomputed: dict, problems: _Problems) -> None:
-    for key, entry in recomputed.items():
+def _stored(value: Any) -> Any:
+    """An episode fact as its frame column holds it."""
+    return json.dumps(value) if isinstance(value, list) else value
+
+
+def _check_stats(stats: dict, episodes: list[dict], recomputed: dict[int, dict[str, Stats]],
+                 problems: _Problems) -> None:
+    aggregates: dict[str, StatsAggregate] = {}
+    for episode in episodes:
+        mine = recomputed.get(episode["episode_index"], {})
+        for key, values in mine.items():
+            aggregates.setdefault(key, StatsAggregate()).add(values)
+            for stat in STAT_KEYS:
+                stored = episode["stats"][f"stats/{key}/{stat}"]
+                if not _close(stored, values[stat]):
+                    problems.append(f"meta/episodes: episode {episode['episode_index']} stats/{key}/{stat} "
+                                    "does not match its frames")
+                    return
+    for key, aggregate in aggregates.items():
         stored = stats.get(key)
         if stored is None:
             problems.append(f"meta/stats.json: no statistics for {key}")
             continue
-        for metric, value in entry.summary().items():
-            if not np.allclose(np.ravel(stored[metric]), np.ravel(value), rtol=1e-6, atol=1e-8):
-                problems.append(f"meta/stats.json: {key} {metric} does not match the data")
-        if stored["count"] != [entry.frames]:
-            problems.append(f"meta/stats.json: {key} count {stored['count']} != {entry.frames} frames")
+        for stat, value in aggregate.stats().items():
+            if stat not in stored:
+                problems.append(f"meta/stats.json: {key} has no {stat} (LeRobot's QUANTILES normalisation needs q01..q99)")
+            elif not _close(stored[stat], value):
+                problems.append(f"meta/stats.json: {key} {stat} does not match the data")
+
+
+def _close(stored: Any, value: np.ndarray) -> bool:
+    stored = np.asarray(stored, np.float64)
+    return stored.size == np.size(value) and np.allclose(stored.ravel(), np.ravel(value), rtol=1e-6, atol=1e-8)

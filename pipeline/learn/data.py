@@ -17,7 +17,7 @@ import numpy as np
 import pyarrow.parquet as pq
 
 from pipeline.formats.features import read_features
-from pipeline.formats.lerobot import data_files, episodes_table_path
+from pipeline.formats.lerobot import data_files, read_episodes
 
 STATE_KEY = "observation.state"
 
@@ -62,16 +62,16 @@ class EpisodeSet:
 def load_episodes(root: str | Path, features: dict[str, str | Path]) -> EpisodeSet:
     """Read a converted dataset at ``root`` and the feature files ``features`` (kind -> path)."""
     root = Path(root)
-    info = _read_info(root)
+    info, pvae = _read_info(root)
     meta = _read_episode_table(root)
-    vocabulary = info["pvae"]["vocabulary"]
+    vocabulary = pvae["vocabulary"]
     lengths = np.array([m["length"] for m in meta], np.int64)
     steps = int(lengths.max())
     joints = _pad(_read_states(root), meta, steps)
     vision = {kind: _pad(read_features(path, root).features, meta, steps) for kind, path in features.items()}
     tokens = np.array([[encode(text, vocabulary, root) for text in m["alternatives"]] for m in meta], np.int64)
     return EpisodeSet(
-        dataset=info["pvae"].get("dataset", root.name), vocabulary=vocabulary,
+        dataset=pvae.get("dataset", root.name), vocabulary=vocabulary,
         joint_names=list(info["features"][STATE_KEY]["names"]), joints=joints, vision=vision, lengths=lengths,
         tokens=tokens, texts=[list(m["alternatives"]) for m in meta],
         episode_index=np.array([m["episode_index"] for m in meta]),
@@ -134,32 +134,33 @@ class Normaliser:
         return cls(**{k: np.array(v, np.float32) for k, v in data.items()})
 
 
-def _read_info(root: Path) -> dict:
-    path = root / "meta" / "info.json"
-    try:
-        info = json.loads(path.read_text())
-    except FileNotFoundError:
-        raise DataError(f"{root}: not a converted dataset (no meta/info.json); run `pvae convert` first") from None
-    except json.JSONDecodeError as err:
-        raise DataError(f"{path}: not valid JSON ({err})") from None
-    if "vocabulary" not in info.get("pvae", {}):
-        raise DataError(f"{path}: no pvae.vocabulary; the dataset was not written by `pvae convert`")
-    return info
+def _read_info(root: Path) -> tuple[dict, dict]:
+    """``meta/info.json`` and our ``meta/pvae.json``."""
+    out = []
+    for path, what in ((root / "meta" / "info.json", "not a converted dataset"),
+                       (root / "meta" / "pvae.json", "not written by `pvae convert` (or its vocabulary was dropped)")):
+        try:
+            out.append(json.loads(path.read_text()))
+        except FileNotFoundError:
+            raise DataError(f"{root}: {what}: no {path.relative_to(root)}; run `pvae convert` first") from None
+        except json.JSONDecodeError as err:
+            raise DataError(f"{path}: not valid JSON ({err})") from None
+    if "vocabulary" not in out[1]:
+        raise DataError(f"{root / 'meta' / 'pvae.json'}: no vocabulary; the dataset was not written by `pvae convert`")
+    return out[0], out[1]
 
 
 def _read_episode_table(root: Path) -> list[dict]:
-    path = episodes_table_path(root)
-    columns = ["episode_index", "length", "pattern_index", "alternatives", "arrangement", "left_object",
-               "right_object", "action", "verb", "side", "speed", "repetition", "description"]
-    scene = ["seed", "left_shape", "left_colour", "right_shape", "right_colour"]  # absent from an imported corpus
     try:
-        present = set(pq.read_schema(path).names)
-        rows = pq.read_table(path, columns=columns + [c for c in scene if c in present]).to_pylist()
-    except FileNotFoundError:
-        raise DataError(f"{path}: episodes table missing") from None
-    except (OSError, KeyError) as err:
-        raise DataError(f"{path}: cannot read the episodes table ({err})") from None
-    return sorted(rows, key=lambda r: r["episode_index"])
+        rows = read_episodes(root)
+    except (OSError, ValueError) as err:  # DatasetReadError names the file
+        raise DataError(str(err)) from None
+    if not rows:
+        raise DataError(f"{root}: meta/episodes lists no episodes")
+    missing = [key for key in ("pattern_index", "alternatives", "arrangement", "action") if key not in rows[0]]
+    if missing:
+        raise DataError(f"{root}: the episodes have no {', '.join(missing)} (the pvae.* frame columns of `pvae convert`)")
+    return rows
 
 
 def _read_states(root: Path) -> np.ndarray:

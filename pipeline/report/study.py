@@ -68,11 +68,12 @@ def dataset_statistics(root: Path, name: str) -> dict:
     info = _json(root / "data" / "lerobot" / name / "meta" / "info.json", f"pvae convert {name}")
     manifest_path = root / "data" / "raw" / name / "manifest.json"
     manifest = json.loads(manifest_path.read_text()) if manifest_path.exists() else {}
+    vocabulary = _json(root / "data" / "lerobot" / name / "meta" / "pvae.json", f"pvae convert {name}").get("vocabulary", [])
     size = sum(p.stat().st_size for p in (root / "data" / "lerobot" / name).rglob("*") if p.is_file())
     return {"episodes": info.get("total_episodes"), "frames": info.get("total_frames"), "fps": info.get("fps"),
-            "objects": info.get("pvae", {}).get("vocabulary", [])[1:], "size_mb": round(size / 1e6, 1),
+            "objects": vocabulary[1:], "size_mb": round(size / 1e6, 1),
             "redraws": manifest.get("total_redraws"), "patterns": manifest.get("num_patterns"),
-            "vocabulary_size": len(info.get("pvae", {}).get("vocabulary", []))}
+            "vocabulary_size": len(vocabulary)}
 
 
 def code_version(root: Path) -> str:

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import json
 from collections.abc import Callable
 from pathlib import Path
 
@@ -10,6 +9,7 @@ import numpy as np
 import torch
 
 from pipeline.formats.features import FeatureTable, write_features
+from pipeline.formats.lerobot import read_pvae_info
 from pipeline.threads import set_threads
 from pipeline.vision.frames import iter_frames
 from pipeline.vision.train import load_cae
@@ -27,8 +27,7 @@ def extract_features(dataset_root: str | Path, weights: str | Path, out: str | P
             episodes.append(episode_index)
             frames.append(frame_index)
             progress and progress(len(frame_index))
-    info = json.loads((Path(dataset_root) / "meta" / "info.json").read_text())
     table = FeatureTable(np.concatenate(episodes), np.concatenate(frames), np.concatenate(features).astype(np.float32),
-                         dataset=info["pvae"]["dataset"], kind=model.config.kind)
+                         dataset=read_pvae_info(dataset_root)["dataset"], kind=model.config.kind)
     write_features(out, table)
     return table

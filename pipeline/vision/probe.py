@@ -13,21 +13,20 @@ import json
 from pathlib import Path
 
 import numpy as np
-import pyarrow.parquet as pq
 
 from pipeline.formats.features import FeatureTable
-from pipeline.formats.lerobot import episodes_table_path
+from pipeline.formats.lerobot import read_episodes
 
 
 def object_probe(features: FeatureTable, dataset_root: str | Path, folds: int = 5, seed: int = 0) -> dict:
     """Cross-validated accuracy of recovering the left and right object from first-frame features."""
-    episodes = pq.read_table(episodes_table_path(dataset_root), columns=["episode_index", "left_object", "right_object"])
+    episodes = read_episodes(dataset_root)
     first = features.frame_index == 0
     x = features.features[first][np.argsort(features.episode_index[first])]
     result = {"kind": features.kind, "dataset": features.dataset, "episodes": int(len(x)), "folds": folds,
               "classifier": "nearest centroid, standardised features"}
     for side in ("left", "right"):
-        labels = np.array(episodes[f"{side}_object"].to_pylist())
+        labels = np.array([e[f"{side}_object"] for e in episodes])
         smallest = min(np.unique(labels, return_counts=True)[1])
         if smallest < 2:
             raise ValueError(f"the object probe needs at least 2 episodes of every {side} object; "

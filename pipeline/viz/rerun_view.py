@@ -11,7 +11,6 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import pyarrow.compute as pc
 import pyarrow.parquet as pq
 
 from pipeline.sim.objects import COLOUR_RGBA, SHAPES
@@ -63,24 +62,25 @@ def from_dataset(root: str | Path, episode_index: int) -> ViewEpisode:
         IMAGE_KEY,
         STATE_KEY,
         decode_png,
-        episodes_table_path,
+        read_episodes,
+        read_pvae_info,
     )
 
     root = Path(root)
     info = json.loads((root / "meta" / "info.json").read_text())
     if IMAGE_KEY not in info["features"]:
         raise IndexError(f"{root}: has no camera frames to show (an imported corpus)")
-    episodes = pq.read_table(episodes_table_path(root))
-    rows = episodes.filter(pc.equal(episodes["episode_index"], episode_index)).to_pylist()
+    episodes = read_episodes(root)
+    rows = [e for e in episodes if e["episode_index"] == episode_index]
     if not rows:
-        raise IndexError(f"{root}: has no episode {episode_index} (it has {episodes.num_rows})")
+        raise IndexError(f"{root}: has no episode {episode_index} (it has {len(episodes)})")
     meta = rows[0]
     data_file = root / DATA_PATH.format(chunk_index=meta["data/chunk_index"], file_index=meta["data/file_index"])
     table = pq.read_table(data_file, filters=[("episode_index", "=", episode_index)])
     images = np.stack([decode_png(cell["bytes"]) for cell in table[IMAGE_KEY].to_pylist()])
     record = {
         "description": meta["description"], "alternatives": meta["alternatives"], "action": meta["action"],
-        "arrangement": meta["arrangement"], "dataset": info["pvae"]["dataset"], "episode_index": episode_index,
+        "arrangement": meta["arrangement"], "dataset": read_pvae_info(root)["dataset"], "episode_index": episode_index,
         "objects": {"left": {"word": meta["left_object"], "shape": meta["left_shape"], "colour": meta["left_colour"]},
                     "right": {"word": meta["right_object"], "shape": meta["right_shape"], "colour": meta["right_colour"]}},
     }

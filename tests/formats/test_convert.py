@@ -10,7 +10,7 @@ import pytest
 
 from pipeline.config import ConvertConfig
 from pipeline.formats.convert import ConversionError, convert_dataset
-from pipeline.formats.lerobot import data_files, decode_png, episodes_table_path
+from pipeline.formats.lerobot import data_files, decode_png, episode_files, read_episodes
 from pipeline.formats.mcap_episode import read_episode
 from pipeline.formats.validate import validate_dataset
 
@@ -28,13 +28,16 @@ def test_layout_and_info(small_lerobot):
     assert (info["total_episodes"], info["total_frames"], info["fps"]) == (6, 300, 20)
     assert info["features"]["observation.images.head"]["shape"] == [120, 160, 3]
     assert info["features"]["observation.state"]["names"][0] == "l_shoulder_z"
-    assert info["pvae"]["vocabulary"][0] == "<BOS/EOS>"
-    assert info["pvae"]["data_files"] == len(data_files(small_lerobot)) > 1  # rolled over at 0.2 MB
-    tasks = pq.read_table(small_lerobot / "meta" / "tasks.parquet").to_pylist()
-    assert [t["task_index"] for t in tasks] == list(range(6))
-    episodes = pq.read_table(episodes_table_path(small_lerobot)).to_pylist()
+    assert "pvae" not in info  # LeRobot's DatasetInfo fields only; ours are in meta/pvae.json
+    pvae = json.loads((small_lerobot / "meta" / "pvae.json").read_text())
+    assert pvae["vocabulary"][0] == "<BOS/EOS>"
+    assert pvae["data_files"] == len(data_files(small_lerobot)) > 1  # rolled over at 0.2 MB
+    assert info["features"]["pvae.action"] == {"dtype": "string", "shape": [1], "names": None}
+    assert info["features"]["pvae.seed"]["dtype"] == "int64"
+    episodes = read_episodes(small_lerobot)
     assert episodes[0]["tasks"] == [episodes[0]["description"]] and len(episodes[0]["alternatives"]) == 8
     assert episodes[3]["dataset_from_index"] == 150 and episodes[3]["length"] == 50
+    assert episodes[3]["action"] == "PUSH-RIGHT-FAST" and episodes[3]["arrangement"] == "red+blue"
 
 
 def test_every_frame_equals_its_mcap_source(small_dataset, small_lerobot):
@@ -155,3 +158,85 @@ def test_validate_reports_missing_metadata_keys(small_lerobot, tmp_path):
     del info["total_frames"]
     (broken / "meta" / "info.json").write_text(json.dumps(info))
     assert validate_dataset(broken) == ["a required key is missing from the metadata: 'total_frames'"]
+
+
+def test_tasks_are_the_pandas_index_lerobot_reads(small_lerobot):
+    import pandas as pd
+
+    tasks = pd.read_parquet(small_lerobot / "meta" / "tasks.parquet")
+    assert tasks.index.name == "task" and list(tasks.columns) == ["task_index"]
+    first = read_episodes(small_lerobot)[0]
+    assert tasks.loc[first["description"], "task_index"] == 0
+
+
+def test_per_episode_stats_and_quantiles_are_those_of_the_frames(small_lerobot):
+    frames = _frames(small_lerobot)
+    row = pq.read_table(episode_files(small_lerobot)[0]).to_pylist()[2]
+    state = np.array(frames.filter(pa.compute.equal(frames["episode_index"], 2))["observation.state"].to_pylist(),
+                     np.float64)
+    np.testing.assert_allclose(row["stats/observation.state/q90"], np.quantile(state, 0.9, axis=0), rtol=1e-12)
+    np.testing.assert_allclose(row["stats/observation.state/std"], state.std(0), rtol=1e-9)
+    assert row["stats/observation.images.head/count"] == [50]  # LeRobot samples every frame of a short episode
+    assert np.array(row["stats/observation.images.head/q50"]).shape == (3, 1, 1)
+    assert "stats/pvae.action/min" not in row and "stats/pvae.seed/min" in row  # no statistics of strings
+
+
+def test_dataset_quantiles_aggregate_the_episodes(small_lerobot):
+    stats = json.loads((small_lerobot / "meta" / "stats.json").read_text())
+    rows = pq.read_table(episode_files(small_lerobot)[0]).to_pylist()
+    counts = np.array([r["stats/action/count"][0] for r in rows], np.float64)
+    q99 = np.array([r["stats/action/q99"] for r in rows])
+    np.testing.assert_allclose(stats["action"]["q99"], (q99 * counts[:, None]).sum(0) / counts.sum(), rtol=1e-12)
+    assert set(stats["observation.images.head"]) == {"min", "max", "mean", "std", "count", "q01", "q10", "q50", "q90", "q99"}
+
+
+def _broken(small_lerobot, tmp_path):
+    broken = tmp_path / "broken"
+    shutil.copytree(small_lerobot, broken)
+    return broken
+
+
+def test_validate_catches_tasks_stored_as_a_plain_column(small_lerobot, tmp_path):
+    broken = _broken(small_lerobot, tmp_path)
+    path = broken / "meta" / "tasks.parquet"
+    table = pq.read_table(path)
+    pq.write_table(pa.table({"task_index": table["task_index"], "task": table["task"]}), path)
+    assert validate_dataset(broken) == ["meta/tasks.parquet: the task text is not its pandas index 'task' "
+                                        "(LeRobot would read integers as the tasks)"]
+
+
+def test_validate_catches_missing_per_episode_stats_and_quantiles(small_lerobot, tmp_path):
+    broken = _broken(small_lerobot, tmp_path)
+    path = episode_files(broken)[0]
+    table = pq.read_table(path)
+    pq.write_table(table.drop_columns([c for c in table.column_names if c.startswith("stats/")]), path)
+    (problem,) = validate_dataset(broken)
+    assert problem.startswith("meta/episodes: no column stats/observation.images.head/min") and "statistics" in problem
+    broken = _broken(small_lerobot, tmp_path / "2")
+    stats = json.loads((broken / "meta" / "stats.json").read_text())
+    del stats["observation.state"]["q01"]
+    (broken / "meta" / "stats.json").write_text(json.dumps(stats))
+    assert validate_dataset(broken) == ["meta/stats.json: observation.state has no q01 (LeRobot's QUANTILES "
+                                        "normalisation needs q01..q99)"]
+
+
+def test_validate_catches_per_episode_stats_that_do_not_match(small_lerobot, tmp_path):
+    broken = _broken(small_lerobot, tmp_path)
+    path = episode_files(broken)[0]
+    rows = pq.read_table(path)
+    column = rows["stats/action/q50"].to_pylist()
+    column[4] = [v + 1 for v in column[4]]
+    index = rows.column_names.index("stats/action/q50")
+    pq.write_table(rows.set_column(index, "stats/action/q50", pa.array(column, rows.schema.field(index).type)), path)
+    assert validate_dataset(broken) == ["meta/episodes: episode 4 stats/action/q50 does not match its frames"]
+
+
+def test_validate_catches_an_episode_fact_that_changes_within_the_episode(small_lerobot, tmp_path):
+    broken = _broken(small_lerobot, tmp_path)
+    path = data_files(broken)[0]
+    table = pq.read_table(path)
+    index = table.column_names.index("pvae.action")
+    values = table["pvae.action"].to_pylist()
+    values[3] = "PULL-LEFT-SLOWLY"
+    pq.write_table(table.set_column(index, "pvae.action", pa.array(values)), path)
+    assert "data/chunk-000/file-000.parquet: episode 0 pvae.action is not one value throughout" in validate_dataset(broken)

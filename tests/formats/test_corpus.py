@@ -78,12 +78,10 @@ def test_import_gives_our_dataset_and_feature_formats(corpus):
 
 
 def test_episode_metadata_comes_from_the_language_files(corpus):
-    import pyarrow.parquet as pq
-
-    from pipeline.formats.lerobot import episodes_table_path
+    from pipeline.formats.lerobot import read_episodes
 
     _, out, _, _ = corpus
-    episodes = pq.read_table(episodes_table_path(out)).to_pylist()
+    episodes = read_episodes(out)
     assert episodes[3]["description"] == "push blue slowly" and episodes[3]["action"] == "PUSH-RIGHT-SLOWLY"
     assert episodes[3]["alternatives"][7] == "move-up azure unhurriedly"
     assert episodes[2]["split"] == "test" and episodes[14]["recording"] == "201208"

@@ -66,3 +66,50 @@ def test_publish_never_deletes_a_folder_it_did_not_make(small_lerobot, tmp_path)
     again = tmp_path / "again"
     build_publish_folder(small_lerobot, again, "someone/pvae-small")
     build_publish_folder(small_lerobot, again, "someone/pvae-small")  # an earlier publish folder is replaced
+
+
+class _RecordingHub:
+    """Stands in for ``huggingface_hub.HfApi``: records every call; the tag does not exist at first."""
+
+    calls: list = []
+
+    def __init__(self, *args, **kwargs):
+        pass
+
+    def __getattr__(self, name):
+        def call(*args, **kwargs):
+            _RecordingHub.calls.append((name, args, kwargs))
+            if name == "delete_tag":
+                from huggingface_hub.errors import RevisionNotFoundError
+
+                error = RevisionNotFoundError.__new__(RevisionNotFoundError)  # its HTTP response is not needed here
+                Exception.__init__(error, "no tag v3.0 yet")
+                raise error
+            if name == "upload_folder":
+                from types import SimpleNamespace
+
+                return SimpleNamespace(oid="abc123", commit_url="https://huggingface.co/datasets/someone/x/commit/abc123")
+        return call
+
+
+def test_upload_does_what_lerobots_push_to_hub_does(small_lerobot, tmp_path, monkeypatch):
+    import huggingface_hub
+
+    folder = tmp_path / "publish"
+    build_publish_folder(small_lerobot, folder, "someone/pvae-small")
+    _RecordingHub.calls = []
+    monkeypatch.setattr(huggingface_hub, "HfApi", _RecordingHub)
+    monkeypatch.setenv("HF_TOKEN", "hf_test_token_not_real")
+    url = upload_folder(folder, "someone/pvae-small")
+    assert url.endswith("abc123")
+    names = [name for name, _, _ in _RecordingHub.calls]
+    assert names == ["create_repo", "upload_folder", "delete_tag", "create_tag"]
+    _, args, kwargs = _RecordingHub.calls[0]
+    assert args == ("someone/pvae-small",) and kwargs["repo_type"] == "dataset" and kwargs["exist_ok"]
+    _, _, kwargs = _RecordingHub.calls[1]
+    assert kwargs["folder_path"] == str(folder) and kwargs["repo_type"] == "dataset"
+    _, args, kwargs = _RecordingHub.calls[3]
+    assert args == ("someone/pvae-small",) and kwargs == {"tag": "v3.0", "revision": "abc123", "repo_type": "dataset"}
+    header, body = _card(folder)
+    assert header["configs"][0]["data_files"][0]["path"] == "data/*/*.parquet" and "LeRobot" in header["tags"]
+    assert '"codebase_version": "v3.0"' in body and "LeRobotDataset(\"someone/pvae-small\")" in body

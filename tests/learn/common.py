@@ -70,11 +70,10 @@ def write_pose_features(dataset_root: Path, out: Path) -> FeatureTable:
                for f in data_files(dataset_root)]
     state = [c["observation.environment_state"].combine_chunks() for c in columns]
     features = np.concatenate([s.flatten().to_numpy().reshape(len(s), -1) for s in state]).astype(np.float32)
-    info = json.loads((dataset_root / "meta" / "info.json").read_text())
     table = FeatureTable(
         episode_index=np.concatenate([c["episode_index"].to_numpy() for c in columns]),
         frame_index=np.concatenate([c["frame_index"].to_numpy() for c in columns]),
-        features=features, dataset=info["pvae"]["dataset"], kind=FEATURES,
+        features=features, dataset=json.loads((dataset_root / "meta" / "pvae.json").read_text())["dataset"], kind=FEATURES,
     )
     write_features(out, table)
     return table
