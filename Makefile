@@ -45,7 +45,7 @@ $(LEROBOT_BIN)/python:
 	$(LEROBOT_BIN)/pip install --quiet --upgrade pip
 
 lerobot-setup: $(LEROBOT_BIN)/python
-	$(LEROBOT_BIN)/pip install --quiet -e '.[dev]' 'lerobot[dataset]==0.6.1'
+	$(LEROBOT_BIN)/pip install --quiet -e '.[dev]' 'lerobot[training]==0.6.1'
 
 # Our dataset read, normalised, trained on, edited and viewed by LeRobot's own API and tools.
 lerobot-check: lerobot-setup

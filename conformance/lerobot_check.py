@@ -1,7 +1,7 @@
 """Conformance of our datasets with LeRobot 0.6.1, checked with LeRobot's own API and command-line tools.
 
 Run by ``make lerobot-check`` inside a Python 3.12 environment that holds both ``pvae-pipeline``
-and ``lerobot[dataset]==0.6.1``. It makes a small dataset with our pipeline (``pvae simulate`` +
+and ``lerobot[training]==0.6.1``. It makes a small dataset with our pipeline (``pvae simulate`` +
 ``pvae convert``), then asserts, with LeRobot itself:
 
 1. every frame's ``task`` is its episode's description and ``meta.get_task_index`` finds it;
@@ -26,6 +26,7 @@ from __future__ import annotations
 import json
 import logging
 import os
+import re
 import shutil
 import subprocess
 import sys
@@ -124,12 +125,22 @@ def compare_with_lerobot(root: Path, work: Path) -> None:
     assert not unexpected, "\n".join(f"{f} / {k}: LeRobot {t} | ours {o}" for f, k, t, o, _ in unexpected)
     # The statistics LeRobot computes for the same frames: equal, but for its histogram quantiles.
     mine, its = json.loads((root / "meta/stats.json").read_text()), json.loads((theirs_root / "meta/stats.json").read_text())
+    # LeRobot sums in float32, one pass: its variance is E[x^2] - E[x]^2 in float32, and an image's moments are
+    # float32 sums over the ~10^6 pixels of an episode, off by up to a few % of E[x^2] (its red channel's std here:
+    # 0.056 where the pixels' is 0.0785). Ours are float64, images from exact histograms (`pvae validate` recomputes
+    # them from the frames above).
     for key in its:
-        for stat in ("min", "max", "mean", "std", "count"):
-            np.testing.assert_allclose(mine[key][stat], its[key][stat], rtol=1e-5, atol=1e-6, err_msg=f"{key} {stat}")
+        image = key == "observation.images.head"
+        for stat in ("min", "max", "count"):
+            np.testing.assert_allclose(mine[key][stat], its[key][stat], rtol=1e-6, err_msg=f"{key} {stat}")
+        np.testing.assert_allclose(mine[key]["mean"], its[key]["mean"], rtol=1e-2 if image else 1e-5, atol=1e-6,
+                                   err_msg=f"{key} mean")
+        second = np.asarray(its[key]["mean"]) ** 2 + np.asarray(its[key]["std"]) ** 2
+        np.testing.assert_allclose(np.square(mine[key]["std"]), np.square(its[key]["std"]), rtol=1e-4,
+                                   atol=(5e-2 if image else 1e-6) * float(np.max(second)) + 1e-12, err_msg=f"{key} std")
         for stat in ("q01", "q10", "q50", "q90", "q99"):  # LeRobot estimates them from 5,000-bin histograms
             span = np.asarray(its[key]["max"]) - np.asarray(its[key]["min"])
-            assert np.all(np.abs(np.asarray(mine[key][stat]) - its[key][stat]) <= 0.01 * span + 1e-6), (key, stat)
+            assert np.all(np.abs(np.asarray(mine[key][stat]) - its[key][stat]) <= 2e-3 * span + 1e-6), (key, stat)
 
 
 def _frame_value(value, feature):
@@ -243,7 +254,7 @@ def check_tokenizer(batch) -> None:
 def check_act(dataset) -> None:
     import torch
     from lerobot.configs.types import NormalizationMode
-    from lerobot.datasets.feature_utils import dataset_to_policy_features
+    from lerobot.utils.feature_utils import dataset_to_policy_features
     from lerobot.policies.act.configuration_act import ACTConfig
     from lerobot.policies.act.modeling_act import ACTPolicy
     from lerobot.policies.factory import make_pre_post_processors
@@ -272,8 +283,9 @@ def check_train(root: Path, work: Path) -> None:
     log = sh(BIN / "lerobot-train", f"--dataset.repo_id={REPO_ID}", f"--dataset.root={root}", "--policy.type=act",
              "--policy.device=cpu", "--policy.push_to_hub=false", "--policy.pretrained_backbone_weights=null",
              "--policy.chunk_size=10", "--policy.n_action_steps=10", "--steps=2", "--batch_size=4",
-             "--num_workers=0", "--save_checkpoint=false", "--wandb.enable=false", f"--output_dir={out}")
-    assert "step:2" in log.replace(" ", "") or "step: 2" in log, log[-2000:]
+             "--num_workers=0", "--log_freq=1", "--save_checkpoint=false", "--wandb.enable=false", f"--output_dir={out}")
+    losses = [float(v) for v in re.findall(r"\bloss:([0-9.]+)", log)]
+    assert "End of training" in log and len(losses) == 2 and all(np.isfinite(losses)), log[-2000:]
 
 
 @step("lerobot-edit-dataset split / delete_episodes / merge keep stats, tasks and our columns")
@@ -289,6 +301,7 @@ def check_edits(root: Path, work: Path) -> None:
        "--operation.repo_ids", "['train', 'val']", "--operation.roots",
        f"['{work / 'split' / 'train'}', '{work / 'split' / 'val'}']")
     original = LeRobotDataset(REPO_ID, root=root)
+    original_rows = _episode_rows(root)
     kept = {"split/train": list(range(8)), "split/val": list(range(8, 12)),
             "deleted": [e for e in range(12) if e not in (0, 5)], "merged": list(range(12))}
     for name, episodes in kept.items():
@@ -300,19 +313,26 @@ def check_edits(root: Path, work: Path) -> None:
             assert frame["task"] == source["task"] and isinstance(frame["task"], str), name
             for key in (k for k in original.meta.features if k.startswith("pvae.")):
                 assert frame[key] == source[key] if isinstance(source[key], str) else frame[key].item() == source[key].item()
-            assert a["stats/observation.state/q50"] is not None
-        _check_stats_aggregate(work / name, episodes, original)
+        rows = _episode_rows(work / name)
+        for new, old in enumerate(episodes):  # each kept episode keeps its statistics, quantiles included
+            for column in (c for c in original_rows[old] if c.startswith("stats/observation.")):
+                np.testing.assert_allclose(rows[new][column], original_rows[old][column], err_msg=f"{name} {column}")
+        _check_stats_aggregate(work / name, [original_rows[e] for e in episodes])
 
 
-def _check_stats_aggregate(root: Path, episodes: list[int], original) -> None:
+def _episode_rows(root: Path) -> list[dict]:
+    return [row for path in sorted((root / "meta/episodes").rglob("*.parquet")) for row in pq.read_table(path).to_pylist()]
+
+
+def _check_stats_aggregate(root: Path, rows: list[dict]) -> None:
+    """stats.json of an edited dataset: with quantiles, and LeRobot's aggregate of the kept episodes' statistics."""
     from lerobot.datasets.compute_stats import aggregate_stats
     from lerobot.datasets.io_utils import load_stats
 
     stats = load_stats(root)
     assert stats and "q01" in stats["observation.state"], f"{root}: stats.json lost its quantiles"
     per_episode = []
-    table = pq.read_table(next((original.root / "meta/episodes").rglob("*.parquet"))).to_pylist()
-    for row in (table[e] for e in episodes):
+    for row in rows:
         entry: dict = {}
         for column, value in row.items():
             if column.startswith("stats/"):
@@ -320,8 +340,9 @@ def _check_stats_aggregate(root: Path, episodes: list[int], original) -> None:
                 entry.setdefault(key, {})[stat] = np.asarray(value, np.float64)
         per_episode.append(entry)
     expected = aggregate_stats(per_episode)
-    for stat in ("mean", "std", "q01", "q99"):
-        np.testing.assert_allclose(stats["observation.state"][stat], expected["observation.state"][stat], rtol=1e-6)
+    for key in ("observation.state", "action", "observation.images.head"):
+        for stat in ("mean", "std", "q01", "q99"):
+            np.testing.assert_allclose(np.ravel(stats[key][stat]), np.ravel(expected[key][stat]), rtol=1e-6)
 
 
 @step("lerobot-dataset-viz --save 1 writes an .rrd")
@@ -334,6 +355,9 @@ def check_viz(root: Path, work: Path) -> None:
 
 
 def main() -> None:
+    import datasets
+
+    datasets.disable_progress_bars()
     work = Path(sys.argv[1]).resolve()
     shutil.rmtree(work, ignore_errors=True)
     work.mkdir(parents=True)

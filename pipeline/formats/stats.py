@@ -4,9 +4,9 @@ Each episode gets ``min / max / mean / std / count / q01 / q10 / q50 / q90 / q99
 (the ``stats/<feature>/<stat>`` columns of ``meta/episodes``); ``meta/stats.json`` is their
 aggregate, by the rule LeRobot's own writer and edit tools apply (``aggregate_stats``): min of
 mins, max of maxes, count-weighted mean, pooled variance, count-weighted mean of each quantile.
-Per-episode quantiles are exact (linear interpolation, as ``np.quantile``); LeRobot estimates
-them from a 5,000-bin histogram. The aggregate is streamed: memory does not grow with the
-number of episodes.
+Per-episode quantiles are exact: the smallest value with at least ``q * n`` of the ``n`` values at
+or below it (``np.quantile(..., method="inverted_cdf")``), the quantity LeRobot estimates from a
+5,000-bin histogram. The aggregate is streamed: memory does not grow with the number of episodes.
 """
 
 from __future__ import annotations
@@ -29,7 +29,7 @@ def vector_stats(values: np.ndarray) -> Stats:
     """One episode's statistics of a numeric feature: ``values`` (T,) or (T, D) -> arrays of (1,) or (D,)."""
     v = np.asarray(values, np.float64).reshape(len(values), -1)
     out = {"min": v.min(0), "max": v.max(0), "mean": v.mean(0), "std": v.std(0), "count": np.array([len(v)])}
-    out.update(zip(QUANTILE_KEYS, np.quantile(v, QUANTILES, axis=0), strict=True))
+    out.update(zip(QUANTILE_KEYS, np.quantile(v, QUANTILES, axis=0, method="inverted_cdf"), strict=True))
     return out
 
 
@@ -70,13 +70,9 @@ class ImageHistogram:
 
 
 def _histogram_quantile(counts: np.ndarray, q: float) -> float:
-    """``np.quantile(values, q)`` (linear) of the values that ``counts`` (per level) describes."""
+    """The inverted-CDF ``q`` quantile (a level) of the values that ``counts`` (per level) describes."""
     cumulative = np.cumsum(counts)
-    position = q * (cumulative[-1] - 1)
-    below = int(np.floor(position))
-    low = np.searchsorted(cumulative, below, side="right")
-    high = np.searchsorted(cumulative, min(below + 1, cumulative[-1] - 1), side="right")
-    return float(low + (position - below) * (high - low))
+    return float(np.searchsorted(cumulative, q * cumulative[-1], side="left"))
 
 
 @dataclass

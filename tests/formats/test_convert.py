@@ -174,7 +174,7 @@ def test_per_episode_stats_and_quantiles_are_those_of_the_frames(small_lerobot):
     row = pq.read_table(episode_files(small_lerobot)[0]).to_pylist()[2]
     state = np.array(frames.filter(pa.compute.equal(frames["episode_index"], 2))["observation.state"].to_pylist(),
                      np.float64)
-    np.testing.assert_allclose(row["stats/observation.state/q90"], np.quantile(state, 0.9, axis=0), rtol=1e-12)
+    np.testing.assert_allclose(row["stats/observation.state/q90"], np.quantile(state, 0.9, axis=0, method="inverted_cdf"), rtol=1e-12)
     np.testing.assert_allclose(row["stats/observation.state/std"], state.std(0), rtol=1e-9)
     assert row["stats/observation.images.head/count"] == [50]  # LeRobot samples every frame of a short episode
     assert np.array(row["stats/observation.images.head/q50"]).shape == (3, 1, 1)

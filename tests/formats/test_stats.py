@@ -17,7 +17,7 @@ def test_vector_stats_are_numpys():
     stats = vector_stats(values)
     np.testing.assert_array_equal(stats["mean"], values.astype(np.float64).mean(0))
     for key, q in zip(QUANTILE_KEYS, QUANTILES, strict=True):
-        np.testing.assert_array_equal(stats[key], np.quantile(values.astype(np.float64), q, axis=0))
+        np.testing.assert_array_equal(stats[key], np.quantile(values.astype(np.float64), q, axis=0, method="inverted_cdf"))
     assert vector_stats(np.arange(4))["q50"].shape == (1,) and stats["count"].tolist() == [37]
 
 
@@ -28,7 +28,7 @@ def test_image_quantiles_from_the_histogram_equal_those_of_the_pixels():
     stats = histogram.stats()
     pixels = frames.reshape(-1, 3).astype(np.float64) / 255
     for key, q in zip(QUANTILE_KEYS, QUANTILES, strict=True):
-        np.testing.assert_allclose(stats[key].ravel(), np.quantile(pixels, q, axis=0), rtol=0, atol=1e-12)
+        np.testing.assert_allclose(stats[key].ravel(), np.quantile(pixels, q, axis=0, method="inverted_cdf"), rtol=0, atol=1e-12)
     np.testing.assert_allclose(stats["std"].ravel(), pixels.std(0), rtol=1e-12)
     assert stats["mean"].shape == (3, 1, 1) and stats["count"].tolist() == [3]
 
