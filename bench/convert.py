@@ -7,7 +7,7 @@
    episodes                                                               target: no growth
 
 Uses data/raw/colours when it exists (216 vs 864 episodes); otherwise simulates 48 episodes first
-(12 vs 48). Usage: python bench/convert.py [--raw DIR] [--workers 2]
+(12 vs 48). Usage: python bench/convert.py [--raw DIR] [--workers 2] [--rounds 3]
 """
 
 from __future__ import annotations
@@ -79,6 +79,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--raw", type=Path, help="raw dataset folder (default data/raw/colours)")
     parser.add_argument("--workers", type=int, default=2)
+    parser.add_argument("--rounds", type=int, default=3, help="interleaved repetitions; the fastest of each counts")
     args = parser.parse_args()
     with tempfile.TemporaryDirectory() as tmp:
         raw, base = ensure_raw(args.raw, Path(tmp))
@@ -86,8 +87,12 @@ def main() -> None:
         paths = [raw / e["file"] for e in manifest["episodes"][:base]]
         mb = sum(p.stat().st_size for p in paths) / 1e6
         for workers in sorted({1, args.workers}):
-            read_s, frames = plain_read(paths, workers)
-            conv = convert_in_child(raw, workers, base)
+            read_s, conv = float("inf"), None
+            for _ in range(args.rounds):  # interleaved; the fastest of each (the machine is shared and noisy)
+                seconds, frames = plain_read(paths, workers)
+                read_s = min(read_s, seconds)
+                run = convert_in_child(raw, workers, base)
+                conv = run if conv is None or run["seconds"] < conv["seconds"] else conv
             print(f"{workers} process(es), {base} episodes, {frames} frames, {mb:.0f} MB of MCAP")
             print(f"  plain read     : {frames / read_s:8.0f} frames/s {mb / read_s:7.1f} MB/s")
             print(f"  convert        : {conv['frames'] / conv['seconds']:8.0f} frames/s {mb / conv['seconds']:7.1f} MB/s")

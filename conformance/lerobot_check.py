@@ -158,8 +158,7 @@ def describe(root: Path) -> dict[str, dict[str, str]]:
     out: dict[str, dict[str, str]] = {"files": {str(p.relative_to(root)): "present" for p in root.rglob("*")
                                                 if p.is_file() and ".cache" not in p.parts}}
     info = json.loads((root / "meta/info.json").read_text())
-    out["meta/info.json"] = {k: json.dumps(v) if k not in ("total_episodes", "total_frames", "total_tasks", "splits")
-                             else type(v).__name__ for k, v in info.items()}
+    out["meta/info.json"] = {k: json.dumps(v) for k, v in info.items()}
     stats = json.loads((root / "meta/stats.json").read_text())
     out["meta/stats.json"] = {f"{k}/{s}": str(np.asarray(v).shape) for k, d in stats.items() for s, v in d.items()}
     for name, path in (("meta/tasks.parquet", root / "meta/tasks.parquet"),
@@ -192,10 +191,21 @@ def describe_differences(ours: Path, theirs: Path):
 
 
 def comparison_table(rows) -> str:
+    """The comparison as a Markdown table; the statistics of the numeric features that agree are one row per statistic."""
+    collapsed: dict[tuple[str, str], set] = {}
+    for file, field, theirs, ours in rows:
+        feature = (field.split("/")[1] if file == "meta/episodes/*.parquet" and field.startswith("stats/")
+                   else field.split("/")[0] if file == "meta/stats.json" else None)
+        if feature and feature != "observation.images.head":
+            field = field.replace(feature, "<feature>", 1)
+        collapsed.setdefault((file, field), set()).add((theirs, ours))
     lines = ["| file | field | LeRobot's own dataset | ours |", "|---|---|---|---|"]
-    for file, field, theirs, ours in sorted(rows):
-        short = lambda s: s if len(s) <= 60 else s[:57] + "..."  # noqa: E731
-        lines.append(f"| {file} | {field} | {short(theirs)} | {short(ours)}{' (same)' if theirs == ours else ''} |")
+    short = lambda s: s if len(s) <= 48 else s[:45] + "..."  # noqa: E731
+    for (file, field), values in sorted(collapsed.items()):
+        theirs = " / ".join(sorted({short(t) for t, _ in values}))
+        ours = " / ".join(sorted({short(o) for _, o in values}))
+        same = all(t == o for t, o in values)
+        lines.append(f"| {file} | {field} | {theirs} | {'same' if same else ours} |")
     return "\n".join(lines) + "\n"
 
 

@@ -95,7 +95,8 @@ def episode_rows(path: Path, config: ConvertConfig) -> EpisodeRows:
         environment=episode.object_poses.reshape(episode.num_frames, -1).astype(np.float32),
         source_bytes=path.stat().st_size,
     )
-    rows.image_histogram.add(episode.images[sample_indices(episode.num_frames)])
+    sampled = sample_indices(episode.num_frames)
+    rows.image_histogram.add(episode.images if len(sampled) == episode.num_frames else episode.images[sampled])
     return rows
 
 

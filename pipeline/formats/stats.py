@@ -28,9 +28,15 @@ Stats = dict[str, np.ndarray]
 def vector_stats(values: np.ndarray) -> Stats:
     """One episode's statistics of a numeric feature: ``values`` (T,) or (T, D) -> arrays of (1,) or (D,)."""
     v = np.asarray(values, np.float64).reshape(len(values), -1)
-    out = {"min": v.min(0), "max": v.max(0), "mean": v.mean(0), "std": v.std(0), "count": np.array([len(v)])}
-    out.update(zip(QUANTILE_KEYS, np.quantile(v, QUANTILES, axis=0, method="inverted_cdf"), strict=True))
+    ordered = np.sort(v, axis=0)  # one sort for every quantile: the smallest value with >= q * n values at or below
+    out = {"min": ordered[0], "max": ordered[-1], "mean": v.mean(0), "std": v.std(0), "count": np.array([len(v)])}
+    out.update({key: ordered[rank] for key, rank in zip(QUANTILE_KEYS, _ranks(len(v)), strict=True)})
     return out
+
+
+def _ranks(n: int) -> list[int]:
+    """0-based positions in n sorted values of the inverted-CDF quantiles (``np.quantile``'s ``inverted_cdf``)."""
+    return [max(int(np.ceil(n * q - 1e-9 * n)) - 1, 0) for q in QUANTILES]
 
 
 def sample_indices(length: int) -> list[int]:
@@ -48,9 +54,10 @@ class ImageHistogram:
 
     def add(self, images: np.ndarray) -> None:
         """Add frames (T, H, W, 3) or one frame (H, W, 3), uint8."""
-        frames = images.reshape(-1, *images.shape[-3:])
-        for frame in frames:  # pillow's C histogram: exact, and far faster than numpy's bincount here
-            self.counts += np.asarray(Image.fromarray(frame).histogram(), np.int64).reshape(3, 256)
+        frames = np.ascontiguousarray(images.reshape(-1, *images.shape[-3:]))
+        # The frames stacked into one tall image: one call of pillow's C histogram (exact, far faster than bincount).
+        tall = Image.fromarray(frames.reshape(-1, *frames.shape[2:]))
+        self.counts += np.asarray(tall.histogram(), np.int64).reshape(3, 256)
         self.frames += len(frames)
 
     def stats(self) -> Stats:

@@ -19,6 +19,10 @@ def test_vector_stats_are_numpys():
     for key, q in zip(QUANTILE_KEYS, QUANTILES, strict=True):
         np.testing.assert_array_equal(stats[key], np.quantile(values.astype(np.float64), q, axis=0, method="inverted_cdf"))
     assert vector_stats(np.arange(4))["q50"].shape == (1,) and stats["count"].tolist() == [37]
+    for n in range(1, 420):  # every length: the ranks are numpy's, float rounding of q * n included
+        values = np.random.default_rng(n).normal(size=(n, 1))
+        expected = np.quantile(values, QUANTILES, axis=0, method="inverted_cdf")
+        np.testing.assert_array_equal([vector_stats(values)[k] for k in QUANTILE_KEYS], expected, err_msg=str(n))
 
 
 def test_image_quantiles_from_the_histogram_equal_those_of_the_pixels():
