@@ -264,10 +264,10 @@ def check_tokenizer(batch) -> None:
 def check_act(dataset) -> None:
     import torch
     from lerobot.configs.types import NormalizationMode
-    from lerobot.utils.feature_utils import dataset_to_policy_features
     from lerobot.policies.act.configuration_act import ACTConfig
     from lerobot.policies.act.modeling_act import ACTPolicy
     from lerobot.policies.factory import make_pre_post_processors
+    from lerobot.utils.feature_utils import dataset_to_policy_features
 
     features = dataset_to_policy_features({k: v for k, v in dataset.meta.features.items()
                                            if k in ("observation.images.head", "observation.state", "action")})
