@@ -240,3 +240,14 @@ def test_validate_catches_an_episode_fact_that_changes_within_the_episode(small_
     values[3] = "PULL-LEFT-SLOWLY"
     pq.write_table(table.set_column(index, "pvae.action", pa.array(values)), path)
     assert "data/chunk-000/file-000.parquet: episode 0 pvae.action is not one value throughout" in validate_dataset(broken)
+
+
+def test_validate_reads_row_groups_of_several_episodes(small_lerobot, tmp_path):
+    """LeRobot's edit tools write a whole data file as one row group: the validator walks it episode by episode."""
+    broken = _broken(small_lerobot, tmp_path)
+    whole = _frames(broken)
+    for path in data_files(broken):
+        path.unlink()
+    pq.write_table(whole, broken / "data" / "chunk-000" / "file-000.parquet", row_group_size=whole.num_rows)
+    assert pq.ParquetFile(data_files(broken)[0]).num_row_groups == 1
+    assert validate_dataset(broken) == []
