@@ -326,8 +326,15 @@ class Params(_Strict):
 def load_params(path: str | Path = "params.yaml", overrides: dict[str, Any] | None = None) -> Params:
     """Load and validate ``path``; ``overrides`` maps dotted keys (``datasets.x.seed``) to values."""
     path = Path(path)
+    if path.is_dir():
+        raise ConfigError(f"--params {path}: is a folder, not a params file")
     try:
-        raw = yaml.safe_load(path.read_text()) if path.exists() else {}
+        raw = yaml.safe_load(path.read_text())
+    except FileNotFoundError:
+        raise ConfigError(f"--params {path}: no such file (run from the project folder, or give --params PATH); "
+                          "no stage runs on built-in defaults") from None
+    except (OSError, UnicodeDecodeError) as err:
+        raise ConfigError(f"--params {path}: cannot be read ({err})") from None
     except yaml.YAMLError as err:
         raise ConfigError(f"{path}: not valid YAML: {err}") from None
     if raw is None:

@@ -78,3 +78,17 @@ def test_dvc_pipeline_has_every_stage_per_dataset():
         assert {f"simulate@{name}", f"convert@{name}"} <= stages
         assert {f"cae_train@{name}-{kind}" for kind in ("regular", "channel_separated")} <= stages
         assert {f"cae_extract@{name}-{kind}" for kind in ("regular", "channel_separated")} <= stages
+
+
+@pytest.mark.parametrize(("command", "params", "message"), [
+    (["convert", "colours"], "missing.yaml", "--params missing.yaml: no such file"),
+    (["simulate", "mine", "--objects", "red,blue"], "missing.yaml", "no stage runs on built-in defaults"),
+    (["convert", "colours"], ".", "--params .: is a folder, not a params file"),
+])
+def test_a_missing_params_file_is_an_error_not_silent_defaults(command, params, message, tmp_path):
+    result = subprocess.run([sys.executable, "-m", "pipeline.cli", *command, "--params", params,
+                             "--out", str(tmp_path / "out")], capture_output=True, text=True, cwd=tmp_path)
+    assert result.returncode == 2, result.stdout + result.stderr
+    assert message in result.stderr
+    assert "Traceback" not in result.stderr + result.stdout
+    assert not (tmp_path / "out").exists()

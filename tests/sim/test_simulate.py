@@ -104,6 +104,7 @@ def test_regeneration_is_byte_identical_with_any_worker_count(small_dataset, tmp
 
 def test_resume_after_a_killed_run(small_dataset, tmp_path):
     out = tmp_path / "killed"
+    (tmp_path / "none.yaml").write_text("# an empty params file: every field at its code default, as the fixture\n")
     cmd = [sys.executable, "-m", "pipeline.cli", "simulate", "small", "--objects", "red,green,blue",
            "--arrangement", "red+blue", "--speeds", "fast", "--repetitions", "1", "--seed", "7",
            "--workers", "1", "--out", str(out), "--params", str(tmp_path / "none.yaml")]
