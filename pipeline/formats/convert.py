@@ -55,11 +55,31 @@ def load_manifest(raw: str | Path) -> dict[str, Any]:
     """The simulator's ``manifest.json`` of a raw dataset folder, with a clear error if absent."""
     path = Path(raw) / "manifest.json"
     try:
-        return json.loads(path.read_text())
+        manifest = json.loads(path.read_text())
     except FileNotFoundError:
         raise ConversionError(f"{path}: not found; run `pvae simulate` for this dataset first") from None
     except json.JSONDecodeError as err:
         raise ConversionError(f"{path}: not valid JSON ({err})") from None
+    _check_manifest_shape(path, manifest)
+    return manifest
+
+
+MANIFEST_KEYS = {"dataset": str, "named_by": str, "objects": list, "vocabulary": list, "config_hash": str,
+                 "num_episodes": int, "episodes": list}
+EPISODE_KEYS = {"file": str, "num_frames": int, "description": str, "action": str}
+
+
+def _check_manifest_shape(path: Path, manifest: Any) -> None:
+    """A manifest that parses but is not the simulator's (``{}``, ``[]``, a key missing or of another type)."""
+    if not isinstance(manifest, dict):
+        raise ConversionError(f"{path}: not a manifest (a JSON {type(manifest).__name__}, expected an object)")
+    for key, kind in MANIFEST_KEYS.items():
+        if not isinstance(manifest.get(key), kind):
+            raise ConversionError(f"{path}: not a manifest of `pvae simulate`: {key!r} is missing or not a {kind.__name__}")
+    for i, episode in enumerate(manifest["episodes"]):
+        bad = [k for k, kind in EPISODE_KEYS.items() if not isinstance(episode, dict) or not isinstance(episode.get(k), kind)]
+        if bad:
+            raise ConversionError(f"{path}: episodes[{i}] has no {bad[0]!r} of type {EPISODE_KEYS[bad[0]].__name__}")
 
 
 def _read_all(paths: list[Path], config: ConvertConfig, workers: int) -> Iterator[EpisodeRows]:

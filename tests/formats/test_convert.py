@@ -2,6 +2,9 @@
 
 import json
 import shutil
+import subprocess
+import sys
+from pathlib import Path
 
 import numpy as np
 import pyarrow as pa
@@ -13,6 +16,8 @@ from pipeline.formats.convert import ConversionError, convert_dataset
 from pipeline.formats.lerobot import data_files, decode_png, episode_files, read_episodes
 from pipeline.formats.mcap_episode import read_episode
 from pipeline.formats.validate import validate_dataset
+
+REPO = Path(__file__).resolve().parents[2]
 
 
 def _frames(root):
@@ -251,3 +256,19 @@ def test_validate_reads_row_groups_of_several_episodes(small_lerobot, tmp_path):
     pq.write_table(whole, broken / "data" / "chunk-000" / "file-000.parquet", row_group_size=whole.num_rows)
     assert pq.ParquetFile(data_files(broken)[0]).num_row_groups == 1
     assert validate_dataset(broken) == []
+
+
+@pytest.mark.parametrize(("content", "message"), [
+    ("{}", "'dataset' is missing"), ("[]", "a JSON list, expected an object"),
+    ('{"dataset": "x", "named_by": "colour", "objects": [], "vocabulary": [], "config_hash": "h", "num_episodes": 1,'
+     ' "episodes": [{"file": "e.mcap"}]}', "episodes[0] has no 'num_frames'"),
+])
+def test_a_manifest_of_the_wrong_shape_is_one_clear_line(small_dataset, tmp_path, content, message):
+    raw = tmp_path / "raw"
+    shutil.copytree(small_dataset, raw)
+    (raw / "manifest.json").write_text(content)
+    result = subprocess.run([sys.executable, "-m", "pipeline.cli", "convert", "small", "--raw", str(raw),
+                             "--out", str(tmp_path / "out"), "--params", str(REPO / "params.yaml")],
+                            capture_output=True, text=True)
+    assert result.returncode == 2 and message in result.stderr and "manifest.json" in result.stderr, result.stderr
+    assert "Traceback" not in result.stderr + result.stdout and not (tmp_path / "out").exists()
