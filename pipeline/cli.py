@@ -211,9 +211,12 @@ def view(
     save: Annotated[Path | None, typer.Option(help="write an .rrd file instead of opening the viewer")] = None,
 ) -> None:
     """Show an episode in Rerun: camera, joint angles, the robot in 3D, objects, description."""
+    from pipeline.formats.lerobot import DatasetReadError
     from pipeline.formats.mcap_episode import EpisodeFileError
     from pipeline.viz.rerun_view import from_dataset, from_mcap, record_episode
 
+    if source not in ("dataset", "raw"):
+        raise _fail(f"--source {source!r}: expected 'dataset' (data/lerobot) or 'raw' (data/raw MCAP)")
     path = Path(dataset)
     try:
         if path.suffix == ".mcap":
@@ -231,10 +234,10 @@ def view(
         record_episode(shown, save=save, spawn=save is None)
     except typer.Exit:
         raise
-    except (EpisodeFileError, IndexError) as err:
+    except (EpisodeFileError, DatasetReadError, IndexError) as err:
         raise _fail(str(err)) from None
-    except FileNotFoundError as err:
-        raise _fail(f"{err.filename}: not found") from None
+    except FileNotFoundError as err:  # pyarrow's has no filename, only its message
+        raise _fail(f"{err.filename}: not found" if err.filename else f"a file is missing: {err}") from None
     except RuntimeError as err:  # rerun could not start a viewer (no display)
         raise _fail(f"cannot open the Rerun viewer ({err}); use --save episode.rrd") from None
     if save:

@@ -69,3 +69,19 @@ def test_rerun_decodes_our_mcap_files(small_dataset, tmp_path):
     assert any("Image:buffer" in name for name in columns), columns
     entities = set(store.schema().entity_paths())
     assert "/tf" in entities and any(path.startswith("/nico") for path in entities)
+
+
+def test_view_names_a_deleted_data_file_and_checks_source(small_lerobot, tmp_path):
+    import shutil
+
+    broken = tmp_path / "broken"
+    shutil.copytree(small_lerobot, broken)
+    victim = sorted((broken / "data").rglob("*.parquet"))[0]
+    victim.unlink()
+    result = subprocess.run([sys.executable, "-m", "pipeline.cli", "view", str(broken), "--episode", "0",
+                             "--save", str(tmp_path / "x.rrd")], capture_output=True, text=True)
+    assert result.returncode == 2 and "Traceback" not in result.stderr, result.stderr
+    assert victim.name in result.stderr and "None" not in result.stderr, result.stderr
+    result = subprocess.run([sys.executable, "-m", "pipeline.cli", "view", "colours", "--source", "foo"],
+                            capture_output=True, text=True)
+    assert result.returncode == 2 and "--source 'foo': expected 'dataset'" in result.stderr, result.stderr
