@@ -73,6 +73,7 @@ def validate_dataset(root: str | Path, raw_dir: str | Path | None = None, limit:
         episodes = _read_episodes(root, info, problems)
         if episodes is None:
             return problems
+        _check_listed_files(root, info, episodes, problems)
         tasks = _check_tasks(root, episodes, problems)
         _check_counts(info, pvae, episodes, manifest, problems)
         recomputed = _check_frames(root, info, episodes, tasks, problems)
@@ -80,7 +81,7 @@ def validate_dataset(root: str | Path, raw_dir: str | Path | None = None, limit:
             _check_stats(stats, episodes, recomputed, problems)
     except KeyError as err:  # a file that parses but lacks a field the layout requires
         problems.append(f"a required key is missing from the metadata: {err}")
-    return list(problems)
+    return list(problems)[:limit]
 
 
 def _source(root: Path, source: str) -> Path:
@@ -180,7 +181,8 @@ def _check_counts(info: dict, pvae: dict, episodes: list[dict], manifest: dict |
     if manifest_frames != info["total_frames"]:
         problems.append(f"frames: {info['total_frames']} in the dataset, {manifest_frames} in the manifest")
     for e, m in zip(episodes, wanted, strict=False):
-        if e["length"] != m["num_frames"] or e["description"] != m["description"] or e.get("action") != m["action"]:
+        action = e.get("action", m["action"])  # absent when its data file is (reported as missing)
+        if e["length"] != m["num_frames"] or e["description"] != m["description"] or action != m["action"]:
             problems.append(f"episode {e['episode_index']}: {e['length']} frames '{e['description']}' "
                             f"({e.get('action')}), manifest has {m['num_frames']} frames '{m['description']}' ({m['action']})")
             break
@@ -251,6 +253,17 @@ def _check_frames(root: Path, info: dict, episodes: list[dict], tasks: dict[str,
     return walk.recomputed
 
 
+def _check_listed_files(root: Path, info: dict, episodes: list[dict], problems: _Problems) -> None:
+    """Every data file that meta/episodes points to exists (named with the episodes it should hold)."""
+    listed: dict[str, list[int]] = {}
+    for e in episodes:
+        name = info["data_path"].format(chunk_index=e["data/chunk_index"], file_index=e["data/file_index"])
+        listed.setdefault(name, []).append(e["episode_index"])
+    for name, held in listed.items():
+        if not (root / name).is_file():
+            problems.append(f"{name}: missing (meta/episodes puts episodes {held[0]}-{held[-1]} in it)")
+
+
 class _Walk:
     """State of the walk over the frames: the next expected ``index`` and the episode being read."""
 
@@ -267,6 +280,8 @@ class _Walk:
         n = batch.num_rows
         if not np.array_equal(columns["index"], np.arange(self.index, self.index + n)):
             self.problems.append(f"{name}: index is not continuous after {self.index} (a frame is missing or repeated)")
+            if n and columns["index"][0] != self.index:  # frames missing before this batch: report the gap once
+                self.index = int(columns["index"][0])
         images = self._images(name, batch, columns["index"])
         in_batch = list(dict.fromkeys(columns["episode_index"].tolist()))
         if len(in_batch) == 1:  # one row group per episode, as the converter writes them
@@ -331,6 +346,8 @@ def _stored(value: Any) -> Any:
 
 def _check_stats(stats: dict, episodes: list[dict], recomputed: dict[int, dict[str, Stats]],
                  problems: _Problems) -> None:
+    if len(recomputed) < len(episodes):  # frames of some episodes are missing (reported): nothing to aggregate
+        return
     aggregates: dict[str, StatsAggregate] = {}
     for episode in episodes:
         mine = recomputed.get(episode["episode_index"], {})

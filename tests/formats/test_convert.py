@@ -255,6 +255,10 @@ def test_validate_reads_row_groups_of_several_episodes(small_lerobot, tmp_path):
         path.unlink()
     pq.write_table(whole, broken / "data" / "chunk-000" / "file-000.parquet", row_group_size=whole.num_rows)
     assert pq.ParquetFile(data_files(broken)[0]).num_row_groups == 1
+    path = episode_files(broken)[0]
+    episodes = pq.read_table(path)
+    index = episodes.column_names.index("data/file_index")
+    pq.write_table(episodes.set_column(index, "data/file_index", pa.array([0] * episodes.num_rows, pa.int64())), path)
     assert validate_dataset(broken) == []
 
 
@@ -272,3 +276,12 @@ def test_a_manifest_of_the_wrong_shape_is_one_clear_line(small_dataset, tmp_path
                             capture_output=True, text=True)
     assert result.returncode == 2 and message in result.stderr and "manifest.json" in result.stderr, result.stderr
     assert "Traceback" not in result.stderr + result.stdout and not (tmp_path / "out").exists()
+
+
+def test_validate_names_a_deleted_data_file_once(small_lerobot, tmp_path):
+    broken = _broken(small_lerobot, tmp_path)
+    victim = data_files(broken)[0]
+    victim.unlink()
+    problems = validate_dataset(broken)
+    assert problems[0].startswith(f"data/chunk-000/{victim.name}: missing (meta/episodes puts episodes 0-"), problems
+    assert sum("not continuous" in p for p in problems) <= 1, problems
