@@ -33,6 +33,7 @@ def convert_dataset(raw_dir: str | Path, out_dir: str | Path, config: ConvertCon
     listed = manifest["episodes"][:limit] if limit else manifest["episodes"]
     if not listed:
         raise ConversionError(f"{raw / 'manifest.json'}: lists no episodes")
+    _check_unlisted(raw, manifest)
     paths = [raw / e["file"] for e in listed]
     try:
         first = read_episode(paths[0]) if paths[0].exists() else None
@@ -46,7 +47,7 @@ def convert_dataset(raw_dir: str | Path, out_dir: str | Path, config: ConvertCon
                "manifest_episodes": manifest["num_episodes"]},
     )
     try:
-        return write_dataset(_read_all(paths, config, workers), out_dir, spec, config, progress)
+        return write_dataset(_read_all(paths, config, workers, manifest["config_hash"]), out_dir, spec, config, progress)
     except ValueError as err:
         raise ConversionError(str(err)) from None
 
@@ -82,30 +83,49 @@ def _check_manifest_shape(path: Path, manifest: Any) -> None:
             raise ConversionError(f"{path}: episodes[{i}] has no {bad[0]!r} of type {EPISODE_KEYS[bad[0]].__name__}")
 
 
-def _read_all(paths: list[Path], config: ConvertConfig, workers: int) -> Iterator[EpisodeRows]:
+def _check_unlisted(raw: Path, manifest: dict[str, Any]) -> None:
+    """An episode file in the folder that the manifest does not list: of another run, or of other settings."""
+    listed = {e["file"] for e in manifest["episodes"]}
+    unlisted = sorted(p.name for p in raw.glob("episode_*.mcap") if p.name not in listed)
+    if unlisted:
+        raise ConversionError(f"{raw / unlisted[0]}: not listed in {raw / 'manifest.json'} ({len(unlisted)} such "
+                              "file(s)); run `pvae simulate` for this folder again, or remove them")
+
+
+def _read_all(paths: list[Path], config: ConvertConfig, workers: int, config_hash: str) -> Iterator[EpisodeRows]:
     """Episodes in order; with workers, a window of 2 per worker is read and encoded ahead."""
     if workers <= 1:
-        for path in paths:
-            yield episode_rows(path, config)
+        for i, path in enumerate(paths):
+            yield episode_rows(path, config, config_hash, i)
         return
     with ProcessPoolExecutor(workers) as pool:
         window = 2 * workers
-        pending = [pool.submit(episode_rows, path, config) for path in paths[:window]]
+        pending = [pool.submit(episode_rows, path, config, config_hash, i) for i, path in enumerate(paths[:window])]
         for i in range(len(paths)):
             rows = pending.pop(0).result()
             if i + window < len(paths):
-                pending.append(pool.submit(episode_rows, paths[i + window], config))
+                pending.append(pool.submit(episode_rows, paths[i + window], config, config_hash, i + window))
             yield rows
 
 
-def episode_rows(path: Path, config: ConvertConfig) -> EpisodeRows:
-    """One MCAP episode as rows to write: PNG frames, joint states and commands, object poses, metadata."""
+def episode_rows(path: Path, config: ConvertConfig, config_hash: str | None = None,
+                 episode_index: int | None = None) -> EpisodeRows:
+    """One MCAP episode as rows to write: PNG frames, joint states and commands, object poses, metadata.
+
+    With ``config_hash`` and ``episode_index`` (the manifest's), a file made with other settings, or
+    another episode's file, is an error naming it."""
     if not path.exists():
         raise ConversionError(f"{path}: listed in the manifest but missing")
     try:
         episode = read_episode(path)
     except EpisodeFileError as err:
         raise ConversionError(str(err)) from None
+    record = episode.record
+    if config_hash is not None and record.config_hash != config_hash:
+        raise ConversionError(f"{path}: made with other settings (config hash {record.config_hash}, the manifest's is "
+                              f"{config_hash}); run `pvae simulate` for this folder again")
+    if episode_index is not None and record.episode_index != episode_index:
+        raise ConversionError(f"{path}: holds episode {record.episode_index}, the manifest lists it as {episode_index}")
     rows = EpisodeRows(
         episode_index=episode.record.episode_index,
         state=episode.joint_positions.astype(np.float32),

@@ -29,6 +29,7 @@ from foxglove_schemas_protobuf.Vector3_pb2 import Vector3
 from google.protobuf.timestamp_pb2 import Timestamp
 from mcap.exceptions import McapError
 from mcap.reader import make_reader
+from mcap.stream_reader import StreamReader
 from mcap.writer import CompressionType, Writer
 from mcap_protobuf.schema import build_file_descriptor_set
 from mcap_ros2._dynamic import generate_dynamic, serialize_dynamic
@@ -159,6 +160,19 @@ def read_record(path: str | Path) -> EpisodeRecord:
     except (McapError, OSError, ValueError, KeyError, TypeError) as err:
         raise EpisodeFileError(f"{path}: not a readable episode log ({err})") from None
     raise EpisodeFileError(f"{path}: has no 'episode' metadata record")
+
+
+def verify_episode(path: str | Path) -> EpisodeRecord:
+    """The episode record of an MCAP file once every CRC it carries has been checked: each chunk's and the
+    data section's (which covers the metadata too). A damaged or truncated file raises EpisodeFileError."""
+    path = Path(path)
+    try:
+        with open(path, "rb") as stream:
+            for _ in StreamReader(stream, validate_crcs=True).records:
+                pass
+    except Exception as err:  # a CRC mismatch, a truncated record, a decompression failure: the file is damaged
+        raise EpisodeFileError(f"{path}: damaged ({type(err).__name__}: {err})") from None
+    return read_record(path)
 
 
 def read_episode(path: str | Path) -> Episode:

@@ -33,6 +33,7 @@ from pipeline.formats.lerobot import (
     frame_schema,
     read_episodes,
 )
+from pipeline.formats.mcap_episode import EpisodeFileError, verify_episode
 from pipeline.formats.stats import STAT_KEYS, ImageHistogram, Stats, StatsAggregate, sample_indices, vector_stats
 
 EPISODE_COLUMNS = ("episode_index", "tasks", "length", "data/chunk_index", "data/file_index", "dataset_from_index",
@@ -69,6 +70,8 @@ def validate_dataset(root: str | Path, raw_dir: str | Path | None = None, limit:
             manifest = load_manifest(Path(raw_dir) if raw_dir else _source(root, pvae.get("source", "")))
         except Exception as err:  # reported, not raised: validation lists what it finds
             problems.append(f"manifest: {err}")
+        if manifest is not None and raw_dir is not None:
+            _check_raw(Path(raw_dir), manifest, problems)
     try:
         episodes = _read_episodes(root, info, problems)
         if episodes is None:
@@ -92,6 +95,29 @@ def _source(root: Path, source: str) -> Path:
         return path
     project = root.resolve().parents[2] if len(root.resolve().parents) > 2 else root.resolve()
     return project / path
+
+
+def _check_raw(raw: Path, manifest: dict, problems: _Problems) -> None:
+    """Every MCAP episode of ``raw`` read with its CRCs checked, and compared with the manifest."""
+    listed = {e["file"] for e in manifest["episodes"]}
+    for path in sorted(raw.glob("episode_*.mcap")):
+        if path.name not in listed:
+            problems.append(f"{path}: not listed in the manifest")
+    for i, entry in enumerate(manifest["episodes"]):
+        if problems.full:
+            return
+        path = raw / entry["file"]
+        try:
+            record = verify_episode(path)
+        except EpisodeFileError as err:
+            problems.append(str(err))
+            continue
+        if record.config_hash != manifest["config_hash"]:
+            problems.append(f"{path}: made with other settings (config hash {record.config_hash}, the manifest's is "
+                            f"{manifest['config_hash']})")
+        elif (record.episode_index, record.num_frames, record.description) != (i, entry["num_frames"], entry["description"]):
+            problems.append(f"{path}: episode {record.episode_index}, {record.num_frames} frames '{record.description}'; "
+                            f"the manifest lists episode {i}, {entry['num_frames']} frames '{entry['description']}'")
 
 
 def _read_json(path: Path, problems: _Problems) -> dict[str, Any] | None:

@@ -22,7 +22,7 @@ import numpy as np
 
 from pipeline import language
 from pipeline.config import DatasetConfig, SimulateConfig, fingerprint
-from pipeline.formats.mcap_episode import EpisodeFileError, read_record, write_episode
+from pipeline.formats.mcap_episode import EpisodeFileError, verify_episode, write_episode
 from pipeline.sim.actions import ActionSpec, all_actions
 from pipeline.sim.objects import ObjectSpec
 from pipeline.sim.recorder import EpisodeRecorder, EpisodeSpec
@@ -145,8 +145,8 @@ def _reusable(out: Path, specs: list[EpisodeSpec], config_hash: str) -> dict[int
     done = {}
     for path in sorted(out.glob("episode_*.mcap")):
         spec = planned.get(path.name)
-        try:
-            record = read_record(path) if spec else None
+        try:  # every CRC checked: a damaged episode is recorded again, never kept
+            record = verify_episode(path) if spec else None
         except EpisodeFileError:
             record = None
         if record and record.config_hash == config_hash and record.episode_index == spec.episode_index:

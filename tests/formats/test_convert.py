@@ -285,3 +285,36 @@ def test_validate_names_a_deleted_data_file_once(small_lerobot, tmp_path):
     problems = validate_dataset(broken)
     assert problems[0].startswith(f"data/chunk-000/{victim.name}: missing (meta/episodes puts episodes 0-"), problems
     assert sum("not continuous" in p for p in problems) <= 1, problems
+
+
+def test_a_foreign_or_unlisted_episode_is_named(small_dataset, tmp_path):
+    from pipeline.config import SimulateConfig
+    from pipeline.sim.dataset import simulate_dataset
+    from tests.conftest import small_dataset_config
+
+    other = tmp_path / "other"
+    simulate_dataset("small", small_dataset_config(seed=8, sides=["left"], verbs=["push"]), SimulateConfig(), other)
+    raw = tmp_path / "raw"
+    shutil.copytree(small_dataset, raw)
+    shutil.copy(other / "episode_000000.mcap", raw / "episode_000000.mcap")  # same name, other settings
+    with pytest.raises(ConversionError, match=r"episode_000000.mcap: made with other settings"):
+        convert_dataset(raw, tmp_path / "out", ConvertConfig())
+    shutil.copy(small_dataset / "episode_000000.mcap", raw / "episode_000000.mcap")
+    shutil.copy(small_dataset / "episode_000001.mcap", raw / "episode_000099.mcap")
+    with pytest.raises(ConversionError, match=r"episode_000099.mcap: not listed in .*manifest.json"):
+        convert_dataset(raw, tmp_path / "out", ConvertConfig())
+    assert not (tmp_path / "out").exists()
+
+
+def test_validate_raw_reads_every_mcap_with_its_crcs(small_dataset, small_lerobot, tmp_path):
+    raw = tmp_path / "raw"
+    shutil.copytree(small_dataset, raw)
+    assert validate_dataset(small_lerobot, raw) == []
+    victim = raw / "episode_000004.mcap"
+    data = bytearray(victim.read_bytes())
+    data[len(data) // 2] ^= 0x01
+    victim.write_bytes(bytes(data))
+    shutil.copy(raw / "episode_000001.mcap", raw / "episode_000042.mcap")
+    problems = validate_dataset(small_lerobot, raw)
+    assert any(p.startswith(f"{raw / 'episode_000042.mcap'}: not listed") for p in problems), problems
+    assert any(p.startswith(f"{victim}: damaged") for p in problems), problems

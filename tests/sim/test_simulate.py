@@ -2,6 +2,7 @@
 
 import json
 import os
+import shutil
 import signal
 import subprocess
 import sys
@@ -156,3 +157,16 @@ def test_shapes_are_simulated_too(tmp_path):
     episodes = [read_episode(p) for p in _episodes(tmp_path)]
     assert [e.record.description for e in episodes] == ["slide duck fast", "slide lego fast"]
     assert episodes[0].record.objects["left"] == {"word": "duck", "shape": "duck", "colour": "yellow"}
+
+
+def test_resume_records_a_byte_flipped_episode_again(small_dataset, tmp_path):
+    out = tmp_path / "flipped"
+    shutil.copytree(small_dataset, out)
+    victim = out / "episode_000002.mcap"
+    data = bytearray(victim.read_bytes())
+    data[len(data) // 3] ^= 0x01  # one bit inside a chunk: metadata still parses, the chunk CRC does not match
+    victim.write_bytes(bytes(data))
+    summary = simulate_dataset("small", small_dataset_config(), SimulateConfig(), out, workers=1)
+    assert (summary.recorded, summary.skipped) == (1, 5)
+    for path in _episodes(small_dataset) + [small_dataset / "manifest.json"]:
+        assert (out / path.name).read_bytes() == path.read_bytes(), path.name
