@@ -12,6 +12,7 @@ from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, T
 
 from pipeline import language
 from pipeline.config import ConfigError, load_params
+from pipeline.files import OutputLocked, output_lock
 from pipeline.learn import cli as learn_cli
 from pipeline.ui import console
 from pipeline.ui import fail as _fail
@@ -87,9 +88,12 @@ def simulate(
 
         bar.update(task, total=len(plan(dataset, ds)))
         try:
-            summary = simulate_dataset(dataset, ds, config.simulate, out, workers=workers, progress=on_episode)
+            with output_lock(out):
+                summary = simulate_dataset(dataset, ds, config.simulate, out, workers=workers, progress=on_episode)
         except SimulationError as err:
             raise _fail(str(err), code=1) from None
+        except OutputLocked as err:
+            raise _fail(str(err)) from None
     elapsed = time.perf_counter() - start
     console.print(
         f"{dataset}: {summary.recorded} episodes recorded, {summary.skipped} kept from an earlier run, "
@@ -138,11 +142,11 @@ def convert(
         manifest = load_manifest(raw)
         total = sum(e["num_frames"] for e in manifest["episodes"][:limit])
         start = time.perf_counter()
-        with _progress() as bar:
+        with output_lock(out), _progress() as bar:
             task = bar.add_task(f"convert {dataset}", total=total)
             summary = convert_dataset(raw, out, config.convert, workers=workers or os.cpu_count() or 1,
                                       limit=limit, progress=lambda n: bar.update(task, advance=n))
-    except (ConfigError, ConversionError) as err:
+    except (ConfigError, ConversionError, OutputLocked) as err:
         raise _fail(str(err)) from None
     elapsed = time.perf_counter() - start
     console.print(f"{dataset}: {summary.episodes} episodes, {summary.frames} frames, {summary.data_files} data "
@@ -153,7 +157,8 @@ def convert(
 @app.command()
 def validate(
     path: Annotated[Path, typer.Argument(help="a converted dataset folder")],
-    raw: Annotated[Path | None, typer.Option(help="its MCAP folder (default: the source in meta/info.json)")] = None,
+    raw: Annotated[Path | None, typer.Option(help="its MCAP folder, every file read with its CRCs (default: the "
+                                                "source in meta/pvae.json, manifest only)")] = None,
     limit: Annotated[int, typer.Option(min=1, help="stop after this many problems")] = 20,
 ) -> None:
     """Check a converted dataset against its MCAP manifest; exits 1 listing the first problems."""

@@ -318,3 +318,14 @@ def test_validate_raw_reads_every_mcap_with_its_crcs(small_dataset, small_lerobo
     problems = validate_dataset(small_lerobot, raw)
     assert any(p.startswith(f"{raw / 'episode_000042.mcap'}: not listed") for p in problems), problems
     assert any(p.startswith(f"{victim}: damaged") for p in problems), problems
+
+
+def test_convert_refuses_an_output_folder_another_run_writes(small_dataset, tmp_path):
+    from pipeline.files import output_lock
+
+    with output_lock(tmp_path / "out"):
+        result = subprocess.run([sys.executable, "-m", "pipeline.cli", "convert", "small", "--raw", str(small_dataset),
+                                 "--out", str(tmp_path / "out"), "--params", str(REPO / "params.yaml")],
+                                capture_output=True, text=True)
+    assert result.returncode == 2 and "Traceback" not in result.stderr, result.stderr
+    assert "another run is writing it (pid" in result.stderr and not (tmp_path / "out").exists()

@@ -170,3 +170,36 @@ def test_resume_records_a_byte_flipped_episode_again(small_dataset, tmp_path):
     assert (summary.recorded, summary.skipped) == (1, 5)
     for path in _episodes(small_dataset) + [small_dataset / "manifest.json"]:
         assert (out / path.name).read_bytes() == path.read_bytes(), path.name
+
+
+def test_a_second_writer_of_the_same_folder_is_refused_and_nothing_is_lost(small_dataset, tmp_path):
+    out = tmp_path / "shared"
+    (tmp_path / "none.yaml").write_text("# an empty params file: every field at its code default, as the fixture\n")
+    cmd = [sys.executable, "-m", "pipeline.cli", "simulate", "small", "--objects", "red,green,blue",
+           "--arrangement", "red+blue", "--speeds", "fast", "--repetitions", "1", "--workers", "1",
+           "--out", str(out), "--params", str(tmp_path / "none.yaml")]
+    first = subprocess.Popen([*cmd, "--seed", "7"], cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    deadline = time.monotonic() + 120
+    while not (tmp_path / "shared.lock.owner").exists() and time.monotonic() < deadline:
+        time.sleep(0.05)
+    second = subprocess.run([*cmd, "--seed", "8"], cwd=REPO, capture_output=True, text=True, timeout=120)
+    assert second.returncode == 2 and "Traceback" not in second.stderr, second.stderr
+    assert f"another run is writing it (pid {first.pid} on host" in second.stderr, second.stderr
+    assert first.wait(timeout=300) == 0, first.stderr.read()
+    for path in _episodes(small_dataset) + [small_dataset / "manifest.json"]:  # the first run's output, whole
+        assert (out / path.name).read_bytes() == path.read_bytes(), path.name
+
+
+def test_the_lock_of_a_killed_run_is_taken_over(tmp_path):
+    from pipeline.files import output_lock
+
+    holder = subprocess.Popen([sys.executable, "-c", "import sys, time\nfrom pathlib import Path\n"
+                               "from pipeline.files import output_lock\n"
+                               "with output_lock(Path(sys.argv[1])):\n    print('held', flush=True); time.sleep(60)",
+                               str(tmp_path / "out")], cwd=REPO, stdout=subprocess.PIPE, text=True)
+    assert holder.stdout.readline().strip() == "held"
+    holder.kill()
+    holder.wait()
+    with output_lock(tmp_path / "out"):  # the operating system released the dead process's lock
+        assert "on host" in (tmp_path / "out.lock.owner").read_text()
+    assert not (tmp_path / "out.lock.owner").exists()
