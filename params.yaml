@@ -70,7 +70,7 @@ cae:
   threads: 0               # torch CPU threads, 0 = one per core
   extract_batch_size: 256
 
-model:                     # PRAE / PVAE / PVAE-BERT (the study's sizes, shared/REFERENCE.md)
+model:                     # PRAE / PVAE / PVAE-BERT (the study's sizes, docs/models.md)
   hidden: 100
   language_layers: 1
   action_layers: 2

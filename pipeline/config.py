@@ -197,7 +197,7 @@ class CAETrainConfig(_Strict):
 
 
 class ModelConfig(_Strict):
-    """Sizes and loss weights of PRAE / PVAE / PVAE-BERT (defaults: the study's, shared/REFERENCE.md)."""
+    """Sizes and loss weights of PRAE / PVAE / PVAE-BERT (defaults: the study's, docs/models.md)."""
 
     hidden: int = Field(100, ge=1, description="LSTM units of every encoder and decoder")
     language_layers: int = Field(1, ge=1, description="LSTM layers of the language encoder and decoder")

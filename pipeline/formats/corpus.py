@@ -1,6 +1,6 @@
 """Import the original study's corpus (text files) into our dataset and feature formats.
 
-Layout (shared/REFERENCE.md)::
+Layout (the original study's released corpus; docs/dataset.md)::
 
     <root>/{behavior,vision,language}_{train,test}/<recording>/targetNNNNNN.txt
 

@@ -413,11 +413,6 @@ def _write_json(path: Path, data: Any) -> None:
     path.write_text(json.dumps(data, indent=4) + "\n")
 
 
-def read_info(root: str | Path) -> dict[str, Any]:
-    """``meta/info.json`` of the dataset at ``root`` (FileNotFoundError / JSONDecodeError as they come)."""
-    return json.loads((Path(root) / "meta" / "info.json").read_text())
-
-
 def read_pvae_info(root: str | Path) -> dict[str, Any]:
     """Our own ``meta/pvae.json`` (dataset, vocabulary, provenance) of the dataset at ``root``."""
     return json.loads((Path(root) / PVAE_INFO_PATH).read_text())

@@ -1,6 +1,6 @@
 """PRAE, PVAE and PVAE-BERT: a language autoencoder and an action autoencoder bound in latent space.
 
-Sizes follow the study (shared/REFERENCE.md): LSTM 100 units (language: 1 layer, action: 2),
+Sizes follow the study (Özdemir et al. 2022; docs/models.md, "Networks"): LSTM 100 units (language: 1 layer, action: 2),
 latent 50, noise std 0.1, tanh joint output. The language decoder starts from the latent through
 a linear map to its initial (h, c) and is fed BOS, then its own previous prediction; the action
 decoder is fed the recorded vision at step t and its own previous joints (the first is the true

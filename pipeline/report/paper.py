@@ -1,4 +1,4 @@
-"""The paper's published numbers (shared/paper: Tables 3, 4 and 5), to print beside ours.
+"""The paper's published numbers (Özdemir et al. 2022, Tables 3, 4 and 5), to print beside ours.
 
 Percentages as published; Table 3 values are mean ± std over 4 folds.
 """

@@ -201,20 +201,27 @@ def _broken(small_lerobot, tmp_path):
     return broken
 
 
+def _rewrite(path, change):
+    """Rewrite the Parquet file ``path`` as ``change(table)``."""
+    pq.write_table(change(pq.read_table(path)), path)
+
+
+def _set_column(table, name, values):
+    """``table`` with column ``name`` replaced by ``values`` (of the column's type)."""
+    index = table.column_names.index(name)
+    return table.set_column(index, name, pa.array(values, table.schema.field(index).type))
+
+
 def test_validate_catches_tasks_stored_as_a_plain_column(small_lerobot, tmp_path):
     broken = _broken(small_lerobot, tmp_path)
-    path = broken / "meta" / "tasks.parquet"
-    table = pq.read_table(path)
-    pq.write_table(pa.table({"task_index": table["task_index"], "task": table["task"]}), path)
+    _rewrite(broken / "meta" / "tasks.parquet", lambda t: pa.table({"task_index": t["task_index"], "task": t["task"]}))
     assert validate_dataset(broken) == ["meta/tasks.parquet: the task text is not its pandas index 'task' "
                                         "(LeRobot would read integers as the tasks)"]
 
 
 def test_validate_catches_missing_per_episode_stats_and_quantiles(small_lerobot, tmp_path):
     broken = _broken(small_lerobot, tmp_path)
-    path = episode_files(broken)[0]
-    table = pq.read_table(path)
-    pq.write_table(table.drop_columns([c for c in table.column_names if c.startswith("stats/")]), path)
+    _rewrite(episode_files(broken)[0], lambda t: t.drop_columns([c for c in t.column_names if c.startswith("stats/")]))
     (problem,) = validate_dataset(broken)
     assert problem.startswith("meta/episodes: no column stats/observation.images.head/min") and "statistics" in problem
     broken = _broken(small_lerobot, tmp_path / "2")
@@ -227,23 +234,23 @@ def test_validate_catches_missing_per_episode_stats_and_quantiles(small_lerobot,
 
 def test_validate_catches_per_episode_stats_that_do_not_match(small_lerobot, tmp_path):
     broken = _broken(small_lerobot, tmp_path)
-    path = episode_files(broken)[0]
-    rows = pq.read_table(path)
-    column = rows["stats/action/q50"].to_pylist()
-    column[4] = [v + 1 for v in column[4]]
-    index = rows.column_names.index("stats/action/q50")
-    pq.write_table(rows.set_column(index, "stats/action/q50", pa.array(column, rows.schema.field(index).type)), path)
+    def shift_episode_4(table):
+        column = table["stats/action/q50"].to_pylist()
+        column[4] = [v + 1 for v in column[4]]
+        return _set_column(table, "stats/action/q50", column)
+
+    _rewrite(episode_files(broken)[0], shift_episode_4)
     assert validate_dataset(broken) == ["meta/episodes: episode 4 stats/action/q50 does not match its frames"]
 
 
 def test_validate_catches_an_episode_fact_that_changes_within_the_episode(small_lerobot, tmp_path):
     broken = _broken(small_lerobot, tmp_path)
-    path = data_files(broken)[0]
-    table = pq.read_table(path)
-    index = table.column_names.index("pvae.action")
-    values = table["pvae.action"].to_pylist()
-    values[3] = "PULL-LEFT-SLOWLY"
-    pq.write_table(table.set_column(index, "pvae.action", pa.array(values)), path)
+    def change_frame_3(table):
+        values = table["pvae.action"].to_pylist()
+        values[3] = "PULL-LEFT-SLOWLY"
+        return _set_column(table, "pvae.action", values)
+
+    _rewrite(data_files(broken)[0], change_frame_3)
     assert "data/chunk-000/file-000.parquet: episode 0 pvae.action is not one value throughout" in validate_dataset(broken)
 
 
@@ -255,10 +262,7 @@ def test_validate_reads_row_groups_of_several_episodes(small_lerobot, tmp_path):
         path.unlink()
     pq.write_table(whole, broken / "data" / "chunk-000" / "file-000.parquet", row_group_size=whole.num_rows)
     assert pq.ParquetFile(data_files(broken)[0]).num_row_groups == 1
-    path = episode_files(broken)[0]
-    episodes = pq.read_table(path)
-    index = episodes.column_names.index("data/file_index")
-    pq.write_table(episodes.set_column(index, "data/file_index", pa.array([0] * episodes.num_rows, pa.int64())), path)
+    _rewrite(episode_files(broken)[0], lambda t: _set_column(t, "data/file_index", [0] * t.num_rows))
     assert validate_dataset(broken) == []
 
 
