@@ -2,8 +2,11 @@
 
 from __future__ import annotations
 
+import errno
 import os
+import sys
 import time
+from concurrent.futures.process import BrokenProcessPool
 from pathlib import Path
 from typing import Annotated
 
@@ -13,6 +16,7 @@ from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, T
 from pipeline import language
 from pipeline.config import ConfigError, load_params
 from pipeline.files import OutputLocked, output_lock
+from pipeline.interrupts import INTERRUPTED
 from pipeline.learn import cli as learn_cli
 from pipeline.ui import console
 from pipeline.ui import fail as _fail
@@ -195,15 +199,17 @@ def publish(
         raise _fail(f"--format {fmt!r}: choose 'parquet' or 'arrow'")
     folder = out or Path("data/publish") / root.name
     try:
-        files = build_publish_folder(root, folder, repo_id, fmt)
+        with output_lock(folder):
+            files = build_publish_folder(root, folder, repo_id, fmt)
         size = sum(f.stat().st_size for f in files) / 1e6
         console.print(f"{folder}: {len(files)} files, {size:.1f} MB (dataset card: {folder / 'README.md'})", highlight=False)
         if dry_run:
             for f in files:
                 console.print(f"  {f.relative_to(folder)}", highlight=False)
             return
-        url = upload_folder(folder, repo_id, private=private)
-    except PublishError as err:
+        with output_lock(folder):
+            url = upload_folder(folder, repo_id, private=private)
+    except (PublishError, OutputLocked) as err:
         raise _fail(str(err)) from None
     console.print(f"uploaded to {url}", highlight=False)
 
@@ -269,8 +275,9 @@ def import_corpus_command(
     features = features or Path("data/features") / name / "original.parquet"
     try:
         config = load_params(params)
-        summary = import_corpus(root, out, features, name, named_by, config.convert, fps=fps, patterns_dir=patterns)
-    except (ConfigError, CorpusError) as err:
+        with output_lock(out), output_lock(features.with_suffix("")):
+            summary = import_corpus(root, out, features, name, named_by, config.convert, fps=fps, patterns_dir=patterns)
+    except (ConfigError, CorpusError, OutputLocked) as err:
         raise _fail(str(err)) from None
     console.print(f"{name}: {summary.episodes} episodes, {summary.frames} frames -> {out}, features -> {features}",
                   highlight=False)
@@ -307,11 +314,11 @@ def cae_train(
         config = load_params(params, {"cae.iterations": iterations} if iterations else None).cae
         if not (paths["dataset"] / "meta" / "info.json").exists():
             raise _fail(f"{paths['dataset']}: no converted dataset; run `pvae convert {dataset}` first")
-        with _progress("steps", "loss") as bar:
+        with output_lock(paths["weights"].with_suffix("")), _progress("steps", "loss") as bar:
             task = bar.add_task(f"cae {kind} on {dataset}", total=config.iterations, loss="-")
             result = train_cae(paths["dataset"], kind, config, paths["weights"], paths["curve"], paths["reconstructions"],
                                progress=lambda step, loss: bar.update(task, completed=step, loss=f"{loss:.4f}"))
-    except (ConfigError, FramesError, ValueError) as err:
+    except (ConfigError, FramesError, ValueError, OutputLocked) as err:
         raise _fail(str(err)) from None
     console.print(f"{kind} CAE on {dataset}: loss {result.final_loss:.4f} after {config.iterations} steps on "
                   f"{result.frames} frames in {result.seconds:.0f} s -> {result.weights}", highlight=False)
@@ -336,13 +343,13 @@ def cae_extract(
         import json
 
         total = json.loads((paths["dataset"] / "meta" / "info.json").read_text())["total_frames"]
-        with _progress() as bar:
+        with output_lock(paths["features"].with_suffix("")), _progress() as bar:
             task = bar.add_task(f"extract {kind} features of {dataset}", total=total)
             table = extract_features(paths["dataset"], paths["weights"], paths["features"], config.extract_batch_size,
                                      config.threads, progress=lambda n: bar.update(task, advance=n))
         probe = object_probe(table, paths["dataset"])
         write_probe(probe, paths["probe"])
-    except (ConfigError, FramesError, ValueError, FileNotFoundError) as err:
+    except (ConfigError, FramesError, ValueError, FileNotFoundError, OutputLocked) as err:
         raise _fail(str(err)) from None
     console.print(f"{paths['features']}: {len(table.frame_index)} frames x {table.features.shape[1]} features; "
                   f"object probe left {probe['left_accuracy']:.3f}, right {probe['right_accuracy']:.3f} "
@@ -379,10 +386,11 @@ def report(params: ParamsOption = Path("params.yaml")) -> None:
 
     try:
         config = load_params(params)
-        text = params.read_text()
-        study = load_study(yaml.safe_load(text), text)
-        md, html = write_report(study, make_figures(config))
-    except (ConfigError, ReportError, DataError) as err:
+        with output_lock(Path("reports/report")):
+            text = params.read_text()
+            study = load_study(yaml.safe_load(text), text)
+            md, html = write_report(study, make_figures(config))
+    except (ConfigError, ReportError, DataError, OutputLocked) as err:
         raise _fail(str(err)) from None
     console.print(f"wrote {md} and {html}", highlight=False)
 
@@ -415,12 +423,51 @@ def profile(
     typer.echo(arguments if flags_only else f"dvc exp run {arguments}")
 
 
-def main() -> None:
-    """Console-script entry point."""
-    app()
-
-
 learn_cli.register(app)
+
+
+def run(args: list[str] | None = None) -> None:
+    """Run one ``pvae`` command inside the command line's one error boundary.
+
+    A user's mistake is reported by the command itself. What the operating system refuses (a full
+    disk, a read-only or foreign folder), a worker process that died and Ctrl-C end here: one line
+    naming the path and the cause, exit 2 (130 for Ctrl-C). Every writer has by then removed its
+    temporary files (``pipeline.files``); finished outputs are never touched.
+    """
+    try:
+        app(args=args)
+    except SystemExit as done:
+        if done.code == INTERRUPTED:  # typer turns Ctrl-C in a command into this exit
+            console.print(INTERRUPTED_LINE, highlight=False)
+        raise
+    except KeyboardInterrupt:
+        console.print(INTERRUPTED_LINE, highlight=False)
+        sys.exit(INTERRUPTED)
+    except OSError as err:
+        _fail(os_error_line(err))
+        sys.exit(2)
+    except BrokenProcessPool as err:  # a RuntimeError: a worker was killed, or ran out of memory
+        _fail(f"a worker process died (killed, or out of memory): {err}; finished outputs are kept, run the "
+              "command again to go on")
+        sys.exit(2)
+
+
+INTERRUPTED_LINE = "interrupted: finished outputs are kept and no temporary file is left: run the command again to go on"
+_CAUSES = {errno.ENOSPC: "no space left on the device", errno.EDQUOT: "disk quota exceeded",
+           errno.EROFS: "the file system is read-only", errno.EACCES: "permission denied",
+           errno.EPERM: "operation not permitted"}
+
+
+def os_error_line(err: OSError) -> str:
+    """One line for an operating-system error: the path (when known), the cause, what is kept."""
+    cause = _CAUSES.get(err.errno) or err.strerror or str(err)  # pyarrow's carry both only in the message
+    head = cause if err.filename is None else f"{err.filename}: {cause}"
+    return f"{head}; finished outputs are kept and no temporary file is left"
+
+
+def main() -> None:
+    """Console-script entry point (see ``pipeline.__main__`` for the one installed as ``pvae``)."""
+    run()
 
 
 if __name__ == "__main__":

@@ -4,26 +4,85 @@ per output folder at a time."""
 from __future__ import annotations
 
 import os
+import shutil
 import socket
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
 
+from pipeline.interrupts import ignoring_ctrl_c
 
-def atomic_text(path: Path, text: str) -> None:
-    """Write ``text`` to ``path`` through a temporary file and a rename (creating the folder)."""
+
+@contextmanager
+def atomic_path(path: str | Path, suffix: str = ".tmp") -> Iterator[Path]:
+    """A temporary path beside ``path`` to write; renamed onto ``path`` when the block ends well.
+
+    On any failure (a full disk, a read-only folder, Ctrl-C) the temporary file is removed and
+    ``path`` keeps what it held: a reader sees the old file or the new one, never half of one.
+    ``suffix`` is the temporary name's ending, for writers that pick a format by extension.
+    """
+    path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(text)
-    os.replace(tmp, path)
+    tmp = path.with_name(path.name + suffix)
+    try:
+        yield tmp
+        os.replace(tmp, path)
+    except BaseException as err:
+        with ignoring_ctrl_c():
+            tmp.unlink(missing_ok=True)
+        _name_the_output(err, path)
+        raise
 
 
-def atomic_bytes(path: Path, data: bytes) -> None:
-    """Write ``data`` to ``path`` through a temporary file and a rename (creating the folder)."""
-    path.parent.mkdir(parents=True, exist_ok=True)
+@contextmanager
+def atomic_folder(path: str | Path) -> Iterator[Path]:
+    """A temporary folder ``<path>.tmp`` to fill; swapped in for ``path`` when the block ends well.
+
+    On any failure the temporary folder is removed and ``path`` is untouched. The swap renames the
+    old folder aside (``<path>.old``) and the new one into place, with Ctrl-C held off between the
+    two renames; a kill between them leaves both whole, and the next run starts again.
+    """
+    path = Path(path)
     tmp = path.with_name(path.name + ".tmp")
-    tmp.write_bytes(data)
-    os.replace(tmp, path)
+    shutil.rmtree(tmp, ignore_errors=True)
+    try:
+        tmp.mkdir(parents=True)
+        yield tmp
+    except BaseException as err:
+        with ignoring_ctrl_c():
+            shutil.rmtree(tmp, ignore_errors=True)
+        _name_the_output(err, path)
+        raise
+    replace_dir(tmp, path)
+
+
+def _name_the_output(err: BaseException, path: Path) -> None:
+    """A failed write(2) names no file; the error then names the output that was being written."""
+    if isinstance(err, OSError) and err.filename is None:
+        err.filename = str(path)
+
+
+def replace_dir(new: Path, target: Path) -> None:
+    """Swap the finished folder ``new`` into place; an old ``target`` is removed only afterwards."""
+    old = target.with_name(target.name + ".old")
+    shutil.rmtree(old, ignore_errors=True)
+    with ignoring_ctrl_c():  # both renames of the swap, never one of them
+        if target.exists():
+            os.replace(target, old)
+        os.replace(new, target)
+    shutil.rmtree(old, ignore_errors=True)
+
+
+def atomic_text(path: str | Path, text: str) -> None:
+    """Write ``text`` to ``path`` whole or not at all (creating the folder)."""
+    with atomic_path(path) as tmp:
+        tmp.write_text(text)
+
+
+def atomic_bytes(path: str | Path, data: bytes) -> None:
+    """Write ``data`` to ``path`` whole or not at all (creating the folder)."""
+    with atomic_path(path) as tmp:
+        tmp.write_bytes(data)
 
 
 class OutputLocked(RuntimeError):

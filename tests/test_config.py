@@ -60,7 +60,7 @@ def test_invalid_yaml_names_the_file(tmp_path):
     ],
 )
 def test_cli_reports_bad_input_without_a_traceback(args, message, tmp_path):
-    result = subprocess.run([sys.executable, "-m", "pipeline.cli", *args, "--params", str(REPO / "params.yaml"),
+    result = subprocess.run([sys.executable, "-m", "pipeline", *args, "--params", str(REPO / "params.yaml"),
                              "--out", str(tmp_path / "out")], capture_output=True, text=True, cwd=tmp_path)
     assert result.returncode == 2
     assert message in result.stderr
@@ -86,9 +86,30 @@ def test_dvc_pipeline_has_every_stage_per_dataset():
     (["convert", "colours"], ".", "--params .: is a folder, not a params file"),
 ])
 def test_a_missing_params_file_is_an_error_not_silent_defaults(command, params, message, tmp_path):
-    result = subprocess.run([sys.executable, "-m", "pipeline.cli", *command, "--params", params,
+    result = subprocess.run([sys.executable, "-m", "pipeline", *command, "--params", params,
                              "--out", str(tmp_path / "out")], capture_output=True, text=True, cwd=tmp_path)
     assert result.returncode == 2, result.stdout + result.stderr
     assert message in result.stderr
     assert "Traceback" not in result.stderr + result.stdout
     assert not (tmp_path / "out").exists()
+
+
+SECTIONS = ("simulate", "convert", "cae", "model", "bert", "train", "execute")
+
+
+def _differences(code, written, path: str) -> list[str]:
+    if isinstance(code, dict):
+        keys = set(code) | set(written if isinstance(written, dict) else {})
+        return [d for k in sorted(keys) for d in _differences(code.get(k), (written or {}).get(k), f"{path}.{k}")]
+    return [] if code == written else [f"{path}: code default {code!r}, params.yaml {written!r}"]
+
+
+def test_every_code_default_is_the_value_in_params_yaml():
+    """A params file that leaves a key out runs the study's value: no second set of defaults in the code."""
+    import yaml
+
+    from pipeline.config import Params
+
+    written = yaml.safe_load((REPO / "params.yaml").read_text())
+    defaults = Params().model_dump(mode="json")
+    assert [d for s in SECTIONS for d in _differences(defaults[s], written.get(s), s)] == []

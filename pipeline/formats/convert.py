@@ -8,6 +8,7 @@ dataset, and the output does not depend on the number of workers.
 from __future__ import annotations
 
 import json
+import multiprocessing
 from collections.abc import Callable, Iterator
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
@@ -19,6 +20,7 @@ from pipeline.config import ConvertConfig
 from pipeline.formats.lerobot import DatasetSpec, EpisodeRows, WriteSummary, encode_png, write_dataset
 from pipeline.formats.mcap_episode import EpisodeFileError, read_episode
 from pipeline.formats.stats import sample_indices
+from pipeline.interrupts import ignoring_ctrl_c
 
 
 class ConversionError(RuntimeError):
@@ -98,9 +100,12 @@ def _read_all(paths: list[Path], config: ConvertConfig, workers: int, config_has
         for i, path in enumerate(paths):
             yield episode_rows(path, config, config_hash, i)
         return
-    with ProcessPoolExecutor(workers) as pool:
-        window = 2 * workers
+    window = 2 * workers
+    with ignoring_ctrl_c():  # the processes start on the first submits
+        # spawned, not forked: forking a process that runs threads (the progress bar's) can deadlock the child
+        pool = ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("spawn"))
         pending = [pool.submit(episode_rows, path, config, config_hash, i) for i, path in enumerate(paths[:window])]
+    with pool:
         for i in range(len(paths)):
             rows = pending.pop(0).result()
             if i + window < len(paths):

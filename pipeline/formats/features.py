@@ -8,7 +8,6 @@ dataset and its frame count, so a feature file is never used with a dataset it d
 from __future__ import annotations
 
 import json
-import os
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -16,6 +15,7 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 
+from pipeline.files import atomic_path
 from pipeline.formats.lerobot import data_files, read_pvae_info
 
 METADATA_KEY = b"pvae_features"
@@ -48,9 +48,8 @@ def write_features(path: str | Path, table: FeatureTable) -> None:
         "features": pa.FixedSizeListArray.from_arrays(
             pa.array(np.ascontiguousarray(table.features, np.float32).reshape(-1)), table.features.shape[1]),
     }).replace_schema_metadata({METADATA_KEY: json.dumps(meta).encode()})
-    tmp = path.with_name(path.name + ".tmp")
-    pq.write_table(arrow, tmp, compression="zstd")
-    os.replace(tmp, path)
+    with atomic_path(path) as tmp:
+        pq.write_table(arrow, tmp, compression="zstd")
 
 
 def read_features(path: str | Path, dataset_root: str | Path | None = None) -> FeatureTable:

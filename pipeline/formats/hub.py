@@ -10,7 +10,6 @@ the codebase version (``v3.0``), which LeRobot's loader needs to find a compatib
 from __future__ import annotations
 
 import json
-import os
 import shutil
 from pathlib import Path
 from typing import Literal
@@ -18,6 +17,7 @@ from typing import Literal
 import yaml
 
 from pipeline import __version__
+from pipeline.files import atomic_folder
 from pipeline.formats.lerobot import CODEBASE_VERSION, PVAE_INFO_PATH, frame_schema, read_pvae_info
 
 PublishFormat = Literal["parquet", "arrow"]
@@ -51,20 +51,16 @@ def build_publish_folder(dataset_root: str | Path, out: str | Path, repo_id: str
     pvae = read_pvae_info(root) if (root / PVAE_INFO_PATH).exists() else {}
     if not pvae:
         raise PublishError(f"{root}: no {PVAE_INFO_PATH}; publish a dataset written by `pvae convert`")
-    tmp = out.with_name(out.name + ".tmp")
-    shutil.rmtree(tmp, ignore_errors=True)
-    tmp.mkdir(parents=True)
-    shutil.copytree(root / "meta", tmp / "meta")
-    if fmt == "parquet":
-        shutil.copytree(root / "data", tmp / "data")
-        data_files = "data/*/*.parquet"
-    else:
-        _save_arrow(root, tmp / "data")
-        data_files = "data/*.arrow"
-    (tmp / "README.md").write_text(dataset_card(info, pvae, repo_id, data_files, fmt))
-    (tmp / MARKER).write_text("made by `pvae publish`; this folder is replaced whole by the next publish\n")
-    shutil.rmtree(out, ignore_errors=True)
-    os.replace(tmp, out)
+    with atomic_folder(out) as tmp:
+        shutil.copytree(root / "meta", tmp / "meta")
+        if fmt == "parquet":
+            shutil.copytree(root / "data", tmp / "data")
+            data_files = "data/*/*.parquet"
+        else:
+            _save_arrow(root, tmp / "data")
+            data_files = "data/*.arrow"
+        (tmp / "README.md").write_text(dataset_card(info, pvae, repo_id, data_files, fmt))
+        (tmp / MARKER).write_text("made by `pvae publish`; this folder is replaced whole by the next publish\n")
     return sorted(p for p in out.rglob("*") if p.is_file() and p.name != MARKER)
 
 

@@ -26,11 +26,10 @@ from __future__ import annotations
 
 import io
 import json
-import os
-import shutil
 import struct
 import zlib
-from collections.abc import Callable, Iterable
+from collections.abc import Callable, Iterable, Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -41,6 +40,7 @@ import pyarrow.parquet as pq
 from PIL import Image
 
 from pipeline.config import ConvertConfig
+from pipeline.files import atomic_folder
 from pipeline.formats.stats import ImageHistogram, Stats, StatsAggregate, stats_json, vector_stats
 from pipeline.sim.robot import ARM_JOINTS
 
@@ -142,15 +142,13 @@ def write_dataset(episodes: Iterable[EpisodeRows], out_dir: str | Path, spec: Da
                   progress: Callable[[int], None] | None = None) -> WriteSummary:
     """Write ``episodes`` (in episode-index order) as a LeRobot v3.0 dataset folder ``out_dir``."""
     out = Path(out_dir)
-    tmp = out.with_name(out.name + ".tmp")
-    shutil.rmtree(tmp, ignore_errors=True)
-    (tmp / "meta").mkdir(parents=True)
     writer = episodes_writer = None
     features: dict[str, dict[str, Any]] = {}
     aggregates: dict[str, StatsAggregate] = {}
     tasks: dict[str, int] = {}
     count = source_bytes = 0
-    try:
+    with atomic_folder(out) as tmp, _closed_on_failure(lambda: (writer, episodes_writer)):
+        (tmp / "meta").mkdir()
         for rows in episodes:
             if rows.episode_index != count:
                 raise ValueError(f"episode {rows.episode_index} arrived as number {count}; episodes must come in order")
@@ -175,13 +173,18 @@ def write_dataset(episodes: Iterable[EpisodeRows], out_dir: str | Path, spec: Da
         writer.close()
         episodes_writer.close()
         _write_meta(tmp, spec, features, count, tasks, {k: a.stats() for k, a in aggregates.items()}, writer, config)
-    except BaseException:
-        for open_writer in (writer, episodes_writer):
-            open_writer and open_writer.close()
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
-    replace_dir(tmp, out)
     return WriteSummary(count, writer.frames, writer.files, out, source_bytes)
+
+
+@contextmanager
+def _closed_on_failure(open_writers: Callable[[], tuple]) -> Iterator[None]:
+    """Close the writers that are open when the block fails, before their folder is removed."""
+    try:
+        yield
+    except BaseException:
+        for writer in open_writers():
+            writer and writer.discard()
+        raise
 
 
 def frame_columns(rows: EpisodeRows, task_index: int, start: int, fps: int) -> dict[str, np.ndarray]:
@@ -309,6 +312,13 @@ class _RollingParquet:
             self._writer.close()
             self._stream.close()
             self._writer = self._stream = None
+
+    def discard(self) -> None:
+        """Close the open file without writing what is buffered (its folder is about to be removed)."""
+        try:
+            _RollingParquet.close(self)
+        except OSError:  # the failure being handled may be this very disk
+            pass
 
 
 class _DataWriter(_RollingParquet):
@@ -458,13 +468,3 @@ def read_episodes(root: str | Path) -> list[dict[str, Any]]:
                 fact[key] = json.loads(fact[key])
         out.append({**row, "description": row["tasks"][0], **fact})
     return out
-
-
-def replace_dir(tmp: Path, out: Path) -> None:
-    """Swap the finished folder ``tmp`` into place; an old ``out`` is removed only afterwards."""
-    old = out.with_name(out.name + ".old")
-    shutil.rmtree(old, ignore_errors=True)
-    if out.exists():
-        os.replace(out, old)
-    os.replace(tmp, out)
-    shutil.rmtree(old, ignore_errors=True)

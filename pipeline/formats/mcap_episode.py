@@ -15,7 +15,6 @@ Topics (times are simulation time, never the wall clock, so files are byte-repro
 from __future__ import annotations
 
 import json
-import os
 from pathlib import Path
 
 import numpy as np
@@ -36,6 +35,7 @@ from mcap_ros2._dynamic import generate_dynamic, serialize_dynamic
 
 from pipeline import __version__
 from pipeline.episode import Episode, EpisodeRecord
+from pipeline.files import atomic_path
 from pipeline.poses import compose, relative
 
 IMAGE_TOPIC = "/camera/head/image"
@@ -63,11 +63,8 @@ class EpisodeFileError(ValueError):
 
 def write_episode(episode: Episode, path: str | Path) -> None:
     """Write ``episode`` to ``path`` atomically (a temporary file renamed into place)."""
-    path = Path(path)
-    tmp = path.with_name(path.name + ".tmp")
-    with open(tmp, "wb") as stream:
+    with atomic_path(path) as tmp, open(tmp, "wb") as stream:
         _write(episode, stream)
-    os.replace(tmp, path)
 
 
 def _write(episode: Episode, stream) -> None:

@@ -10,7 +10,6 @@ Both are written to a temporary file and renamed.
 from __future__ import annotations
 
 import json
-import os
 from dataclasses import asdict
 from pathlib import Path
 from typing import Any
@@ -19,7 +18,7 @@ import torch
 from safetensors import SafetensorError
 from safetensors.torch import load_file, save_file
 
-from pipeline.files import atomic_text
+from pipeline.files import atomic_path, atomic_text
 from pipeline.learn.data import Normaliser
 from pipeline.nets.pvae import PairedAutoencoders, PVAEConfig
 
@@ -128,6 +127,5 @@ def normaliser_of(sidecar: dict[str, Any]) -> Normaliser:
 
 
 def _atomic_tensors(tensors: dict[str, torch.Tensor], path: Path, metadata: dict[str, str] | None = None) -> None:
-    tmp = path.with_name(path.name + ".tmp")
-    save_file(tensors, tmp, metadata=metadata)
-    os.replace(tmp, path)
+    with atomic_path(path) as tmp:
+        save_file(tensors, tmp, metadata=metadata)

@@ -22,13 +22,14 @@ REPORTS = Path("reports")
 
 
 def _errors():
+    from pipeline.files import OutputLocked
     from pipeline.formats.features import FeatureFileError
     from pipeline.learn.checkpoint import CheckpointError
     from pipeline.learn.data import DataError
     from pipeline.learn.splits import SplitError
     from pipeline.nets.bert import PretrainedModelError
 
-    return (ConfigError, DataError, FeatureFileError, SplitError, CheckpointError, PretrainedModelError)
+    return (ConfigError, DataError, FeatureFileError, SplitError, CheckpointError, PretrainedModelError, OutputLocked)
 
 
 def _load(params_path: Path, experiment: str, methods: list[str] | None = None):
@@ -55,30 +56,39 @@ def train(
     params: ParamsOption = Path("params.yaml"),
 ) -> None:
     """Train an experiment's runs (models/<experiment>/<method>/fold-<k>.safetensors); resumes after a kill."""
-    from pipeline.learn.runs import plan_runs
-    from pipeline.learn.train import group_runs, train_group
+    from pipeline.files import output_lock
+    from pipeline.learn.runs import MODELS, plan_runs
 
     try:
         config, episodes = _load(params, experiment, method)
         runs = plan_runs(config, experiment, episodes, method, fold)
         if iterations:
             runs = [replace(run, iterations=iterations) for run in runs]
-        rows = []
-        for group in group_runs(runs, config.train.ensemble):
-            label = f"{experiment}: {group[0].method}" + (f" +{len(group) - 1} runs" if len(group) > 1 else "")
-            with progress("steps", "loss") as bar:
-                task = bar.add_task(label, total=group[0].iterations, loss="-")
-                result = train_group(group, episodes, config, progress=lambda s, n, t, task=task: bar.update(
-                    task, completed=s, loss=f"{t['total']:.3f} (lang {t['language']:.3f}, act {t['action']:.4f})"))
-            rows.extend(result.final.items())
-            console.print(f"{len(group)} run(s) in {result.seconds:.0f} s ({result.seconds_per_step:.3f} s/step)",
-                          highlight=False)
-        _write_curves(experiment, config)
+        with output_lock(MODELS / experiment):
+            rows = _train_runs(experiment, runs, episodes, config)
+            _write_curves(experiment, config)
     except _errors() as err:
         raise fail(str(err)) from None
     for key, terms in rows:
         console.print(f"  {key}: total {terms['total']:.4f}, language {terms['language']:.4f}, "
                       f"action {terms['action']:.5f}", highlight=False)
+
+
+def _train_runs(experiment: str, runs: list, episodes, config: Params) -> list[tuple[str, dict]]:
+    """Train the runs group by group (one progress bar each); the final loss terms of every run."""
+    from pipeline.learn.train import group_runs, train_group
+
+    rows = []
+    for group in group_runs(runs, config.train.ensemble):
+        label = f"{experiment}: {group[0].method}" + (f" +{len(group) - 1} runs" if len(group) > 1 else "")
+        with progress("steps", "loss") as bar:
+            task = bar.add_task(label, total=group[0].iterations, loss="-")
+            result = train_group(group, episodes, config, progress=lambda s, n, t, task=task: bar.update(
+                task, completed=s, loss=f"{t['total']:.3f} (lang {t['language']:.3f}, act {t['action']:.4f})"))
+        rows.extend(result.final.items())
+        console.print(f"{len(group)} run(s) in {result.seconds:.0f} s ({result.seconds_per_step:.3f} s/step)",
+                      highlight=False)
+    return rows
 
 
 def _write_curves(experiment: str, params: Params) -> None:
@@ -98,7 +108,7 @@ def _write_curves(experiment: str, params: Params) -> None:
 
 def evaluate(experiment: ExperimentArg, params: ParamsOption = Path("params.yaml")) -> None:
     """Every direction on train and test for every run -> reports/metrics/<experiment>.json (+ test latents)."""
-    from pipeline.files import atomic_text
+    from pipeline.files import atomic_path, atomic_text, output_lock
     from pipeline.learn.evaluate import evaluate_run, summarise
     from pipeline.learn.runs import plan_runs
 
@@ -108,18 +118,19 @@ def evaluate(experiment: ExperimentArg, params: ParamsOption = Path("params.yaml
         result: dict = {"experiment": experiment, "dataset": config.experiment(experiment).dataset,
                         "split": config.experiment(experiment).split, "methods": {}}
         latents_dir = REPORTS / "latents" / experiment
-        latents_dir.mkdir(parents=True, exist_ok=True)
-        with progress("runs") as bar:
+        with output_lock(latents_dir), progress("runs") as bar:
+            latents_dir.mkdir(parents=True, exist_ok=True)
             task = bar.add_task(f"evaluate {experiment}", total=len(runs))
             for run in runs:
                 metrics, latents = evaluate_run(run.weights_path(), episodes)
                 result["methods"].setdefault(run.method, {"folds": {}})["folds"][f"fold-{run.fold}"] = metrics
-                np.savez(latents_dir / f"{run.method}-fold-{run.fold}.npz", **latents)
+                with atomic_path(latents_dir / f"{run.method}-fold-{run.fold}.npz") as tmp, open(tmp, "wb") as f:
+                    np.savez(f, **latents)
                 bar.advance(task)
-        for entry in result["methods"].values():
-            entry["summary"] = summarise(entry["folds"])
-        path = REPORTS / "metrics" / f"{experiment}.json"
-        atomic_text(path, json.dumps(result, indent=1, sort_keys=True))
+            for entry in result["methods"].values():
+                entry["summary"] = summarise(entry["folds"])
+            path = REPORTS / "metrics" / f"{experiment}.json"
+            atomic_text(path, json.dumps(result, indent=1, sort_keys=True))
     except _errors() as err:
         raise fail(str(err)) from None
     for name, entry in result["methods"].items():
@@ -238,19 +249,20 @@ def execute(
     params: ParamsOption = Path("params.yaml"),
 ) -> None:
     """Language→action, executed: every test item's generated motion run in its scene -> reports/execution/<experiment>.json."""
-    from pipeline.files import atomic_text
+    from pipeline.files import atomic_text, output_lock
     from pipeline.learn.execute import execute_all, execution_plan, summarise_execution
 
     try:
         config, episodes = _load(params, experiment)
-        plan = execution_plan(config, experiment, episodes)
-        with progress("trajectories") as bar:
-            task = bar.add_task(f"execute {experiment}", total=len(plan.tasks))
-            outcomes = execute_all(plan.tasks, config.simulate, _workers(workers, config.execute.workers),
-                                   on_done=lambda: bar.advance(task))
-        result = summarise_execution(experiment, plan, outcomes)
         path = REPORTS / "execution" / f"{experiment}.json"
-        atomic_text(path, json.dumps(result, indent=1, sort_keys=True))
+        with output_lock(path.with_suffix("")):
+            plan = execution_plan(config, experiment, episodes)
+            with progress("trajectories") as bar:
+                task = bar.add_task(f"execute {experiment}", total=len(plan.tasks))
+                outcomes = execute_all(plan.tasks, config.simulate, _workers(workers, config.execute.workers),
+                                       on_done=lambda: bar.advance(task))
+            result = summarise_execution(experiment, plan, outcomes)
+            atomic_text(path, json.dumps(result, indent=1, sort_keys=True))
     except _errors() as err:
         raise fail(str(err)) from None
     console.print(f"recorded motion: {100 * result['recorded']['success']:.1f} % of {len(plan.recorded)} "

@@ -19,6 +19,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from pipeline.config import Params, SimulateConfig
+from pipeline.interrupts import ignoring_ctrl_c
 from pipeline.learn.data import DataError, EpisodeSet, Normaliser
 
 
@@ -57,7 +58,9 @@ def _run(tasks: list[tuple], config: SimulateConfig, workers: int) -> Iterator[O
         _init(config)
         yield from map(_execute, tasks)
         return
-    with mp.get_context("spawn").Pool(workers, initializer=_init, initargs=(config,)) as pool:
+    with ignoring_ctrl_c():
+        pool = mp.get_context("spawn").Pool(workers, initializer=_init, initargs=(config,))
+    with pool:
         yield from pool.imap(_execute, tasks, chunksize=8)
 
 

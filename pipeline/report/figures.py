@@ -15,6 +15,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from pipeline.files import atomic_path  # noqa: E402
 from pipeline.report.paper import METHOD_TITLES  # noqa: E402
 
 DPI = 72
@@ -23,11 +24,11 @@ FIGURE4_VARIANTS = ("standard", "changed_order_full_command_please", "polite_req
 
 def save(fig, path: Path) -> Path:
     """Save without volatile metadata, then close."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.name + ".tmp.png")
-    fig.savefig(tmp, dpi=DPI, metadata={"Software": None}, bbox_inches="tight")
-    plt.close(fig)
-    tmp.replace(path)
+    try:
+        with atomic_path(path, suffix=".tmp.png") as tmp:  # matplotlib picks the format by the ending
+            fig.savefig(tmp, dpi=DPI, metadata={"Software": None}, bbox_inches="tight")
+    finally:
+        plt.close(fig)
     return path
 
 

@@ -11,9 +11,8 @@ from __future__ import annotations
 
 import json
 import multiprocessing
-import os
 from collections.abc import Callable
-from concurrent.futures import FIRST_EXCEPTION, ProcessPoolExecutor, wait
+from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -22,7 +21,9 @@ import numpy as np
 
 from pipeline import language
 from pipeline.config import DatasetConfig, SimulateConfig, fingerprint
+from pipeline.files import atomic_text
 from pipeline.formats.mcap_episode import EpisodeFileError, verify_episode, write_episode
+from pipeline.interrupts import ignoring_ctrl_c
 from pipeline.sim.actions import ActionSpec, all_actions
 from pipeline.sim.objects import ObjectSpec
 from pipeline.sim.recorder import EpisodeRecorder, EpisodeSpec
@@ -166,12 +167,15 @@ def _run(tasks: list[tuple], workers: int):
                 yield _record_episode(recorder, *task)
         return
     context = multiprocessing.get_context("spawn")  # fresh interpreters: no pybullet state is inherited
-    with ProcessPoolExecutor(workers, mp_context=context, initializer=_init_worker,
-                             initargs=(tasks[0][2], tasks[0][3])) as pool:
-        pending = {pool.submit(_worker_task, *task) for task in tasks}
+    with ignoring_ctrl_c():  # the processes start on the first submits
+        pool = ProcessPoolExecutor(workers, mp_context=context, initializer=_init_worker,
+                                   initargs=(tasks[0][2], tasks[0][3]))
+        pending = {pool.submit(_worker_task, *task) for task in tasks[:workers]}
+    with pool:
         try:
+            pending |= {pool.submit(_worker_task, *task) for task in tasks[workers:]}
             while pending:
-                finished, pending = wait(pending, return_when=FIRST_EXCEPTION)
+                finished, pending = wait(pending, return_when=FIRST_COMPLETED)
                 for future in finished:
                     yield future.result()
         except BaseException:
@@ -237,7 +241,5 @@ def _write_manifest(out: Path, name: str, dataset: DatasetConfig, config_hash: s
         "episodes": episodes,
     }
     path = out / MANIFEST
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(json.dumps(manifest, indent=1) + "\n")
-    os.replace(tmp, path)
+    atomic_text(path, json.dumps(manifest, indent=1) + "\n")
     return path

@@ -8,6 +8,7 @@ import numpy as np
 from PIL import Image
 
 from pipeline.config import DatasetConfig, SimulateConfig
+from pipeline.files import atomic_path
 from pipeline.sim.dataset import episode_seed, plan
 from pipeline.sim.recorder import EpisodeRecorder
 
@@ -27,8 +28,9 @@ def write_preview(name: str, dataset: DatasetConfig, sim: SimulateConfig, episod
     picks = np.linspace(0, episode.num_frames - 1, frames).round().astype(int)
     strip = np.concatenate([_pad(episode.images[t]) for t in picks], axis=1)
     paths = [out / f"{name}_scene.png", out / f"{name}_strip.png"]
-    Image.fromarray(scene).save(paths[0])
-    Image.fromarray(_upscale(strip, 2)).save(paths[1])
+    for path, image in zip(paths, (scene, _upscale(strip, 2)), strict=True):
+        with atomic_path(path) as tmp:
+            Image.fromarray(image).save(tmp, format="PNG")
     return paths
 
 

@@ -14,6 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
+from pipeline.files import atomic_text
 from pipeline.formats.features import FeatureTable
 from pipeline.formats.lerobot import read_episodes
 
@@ -40,9 +41,7 @@ def object_probe(features: FeatureTable, dataset_root: str | Path, folds: int = 
 
 def write_probe(result: dict, path: str | Path) -> None:
     """Write the probe result as a JSON metrics file."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(json.dumps(result, indent=2) + "\n")
+    atomic_text(path, json.dumps(result, indent=2) + "\n")
 
 
 def _cross_validate(x: np.ndarray, labels: np.ndarray, folds: int, seed: int) -> float:

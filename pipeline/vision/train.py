@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import csv
 import json
-import os
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -17,6 +16,7 @@ from safetensors import SafetensorError, safe_open
 from safetensors.torch import load_file, save_file
 
 from pipeline.config import CAETrainConfig
+from pipeline.files import atomic_path
 from pipeline.threads import set_threads
 from pipeline.vision.cae import CAE, CAEConfig, normalise_kind
 from pipeline.vision.frames import sample_frames
@@ -76,14 +76,11 @@ def save_cae(model: CAE, path: str | Path, training: dict) -> None:
     tensors = {name: t.contiguous() for name, t in model.state_dict().items()}
     sidecar = path.with_suffix(".json")
     text = json.dumps({"model": model.config.to_dict(), "training": training}, indent=2) + "\n"
-    sidecar_tmp = sidecar.with_name(sidecar.name + ".tmp")
-    sidecar_tmp.write_text(text)
-    tmp = path.with_name(path.name + ".tmp")
     # The architecture also travels inside the weights file, so the pair can be checked on load.
     # One metadata key only: safetensors writes a metadata map in no fixed order.
-    save_file(tensors, str(tmp), metadata={"config": json.dumps(model.config.to_dict(), sort_keys=True)})
-    os.replace(sidecar_tmp, sidecar)
-    os.replace(tmp, path)
+    with atomic_path(sidecar) as sidecar_tmp, atomic_path(path) as tmp:
+        sidecar_tmp.write_text(text)
+        save_file(tensors, str(tmp), metadata={"config": json.dumps(model.config.to_dict(), sort_keys=True)})
 
 
 def load_cae(path: str | Path) -> CAE:

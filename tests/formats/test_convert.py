@@ -275,7 +275,7 @@ def test_a_manifest_of_the_wrong_shape_is_one_clear_line(small_dataset, tmp_path
     raw = tmp_path / "raw"
     shutil.copytree(small_dataset, raw)
     (raw / "manifest.json").write_text(content)
-    result = subprocess.run([sys.executable, "-m", "pipeline.cli", "convert", "small", "--raw", str(raw),
+    result = subprocess.run([sys.executable, "-m", "pipeline", "convert", "small", "--raw", str(raw),
                              "--out", str(tmp_path / "out"), "--params", str(REPO / "params.yaml")],
                             capture_output=True, text=True)
     assert result.returncode == 2 and message in result.stderr and "manifest.json" in result.stderr, result.stderr
@@ -328,7 +328,7 @@ def test_convert_refuses_an_output_folder_another_run_writes(small_dataset, tmp_
     from pipeline.files import output_lock
 
     with output_lock(tmp_path / "out"):
-        result = subprocess.run([sys.executable, "-m", "pipeline.cli", "convert", "small", "--raw", str(small_dataset),
+        result = subprocess.run([sys.executable, "-m", "pipeline", "convert", "small", "--raw", str(small_dataset),
                                  "--out", str(tmp_path / "out"), "--params", str(REPO / "params.yaml")],
                                 capture_output=True, text=True)
     assert result.returncode == 2 and "Traceback" not in result.stderr, result.stderr

@@ -15,7 +15,7 @@ def _card(folder):
 
 def test_dry_run_folder_holds_the_dataset_and_its_card(small_lerobot, tmp_path):
     out = tmp_path / "publish"
-    result = subprocess.run([sys.executable, "-m", "pipeline.cli", "publish", str(small_lerobot),
+    result = subprocess.run([sys.executable, "-m", "pipeline", "publish", str(small_lerobot),
                              "--repo-id", "someone/pvae-small", "--dry-run", "--out", str(out)],
                             capture_output=True, text=True)
     assert result.returncode == 0, result.stderr

@@ -23,9 +23,10 @@ EXPERIMENT = "learn"
 
 # A small model that learns the 3 training episodes of a fold in 100 steps (see test_train.py).
 RAW: dict = {
-    "model": {"hidden": 32, "latent": 16},
+    "model": {"hidden": 32, "latent": 16, "reverse_input": False, "encoder_state": "last_output", "alpha": 1.0},
+    "bert": {"freeze_layers": 0, "fillers": False},
     "train": {"iterations": 100, "batch_size": 3, "lr": 0.03, "lr_schedule": "constant", "warmup": 5,
-              "seed": 0, "log_every": 10, "checkpoint_every": 50, "threads": 1, "device": "cpu"},
+              "schedule_steps": 0, "seed": 0, "log_every": 10, "checkpoint_every": 50, "threads": 1, "device": "cpu"},
     "methods": {
         "pvae": {"model": "pvae", "features": FEATURES},
         "prae": {"model": "prae", "features": FEATURES},

@@ -106,7 +106,7 @@ def test_regeneration_is_byte_identical_with_any_worker_count(small_dataset, tmp
 def test_resume_after_a_killed_run(small_dataset, tmp_path):
     out = tmp_path / "killed"
     (tmp_path / "none.yaml").write_text("# an empty params file: every field at its code default, as the fixture\n")
-    cmd = [sys.executable, "-m", "pipeline.cli", "simulate", "small", "--objects", "red,green,blue",
+    cmd = [sys.executable, "-m", "pipeline", "simulate", "small", "--objects", "red,green,blue",
            "--arrangement", "red+blue", "--speeds", "fast", "--repetitions", "1", "--seed", "7",
            "--workers", "1", "--out", str(out), "--params", str(tmp_path / "none.yaml")]
     proc = subprocess.Popen(cmd, cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE, start_new_session=True)
@@ -175,7 +175,7 @@ def test_resume_records_a_byte_flipped_episode_again(small_dataset, tmp_path):
 def test_a_second_writer_of_the_same_folder_is_refused_and_nothing_is_lost(small_dataset, tmp_path):
     out = tmp_path / "shared"
     (tmp_path / "none.yaml").write_text("# an empty params file: every field at its code default, as the fixture\n")
-    cmd = [sys.executable, "-m", "pipeline.cli", "simulate", "small", "--objects", "red,green,blue",
+    cmd = [sys.executable, "-m", "pipeline", "simulate", "small", "--objects", "red,green,blue",
            "--arrangement", "red+blue", "--speeds", "fast", "--repetitions", "1", "--workers", "1",
            "--out", str(out), "--params", str(tmp_path / "none.yaml")]
     first = subprocess.Popen([*cmd, "--seed", "7"], cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE)

@@ -105,7 +105,7 @@ def test_features_are_aligned_with_the_dataset_and_probed(small_lerobot, tmp_pat
 
 
 def test_cli_rejects_an_unknown_kind(tmp_path):
-    result = subprocess.run([sys.executable, "-m", "pipeline.cli", "cae", "train", "colours", "--kind", "fancy"],
+    result = subprocess.run([sys.executable, "-m", "pipeline", "cae", "train", "colours", "--kind", "fancy"],
                             capture_output=True, text=True, cwd=tmp_path)
     assert result.returncode == 2 and "unknown CAE kind 'fancy'" in result.stderr
     assert "Traceback" not in result.stderr

@@ -22,7 +22,7 @@ def _rows_per_entity(path: Path) -> Counter:
 
 def _view(target: str, tmp_path: Path, *extra: str) -> Path:
     out = tmp_path / "episode.rrd"
-    result = subprocess.run([sys.executable, "-m", "pipeline.cli", "view", target, "--save", str(out), *extra],
+    result = subprocess.run([sys.executable, "-m", "pipeline", "view", target, "--save", str(out), *extra],
                             capture_output=True, text=True)
     assert result.returncode == 0, result.stderr
     return out
@@ -49,7 +49,7 @@ def test_view_an_episode_of_a_converted_dataset(small_lerobot, tmp_path):
 
 
 def test_view_reports_a_missing_episode(small_lerobot, tmp_path):
-    result = subprocess.run([sys.executable, "-m", "pipeline.cli", "view", str(small_lerobot), "--episode", "99",
+    result = subprocess.run([sys.executable, "-m", "pipeline", "view", str(small_lerobot), "--episode", "99",
                              "--save", str(tmp_path / "x.rrd")], capture_output=True, text=True)
     assert result.returncode == 2 and "no episode 99" in result.stderr and "Traceback" not in result.stderr
 
@@ -78,10 +78,10 @@ def test_view_names_a_deleted_data_file_and_checks_source(small_lerobot, tmp_pat
     shutil.copytree(small_lerobot, broken)
     victim = sorted((broken / "data").rglob("*.parquet"))[0]
     victim.unlink()
-    result = subprocess.run([sys.executable, "-m", "pipeline.cli", "view", str(broken), "--episode", "0",
+    result = subprocess.run([sys.executable, "-m", "pipeline", "view", str(broken), "--episode", "0",
                              "--save", str(tmp_path / "x.rrd")], capture_output=True, text=True)
     assert result.returncode == 2 and "Traceback" not in result.stderr, result.stderr
     assert victim.name in result.stderr and "None" not in result.stderr, result.stderr
-    result = subprocess.run([sys.executable, "-m", "pipeline.cli", "view", "colours", "--source", "foo"],
+    result = subprocess.run([sys.executable, "-m", "pipeline", "view", "colours", "--source", "foo"],
                             capture_output=True, text=True)
     assert result.returncode == 2 and "--source 'foo': expected 'dataset'" in result.stderr, result.stderr
