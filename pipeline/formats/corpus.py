@@ -29,7 +29,7 @@ from pipeline import language
 from pipeline.config import ConvertConfig
 from pipeline.formats.features import FeatureTable, write_features
 from pipeline.formats.lerobot import DatasetSpec, EpisodeRows, WriteSummary, write_dataset
-from pipeline.sim.actions import ActionSpec
+from pipeline.schema import ActionSpec
 
 MODALITIES = ("behavior", "vision", "language")
 SPLITS = ("train", "test")

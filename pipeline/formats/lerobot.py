@@ -42,7 +42,7 @@ from PIL import Image
 from pipeline.config import ConvertConfig
 from pipeline.files import atomic_folder
 from pipeline.formats.stats import ImageHistogram, Stats, StatsAggregate, stats_json, vector_stats
-from pipeline.sim.robot import ARM_JOINTS
+from pipeline.schema import ARM_JOINTS
 
 CODEBASE_VERSION = "v3.0"
 ROBOT_TYPE = "nico_like_left_arm_sim"

@@ -80,7 +80,7 @@ def _execute(task: tuple) -> Outcome:
 
 
 def _replay(recorder, task: tuple, render: bool) -> tuple[dict[str, np.ndarray], Outcome]:
-    from pipeline.sim.actions import ActionSpec
+    from pipeline.schema import ActionSpec
     from pipeline.sim.objects import ObjectSpec
     from pipeline.sim.scene import Arrangement
 

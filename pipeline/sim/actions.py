@@ -9,48 +9,11 @@ through an object on its way in.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from itertools import product
 
 import numpy as np
 
-from pipeline.config import Side, Speed, TrajectoryConfig, Verb
-from pipeline.language import SPEED_OF
-
-VERB_ORDER: tuple[Verb, ...] = ("push", "pull", "slide")
-SIDE_ORDER: tuple[Side, ...] = ("left", "right")
-SPEED_ORDER: tuple[Speed, ...] = ("slow", "fast")
-
-
-@dataclass(frozen=True)
-class ActionSpec:
-    """One of the 12 actions, e.g. ``ActionSpec("push", "left", "slow")`` = PUSH-LEFT-SLOWLY."""
-
-    verb: Verb
-    side: Side
-    speed: Speed
-
-    @property
-    def name(self) -> str:
-        """The action as the paper writes it, e.g. ``PUSH-LEFT-SLOWLY``."""
-        return f"{self.verb}-{self.side}-{SPEED_OF[self.speed]}".upper()
-
-    @property
-    def direction(self) -> np.ndarray:
-        """Unit vector (x, y) in which the target object must move.
-
-        PUSH moves it away from the robot (+x), PULL towards it (-x), SLIDE sideways, outwards
-        (the left object further left, the right object further right), never into the other.
-        """
-        if self.verb == "push":
-            return np.array([1.0, 0.0])
-        if self.verb == "pull":
-            return np.array([-1.0, 0.0])
-        return np.array([0.0, 1.0 if self.side == "left" else -1.0])
-
-
-def all_actions(verbs=VERB_ORDER, sides=SIDE_ORDER, speeds=SPEED_ORDER) -> list[ActionSpec]:
-    """Actions in the original corpus's order: speed, then side, then verb."""
-    return [ActionSpec(v, s, sp) for sp, s, v in product(speeds, sides, verbs)]
+from pipeline.config import TrajectoryConfig
+from pipeline.schema import ActionSpec
 
 
 @dataclass(frozen=True)

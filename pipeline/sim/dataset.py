@@ -24,7 +24,7 @@ from pipeline.config import DatasetConfig, SimulateConfig, fingerprint
 from pipeline.files import atomic_text
 from pipeline.formats.mcap_episode import EpisodeFileError, verify_episode, write_episode
 from pipeline.interrupts import ignoring_ctrl_c
-from pipeline.sim.actions import ActionSpec, all_actions
+from pipeline.schema import ActionSpec, all_actions
 from pipeline.sim.objects import ObjectSpec
 from pipeline.sim.recorder import EpisodeRecorder, EpisodeSpec
 from pipeline.sim.scene import Arrangement

@@ -10,9 +10,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-import pybullet as p
-
 from pipeline import language
+from pipeline.sim.bullet import pybullet as p
 
 RGBA = tuple[float, float, float, float]
 

@@ -5,12 +5,13 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-import pybullet as p
 
 from pipeline.config import CheckConfig, SimulateConfig
 from pipeline.episode import Episode, EpisodeRecord
-from pipeline.sim.actions import ActionSpec, draw_stroke, fingertip_path
-from pipeline.sim.robot import ARM_JOINTS, Robot, urdf_text
+from pipeline.schema import ARM_JOINTS, ActionSpec, urdf_text
+from pipeline.sim.actions import draw_stroke, fingertip_path
+from pipeline.sim.bullet import pybullet as p
+from pipeline.sim.robot import Robot
 from pipeline.sim.scene import Arrangement, HeadCamera, Scene, build_scene
 
 HAND_RADIUS = 0.017  # radius of the fingertip's collision sphere in the URDF

@@ -3,27 +3,14 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
-from importlib import resources
 
 import numpy as np
-import pybullet as p
 
 from pipeline.poses import canonical
-
-ARM_JOINTS: tuple[str, ...] = ("l_shoulder_z", "l_shoulder_y", "l_arm_x", "l_elbow_y", "l_wrist_z")
-"""The five joints of the left arm the study uses, in the order of every joint vector."""
+from pipeline.schema import ARM_JOINTS, urdf_path
+from pipeline.sim.bullet import pybullet as p
 
 END_EFFECTOR_LINK = "l_fingertip"
-
-
-def urdf_path() -> str:
-    """Path of the robot's URDF inside the installed package."""
-    return str(resources.files("pipeline.sim") / "assets" / "nico.urdf")
-
-
-def urdf_text() -> str:
-    """The robot's URDF, as logged to ``/robot_description``."""
-    return (resources.files("pipeline.sim") / "assets" / "nico.urdf").read_text()
 
 
 @dataclass(frozen=True)

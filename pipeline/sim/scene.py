@@ -5,10 +5,10 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-import pybullet as p
 
 from pipeline.config import CameraConfig, SceneConfig
 from pipeline.poses import canonical
+from pipeline.sim.bullet import pybullet as p
 from pipeline.sim.objects import ObjectSpec, spawn
 from pipeline.sim.robot import Robot
 

@@ -13,8 +13,8 @@ from typing import Any
 import numpy as np
 import pyarrow.parquet as pq
 
+from pipeline.schema import ARM_JOINTS, urdf_path
 from pipeline.sim.objects import COLOUR_RGBA, SHAPES
-from pipeline.sim.robot import ARM_JOINTS, urdf_path
 
 CAMERA = "camera/head"
 RECORDED_CAMERA = "camera/recorded"

@@ -4,10 +4,10 @@ import numpy as np
 import pybullet as p
 
 from pipeline.config import SimulateConfig
-from pipeline.sim.actions import all_actions
+from pipeline.schema import ARM_JOINTS, all_actions, urdf_text
 from pipeline.sim.objects import ObjectSpec
 from pipeline.sim.recorder import EpisodeRecorder, EpisodeSpec
-from pipeline.sim.robot import ARM_JOINTS, Robot, urdf_text
+from pipeline.sim.robot import Robot
 from pipeline.sim.scene import Arrangement, build_scene
 
 

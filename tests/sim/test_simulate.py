@@ -20,7 +20,7 @@ from pipeline.formats.mcap_episode import (
     JOINT_STATES_TOPIC,
     read_episode,
 )
-from pipeline.sim.actions import ActionSpec
+from pipeline.schema import ActionSpec
 from pipeline.sim.dataset import SimulationError, simulate_dataset
 from tests.conftest import small_dataset_config
 
