@@ -2,12 +2,16 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+from typing import Annotated
+
 import typer
 from rich.console import Console
 from rich.markup import escape
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 
 console = Console(stderr=True, soft_wrap=True)  # never break paths and keys across lines
+ParamsOption = Annotated[Path, typer.Option("--params", help="params file to read")]
 
 
 def fail(message: str, code: int = 2) -> typer.Exit:

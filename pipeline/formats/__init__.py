@@ -1,1 +1,2 @@
-"""File formats: MCAP episode logs (and, later, the LeRobot Parquet dataset and Hub export)."""
+"""File formats: MCAP episode logs, the LeRobot v3.0 Parquet dataset (conversion, statistics, validation), Hub export,
+the original corpus's import and per-frame feature files."""

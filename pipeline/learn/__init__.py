@@ -1,1 +1,2 @@
-"""Datasets and splits to tensors, the training loop, evaluation and execution in the simulator."""
+"""Datasets and splits to tensors, the training loop and its checkpoints, evaluation in every direction,
+execution in the simulator, and one-off translations."""

@@ -12,9 +12,8 @@ import numpy as np
 import typer
 
 from pipeline.config import ConfigError, Params, load_params
-from pipeline.ui import console, fail, progress
+from pipeline.ui import ParamsOption, console, fail, progress
 
-ParamsOption = Annotated[Path, typer.Option("--params", help="params file to read")]
 ExperimentArg = Annotated[str, typer.Argument(help="an entry of 'experiments' in the params")]
 MethodOption = Annotated[str | None, typer.Option("--method", help="a method of the experiment (default: its first)")]
 FoldOption = Annotated[int, typer.Option("--fold", min=0, help="which fold's model")]
@@ -281,4 +280,4 @@ def _workers(option: int | None, default: int) -> int:
 def register(app: typer.Typer) -> None:
     """Add the learning commands to the ``pvae`` app."""
     for command in (train, evaluate, execute, describe, translate):
-        app.command()(command)
+        app.command(rich_help_panel="Learn")(command)

@@ -225,7 +225,7 @@ class EnsembleTrainer:
 
 def warn_emulated_bfloat16(precision: str, fused: bool, device: torch.device) -> None:
     """The fused kernels' bfloat16 products on a CPU without oneDNN's bfloat16 kernel are rounded, then done
-    in float32: say so, as they then train no faster than float32 (docs/models.md, *An AVX2 machine*)."""
+    in float32: say so, as they then train no faster than float32 (docs/notes/log.md, *An AVX2 machine*)."""
     if precision == "bfloat16" and fused and device.type == "cpu" and fused_available() and not bfloat16_kernel():
         warnings.warn("train.matmul_precision: bfloat16, but this CPU has no bfloat16 kernel (AMX or AVX-512 BF16): "
                       "the products take bfloat16-rounded inputs and run in float32, no faster than float32",

@@ -1,1 +1,1 @@
-"""Networks: the peephole LSTM, and (to come) the language/action VAEs, PRAE, PVAE and PVAE-BERT."""
+"""Networks: the peephole LSTM (eager and fused C++), the losses, PRAE, PVAE and PVAE-BERT (with its BERT encoder)."""

@@ -166,7 +166,7 @@ def timing_table(study: Study) -> tuple[str, float]:
 
 
 def targets_table(study: Study, total_seconds: float) -> str:
-    """The issue's targets for a default run, each with our number and whether it is met."""
+    """The project's targets for a default run, each with our number and whether it is met."""
     rows = []
     for experiment in EXPERIMENTS_1:
         ours = _a2l(study, experiment, "pvae-cs", "test")

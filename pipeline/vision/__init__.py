@@ -1,1 +1,1 @@
-"""Vision: the regular and channel-separated convolutional autoencoders and their features."""
+"""Vision: the regular and channel-separated convolutional autoencoders, their training, features and object probe."""

@@ -1,0 +1,132 @@
+"""``pvae convert | validate | publish | import-corpus``: the LeRobot dataset, its checks and the Hub."""
+
+from __future__ import annotations
+
+import os
+import time
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+from pipeline.config import ConfigError, load_params
+from pipeline.files import OutputLocked, output_lock
+from pipeline.ui import ParamsOption, console, fail, progress
+
+
+def convert(
+    dataset: Annotated[str, typer.Argument(help="dataset name (reads data/raw/<dataset>)")],
+    raw: Annotated[Path | None, typer.Option(help="raw MCAP folder (default data/raw/<dataset>)")] = None,
+    out: Annotated[Path | None, typer.Option(help="output folder (default data/lerobot/<dataset>)")] = None,
+    workers: Annotated[int, typer.Option(help="processes reading and encoding episodes (0 = one per core)")] = 0,
+    limit: Annotated[int | None, typer.Option(min=1, help="convert only the first N episodes")] = None,
+    params: ParamsOption = Path("params.yaml"),
+) -> None:
+    """Convert MCAP episodes to a LeRobot v3.0 Parquet dataset."""
+    from pipeline.formats.convert import ConversionError, convert_dataset, load_manifest
+
+    raw = raw or Path("data/raw") / dataset
+    out = out or Path("data/lerobot") / dataset
+    try:
+        config = load_params(params)
+        manifest = load_manifest(raw)
+        total = sum(e["num_frames"] for e in manifest["episodes"][:limit])
+        start = time.perf_counter()
+        with output_lock(out), progress() as bar:
+            task = bar.add_task(f"convert {dataset}", total=total)
+            summary = convert_dataset(raw, out, config.convert, workers=workers or os.cpu_count() or 1,
+                                      limit=limit, progress=lambda n: bar.update(task, advance=n))
+    except (ConfigError, ConversionError, OutputLocked) as err:
+        raise fail(str(err)) from None
+    elapsed = time.perf_counter() - start
+    console.print(f"{dataset}: {summary.episodes} episodes, {summary.frames} frames, {summary.data_files} data "
+                  f"file(s) in {elapsed:.1f} s ({summary.frames / elapsed:.0f} frames/s) -> {summary.output}",
+                  highlight=False)
+
+
+def validate(
+    path: Annotated[Path, typer.Argument(help="a converted dataset folder")],
+    raw: Annotated[Path | None, typer.Option(help="its MCAP folder, every file read with its CRCs (default: the "
+                                                "source in meta/pvae.json, manifest only)")] = None,
+    limit: Annotated[int, typer.Option(min=1, help="stop after this many problems")] = 20,
+) -> None:
+    """Check a converted dataset against its MCAP manifest; exits 1 listing the first problems."""
+    from pipeline.formats.validate import validate_dataset
+
+    if not path.is_dir():
+        raise fail(f"{path}: no such dataset folder")
+    problems = validate_dataset(path, raw, limit=limit)
+    if problems:
+        console.print(f"[bold red]{path}: {len(problems)} problem(s)[/]", highlight=False)
+        for problem in problems:
+            console.print(f"  - {problem}", highlight=False, markup=False, soft_wrap=True)
+        raise typer.Exit(1)
+    import json
+
+    info = json.loads((path / "meta" / "info.json").read_text())
+    console.print(f"{path}: valid ({info['total_episodes']} episodes, {info['total_frames']} frames)", highlight=False)
+
+
+def publish(
+    dataset: Annotated[str, typer.Argument(help="dataset name (data/lerobot/<dataset>) or a dataset folder")],
+    repo_id: Annotated[str, typer.Option("--repo-id", help="Hub dataset repo, 'user/name'")],
+    dry_run: Annotated[bool, typer.Option("--dry-run", help="only write the folder that would be uploaded")] = False,
+    out: Annotated[Path | None, typer.Option(help="where to write that folder (default data/publish/<name>)")] = None,
+    fmt: Annotated[str, typer.Option("--format", help="'parquet' (LeRobot files) or 'arrow' (save_to_disk)")] = "parquet",
+    private: Annotated[bool, typer.Option(help="create the Hub repo as private")] = False,
+) -> None:
+    """Publish a converted dataset to the Hugging Face Hub with a dataset card."""
+    from pipeline.formats.hub import PublishError, build_publish_folder, upload_folder
+
+    root = Path(dataset) if Path(dataset).is_dir() else Path("data/lerobot") / dataset
+    if fmt not in ("parquet", "arrow"):
+        raise fail(f"--format {fmt!r}: choose 'parquet' or 'arrow'")
+    folder = out or Path("data/publish") / root.name
+    try:
+        with output_lock(folder):
+            files = build_publish_folder(root, folder, repo_id, fmt)
+        size = sum(f.stat().st_size for f in files) / 1e6
+        console.print(f"{folder}: {len(files)} files, {size:.1f} MB (dataset card: {folder / 'README.md'})", highlight=False)
+        if dry_run:
+            for f in files:
+                console.print(f"  {f.relative_to(folder)}", highlight=False)
+            return
+        with output_lock(folder):
+            url = upload_folder(folder, repo_id, private=private)
+    except (PublishError, OutputLocked) as err:
+        raise fail(str(err)) from None
+    console.print(f"uploaded to {url}", highlight=False)
+
+
+def import_corpus_command(
+    root: Annotated[Path, typer.Argument(help="the original corpus folder ({behavior,vision,language}_{train,test}/)")],
+    name: Annotated[str, typer.Option(help="dataset name to import it as")] = "original",
+    named_by: Annotated[str, typer.Option(help="'colour' or 'shape' (which vocabulary the files use)")] = "colour",
+    out: Annotated[Path | None, typer.Option(help="dataset folder (default data/lerobot/<name>)")] = None,
+    features: Annotated[Path | None, typer.Option(help="feature file (default data/features/<name>/original.parquet)")] = None,
+    patterns: Annotated[Path | None, typer.Option(help="folder with actions.txt and arrangements.txt (default: the paper's)")] = None,
+    fps: Annotated[int, typer.Option(min=1, help="frame rate to record in the dataset")] = 20,
+    params: ParamsOption = Path("params.yaml"),
+) -> None:
+    """Import the original study's text corpus into our dataset and feature formats."""
+    from pipeline.formats.corpus import CorpusError, import_corpus
+
+    if named_by not in ("colour", "shape"):
+        raise fail(f"--named-by {named_by!r}: choose 'colour' or 'shape'")
+    out = out or Path("data/lerobot") / name
+    features = features or Path("data/features") / name / "original.parquet"
+    try:
+        config = load_params(params)
+        with output_lock(out), output_lock(features.with_suffix("")):
+            summary = import_corpus(root, out, features, name, named_by, config.convert, fps=fps, patterns_dir=patterns)
+    except (ConfigError, CorpusError, OutputLocked) as err:
+        raise fail(str(err)) from None
+    console.print(f"{name}: {summary.episodes} episodes, {summary.frames} frames -> {out}, features -> {features}",
+                  highlight=False)
+
+
+def register(app: typer.Typer) -> None:
+    """Add the dataset commands to the ``pvae`` app."""
+    for command in (convert, validate, publish):
+        app.command(rich_help_panel="Dataset")(command)
+    app.command("import-corpus", rich_help_panel="Dataset")(import_corpus_command)

@@ -1,0 +1,126 @@
+"""``pvae simulate | preview``: recording datasets in the simulator."""
+
+from __future__ import annotations
+
+import os
+import time
+from pathlib import Path
+from typing import Annotated
+
+import typer
+from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
+
+from pipeline import language
+from pipeline.config import ConfigError, load_params
+from pipeline.files import OutputLocked, output_lock
+from pipeline.ui import ParamsOption, console, fail
+
+
+def simulate(
+    dataset: Annotated[str, typer.Argument(help="dataset name: one of params.yaml's datasets, or a new one with --objects")],
+    objects: Annotated[list[str] | None, typer.Option("--objects", help="a group of objects, comma-separated (repeat for more groups), e.g. --objects red,green,blue")] = None,
+    named_by: Annotated[str | None, typer.Option(help="name objects by 'colour' or 'shape' (inferred from --objects)")] = None,
+    arrangement: Annotated[list[str] | None, typer.Option("--arrangement", help="record only this 'left+right' arrangement (repeatable)")] = None,
+    repetitions: Annotated[int | None, typer.Option(help="recordings of each pattern")] = None,
+    seed: Annotated[int | None, typer.Option(help="base seed of the dataset")] = None,
+    speeds: Annotated[str | None, typer.Option(help="speeds to record, e.g. 'fast' or 'slow,fast'")] = None,
+    verbs: Annotated[str | None, typer.Option(help="action types, e.g. 'push,pull'")] = None,
+    sides: Annotated[str | None, typer.Option(help="target sides, e.g. 'left'")] = None,
+    workers: Annotated[int, typer.Option(help="parallel processes (0 = one per CPU core)")] = 0,
+    out: Annotated[Path | None, typer.Option(help="output folder (default data/raw/<dataset>)")] = None,
+    params: ParamsOption = Path("params.yaml"),
+) -> None:
+    """Record a dataset of MCAP episodes (resumes an interrupted run)."""
+    from pipeline.sim.dataset import SimulationError, simulate_dataset
+
+    overrides = _dataset_overrides(dataset, objects, named_by, arrangement, repetitions, seed, speeds, verbs, sides)
+    try:
+        if not objects:
+            load_params(params).dataset(dataset)  # a clear error for an unknown dataset name
+        config = load_params(params, overrides)
+        ds = config.dataset(dataset)
+    except ConfigError as err:
+        raise fail(str(err)) from None
+    out = out or Path("data/raw") / dataset
+    workers = workers or os.cpu_count() or 1
+    start = time.perf_counter()
+    with Progress(TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(),
+                  TextColumn("{task.fields[status]}"), TimeElapsedColumn(), TimeRemainingColumn(),
+                  console=console) as bar:
+        task = bar.add_task(f"simulate {dataset}", total=None, status="")
+        counts = {"frames": 0, "redraws": 0, "skipped": 0}
+
+        def on_episode(summary: dict) -> None:
+            counts["redraws"] += summary["redraws"]
+            counts["skipped"] += summary["skipped"]
+            counts["frames"] += 0 if summary["skipped"] else summary["num_frames"]
+            rate = counts["frames"] / max(time.perf_counter() - start, 1e-9)
+            bar.update(task, advance=1, status=f"{counts['redraws']} re-draws, {counts['skipped']} kept, {rate:.0f} recorded frames/s")
+
+        from pipeline.sim.dataset import plan
+
+        bar.update(task, total=len(plan(dataset, ds)))
+        try:
+            with output_lock(out):
+                summary = simulate_dataset(dataset, ds, config.simulate, out, workers=workers, progress=on_episode)
+        except SimulationError as err:
+            raise fail(str(err), code=1) from None
+        except OutputLocked as err:
+            raise fail(str(err)) from None
+    elapsed = time.perf_counter() - start
+    console.print(
+        f"{dataset}: {summary.recorded} episodes recorded, {summary.skipped} kept from an earlier run, "
+        f"{summary.redraws} re-draws, {summary.frames} frames in {elapsed:.1f} s -> {summary.manifest}",
+        highlight=False,
+    )
+
+
+def preview(
+    dataset: Annotated[str, typer.Argument(help="a dataset of params.yaml")],
+    episode: Annotated[int, typer.Option(help="episode index to show")] = 0,
+    frames: Annotated[int, typer.Option(help="frames in the strip")] = 6,
+    out: Annotated[Path, typer.Option(help="folder for scene.png and strip.png")] = Path("docs"),
+    params: ParamsOption = Path("params.yaml"),
+) -> None:
+    """Render one episode's first frame and a strip of its frames as PNG (no files recorded)."""
+    from pipeline.sim.preview import write_preview
+
+    try:
+        config = load_params(params)
+        ds = config.dataset(dataset)
+        paths = write_preview(dataset, ds, config.simulate, episode, frames, out)
+    except (ConfigError, IndexError) as err:
+        raise fail(str(err)) from None
+    for path in paths:
+        console.print(f"wrote {path}", highlight=False)
+
+
+def _split(values: list[str] | None) -> list[str] | None:
+    if not values:
+        return None
+    return [v.strip() for value in values for v in value.split(",") if v.strip()]
+
+
+def _dataset_overrides(dataset, objects, named_by, arrangement, repetitions, seed, speeds, verbs, sides) -> dict:
+    key = f"datasets.{dataset}"
+    overrides: dict = {}
+    if objects:
+        groups = [_split([group]) for group in objects]
+        overrides[f"{key}.groups"] = groups
+        if named_by is None:
+            words = {w for g in groups for w in g}
+            named_by = "shape" if words and words <= set(language.SHAPES) else "colour"
+    for field, value in {
+        "named_by": named_by, "arrangements": _split(arrangement), "repetitions": repetitions, "seed": seed,
+        "speeds": _split([speeds] if speeds else None), "verbs": _split([verbs] if verbs else None),
+        "sides": _split([sides] if sides else None),
+    }.items():
+        if value is not None:
+            overrides[f"{key}.{field}"] = value
+    return overrides
+
+
+def register(app: typer.Typer) -> None:
+    """Add the recording commands to the ``pvae`` app."""
+    for command in (simulate, preview):
+        app.command(rich_help_panel="Record")(command)

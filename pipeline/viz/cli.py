@@ -1,0 +1,55 @@
+"""``pvae view``: an episode in Rerun."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+from pipeline.ui import console, fail
+
+
+def view(
+    dataset: Annotated[str, typer.Argument(help="dataset name, a converted dataset folder, or an .mcap episode file")],
+    episode: Annotated[int, typer.Option(help="episode index")] = 0,
+    source: Annotated[str, typer.Option(help="for a name: 'dataset' (data/lerobot) or 'raw' (data/raw MCAP)")] = "dataset",
+    save: Annotated[Path | None, typer.Option(help="write an .rrd file instead of opening the viewer")] = None,
+) -> None:
+    """Show an episode in Rerun: camera, joint angles, the robot in 3D, objects, description."""
+    from pipeline.formats.lerobot import DatasetReadError
+    from pipeline.formats.mcap_episode import EpisodeFileError
+    from pipeline.viz.rerun_view import from_dataset, from_mcap, record_episode
+
+    if source not in ("dataset", "raw"):
+        raise fail(f"--source {source!r}: expected 'dataset' (data/lerobot) or 'raw' (data/raw MCAP)")
+    path = Path(dataset)
+    try:
+        if path.suffix == ".mcap":
+            shown = from_mcap(path)
+        elif (path / "meta" / "info.json").exists():
+            shown = from_dataset(path, episode)
+        elif source == "raw":
+            from pipeline.sim.dataset import episode_filename
+
+            shown = from_mcap(Path("data/raw") / dataset / episode_filename(episode))
+        elif (Path("data/lerobot") / dataset / "meta" / "info.json").exists():
+            shown = from_dataset(Path("data/lerobot") / dataset, episode)
+        else:
+            raise fail(f"{dataset}: not an .mcap file, a dataset folder, or a converted dataset in data/lerobot/")
+        record_episode(shown, save=save, spawn=save is None)
+    except typer.Exit:
+        raise
+    except (EpisodeFileError, DatasetReadError, IndexError) as err:
+        raise fail(str(err)) from None
+    except FileNotFoundError as err:  # pyarrow's has no filename, only its message
+        raise fail(f"{err.filename}: not found" if err.filename else f"a file is missing: {err}") from None
+    except RuntimeError as err:  # rerun could not start a viewer (no display)
+        raise fail(f"cannot open the Rerun viewer ({err}); use --save episode.rrd") from None
+    if save:
+        console.print(f"wrote {save} ({shown.num_frames} frames; open it with `rerun {save}`)", highlight=False)
+
+
+def register(app: typer.Typer) -> None:
+    """Add the viewer command to the ``pvae`` app."""
+    app.command(rich_help_panel="Dataset")(view)
