@@ -44,12 +44,14 @@ datasets:
     named_by: colour
     groups: [[red, green, blue], [yellow, cyan, violet]]
     shape: cube
+    speeds: [slow, fast]
     repetitions: 6
     seed: 1
   shapes:                  # Experiment 1c: six yellow toys
     named_by: shape
     groups: [[house, cup, car], [duck, glass, lego]]
     colour: yellow
+    speeds: [slow, fast]
     repetitions: 6
     seed: 2
 
@@ -123,18 +125,22 @@ experiments:
     objects: [red, green, blue]
     methods: [prae-regular, pvae-regular, pvae-cs]
     split: folds
+    folds: 4
   exp1b:                   # 6 colours
     dataset: colours
     methods: [prae-regular, pvae-regular, pvae-cs]
     split: folds
+    folds: 4
   exp1c:                   # 6 shapes
     dataset: shapes
     methods: [prae-regular, pvae-regular, pvae-cs]
     split: folds
+    folds: 4
   exp2:                    # PVAE vs PVAE-BERT, the paper's split
     dataset: colours
     methods: [pvae-cs, pvae-bert-cs]
     split: paper
+    folds: 4               # used with split: folds (the tiny profile's)
 
 execute:                   # language->action, executed in the simulator (pvae execute)
   workers: 0               # simulator processes, 0 = one per core

@@ -8,6 +8,7 @@ Every override is validated against the params' schema before anything is printe
 
 from __future__ import annotations
 
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -45,11 +46,28 @@ def merged(params: dict[str, Any], overrides: dict[str, Any]) -> dict[str, Any]:
 
 
 def apply_profile(params_path: Path, name: str, folder: Path = PROFILES) -> dict[str, Any]:
-    """The params of ``params_path`` with profile ``name`` applied, validated."""
+    """The params of ``params_path`` with profile ``name`` applied, validated.
+
+    A profile changes only keys the params file holds: ``dvc exp run -S key=value`` cannot add one,
+    so a profile's command would fail where its merged file did not."""
     raw = yaml.safe_load(params_path.read_text()) or {}
-    result = merged(raw, load_profile(name, folder))
+    overrides = load_profile(name, folder)
+    unheld = list(_unheld(raw, overrides))
+    if unheld:
+        raise ConfigError(f"{folder / (name + '.yaml')}: {unheld[0]}: {params_path} holds no such key, and "
+                          f"`dvc exp run -S` can only change keys it holds ({len(unheld)} such key(s))")
+    result = merged(raw, overrides)
     parse_params(result, source=f"{params_path} + profile {name}")
     return result
+
+
+def _unheld(params: dict[str, Any], overrides: dict[str, Any], prefix: str = "") -> Iterator[str]:
+    """The dotted keys of ``overrides`` that ``params`` does not hold."""
+    for key, value in overrides.items():
+        if not isinstance(params, dict) or key not in params:
+            yield f"{prefix}{key}"
+        elif isinstance(value, dict):
+            yield from _unheld(params[key], value, f"{prefix}{key}.")
 
 
 def flags(overrides: dict[str, Any], prefix: str = "") -> list[str]:

@@ -3,9 +3,11 @@
 from __future__ import annotations
 
 import json
+import shlex
 import shutil
 from pathlib import Path
 
+import pytest
 import yaml
 from typer.testing import CliRunner
 
@@ -50,6 +52,30 @@ def test_a_bad_profile_is_a_clear_error(tmp_path, monkeypatch):
     assert missing.exit_code == 2 and "profile 'nope': no profiles/nope.yaml (profiles: broken, quick, tiny)" in missing.output
     broken = runner.invoke(app, ["profile", "broken"])
     assert broken.exit_code == 2 and "train.iterations" in broken.output and "Traceback" not in broken.output
+
+
+def test_a_profile_may_only_change_keys_the_params_hold(tmp_path, monkeypatch):
+    _project(tmp_path, monkeypatch)
+    (tmp_path / "profiles" / "extra.yaml").write_text("experiments:\n  exp1a: {fold_seed: 3}\n")
+    result = CliRunner().invoke(app, ["profile", "extra"])
+    assert result.exit_code == 2 and "Traceback" not in result.output
+    assert "experiments.exp1a.fold_seed: params.yaml holds no such key" in result.output
+
+
+@pytest.mark.parametrize("name", ["quick", "tiny"])
+def test_dvc_takes_every_override_of_a_profile_command_as_printed(tmp_path, name):
+    """`make quick` runs the printed `dvc exp run -S ...`: DVC's own override parser must accept it."""
+    from tests.test_pipeline import _copy_repository, _run
+
+    repo = tmp_path / "repo"
+    _copy_repository(repo)
+    _run(["git", "add", "-A"], repo)
+    _run(["git", "-c", "user.name=test", "-c", "user.email=test@localhost", "commit", "-qm", "base"], repo)
+    command = shlex.split(_run(["pvae", "profile", name], repo).stdout)  # as the shell reads it
+    assert command[:3] == ["dvc", "exp", "run"], command
+    dry = _run([*command, "--dry"], repo)
+    assert "Could not override" not in dry.stderr + dry.stdout, dry.stderr
+    assert "Running stage 'simulate@colours'" in dry.stdout, dry.stdout[-2000:] + dry.stderr[-2000:]
 
 
 def test_timing_is_written_for_a_step_that_succeeds_only(tmp_path, monkeypatch):
