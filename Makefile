@@ -8,7 +8,7 @@ PY312 ?= $(shell for p in python3.12 $$(pyenv root 2>/dev/null)/versions/3.12*/b
 LEROBOT_VENV ?= .venv-lerobot
 LEROBOT_BIN := $(LEROBOT_VENV)/bin
 
-.PHONY: setup repro quick test lint bench lerobot-setup lerobot-check test-py312
+.PHONY: setup repro quick test test-fast lint bench lerobot-setup lerobot-check test-py312
 
 $(BIN)/python:
 	$(PY) -m venv $(VENV)
@@ -28,6 +28,10 @@ quick: setup
 
 test: setup
 	$(BIN)/python -m pytest -q
+
+# The edit-test loop: everything but the tests marked slow (the tiny dvc repro, seeded kills, many processes).
+test-fast: setup
+	$(BIN)/python -m pytest -q -m "not slow"
 
 lint: setup
 	$(BIN)/ruff check .

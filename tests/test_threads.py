@@ -6,6 +6,7 @@ import os
 import subprocess
 import sys
 
+import pytest
 import torch
 
 from pipeline.threads import set_threads
@@ -15,6 +16,7 @@ from pipeline.threads import set_threads
 # development machine (docs/models.md, *Determinism*): a guard that catches the race's return most of
 # the time, and never fails where the set-up works.
 FIRST_EXP = """
+import pytest
 import torch
 from pipeline.threads import set_threads
 set_threads(2)
@@ -34,6 +36,7 @@ def test_set_threads_sets_the_count_and_zero_means_one_per_core():
         torch.set_num_threads(before)
 
 
+@pytest.mark.slow
 def test_fresh_processes_compute_their_first_parallel_exp_as_one_thread_does():
     results = [subprocess.run([sys.executable, "-c", FIRST_EXP], capture_output=True, text=True,
                               check=True).stdout.strip() for _ in range(12)]

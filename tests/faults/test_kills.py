@@ -16,7 +16,8 @@ from pipeline.formats.mcap_episode import verify_episode
 from tests.faults.common import ENV, REPO, assert_one_line_error, interrupt_when, pvae_command, run_pvae, tree_hashes
 from tests.learn.common import EXPERIMENT, write_params
 
-INTERRUPTED = "interrupted: finished outputs are kept"
+pytestmark = pytest.mark.slow  # each test starts, interrupts and resumes real runs several times
+
 SIMULATE = ["simulate", "small", "--objects", "red,green,blue", "--arrangement", "red+blue", "--speeds", "fast",
             "--repetitions", "1", "--seed", "7", "--workers", "2"]  # the conftest's small dataset, by the CLI
 
