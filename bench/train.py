@@ -207,9 +207,8 @@ def interleaved(steps: dict[str, tuple], repeats: int, rounds: int) -> dict[str,
 
 
 def encoder_config(params_path: str) -> PVAEConfig:
-    """The study's sizes with the params' encoder (reading direction and latent source)."""
-    model = load_params(params_path).model
-    return PVAEConfig(reverse_input=model.reverse_input, encoder_state=model.encoder_state)
+    """The params' model settings (sizes, reading direction, latent source) at the study's data sizes."""
+    return PVAEConfig(**load_params(params_path).model.model_dump())
 
 
 def speed(args) -> None:

@@ -352,7 +352,13 @@ def parse_params(raw: dict[str, Any], source: str = "params") -> Params:
     try:
         return Params.model_validate(raw)
     except ValidationError as err:
-        raise ConfigError(f"{source}: " + "; ".join(_describe(e) for e in err.errors())) from None
+        raise ConfigError(f"{source}: {validation_message(err)}") from None
+
+
+def validation_message(err: ValidationError, section: str = "") -> str:
+    """Every problem of a failed validation in one line, each naming its dotted key (under ``section``)."""
+    prefix = f"{section}." if section else ""
+    return "; ".join(prefix + _describe(e) for e in err.errors())
 
 
 def fingerprint(*models: BaseModel) -> str:

@@ -10,14 +10,15 @@ Both are written to a temporary file and renamed.
 from __future__ import annotations
 
 import json
-from dataclasses import asdict
 from pathlib import Path
 from typing import Any
 
 import torch
+from pydantic import ValidationError
 from safetensors import SafetensorError
 from safetensors.torch import load_file, save_file
 
+from pipeline.config import BertConfig, validation_message
 from pipeline.files import atomic_path, atomic_text
 from pipeline.learn.data import Normaliser
 from pipeline.nets.pvae import PairedAutoencoders, PVAEConfig
@@ -31,13 +32,13 @@ def sidecar_path(weights: Path) -> Path:
     return weights.with_suffix(".json")
 
 
-def build_model(config: PVAEConfig, variational: list[bool], bert: dict[str, Any] | None = None) -> PairedAutoencoders:
+def build_model(config: PVAEConfig, variational: list[bool], bert: BertConfig | None = None) -> PairedAutoencoders:
     """The model of a sidecar or run: an LSTM ensemble, or one PVAE-BERT member (``bert`` settings)."""
     encoder = None
     if bert is not None:
         from pipeline.nets.bert import BertLanguageEncoder
 
-        encoder = BertLanguageEncoder(bert["model"], config.latent, bert["pooling"], bert["freeze_layers"])
+        encoder = BertLanguageEncoder(bert.model, config.latent, bert.pooling, bert.freeze_layers)
     return PairedAutoencoders(config, variational, encoder)
 
 
@@ -66,11 +67,13 @@ def load_member(path: str | Path) -> tuple[PairedAutoencoders, dict[str, Any]]:
         raise CheckpointError(f"{err.filename or path}: trained model not found; run `pvae train` first") from None
     except (json.JSONDecodeError, SafetensorError, OSError) as err:
         raise CheckpointError(f"{path}: not a readable trained model ({err})") from None
-    try:
+    try:  # a sidecar is written from validated params, but may be edited by hand: name the bad value
         config = PVAEConfig(**sidecar["model"])
-    except (TypeError, ValueError) as err:
-        raise CheckpointError(f"{sidecar_path(path)}: the sidecar's model settings are not valid ({err})") from None
-    model = build_model(config, [sidecar["variational"]], sidecar.get("bert"))
+        bert = BertConfig(**sidecar["bert"]) if sidecar.get("bert") else None
+    except ValidationError as err:
+        raise CheckpointError(f"{sidecar_path(path)}: the sidecar's model settings are not valid "
+                              f"({validation_message(err, 'model')})") from None
+    model = build_model(config, [sidecar["variational"]], bert)
     missing, unexpected = model.load_state_dict(state, strict=False)
     if missing or unexpected:
         raise CheckpointError(f"{path}: weights do not fit the sidecar's model (missing {missing[:3]}, "
@@ -78,13 +81,13 @@ def load_member(path: str | Path) -> tuple[PairedAutoencoders, dict[str, Any]]:
     return model.eval(), sidecar
 
 
-def sidecar_for(run, config: PVAEConfig, vocabulary: list[str], dataset: str, bert: dict | None,
+def sidecar_for(run, config: PVAEConfig, vocabulary: list[str], dataset: str, bert: BertConfig | None,
                 training: dict[str, Any]) -> dict[str, Any]:
     """Everything needed to rebuild and use a trained run."""
     return {
         "experiment": run.experiment, "method": run.method, "fold": run.fold, "model_kind": run.config.model,
         "features": run.config.features, "variational": run.variational, "dataset": dataset,
-        "model": asdict(config), "bert": bert, "normaliser": run.normaliser.to_dict(), "vocabulary": vocabulary,
+        "model": config.model_dump(), "bert": bert and bert.model_dump(), "normaliser": run.normaliser.to_dict(), "vocabulary": vocabulary,
         "train_episodes": run.split.train.tolist(), "test_episodes": run.split.test.tolist(), "training": training,
     }
 

@@ -53,7 +53,7 @@ class TrainResult:
 
 def model_config(params: Params, vocabulary: int, vision: int) -> PVAEConfig:
     """PVAE sizes from the params and the data's vocabulary and feature sizes."""
-    return PVAEConfig(vocabulary=vocabulary, vision=vision, **params.model.model_dump())
+    return PVAEConfig(vocabulary=vocabulary, vision=vision, **params.model.model_dump())  # the validated settings
 
 
 def group_runs(runs: list[Run], ensemble: bool) -> list[list[Run]]:
@@ -81,7 +81,7 @@ class EnsembleTrainer:
         self.runs, self.episodes, self.params, self.device = runs, episodes, params, device
         vision = episodes.vision[runs[0].config.features].shape[-1]
         self.config = model_config(params, len(episodes.vocabulary), vision)
-        self.bert = params.bert.model_dump() if runs[0].uses_bert else None
+        self.bert = params.bert if runs[0].uses_bert else None
         self.model = self._initial_model().to(device)
         self.fused = device.type == "cpu" and params.train.fused and set_fused(self.model)
         # fused: one kernel per parameter for the whole update (the same Adam; about 3x faster than

@@ -16,43 +16,25 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass
 
 import torch
+from pydantic import Field
 from torch import nn
 from torch.nn import functional as F
 
+from pipeline.config import ModelConfig
 from pipeline.nets.losses import binding_loss, cross_entropy, kl_divergence, masked_mse
 from pipeline.nets.peephole import PeepholeLSTM, State, pad_rows, reverse_steps, row_segments
 
 
-@dataclass(frozen=True)
-class PVAEConfig:
-    """Sizes and loss weights of PRAE / PVAE / PVAE-BERT."""
+class PVAEConfig(ModelConfig):
+    """The model's settings, ``params.yaml: model`` (declared and validated once, in ``pipeline.config``),
+    with the sizes its data gives."""
 
-    vocabulary: int = 23  # words incl. the shared BOS/EOS token 0
-    words: int = 5  # BOS, verb, object, speed, EOS
-    vision: int = 30  # visual features per step
-    joints: int = 5  # arm joints per step
-    hidden: int = 100  # LSTM units
-    language_layers: int = 1
-    action_layers: int = 2
-    latent: int = 50
-    noise_std: float = 0.1  # std of the sampling noise epsilon
-    forget_bias: float = 0.8
-    peepholes: bool = True  # False: standard LSTM cells
-    reverse_input: bool = False  # True: the encoders read each sequence backwards (the reference code)
-    encoder_state: str = "last_output"  # the last layer's final h, or "all_layers": every layer's (h, c) (the reference)
-    alpha: float = 1.0  # language reconstruction weight
-    beta: float = 1.0  # action reconstruction weight
-    gamma: float = 2.0  # binding weight
-    kl_weight: float = 1.0
-    margin: float = 1.0  # binding hinge margin
-
-    def __post_init__(self) -> None:
-        # A sidecar is written from validated params, but may be edited by hand: name the bad value.
-        if self.encoder_state not in ("last_output", "all_layers"):
-            raise ValueError(f"model.encoder_state must be 'last_output' or 'all_layers', not {self.encoder_state!r}")
+    vocabulary: int = Field(23, ge=2, description="words incl. the shared BOS/EOS token 0")
+    words: int = Field(5, ge=2, description="tokens per description: BOS, verb, object, speed, EOS")
+    vision: int = Field(30, ge=1, description="visual features per step")
+    joints: int = Field(5, ge=1, description="arm joints per step")
 
 
 class EnsembleLinear(nn.Module):

@@ -107,7 +107,8 @@ def test_a_hand_edited_sidecar_with_an_unknown_setting_is_named(trained, tmp_pat
     sidecar["model"]["encoder_state"] = "first_layer"
     sidecar_path(tmp_path / "fold-0.safetensors").write_text(json.dumps(sidecar))
     with pytest.raises(CheckpointError, match=r"fold-0\.json: the sidecar's model settings are not valid "
-                                              r"\(model\.encoder_state must be 'last_output' or 'all_layers'"):
+                                              r"\(model\.encoder_state: input should be 'last_output' or 'all_layers' "
+                                              r"\(got 'first_layer'\)"):
         load_member(tmp_path / "fold-0.safetensors")
 
 

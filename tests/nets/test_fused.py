@@ -11,6 +11,9 @@ from pipeline.nets import fused
 from pipeline.nets.peephole import PeepholeLSTM, row_segments
 from pipeline.nets.pvae import PairedAutoencoders, PVAEConfig
 
+# A forward-reading encoder from its last layer, language weight 1: what these tests were written for.
+PLAIN = {"reverse_input": False, "encoder_state": "last_output", "alpha": 1.0}
+
 
 def test_the_kernel_builds_here():
     # CI machines have gcc and ninja: the fast path must not silently fall back there.
@@ -43,7 +46,7 @@ def test_fused_cell_matches_the_eager_cell_values_and_gradients(peepholes):
 
 def test_fused_pvae_loss_and_gradients_match_eager():
     torch.manual_seed(0)
-    eager = PairedAutoencoders(PVAEConfig(hidden=16, latent=8), [False, False]).eval()
+    eager = PairedAutoencoders(PVAEConfig(**PLAIN, hidden=16, latent=8), [False, False]).eval()
     fast = copy.deepcopy(eager)
     fused.set_fused(fast)
     lengths = torch.tensor([[10, 5, 8], [10, 10, 3]])
@@ -65,7 +68,7 @@ def test_fused_recurrences_match_eager_across_segments_of_ended_rows(peepholes, 
     # A batch sorted longest first: the encoders and the decoder run several segments, each loop
     # over steps in C++ (FusedLayer, FusedDecoder), its state carried into the next segment.
     torch.manual_seed(1)
-    config = PVAEConfig(hidden=12, latent=6, action_layers=layers, peepholes=peepholes)
+    config = PVAEConfig(**PLAIN, hidden=12, latent=6, action_layers=layers, peepholes=peepholes)
     eager = PairedAutoencoders(config, [True, False]).eval()
     fast = copy.deepcopy(eager)
     assert fused.set_fused(fast)
@@ -94,7 +97,7 @@ def _pvae_step(precision: str, threads: int, members: int = 3) -> tuple[torch.Te
     torch.set_num_threads(threads)
     try:
         torch.manual_seed(0)
-        model = PairedAutoencoders(PVAEConfig(reverse_input=True, encoder_state="all_layers"), [True] * members)
+        model = PairedAutoencoders(PVAEConfig(**{**PLAIN, "reverse_input": True, "encoder_state": "all_layers"}), [True] * members)
         assert fused.set_fused(model)
         lengths = torch.tensor([[30, 30, 30, 20, 20, 9, 5]] * members)  # longest first, several segments
         mask = torch.arange(30).view(1, 1, 30) < lengths.unsqueeze(-1)

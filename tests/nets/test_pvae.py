@@ -5,6 +5,9 @@ from pipeline.nets.fused import set_fused
 from pipeline.nets.peephole import row_segments
 from pipeline.nets.pvae import PairedAutoencoders, PVAEConfig
 
+# A forward-reading encoder from its last layer, language weight 1: what these tests were written for.
+PLAIN = {"reverse_input": False, "encoder_state": "last_output", "alpha": 1.0}
+
 
 def _batch(lengths=(100, 50), members=1):
     steps = max(lengths)
@@ -17,7 +20,7 @@ def _batch(lengths=(100, 50), members=1):
 
 def test_pvae_losses_and_gradients():
     torch.manual_seed(0)
-    model = PairedAutoencoders(PVAEConfig())
+    model = PairedAutoencoders(PVAEConfig(**PLAIN))
     terms = model.losses(*_batch())
     assert set(terms) == {"language", "action", "binding", "kl", "total"}
     assert all(v.shape == (1,) and torch.isfinite(v).all() for v in terms.values()) and terms["kl"] > 0
@@ -28,7 +31,7 @@ def test_pvae_losses_and_gradients():
 
 def test_prae_is_deterministic_and_has_no_kl():
     torch.manual_seed(0)
-    model = PairedAutoencoders(PVAEConfig(), variational=[False])
+    model = PairedAutoencoders(PVAEConfig(**PLAIN), variational=[False])
     batch = _batch()
     first, second = model.losses(*batch), model.losses(*batch)
     assert first["kl"] == 0 and torch.equal(first["total"], second["total"])
@@ -36,7 +39,7 @@ def test_prae_is_deterministic_and_has_no_kl():
 
 def test_mixed_ensemble_samples_only_its_variational_members():
     torch.manual_seed(0)
-    model = PairedAutoencoders(PVAEConfig(), variational=[False, True])
+    model = PairedAutoencoders(PVAEConfig(**PLAIN), variational=[False, True])
     batch = _batch(members=2)
     first, second = model.losses(*batch), model.losses(*batch)
     assert first["kl"][0] == 0 and first["kl"][1] > 0
@@ -46,7 +49,7 @@ def test_mixed_ensemble_samples_only_its_variational_members():
 @pytest.mark.parametrize("reverse_input, encoder_state", [(True, "all_layers"), (False, "last_output")])
 def test_padding_does_not_change_a_short_sequence_encoding(reverse_input, encoder_state):
     torch.manual_seed(0)
-    model = PairedAutoencoders(PVAEConfig(reverse_input=reverse_input, encoder_state=encoder_state)).eval()
+    model = PairedAutoencoders(PVAEConfig(**{**PLAIN, "reverse_input": reverse_input, "encoder_state": encoder_state})).eval()
     _, _, vision, joints, mask = _batch()
     alone_mean, _ = model.encode_action(vision[:, 1:, :50], joints[:, 1:, :50])
     batched_mean, _ = model.encode_action(vision, joints, mask)
@@ -60,11 +63,11 @@ def test_padding_does_not_change_a_short_sequence_encoding(reverse_input, encode
 
 def test_the_encoder_reads_backwards_from_every_layers_final_state():
     torch.manual_seed(0)
-    config = PVAEConfig(reverse_input=True, encoder_state="all_layers")  # the reference code's encoder
+    config = PVAEConfig(**{**PLAIN, "reverse_input": True, "encoder_state": "all_layers"})  # the reference code's encoder
     model = PairedAutoencoders(config).eval()
     assert model.action_encoder.head.mean.weight.shape[1] == 2 * config.hidden * config.action_layers
     _, _, vision, joints, mask = _batch()
-    forwards = PairedAutoencoders(PVAEConfig(encoder_state="all_layers")).eval()
+    forwards = PairedAutoencoders(PVAEConfig(**{**PLAIN, "encoder_state": "all_layers"})).eval()
     forwards.load_state_dict(model.state_dict())
     backwards_mean, _ = model.encode_action(vision, joints, mask)
     inputs = torch.cat([vision, joints], -1)
@@ -78,7 +81,7 @@ def test_the_encoder_reads_backwards_from_every_layers_final_state():
 def test_a_batch_sorted_longest_first_gives_the_same_losses_and_gradients(fused):
     """Sorted, the recurrences skip the rows that have ended (row_segments); nothing may change."""
     torch.manual_seed(4)
-    model = PairedAutoencoders(PVAEConfig(), variational=[False, True])  # PRAE and PVAE
+    model = PairedAutoencoders(PVAEConfig(**PLAIN), variational=[False, True])  # PRAE and PVAE
     assert set_fused(model, fused) == fused
     lengths = [[40, 40, 40, 20, 20, 20, 20, 12], [40, 40, 21, 20, 20, 20, 19, 12]]
     mask = torch.arange(40) < torch.tensor(lengths).unsqueeze(-1)
