@@ -16,16 +16,15 @@ from pathlib import Path
 
 import click
 
+from pipeline import paths
 from pipeline.files import atomic_text
-
-TIMINGS = Path("reports/timings")
 
 
 class StepTimer:
     """Started at construction; ``write`` stores the elapsed seconds as ``reports/timings/<name>.json``."""
 
-    def __init__(self, name: str, folder: Path = TIMINGS) -> None:
-        self.name, self.path = name, folder / f"{name}.json"
+    def __init__(self, name: str, reports: Path = paths.REPORTS) -> None:
+        self.name, self.path = name, paths.timing(name, reports)
         self.started = datetime.now(UTC)
         self._start = time.perf_counter()
 
@@ -40,7 +39,7 @@ class StepTimer:
         atomic_text(self.path, json.dumps(record, indent=1) + "\n")
 
 
-def read_timings(folder: Path = TIMINGS) -> list[dict]:
+def read_timings(folder: Path = paths.timings()) -> list[dict]:
     """Every recorded step, in the order they started."""
     records = [json.loads(path.read_text()) for path in sorted(folder.glob("*.json"))]
     return sorted(records, key=lambda r: r["started"])

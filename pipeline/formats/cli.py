@@ -9,6 +9,7 @@ from typing import Annotated
 
 import typer
 
+from pipeline import paths
 from pipeline.config import ConfigError, load_params
 from pipeline.files import OutputLocked, output_lock
 from pipeline.ui import ParamsOption, console, fail, progress
@@ -25,8 +26,8 @@ def convert(
     """Convert MCAP episodes to a LeRobot v3.0 Parquet dataset."""
     from pipeline.formats.convert import ConversionError, convert_dataset, load_manifest
 
-    raw = raw or Path("data/raw") / dataset
-    out = out or Path("data/lerobot") / dataset
+    raw = raw or paths.raw(dataset)
+    out = out or paths.dataset(dataset)
     try:
         config = load_params(params)
         manifest = load_manifest(raw)
@@ -78,10 +79,10 @@ def publish(
     """Publish a converted dataset to the Hugging Face Hub with a dataset card."""
     from pipeline.formats.hub import PublishError, build_publish_folder, upload_folder
 
-    root = Path(dataset) if Path(dataset).is_dir() else Path("data/lerobot") / dataset
+    root = Path(dataset) if Path(dataset).is_dir() else paths.dataset(dataset)
     if fmt not in ("parquet", "arrow"):
         raise fail(f"--format {fmt!r}: choose 'parquet' or 'arrow'")
-    folder = out or Path("data/publish") / root.name
+    folder = out or paths.publish(root.name)
     try:
         with output_lock(folder):
             files = build_publish_folder(root, folder, repo_id, fmt)
@@ -113,8 +114,8 @@ def import_corpus_command(
 
     if named_by not in ("colour", "shape"):
         raise fail(f"--named-by {named_by!r}: choose 'colour' or 'shape'")
-    out = out or Path("data/lerobot") / name
-    features = features or Path("data/features") / name / "original.parquet"
+    out = out or paths.dataset(name)
+    features = features or paths.features(name, "original")
     try:
         config = load_params(params)
         with output_lock(out), output_lock(features.with_suffix("")):

@@ -11,13 +11,13 @@ from typing import Annotated
 import numpy as np
 import typer
 
+from pipeline import paths
 from pipeline.config import ConfigError, Params, load_params
 from pipeline.ui import ParamsOption, console, fail, progress
 
 ExperimentArg = Annotated[str, typer.Argument(help="an entry of 'experiments' in the params")]
 MethodOption = Annotated[str | None, typer.Option("--method", help="a method of the experiment (default: its first)")]
 FoldOption = Annotated[int, typer.Option("--fold", min=0, help="which fold's model")]
-REPORTS = Path("reports")
 
 
 def _errors():
@@ -56,14 +56,14 @@ def train(
 ) -> None:
     """Train an experiment's runs (models/<experiment>/<method>/fold-<k>.safetensors); resumes after a kill."""
     from pipeline.files import output_lock
-    from pipeline.learn.runs import MODELS, plan_runs
+    from pipeline.learn.runs import plan_runs
 
     try:
         config, episodes = _load(params, experiment, method)
         runs = plan_runs(config, experiment, episodes, method, fold)
         if iterations:
             runs = [replace(run, iterations=iterations) for run in runs]
-        with output_lock(MODELS / experiment):
+        with output_lock(paths.experiment_models(experiment)):
             rows = _train_runs(experiment, runs, episodes, config)
             _write_curves(experiment, config)
     except _errors() as err:
@@ -93,16 +93,15 @@ def _train_runs(experiment: str, runs: list, episodes, config: Params) -> list[t
 def _write_curves(experiment: str, params: Params) -> None:
     """reports/train/<experiment>.csv: the loss curve of every run (a DVC plot)."""
     from pipeline.files import atomic_text
-    from pipeline.learn.runs import MODELS
 
     rows = []
-    for sidecar in sorted((MODELS / experiment).glob("*/fold-*.json")):
+    for sidecar in sorted(paths.experiment_models(experiment).glob("*/fold-*.json")):
         rows.extend(json.loads(sidecar.read_text())["training"]["curve"])
     if not rows:
         return
     keys = ["step", "method", "fold", *(k for k in rows[0] if k not in {"step", "method", "fold"})]
     text = ",".join(keys) + "\n" + "".join(",".join(str(r[k]) for k in keys) + "\n" for r in rows)
-    atomic_text(REPORTS / "train" / f"{experiment}.csv", text)
+    atomic_text(paths.train_curves(experiment), text)
 
 
 def evaluate(experiment: ExperimentArg, params: ParamsOption = Path("params.yaml")) -> None:
@@ -116,7 +115,7 @@ def evaluate(experiment: ExperimentArg, params: ParamsOption = Path("params.yaml
         runs = plan_runs(config, experiment, episodes)
         result: dict = {"experiment": experiment, "dataset": config.experiment(experiment).dataset,
                         "split": config.experiment(experiment).split, "methods": {}}
-        latents_dir = REPORTS / "latents" / experiment
+        latents_dir = paths.latents(experiment)
         with output_lock(latents_dir), progress("runs") as bar:
             latents_dir.mkdir(parents=True, exist_ok=True)
             task = bar.add_task(f"evaluate {experiment}", total=len(runs))
@@ -128,7 +127,7 @@ def evaluate(experiment: ExperimentArg, params: ParamsOption = Path("params.yaml
                 bar.advance(task)
             for entry in result["methods"].values():
                 entry["summary"] = summarise(entry["folds"])
-            path = REPORTS / "metrics" / f"{experiment}.json"
+            path = paths.metrics(experiment)
             atomic_text(path, json.dumps(result, indent=1, sort_keys=True))
     except _errors() as err:
         raise fail(str(err)) from None
@@ -142,14 +141,12 @@ def evaluate(experiment: ExperimentArg, params: ParamsOption = Path("params.yaml
 
 
 def _weights(config: Params, experiment: str, method: str | None, fold: int) -> Path:
-    from pipeline.learn.runs import MODELS
-
     methods = config.experiment(experiment).methods
     method = method or methods[0]
     if method not in methods:
         raise ConfigError(f"--method {method!r}: not a method of experiment {experiment} (its methods: "
                           f"{', '.join(methods)})")
-    path = MODELS / experiment / method / f"fold-{fold}.safetensors"
+    path = paths.run_weights(experiment, method, fold)
     if not path.exists():
         trained = sorted(p.stem for p in path.parent.glob("fold-*.safetensors"))
         have = f"trained: {', '.join(trained)}" if trained else "none trained yet"
@@ -232,7 +229,7 @@ def _execute_command(config: Params, episodes, generated, view: bool, save: Path
     if view or save:
         from pipeline.viz.rerun_view import ViewEpisode, from_dataset, record_comparison
 
-        recorded = from_dataset(Path("data/lerobot") / episodes.dataset, generated.episode_index)
+        recorded = from_dataset(paths.dataset(episodes.dataset), generated.episode_index)
         record = {**recorded.record, "description": f"{generated.text} (understood: {generated.understood}; "
                                                     f"executed: {verdict})"}
         executed = ViewEpisode(frames["images"], frames["joint_positions"], generated.joints,
@@ -253,7 +250,7 @@ def execute(
 
     try:
         config, episodes = _load(params, experiment)
-        path = REPORTS / "execution" / f"{experiment}.json"
+        path = paths.execution(experiment)
         with output_lock(path.with_suffix("")):
             plan = execution_plan(config, experiment, episodes)
             with progress("trajectories") as bar:

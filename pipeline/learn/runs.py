@@ -16,12 +16,10 @@ from pathlib import Path
 
 import numpy as np
 
+from pipeline import paths
 from pipeline.config import ConfigError, ExperimentConfig, MethodConfig, Params
 from pipeline.learn.data import EpisodeSet, Normaliser, load_episodes
 from pipeline.learn.splits import Split, make_splits, select_objects
-
-DATA = Path("data")
-MODELS = Path("models")
 
 
 @dataclass
@@ -53,24 +51,16 @@ class Run:
     def uses_bert(self) -> bool:
         return self.config.model == "pvae-bert"
 
-    def weights_path(self, models: Path = MODELS) -> Path:
-        return models / self.experiment / self.method / f"fold-{self.fold}.safetensors"
+    def weights_path(self, models: Path = paths.MODELS) -> Path:
+        return paths.run_weights(self.experiment, self.method, self.fold, models)
 
 
-def dataset_root(dataset: str, data: Path = DATA) -> Path:
-    return data / "lerobot" / dataset
-
-
-def features_path(dataset: str, features: str, data: Path = DATA) -> Path:
-    return data / "features" / dataset / f"{features}.parquet"
-
-
-def load_experiment_data(params: Params, experiment: str, data: Path = DATA) -> EpisodeSet:
+def load_experiment_data(params: Params, experiment: str, data: Path = paths.DATA) -> EpisodeSet:
     """The episodes of an experiment (its dataset, restricted to its objects) with every feature kind it uses."""
     config = params.experiment(experiment)
     kinds = sorted({params.methods[m].features for m in config.methods})
-    features = {kind: features_path(config.dataset, kind, data) for kind in kinds}
-    episodes = load_episodes(dataset_root(config.dataset, data), features)
+    features = {kind: paths.features(config.dataset, kind, data) for kind in kinds}
+    episodes = load_episodes(paths.dataset(config.dataset, data), features)
     return select_objects(episodes, config.objects)
 
 

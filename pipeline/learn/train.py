@@ -26,10 +26,11 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from pipeline import paths
 from pipeline.config import Params, fingerprint
 from pipeline.learn.checkpoint import build_model, load_checkpoint, save_checkpoint, save_member, sidecar_for
 from pipeline.learn.data import EpisodeSet
-from pipeline.learn.runs import MODELS, Run, run_arrays
+from pipeline.learn.runs import Run, run_arrays
 from pipeline.learn.variants import FILLER_PREFIXES, FILLER_SUFFIXES, with_fillers
 from pipeline.nets.fused import available as fused_available
 from pipeline.nets.fused import bfloat16_kernel, matmul_precision, set_fused
@@ -232,7 +233,7 @@ def warn_emulated_bfloat16(precision: str, fused: bool, device: torch.device) ->
                       stacklevel=2)
 
 
-def train_group(runs: list[Run], episodes: EpisodeSet, params: Params, models: Path = MODELS,
+def train_group(runs: list[Run], episodes: EpisodeSet, params: Params, models: Path = paths.MODELS,
                 progress: Progress | None = None, stop_after: int | None = None) -> TrainResult:
     """Train one group of runs to the end (or, for tests of resuming, until ``stop_after`` steps)."""
     device = pick_device(params.train.device)

@@ -8,16 +8,14 @@ from pathlib import Path
 
 import numpy as np
 
+from pipeline import paths
 from pipeline.files import atomic_text
 from pipeline.report import figures, tables
 from pipeline.report.paper import METHOD_TITLES
 from pipeline.report.study import ReportError, Study
 
-REPORTS = Path("reports")
-FIGURES = REPORTS / "figures"
 
-
-def figure4_traces(experiment: str, episodes, models: Path = Path("models")) -> dict:
+def figure4_traces(experiment: str, episodes, models: Path = paths.MODELS) -> dict:
     """Recorded and generated joints for Figure 4, from fold 0 of the experiment's PVAE and PVAE-BERT."""
     from pipeline.learn.checkpoint import load_member, normaliser_of
     from pipeline.learn.evaluate import episode_descriptions, translate
@@ -164,37 +162,38 @@ def render_html(markdown_text: str, base: Path) -> str:
             f"<style>{style}</style></head><body>\n{body}\n</body></html>\n")
 
 
-def write_report(study: Study, images: dict[str, str], reports: Path = REPORTS) -> tuple[Path, Path]:
+def write_report(study: Study, images: dict[str, str], reports: Path = paths.REPORTS) -> tuple[Path, Path]:
     """Write report.md and report.html (atomically)."""
     text = render_markdown(study, images)
-    md, html = reports / "report.md", reports / "report.html"
+    md = reports / paths.REPORT
+    html = md.with_suffix(".html")
     atomic_text(md, text)
     atomic_text(html, render_html(text, reports))
     return md, html
 
 
-def make_figures(params, reports: Path = REPORTS) -> dict[str, str]:
+def make_figures(params, reports: Path = paths.REPORTS) -> dict[str, str]:
     """Draw every figure the outputs allow; returns figure key -> path relative to reports/."""
     from pipeline.learn.runs import load_experiment_data
 
     images: dict[str, str] = {}
-    folder = reports / "figures"
+    folder = reports / paths.FIGURES
     experiment = "exp2"
     if experiment in params.experiments and {"pvae-cs", "pvae-bert-cs"} <= set(params.experiments[experiment].methods):
         episodes = load_experiment_data(params, experiment)
         path = figures.figure4(figure4_traces(experiment, episodes), episodes.joint_names, folder / "figure4.png")
         images["figure4"] = str(path.relative_to(reports))
         for method in params.experiments[experiment].methods:
-            latents = reports / "latents" / experiment / f"{method}-fold-0.npz"
+            latents = paths.latents(experiment, reports) / f"{method}-fold-0.npz"
             if latents.exists():
                 data = dict(np.load(latents))
                 path = figures.figure5(data, f"{METHOD_TITLES.get(method, method)}, {experiment} test items",
                                        folder / f"figure5-{method}.png")
                 images[f"figure5-{method}"] = str(path.relative_to(reports))
-    curves = {name: reports / "train" / f"{name}.csv" for name in params.experiments
-              if (reports / "train" / f"{name}.csv").exists()}
+    curves = {name: paths.train_curves(name, reports) for name in params.experiments
+              if paths.train_curves(name, reports).exists()}
     if curves:
         images["loss"] = str(figures.loss_curves(curves, folder / "loss.png").relative_to(reports))
-    for png in sorted((reports / "cae").glob("*/*/reconstructions.png")):
+    for png in sorted(reports.glob(paths.CAE_REPORTS.format(dataset="*", kind="*") + "/reconstructions.png")):
         images[f"cae/{png.parent.parent.name}/{png.parent.name}"] = str(png.relative_to(reports))
     return images

@@ -6,6 +6,7 @@ from pathlib import Path
 
 import typer
 
+from pipeline import paths
 from pipeline.config import ConfigError, load_params
 from pipeline.files import OutputLocked, output_lock
 from pipeline.ui import ParamsOption, console, fail
@@ -21,7 +22,7 @@ def report(params: ParamsOption = Path("params.yaml")) -> None:
 
     try:
         config = load_params(params)
-        with output_lock(Path("reports/report")):
+        with output_lock(paths.REPORTS / "report"):
             text = params.read_text()
             study = load_study(yaml.safe_load(text), text)
             md, html = write_report(study, make_figures(config))

@@ -8,6 +8,7 @@ import subprocess
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from pipeline import paths
 from pipeline.timing import read_timings
 
 EXPERIMENTS_1 = ("exp1a", "exp1b", "exp1c")
@@ -35,20 +36,20 @@ class Study:
 
 def load_study(params: dict, params_text: str, root: Path = Path(".")) -> Study:
     """Read every output the report uses; a missing one is a :class:`ReportError` naming the stage to run."""
-    reports = root / "reports"
+    reports = root / paths.REPORTS
     experiments = params.get("experiments", {})
-    metrics = {name: _json(reports / "metrics" / f"{name}.json", f"pvae evaluate {name}") for name in experiments}
-    execution = {name: _json(reports / "execution" / f"{name}.json", f"pvae execute {name}") for name in experiments}
+    metrics = {name: _json(paths.metrics(name, reports), f"pvae evaluate {name}") for name in experiments}
+    execution = {name: _json(paths.execution(name, reports), f"pvae execute {name}") for name in experiments}
     probes = {}
     for dataset in params.get("datasets", {}):
         for kind in ("regular", "channel_separated"):
-            path = reports / "cae" / dataset / kind / "probe.json"
+            path = paths.cae_reports(dataset, kind, reports) / "probe.json"
             if path.exists():
                 probes[(dataset, kind)] = _json(path, f"pvae cae extract {dataset} --kind {kind}")
     datasets = {name: dataset_statistics(root, name) for name in params.get("datasets", {})}
-    steps = {name: training_steps(reports / "train" / f"{name}.csv") for name in experiments}
+    steps = {name: training_steps(paths.train_curves(name, reports)) for name in experiments}
     precision = params.get("train", {}).get("matmul_precision", "float32")
-    return Study(metrics, execution, probes, datasets, read_timings(reports / "timings"), params_text,
+    return Study(metrics, execution, probes, datasets, read_timings(paths.timings(reports)), params_text,
                  code_version(root), experiments, steps, precision)
 
 
@@ -65,11 +66,12 @@ def training_steps(curve: Path) -> dict[str, int]:
 
 def dataset_statistics(root: Path, name: str) -> dict:
     """Episodes, frames, re-draws and size of a simulated and converted dataset."""
-    info = _json(root / "data" / "lerobot" / name / "meta" / "info.json", f"pvae convert {name}")
-    manifest_path = root / "data" / "raw" / name / "manifest.json"
+    dataset = paths.dataset(name, root / paths.DATA)
+    info = _json(dataset / "meta" / "info.json", f"pvae convert {name}")
+    manifest_path = paths.raw(name, root / paths.DATA) / "manifest.json"
     manifest = json.loads(manifest_path.read_text()) if manifest_path.exists() else {}
-    vocabulary = _json(root / "data" / "lerobot" / name / "meta" / "pvae.json", f"pvae convert {name}").get("vocabulary", [])
-    size = sum(p.stat().st_size for p in (root / "data" / "lerobot" / name).rglob("*") if p.is_file())
+    vocabulary = _json(dataset / "meta" / "pvae.json", f"pvae convert {name}").get("vocabulary", [])
+    size = sum(p.stat().st_size for p in dataset.rglob("*") if p.is_file())
     return {"episodes": info.get("total_episodes"), "frames": info.get("total_frames"), "fps": info.get("fps"),
             "objects": vocabulary[1:], "size_mb": round(size / 1e6, 1),
             "redraws": manifest.get("total_redraws"), "patterns": manifest.get("num_patterns"),

@@ -10,7 +10,7 @@ from typing import Annotated
 import typer
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 
-from pipeline import language
+from pipeline import language, paths
 from pipeline.config import ConfigError, load_params
 from pipeline.files import OutputLocked, output_lock
 from pipeline.ui import ParamsOption, console, fail
@@ -41,7 +41,7 @@ def simulate(
         ds = config.dataset(dataset)
     except ConfigError as err:
         raise fail(str(err)) from None
-    out = out or Path("data/raw") / dataset
+    out = out or paths.raw(dataset)
     workers = workers or os.cpu_count() or 1
     start = time.perf_counter()
     with Progress(TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(),

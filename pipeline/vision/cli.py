@@ -7,6 +7,7 @@ from typing import Annotated
 
 import typer
 
+from pipeline import paths
 from pipeline.config import ConfigError, load_params
 from pipeline.files import OutputLocked, output_lock
 from pipeline.ui import ParamsOption, console, fail, progress
@@ -19,10 +20,10 @@ def _cae_paths(dataset: str, kind: str) -> dict[str, Path]:
     from pipeline.vision.cae import normalise_kind
 
     kind = normalise_kind(kind)
-    report = Path("reports/cae") / dataset / kind
-    return {"weights": Path("models/cae") / dataset / f"{kind}.safetensors", "curve": report / "loss.csv",
+    report = paths.cae_reports(dataset, kind)
+    return {"weights": paths.cae_weights(dataset, kind), "curve": report / "loss.csv",
             "reconstructions": report / "reconstructions.png", "probe": report / "probe.json",
-            "features": Path("data/features") / dataset / f"{kind}.parquet", "dataset": Path("data/lerobot") / dataset}
+            "features": paths.features(dataset, kind), "dataset": paths.dataset(dataset)}
 
 
 def cae_train(

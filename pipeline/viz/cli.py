@@ -7,6 +7,7 @@ from typing import Annotated
 
 import typer
 
+from pipeline import paths
 from pipeline.ui import console, fail
 
 
@@ -32,9 +33,9 @@ def view(
         elif source == "raw":
             from pipeline.sim.dataset import episode_filename
 
-            shown = from_mcap(Path("data/raw") / dataset / episode_filename(episode))
-        elif (Path("data/lerobot") / dataset / "meta" / "info.json").exists():
-            shown = from_dataset(Path("data/lerobot") / dataset, episode)
+            shown = from_mcap(paths.raw(dataset) / episode_filename(episode))
+        elif (paths.dataset(dataset) / "meta" / "info.json").exists():
+            shown = from_dataset(paths.dataset(dataset), episode)
         else:
             raise fail(f"{dataset}: not an .mcap file, a dataset folder, or a converted dataset in data/lerobot/")
         record_episode(shown, save=save, spawn=save is None)

@@ -7,9 +7,10 @@ from pathlib import Path
 
 import pytest
 
+from pipeline import paths
 from pipeline.config import Params
 from pipeline.learn.data import EpisodeSet
-from pipeline.learn.runs import Run, features_path, load_experiment_data, plan_runs
+from pipeline.learn.runs import Run, load_experiment_data, plan_runs
 from pipeline.learn.train import TrainResult, group_runs, train_group
 from tests.learn.common import DATASET, EXPERIMENT, FEATURES, make_params, one_thread, write_params, write_pose_features
 
@@ -27,7 +28,7 @@ def learn_data(small_lerobot, tmp_path_factory) -> Path:
     data = tmp_path_factory.mktemp("learn") / "data"
     (data / "lerobot").mkdir(parents=True)
     (data / "lerobot" / DATASET).symlink_to(small_lerobot, target_is_directory=True)
-    write_pose_features(small_lerobot, features_path(DATASET, FEATURES, data))
+    write_pose_features(small_lerobot, paths.features(DATASET, FEATURES, data))
     return data
 
 
