@@ -137,8 +137,10 @@ stages:
         - pipeline/threads.py
       outs:
         - reports/latents/${key}
+        - reports/metrics/${key}.json:  # every fold, split and description kind: what the report reads
+            cache: false
       metrics:
-        - reports/metrics/${key}.json:
+        - reports/results/${key}.json:  # the headline numbers: dvc metrics show / diff
             cache: false
         - reports/timings/evaluate-${key}.json:
             cache: false
@@ -160,8 +162,11 @@ stages:
       params:
         - simulate
         - execute
-      metrics:
+      outs:
         - reports/execution/${key}.json:
+            cache: false
+      metrics:
+        - reports/results/${key}-execution.json:
             cache: false
         - reports/timings/execute-${key}.json:
             cache: false

@@ -27,6 +27,8 @@ TRAIN_CURVES = "train/{experiment}.csv"
 METRICS = "metrics/{experiment}.json"
 LATENTS = "latents/{experiment}"
 EXECUTION = "execution/{experiment}.json"
+RESULTS = "results/{experiment}.json"  # the headline numbers of evaluate: the DVC metrics
+EXECUTION_RESULTS = "results/{experiment}-execution.json"  # and of execute
 TIMINGS = "timings"  # one {name}.json per step (`pvae --timing NAME`)
 REPORT = "report.md"
 FIGURES = "figures"
@@ -78,6 +80,14 @@ def latents(experiment: str, reports: Path = REPORTS) -> Path:
 
 def execution(experiment: str, reports: Path = REPORTS) -> Path:
     return reports / EXECUTION.format(experiment=experiment)
+
+
+def results(experiment: str, reports: Path = REPORTS) -> Path:
+    return reports / RESULTS.format(experiment=experiment)
+
+
+def execution_results(experiment: str, reports: Path = REPORTS) -> Path:
+    return reports / EXECUTION_RESULTS.format(experiment=experiment)
 
 
 def timings(reports: Path = REPORTS) -> Path:

@@ -69,8 +69,13 @@ def test_dvc_repro_on_the_tiny_profile_makes_every_output_and_the_report(tmp_pat
 
     metrics = json.loads(_run(["dvc", "metrics", "show", "--json"], repo).stdout)
     shown = json.dumps(metrics)
-    for name in ("reports/metrics/exp2.json", "reports/execution/exp1a.json", "reports/timings/train-exp1b.json"):
+    for name in ("reports/results/exp2.json", "reports/results/exp1a-execution.json", "reports/timings/train-exp1b.json"):
         assert name in shown, name
+    # the headline numbers only: the per-fold detail is an output the report reads, not a DVC metric
+    assert "reports/metrics/exp2.json" not in shown and "fold-0" not in shown
+    results = json.loads((repo / "reports" / "results" / "exp1b.json").read_text())
+    assert set(results["pvae-cs"]) == {"action_to_language_accuracy", "language_to_language_accuracy",
+                                       "language_to_action_nrmse"}
     # an edit of the learning rate reruns training and what follows, never the simulation or the CAEs
     params = yaml.safe_load((repo / "params.yaml").read_text())
     params["train"]["lr"] = 0.002

@@ -107,7 +107,7 @@ def _write_curves(experiment: str, params: Params) -> None:
 def evaluate(experiment: ExperimentArg, params: ParamsOption = Path("params.yaml")) -> None:
     """Every direction on train and test for every run -> reports/metrics/<experiment>.json (+ test latents)."""
     from pipeline.files import atomic_path, atomic_text, output_lock
-    from pipeline.learn.evaluate import evaluate_run, summarise
+    from pipeline.learn.evaluate import evaluate_run, headline, summarise
     from pipeline.learn.runs import plan_runs
 
     try:
@@ -129,6 +129,7 @@ def evaluate(experiment: ExperimentArg, params: ParamsOption = Path("params.yaml
                 entry["summary"] = summarise(entry["folds"])
             path = paths.metrics(experiment)
             atomic_text(path, json.dumps(result, indent=1, sort_keys=True))
+            atomic_text(paths.results(experiment), json.dumps(headline(result), indent=1, sort_keys=True) + "\n")
     except _errors() as err:
         raise fail(str(err)) from None
     for name, entry in result["methods"].items():
@@ -246,7 +247,7 @@ def execute(
 ) -> None:
     """Language→action, executed: every test item's generated motion run in its scene -> reports/execution/<experiment>.json."""
     from pipeline.files import atomic_text, output_lock
-    from pipeline.learn.execute import execute_all, execution_plan, summarise_execution
+    from pipeline.learn.execute import execute_all, execution_headline, execution_plan, summarise_execution
 
     try:
         config, episodes = _load(params, experiment)
@@ -259,6 +260,8 @@ def execute(
                                        on_done=lambda: bar.advance(task))
             result = summarise_execution(experiment, plan, outcomes)
             atomic_text(path, json.dumps(result, indent=1, sort_keys=True))
+            atomic_text(paths.execution_results(experiment),
+                        json.dumps(execution_headline(result), indent=1, sort_keys=True) + "\n")
     except _errors() as err:
         raise fail(str(err)) from None
     console.print(f"recorded motion: {100 * result['recorded']['success']:.1f} % of {len(plan.recorded)} "

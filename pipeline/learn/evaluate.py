@@ -212,6 +212,18 @@ def summarise(folds: dict[str, dict]) -> dict:
     return summary
 
 
+HEADLINE = {"action_to_language": "accuracy", "language_to_language": "accuracy", "language_to_action": "nrmse"}
+
+
+def headline(result: dict) -> dict:
+    """The results table of an evaluation, as DVC metrics: per method and direction, the test mean and std
+    over folds (accuracy, or nRMSE for language→action). The per-fold detail stays in the full result."""
+    return {method: {f"{direction}_{key}": {side: round(entry["summary"]["test"][direction][f"{key}_{side}"], 6)
+                                           for side in ("mean", "std")}
+                     for direction, key in HEADLINE.items()}
+            for method, entry in result["methods"].items()}
+
+
 def _summarise_kinds(folds: list[dict]) -> dict:
     """Mean and std over folds of each description kind's numbers (kinds every fold has)."""
     kinds = [k for k in KINDS if folds and all(k in f for f in folds)]

@@ -155,6 +155,14 @@ def execution_plan(params: Params, experiment: str, episodes: EpisodeSet) -> Exe
     return plan
 
 
+def execution_headline(result: dict) -> dict:
+    """The executed-motion results as DVC metrics: per method and description kind, the mean and std of
+    success over folds, and the recorded motion's success (the ceiling)."""
+    methods = {method: {kind: {"mean": round(v["success_mean"], 6), "std": round(v["success_std"], 6)}
+                        for kind, v in entry["summary"].items()} for method, entry in result["methods"].items()}
+    return {"recorded_success": round(result["recorded"]["success"], 6), **methods}
+
+
 def summarise_execution(experiment: str, plan: ExecutionPlan, outcomes: list[Outcome]) -> dict:
     """Success per method, fold and kind; mean and std over folds; the recorded motion's ceiling."""
     groups: dict[tuple[str, int, str], list[Outcome]] = {}

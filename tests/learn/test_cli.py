@@ -100,6 +100,13 @@ def test_evaluate_writes_the_metrics_of_every_run(trained):
         assert summary["test"]["action_to_language"]["true"] + summary["test"]["action_to_language"]["false"] == 6
     latents = np.load(trained.root / "reports" / "latents" / EXPERIMENT / "pvae-fold-0.npz")
     assert latents["language"].shape == (3, 16)
+    headline = json.loads((trained.root / "reports" / "results" / f"{EXPERIMENT}.json").read_text())
+    test = metrics["methods"]["pvae"]["summary"]["test"]
+    assert headline["pvae"]["action_to_language_accuracy"] == {
+        "mean": round(test["action_to_language"]["accuracy_mean"], 6),
+        "std": round(test["action_to_language"]["accuracy_std"], 6)}
+    assert set(headline["prae"]) == {"action_to_language_accuracy", "language_to_language_accuracy",
+                                     "language_to_action_nrmse"}
 
 
 def test_evaluate_scores_the_description_kinds_the_lstm_can_read(trained):
@@ -126,6 +133,9 @@ def test_execute_runs_every_test_trajectory_in_its_scene(trained):
         for kind in summary.values():
             assert kind["true"] + kind["false"] == 6 and 0 <= kind["success_mean"] <= 1
     assert "recorded motion: 100.0 % of 6 test episodes pass the check" in result.stderr
+    headline = json.loads((trained.root / "reports" / "results" / f"{EXPERIMENT}-execution.json").read_text())
+    assert headline["recorded_success"] == 1.0
+    assert headline["pvae"]["standard"]["mean"] == round(report["methods"]["pvae"]["summary"]["standard"]["success_mean"], 6)
 
 
 def test_translate_executes_a_command_and_saves_it_beside_the_recording(trained, tmp_path):
