@@ -37,10 +37,10 @@ from torch.nn import functional as F
 from pipeline.config import load_params
 from pipeline.nets import fused as fused_cells
 from pipeline.nets.bert import BertLanguageEncoder
-from pipeline.nets.fused import bfloat16_kernel, matmul_precision, set_fused
+from pipeline.nets.fused import bfloat16_kernel, matmul_precision
 from pipeline.nets.losses import binding_loss
 from pipeline.nets.peephole import reverse_steps
-from pipeline.nets.pvae import PairedAutoencoders, PVAEConfig
+from pipeline.nets.pvae import PairedAutoencoders, PVAEConfig, use_fused
 from pipeline.threads import set_threads
 
 B, T, V, VISION, JOINTS, H, Z = 100, 100, 23, 30, 5, 100, 50
@@ -182,7 +182,7 @@ def ours_step(members: int, fused: bool, bert: nn.Module | None, bert_input, con
     """One training step of our PVAE (an ensemble of ``members``) on the bench batch, as a function."""
     torch.manual_seed(0)
     model = PairedAutoencoders(config, [True] * members, bert)
-    set_fused(model, fused)
+    use_fused(model, fused)
     optimiser = torch.optim.Adam(model.parameters(), 1e-4, fused=True)  # as the trainer
     words, vision, joints, mask = longest_first(*batch(members)) if sort else batch(members)
     language = bert_input if bert is not None else words
@@ -249,19 +249,17 @@ def kernels(module):
         fused_cells.extension = before
 
 
-FLOORS = {"as built": (), "cell maths removed": ("PVAE_NO_CELL_MATHS",),
-          "per-step products removed": ("PVAE_NO_STEP_PRODUCTS",),
-          "both removed": ("PVAE_NO_CELL_MATHS", "PVAE_NO_STEP_PRODUCTS")}
-
-
 def kernel_floors(args) -> None:
     """The ratio to the plain loop of the fused step as built and of builds of its kernels without the cells'
     maths (the same stores, no loads), without the per-step products (the weight gradients' included), or without
     both: how much of a step each part takes, and what is left (stores, the language side, the rest)."""
     config = encoder_config(args.params)
-    builds = {label: fused_cells.extension() if not defines else
-              fused_cells.build("pvae_fused_cell_" + "_".join(d.lower() for d in defines), defines)
-              for label, defines in FLOORS.items()}
+    from kernel_floors import FLOORS, variant  # bench/kernel_floors.py: the variants of the kernel source
+
+    builds = {"as built": fused_cells.extension()}
+    for label in FLOORS:
+        source = variant(label)
+        builds[label] = fused_cells.build("pvae_" + source.stem, source)
     print(f"kernel floors: the fastest of {args.steps} steps in the fastest of {args.rounds} interleaved rounds, "
           "s / iteration / model (LSTM encoder, float32)")
     for members in [1, *args.members]:

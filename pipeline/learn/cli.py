@@ -27,8 +27,10 @@ def _errors():
     from pipeline.learn.data import DataError
     from pipeline.learn.splits import SplitError
     from pipeline.nets.bert import PretrainedModelError
+    from pipeline.nets.pvae import KernelOutOfDate
 
-    return (ConfigError, DataError, FeatureFileError, SplitError, CheckpointError, PretrainedModelError, OutputLocked)
+    return (ConfigError, DataError, FeatureFileError, SplitError, CheckpointError, PretrainedModelError, OutputLocked,
+            KernelOutOfDate)
 
 
 def _load(params_path: Path, experiment: str, methods: list[str] | None = None):

@@ -33,8 +33,8 @@ from pipeline.learn.data import EpisodeSet
 from pipeline.learn.runs import Run, run_arrays
 from pipeline.learn.variants import FILLER_PREFIXES, FILLER_SUFFIXES, with_fillers
 from pipeline.nets.fused import available as fused_available
-from pipeline.nets.fused import bfloat16_kernel, matmul_precision, set_fused
-from pipeline.nets.pvae import PairedAutoencoders, PVAEConfig
+from pipeline.nets.fused import bfloat16_kernel, matmul_precision
+from pipeline.nets.pvae import PairedAutoencoders, PVAEConfig, use_fused
 
 TERMS = ("total", "language", "action", "binding", "kl")
 Progress = Callable[[int, int, dict[str, float]], None]
@@ -84,7 +84,7 @@ class EnsembleTrainer:
         self.config = model_config(params, len(episodes.vocabulary), vision)
         self.bert = params.bert if runs[0].uses_bert else None
         self.model = self._initial_model().to(device)
-        self.fused = device.type == "cpu" and params.train.fused and set_fused(self.model)
+        self.fused = device.type == "cpu" and params.train.fused and use_fused(self.model)
         # fused: one kernel per parameter for the whole update (the same Adam; about 3x faster than
         # the per-tensor loop, which cost 1.6-1.9 ms a step per model on 2 cores)
         self.optimizer = torch.optim.Adam(self._param_groups(), lr=runs[0].lr, fused=True)

@@ -30,17 +30,23 @@ import torch
 SOURCE = Path(__file__).with_name("fused_cell.cpp")
 _EMPTY = torch.empty(0)
 
+# The digest of the eager maths these kernels compute (``pipeline.nets.pvae.eager_maths_digest``) when
+# tests/nets/test_fused.py last showed them equal. An edit of the eager cell, recurrence or decoder
+# changes the digest, and the model then refuses the kernels (``use_fused``) until they compute the
+# same again and this is updated: the readable path stays the specification.
+CHECKED_AGAINST = "f42d555a5df0aaae"
 
-def build(name: str = "pvae_fused_cell", defines: tuple[str, ...] = ()) -> ModuleType:
-    """Compile fused_cell.cpp as the module ``name`` (``defines``: extra ``-D`` macros, for benchmarks)."""
+
+def build(name: str = "pvae_fused_cell", source: Path = SOURCE) -> ModuleType:
+    """Compile ``source`` (fused_cell.cpp; a benchmark may pass a variant of it) as the module ``name``."""
     from torch.utils.cpp_extension import load
 
     scripts = Path(sys.executable).parent  # pip's ninja lives beside the interpreter, maybe not on PATH
     if shutil.which("ninja") is None and (scripts / "ninja").exists():
         os.environ["PATH"] = f"{scripts}{os.pathsep}{os.environ.get('PATH', '')}"
     # -march=native is safe: the kernel is built on the machine that runs it
-    flags = ["-O3", "-march=native", "-ffast-math", "-fopenmp", *(f"-D{d}" for d in defines)]
-    return load(name=name, sources=[str(SOURCE)], verbose=False, extra_cflags=flags,
+    flags = ["-O3", "-march=native", "-ffast-math", "-fopenmp"]
+    return load(name=name, sources=[str(source)], verbose=False, extra_cflags=flags,
                 extra_ldflags=["-lmvec", "-fopenmp"])
 
 
@@ -196,14 +202,3 @@ class FusedDecoder(torch.autograd.Function):
             dh0, dc0, d_weight, d_bias, d_peep = per_layer[5 * k:5 * k + 5]
             grads += [dh0, dc0, d_weight, d_bias, d_peep if ctx.has_peep[k] else None]
         return (None, None, None, d_joints0, d_w_out, d_b_out, *grads)
-
-
-def set_fused(module: torch.nn.Module, enabled: bool = True) -> bool:
-    """Use the fused kernel in every peephole cell of ``module`` (if it builds); returns whether it is on."""
-    from pipeline.nets.peephole import PeepholeLSTMCell
-
-    on = enabled and available()
-    for cell in module.modules():
-        if isinstance(cell, PeepholeLSTMCell):
-            cell.fused = on
-    return on

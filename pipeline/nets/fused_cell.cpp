@@ -60,11 +60,6 @@ struct Rows {
 // a padded step, the state passes through unchanged.
 inline void forward_row(int64_t H, const float* g, const float* bi, const float* cp, const float* hp, const float* pi,
                         float fb, bool pass, float* a, float* t, float* c, float* h) {
-#ifdef PVAE_NO_CELL_MATHS  // bench/train.py --kernel-floors: the same stores, no maths and no loads
-#pragma omp simd
-  for (int64_t k = 0; k < H; ++k) { a[k] = a[H + k] = a[2 * H + k] = a[3 * H + k] = 0.5f; t[k] = c[k] = h[k] = 0.1f; }
-  return;
-#endif
 #pragma omp simd
   for (int64_t k = 0; k < H; ++k) {
     const float c0 = cp[k];
@@ -91,15 +86,6 @@ constexpr int64_t kPartial = 7;
 // dp[3H, 7H).
 inline void backward_row(int64_t H, const float* dh, const float* dc, const float* a, const float* t, const float* cp,
                          const float* cn, const float* pi, bool pass, float* dg, float* dco, float* dho, float* dp) {
-#ifdef PVAE_NO_CELL_MATHS  // as in forward_row
-#pragma omp simd
-  for (int64_t k = 0; k < H; ++k) dg[k] = dg[H + k] = dg[2 * H + k] = dg[3 * H + k] = dco[k] = 0.01f;
-  for (int64_t q = 0; q < kPartial; ++q)
-#pragma omp simd
-    for (int64_t k = 0; k < H; ++k) dp[q * H + k] += 0.01f;
-  if (dho != nullptr) for (int64_t k = 0; k < H; ++k) dho[k] = 0.f;
-  return;
-#endif
   if (pass) {  // the state passed through unchanged
     for (int64_t k = 0; k < 4 * H; ++k) dg[k] = 0.f;
     for (int64_t k = 0; k < H; ++k) { dco[k] = dc[k]; if (dho != nullptr) dho[k] = dh[k]; }
@@ -125,16 +111,11 @@ inline void backward_row(int64_t H, const float* dh, const float* dc, const floa
 // batch-reduce GEMM micro-kernel, called per block of rows from inside a parallel loop.
 inline void product(int64_t m, int64_t N, int64_t K, const float* A, int64_t lda, const float* B, int64_t ldb,
                     float* C, int64_t ldc, bool add) {
-#ifdef PVAE_NO_STEP_PRODUCTS  // bench/train.py --kernel-floors: C as if A B were zero
-  if (!add) for (int64_t r = 0; r < m; ++r) std::fill_n(C + r * ldc, N, 0.f);
-  return;
-#endif
 #ifdef __AVX512F__
   at::native::cpublas::brgemm(m, N, K, lda, ldb, ldc, add, A, B, C, false);
 #else
-  // oneDNN's AVX2 kernel slows down past a K of about 64: on a Zen 3 core the steps' products (K of
-  // 135-400) ran at 51-82 GFLOP/s in one call, at 72-86 in even chunks of at most 64, so here each is
-  // a sum of K chunks. AVX-512 builds keep the one call (at about 93 % of their peak) and its bits.
+  // oneDNN's AVX2 kernel slows down past a K of about 64, so here each product is a sum of even chunks
+  // of K of at most 64 (measured on a Zen 3 core: docs/notes/log.md); AVX-512 builds keep the one call.
   const int64_t chunks = (K + 63) / 64, kc = (K + chunks - 1) / chunks;
   for (int64_t k0 = 0; k0 < K; k0 += kc)
     at::native::cpublas::brgemm(m, N, std::min(kc, K - k0), lda, ldb, ldc, add || k0 > 0, A + k0, B + k0 * ldb, C,
@@ -157,7 +138,8 @@ struct Groups {
 
 // The thread count the blocks are cut for, whatever the threads at hand: the weight gradients are
 // summed per block (WeightGrads), so the blocks, like the groups, must not depend on the threads
-// for the results not to. Two: the pipeline's machines.
+// for the results not to. A fixed count, then; 2 gives 2-core machines one share each, and more
+// threads share the same blocks out.
 constexpr int64_t kBlockThreads = 2;
 
 // Groups per block: the most, up to 4 (about 50 rows, whose state stays in L2), that still gives

@@ -27,6 +27,8 @@ from __future__ import annotations
 import torch
 from torch import nn
 
+from pipeline.nets.fused import FusedCell, FusedLayer
+
 State = list[tuple[torch.Tensor, torch.Tensor]]
 
 
@@ -37,7 +39,7 @@ class PeepholeLSTMCell(nn.Module):
                  members: int = 1) -> None:
         super().__init__()
         self.input_size, self.hidden_size, self.forget_bias = input_size, hidden_size, forget_bias
-        self.fused = False  # the C++ kernel of pipeline.nets.fused (set_fused), same maths
+        self.fused = False  # the C++ kernels of pipeline.nets.fused, same maths: switched on by pvae.use_fused
         self.weight = nn.Parameter(torch.empty(members, input_size + hidden_size, 4 * hidden_size))
         self.bias = nn.Parameter(torch.zeros(members, 4 * hidden_size))
         self.peephole = nn.Parameter(torch.empty(members, 3, hidden_size)) if peepholes else None  # w_ci, w_cf, w_co
@@ -73,8 +75,6 @@ class PeepholeLSTMCell(nn.Module):
         """The element-wise rest of a step, from complete gate pre-activations (E, B, 4h)."""
         h, c = state
         if self.fused:
-            from pipeline.nets.fused import FusedCell
-
             mask = None if valid is None else valid[..., 0].to(gates.dtype)
             return FusedCell.apply(gates, c, h, self.peephole, self.forget_bias, mask)
         i, j, f, o = gates.chunk(4, -1)
@@ -101,8 +101,6 @@ class PeepholeLSTMCell(nn.Module):
         through that step. Fused: the whole loop runs in C++ (``FusedLayer``), each step's input
         and recurrent products as one product of [x, h] inside it."""
         if self.fused:
-            from pipeline.nets.fused import FusedLayer
-
             mask = None if valid is None else valid.to(inputs.dtype)
             hs, h, c = FusedLayer.apply(inputs, state[0], state[1], self.weight, self.bias, self.peephole,
                                         self.forget_bias, mask)

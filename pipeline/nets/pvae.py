@@ -23,8 +23,10 @@ from torch import nn
 from torch.nn import functional as F
 
 from pipeline.config import ModelConfig
+from pipeline.nets import fused
+from pipeline.nets.fused import FusedDecoder
 from pipeline.nets.losses import binding_loss, cross_entropy, kl_divergence, masked_mse
-from pipeline.nets.peephole import PeepholeLSTM, State, pad_rows, reverse_steps, row_segments
+from pipeline.nets.peephole import PeepholeLSTM, PeepholeLSTMCell, State, pad_rows, reverse_steps, row_segments
 
 
 class PVAEConfig(ModelConfig):
@@ -193,8 +195,6 @@ class ActionDecoder(nn.Module):
                        state: State) -> tuple[torch.Tensor, State]:
         """The same as ``_segment``, the loop over steps in C++ (``FusedDecoder``), from the segment's
         vision (E, S, n, vision): layer 1's whole weight multiplies [vision, joints, h] at each step."""
-        from pipeline.nets.fused import FusedDecoder
-
         cells, per_layer = self.lstm.cells, []
         for k, cell in enumerate(cells):
             per_layer += [state[k][0], state[k][1], cell.weight, cell.bias, cell.peephole]
@@ -273,3 +273,53 @@ class PairedAutoencoders(nn.Module):
         terms["total"] = (cfg.alpha * terms["language"] + cfg.beta * terms["action"] + cfg.gamma * terms["binding"]
                           + cfg.kl_weight * terms["kl"])
         return terms
+
+
+class KernelOutOfDate(RuntimeError):
+    """The eager maths changed since the fused kernels were checked against them."""
+
+
+def eager_maths() -> list:
+    """What the fused kernels compute in place of the eager code: the cell, its recurrence, the linear
+    output and the action decoder's loop (the kernels replace exactly these functions)."""
+    return [PeepholeLSTMCell.project, PeepholeLSTMCell.step, PeepholeLSTMCell.activate, PeepholeLSTMCell.recur,
+            EnsembleLinear.forward, ActionDecoder.forward, ActionDecoder._weights, ActionDecoder._segment]
+
+
+def eager_maths_digest() -> str:
+    """A digest of the code of :func:`eager_maths`, blind to comments and docstrings."""
+    import ast
+    import hashlib
+    import inspect
+    import textwrap
+
+    trees = []
+    for function in eager_maths():
+        tree = ast.parse(textwrap.dedent(inspect.getsource(function)))
+        for node in ast.walk(tree):  # a docstring is the first statement of a body, when it is a string
+            body = getattr(node, "body", None)
+            if isinstance(body, list) and body and isinstance(body[0], ast.Expr) and isinstance(
+                    getattr(body[0], "value", None), ast.Constant) and isinstance(body[0].value.value, str):
+                node.body = body[1:] or [ast.Pass()]
+        trees.append(ast.dump(tree))
+    return hashlib.sha256("\n".join(trees).encode()).hexdigest()[:16]
+
+
+def use_fused(module: nn.Module, enabled: bool = True) -> bool:
+    """Run every peephole cell and action decoder of ``module`` in the fused kernels; returns whether they are on.
+
+    Off where the kernels cannot be built. Refused (:class:`KernelOutOfDate`) when the eager maths are
+    no longer those the kernels were checked against: an edit of the readable path must never be
+    skipped silently by a kernel that computes the old one.
+    """
+    on = enabled and fused.available()
+    if on and eager_maths_digest() != fused.CHECKED_AGAINST:
+        raise KernelOutOfDate(
+            f"the eager LSTM maths (pipeline/nets: digest {eager_maths_digest()}) are not those the fused kernels "
+            f"were checked against ({fused.CHECKED_AGAINST or 'none'}); train with train.fused: false, or make "
+            "pipeline/nets/fused_cell.cpp compute the same, run tests/nets/test_fused.py and update "
+            "fused.CHECKED_AGAINST")
+    for cell in module.modules():
+        if isinstance(cell, PeepholeLSTMCell):
+            cell.fused = on
+    return on

@@ -9,7 +9,7 @@ import torch
 
 from pipeline.nets import fused
 from pipeline.nets.peephole import PeepholeLSTM, row_segments
-from pipeline.nets.pvae import PairedAutoencoders, PVAEConfig
+from pipeline.nets.pvae import KernelOutOfDate, PairedAutoencoders, PVAEConfig, eager_maths_digest, use_fused
 
 # A forward-reading encoder from its last layer, language weight 1: what these tests were written for.
 PLAIN = {"reverse_input": False, "encoder_state": "last_output", "alpha": 1.0}
@@ -25,7 +25,7 @@ def test_fused_cell_matches_the_eager_cell_values_and_gradients(peepholes):
     torch.manual_seed(0)
     eager = PeepholeLSTM(6, 8, layers=2, peepholes=peepholes, members=3)
     fast = copy.deepcopy(eager)
-    assert fused.set_fused(fast)
+    assert use_fused(fast)
     x = torch.randn(3, 4, 7, 6)
     mask = torch.arange(7).view(1, 1, 7) < torch.tensor([7, 3, 5, 1]).view(1, 4, 1).expand(3, 4, 1)  # 4 lengths
     outputs = []
@@ -48,7 +48,7 @@ def test_fused_pvae_loss_and_gradients_match_eager():
     torch.manual_seed(0)
     eager = PairedAutoencoders(PVAEConfig(**PLAIN, hidden=16, latent=8), [False, False]).eval()
     fast = copy.deepcopy(eager)
-    fused.set_fused(fast)
+    use_fused(fast)
     lengths = torch.tensor([[10, 5, 8], [10, 10, 3]])
     mask = torch.arange(10).view(1, 1, 10) < lengths.unsqueeze(-1)
     words = torch.randint(1, 23, (2, 3, 5))
@@ -71,7 +71,7 @@ def test_fused_recurrences_match_eager_across_segments_of_ended_rows(peepholes, 
     config = PVAEConfig(**PLAIN, hidden=12, latent=6, action_layers=layers, peepholes=peepholes)
     eager = PairedAutoencoders(config, [True, False]).eval()
     fast = copy.deepcopy(eager)
-    assert fused.set_fused(fast)
+    assert use_fused(fast)
     lengths = torch.tensor([[12, 12, 9, 4, 2], [12, 10, 10, 3, 1]])
     mask = torch.arange(12).view(1, 1, 12) < lengths.unsqueeze(-1)
     assert len(row_segments(mask, 12, 5)) == 4
@@ -98,7 +98,7 @@ def _pvae_step(precision: str, threads: int, members: int = 3) -> tuple[torch.Te
     try:
         torch.manual_seed(0)
         model = PairedAutoencoders(PVAEConfig(**{**PLAIN, "reverse_input": True, "encoder_state": "all_layers"}), [True] * members)
-        assert fused.set_fused(model)
+        assert use_fused(model)
         lengths = torch.tensor([[30, 30, 30, 20, 20, 9, 5]] * members)  # longest first, several segments
         mask = torch.arange(30).view(1, 1, 30) < lengths.unsqueeze(-1)
         words = torch.randint(1, 23, (members, 7, 5))
@@ -148,10 +148,14 @@ def test_bfloat16_without_the_amx_kernel_computes_the_same_products(tmp_path):
 
 
 @pytest.fixture(scope="module")
-def floor_builds():
+def floor_builds(tmp_path_factory):
     """The kernels as bench/train.py --kernel-floors builds them."""
-    return {name: fused.build(f"pvae_test_{name.lower()}", (name,)) for name in ("PVAE_NO_CELL_MATHS",
-                                                                                 "PVAE_NO_STEP_PRODUCTS")}
+    sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "bench"))
+    from kernel_floors import variant  # bench/kernel_floors.py: the kernel source with parts of its work removed
+
+    labels = {"PVAE_NO_CELL_MATHS": "cell maths removed", "PVAE_NO_STEP_PRODUCTS": "per-step products removed"}
+    folder = tmp_path_factory.mktemp("floors")
+    return {name: fused.build(f"pvae_test_{name.lower()}", variant(label, folder)) for name, label in labels.items()}
 
 
 def _layer_forward(module, inputs, weight):
@@ -184,3 +188,25 @@ def test_the_kernel_floor_builds_remove_what_they_say(floor_builds):
     for got, want in zip(no_products, _layer_forward(built, inputs, torch.zeros_like(weight)), strict=True):
         torch.testing.assert_close(got, want, rtol=0, atol=0)
     assert not torch.equal(no_products[0], _layer_forward(built, inputs, weight)[0])
+
+
+def test_the_kernels_were_checked_against_the_eager_maths_as_they_are():
+    """After an edit of the eager cell, recurrence or decoder: make the kernels compute the same, see the tests
+    above pass, then set fused.CHECKED_AGAINST to this digest."""
+    assert eager_maths_digest() == fused.CHECKED_AGAINST
+
+
+def test_an_edited_eager_cell_refuses_the_kernels_instead_of_being_skipped(monkeypatch):
+    from pipeline.nets.peephole import PeepholeLSTMCell
+
+    model = PairedAutoencoders(PVAEConfig(**PLAIN, hidden=8, latent=4), [True])
+    original = PeepholeLSTMCell.activate
+
+    def activate(self, gates, state, valid=None):  # e.g. a dropout on the gates, which the kernels do not apply
+        return original(self, torch.nn.functional.dropout(gates, 0.1, self.training), state, valid)
+
+    monkeypatch.setattr(PeepholeLSTMCell, "activate", activate)
+    with pytest.raises(KernelOutOfDate, match=r"the eager LSTM maths .* are not those the fused kernels were checked"):
+        use_fused(model)
+    assert use_fused(model, enabled=False) is False  # the eager path stays open
+

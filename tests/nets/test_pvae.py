@@ -1,9 +1,8 @@
 import pytest
 import torch
 
-from pipeline.nets.fused import set_fused
 from pipeline.nets.peephole import row_segments
-from pipeline.nets.pvae import PairedAutoencoders, PVAEConfig
+from pipeline.nets.pvae import PairedAutoencoders, PVAEConfig, use_fused
 
 # A forward-reading encoder from its last layer, language weight 1: what these tests were written for.
 PLAIN = {"reverse_input": False, "encoder_state": "last_output", "alpha": 1.0}
@@ -82,7 +81,7 @@ def test_a_batch_sorted_longest_first_gives_the_same_losses_and_gradients(fused)
     """Sorted, the recurrences skip the rows that have ended (row_segments); nothing may change."""
     torch.manual_seed(4)
     model = PairedAutoencoders(PVAEConfig(**PLAIN), variational=[False, True])  # PRAE and PVAE
-    assert set_fused(model, fused) == fused
+    assert use_fused(model, fused) == fused
     lengths = [[40, 40, 40, 20, 20, 20, 20, 12], [40, 40, 21, 20, 20, 20, 19, 12]]
     mask = torch.arange(40) < torch.tensor(lengths).unsqueeze(-1)
     words = torch.randint(1, 23, (2, 8, 5))
