@@ -165,6 +165,7 @@ def _layer_forward(module, inputs, weight):
                                 torch.empty(0), False)
 
 
+@pytest.mark.slow  # two more builds of the kernel on a fresh machine
 def test_the_kernel_floor_builds_remove_what_they_say(floor_builds):
     torch.manual_seed(0)
     inputs, weight = torch.randn(2, 5, 7, 3), torch.randn(2, 3 + 4, 16)  # 3 inputs, 4 hidden
