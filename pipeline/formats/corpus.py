@@ -19,7 +19,7 @@ original visual features, so every later stage reads it like one of ours.
 from __future__ import annotations
 
 from collections.abc import Callable, Iterator
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from importlib import resources
 from pathlib import Path
 
@@ -84,6 +84,8 @@ def import_corpus(root: str | Path, out_dir: str | Path, features_path: str | Pa
     """Import the corpus at ``root`` as dataset ``name`` into ``out_dir`` and its features into ``features_path``."""
     root = Path(root)
     patterns = load_patterns(patterns_dir)
+    if named_by == "shape":
+        patterns = shape_patterns(patterns)
     vocabulary = list(language.PAPER_COLOUR_VOCABULARY if named_by == "colour" else language.PAPER_SHAPE_VOCABULARY)
     files = _discover(root, patterns)
     objects = list(dict.fromkeys(w for p in patterns for w in (p.left, p.right)))
@@ -102,6 +104,19 @@ def import_corpus(root: str | Path, out_dir: str | Path, features_path: str | Pa
         features=np.concatenate(vision).astype(np.float32), dataset=name, kind="original",
     ))
     return summary
+
+
+# The shapes corpus reuses the colour corpus's pattern order with object words: the two vocabularies are
+# aligned word for word (red -> house, green -> cup, blue -> car, yellow -> duck, cyan -> glass, violet -> lego).
+COLOUR_TO_SHAPE = dict(zip(language.PAPER_COLOUR_VOCABULARY, language.PAPER_SHAPE_VOCABULARY, strict=True))
+
+
+def shape_patterns(patterns: list[Pattern]) -> list[Pattern]:
+    """A pattern table for the shapes corpus: a colour-worded table (the paper's) with each colour as its
+    object; a table already worded by shape is kept."""
+    if not all(p.left in COLOUR_TO_SHAPE and p.right in COLOUR_TO_SHAPE for p in patterns):
+        return patterns
+    return [replace(p, left=COLOUR_TO_SHAPE[p.left], right=COLOUR_TO_SHAPE[p.right]) for p in patterns]
 
 
 def _discover(root: Path, patterns: list[Pattern]) -> dict[tuple[int, int], dict[str, Path]]:

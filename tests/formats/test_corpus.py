@@ -6,25 +6,27 @@ import numpy as np
 import pytest
 
 from pipeline import language
-from pipeline.formats.corpus import CorpusError, import_corpus, load_patterns
+from pipeline.formats.corpus import COLOUR_TO_SHAPE, CorpusError, import_corpus, load_patterns
 from pipeline.formats.features import FeatureFileError, read_features
 from pipeline.formats.validate import validate_dataset
 
 VOCAB = list(language.PAPER_COLOUR_VOCABULARY)
 
 
-def _one_hot(sentences: list[str]) -> np.ndarray:
+def _one_hot(sentences: list[str], vocabulary: list[str] = VOCAB) -> np.ndarray:
     rows = []
     for sentence in sentences:
         for word in [language.BOS_EOS, *sentence.split(), language.BOS_EOS]:
-            row = np.zeros(len(VOCAB))
-            row[VOCAB.index(word)] = 1
+            row = np.zeros(len(vocabulary))
+            row[vocabulary.index(word)] = 1
             rows.append(row)
     return np.array(rows)
 
 
-def make_corpus(root: Path, patterns_dir: Path, recordings=("201207", "201208"), n_patterns: int = 12) -> dict:
-    """A corpus of the first ``n_patterns`` paper patterns; returns the values written, by file."""
+def make_corpus(root: Path, patterns_dir: Path, recordings=("201207", "201208"), n_patterns: int = 12,
+                named_by: str = "colour") -> dict:
+    """A corpus of the first ``n_patterns`` paper patterns; returns the values written, by file. Named by
+    shape, it is worded as the authors' shapes corpus: the colour table's patterns with object words."""
     index = Path(__file__).resolve().parents[2] / "pipeline" / "formats" / "corpus_index"
     patterns_dir.mkdir(parents=True)
     for name in ("actions.txt", "arrangements.txt"):
@@ -38,8 +40,11 @@ def make_corpus(root: Path, patterns_dir: Path, recordings=("201207", "201208"),
             k = counters[p.split]
             counters[p.split] += 1
             steps = 100 if p.action.speed == "slow" else 50
+            target, vocabulary = p.target, VOCAB
+            if named_by == "shape":
+                target, vocabulary = COLOUR_TO_SHAPE[p.target], list(language.PAPER_SHAPE_VOCABULARY)
             values = {"behavior": rng.random((steps, 5)), "vision": rng.random((steps, 30)),
-                      "language": _one_hot(language.alternatives(p.action.verb, p.target, p.action.speed))}
+                      "language": _one_hot(language.alternatives(p.action.verb, target, p.action.speed), vocabulary)}
             for modality, matrix in values.items():
                 folder = root / f"{modality}_{p.split}" / recording
                 folder.mkdir(parents=True, exist_ok=True)
@@ -85,6 +90,19 @@ def test_episode_metadata_comes_from_the_language_files(corpus):
     assert episodes[3]["description"] == "push blue slowly" and episodes[3]["action"] == "PUSH-RIGHT-SLOWLY"
     assert episodes[3]["alternatives"][7] == "move-up azure unhurriedly"
     assert episodes[2]["split"] == "test" and episodes[14]["recording"] == "201208"
+
+
+def test_the_shapes_corpus_imports_with_the_colour_pattern_table(tmp_path):
+    from pipeline.formats.lerobot import read_episodes
+
+    make_corpus(tmp_path / "corpus", tmp_path / "patterns", named_by="shape")
+    out = tmp_path / "lerobot" / "shapes"
+    summary = import_corpus(tmp_path / "corpus", out, tmp_path / "f.parquet", "shapes", named_by="shape",
+                            patterns_dir=tmp_path / "patterns")
+    episodes = read_episodes(out)
+    assert summary.episodes == 24 and validate_dataset(out) == []
+    assert episodes[3]["description"] == "push car slowly" and episodes[3]["arrangement"] == "house+car"
+    assert episodes[3]["alternatives"][7] == "move-up automobile unhurriedly" and episodes[3]["left_colour"] == "yellow"
 
 
 def test_a_mismatched_language_file_is_named(tmp_path):
