@@ -1,6 +1,8 @@
 # Every knob of the pipeline, validated on load by pipeline/config.py (unknown keys are errors).
 
 simulate:
+  engine: local            # where episodes are recorded: local processes, or ray (docs/scale.md)
+  address: null            # ray: the cluster to join ("auto", "host:port", "ray://host:port"); null starts one here
   camera:
     width: 160
     height: 120
@@ -144,3 +146,5 @@ experiments:
 
 execute:                   # language->action, executed in the simulator (pvae execute)
   workers: 0               # simulator processes, 0 = one per core
+  engine: local            # local processes, or ray
+  address: null            # ray: the cluster to join; null starts one here

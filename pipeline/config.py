@@ -112,8 +112,16 @@ class CheckConfig(_Strict):
     max_redraws: int = Field(20, ge=0, description="re-draws allowed per episode before the run fails")
 
 
+Engine = Literal["local", "ray"]
+
+
 class SimulateConfig(_Strict):
     """Everything the ``simulate`` stage needs besides the dataset definition."""
+
+    # Where episodes run changes no byte of them: these two are left out of the config hash (RUNTIME_FIELDS).
+    engine: Engine = Field("local", description="record in local processes or on a Ray cluster")
+    address: str | None = Field(None, description="ray: the cluster to join ('auto', 'host:port', 'ray://host:port'); "
+                                "null starts a local Ray instance")
 
     camera: CameraConfig = CameraConfig()
     physics: PhysicsConfig = PhysicsConfig()
@@ -284,6 +292,8 @@ class ExecuteConfig(_Strict):
     """Language→action, executed: generated trajectories run open-loop in the recorded scenes."""
 
     workers: int = Field(0, ge=0, description="simulator processes (0: one per core)")
+    engine: Engine = Field("local", description="execute in local processes or on a Ray cluster")
+    address: str | None = Field(None, description="ray: the cluster to join; null starts a local Ray instance")
 
 
 class Params(_Strict):
@@ -361,9 +371,14 @@ def validation_message(err: ValidationError, section: str = "") -> str:
     return "; ".join(prefix + _describe(e) for e in err.errors())
 
 
+RUNTIME_FIELDS = frozenset({"engine", "address"})  # where a stage runs, not what it makes
+
+
 def fingerprint(*models: BaseModel) -> str:
-    """A short stable hash of configs, stored with outputs so stale ones can be recognised."""
-    blob = json.dumps([m.model_dump(mode="json") for m in models], sort_keys=True)
+    """A short stable hash of configs, stored with outputs so stale ones can be recognised (where a stage
+    runs, ``RUNTIME_FIELDS``, is not part of it)."""
+    blob = json.dumps([m.model_dump(mode="json", exclude=set(RUNTIME_FIELDS & set(type(m).model_fields)))
+                       for m in models], sort_keys=True)
     return hashlib.sha256(blob.encode()).hexdigest()[:16]
 
 

@@ -21,6 +21,7 @@ FoldOption = Annotated[int, typer.Option("--fold", min=0, help="which fold's mod
 
 
 def _errors():
+    from pipeline.engines import EngineError
     from pipeline.files import OutputLocked
     from pipeline.formats.features import FeatureFileError
     from pipeline.learn.checkpoint import CheckpointError
@@ -30,7 +31,7 @@ def _errors():
     from pipeline.nets.pvae import KernelOutOfDate
 
     return (ConfigError, DataError, FeatureFileError, SplitError, CheckpointError, PretrainedModelError, OutputLocked,
-            KernelOutOfDate)
+            KernelOutOfDate, EngineError)
 
 
 def _load(params_path: Path, experiment: str, methods: list[str] | None = None):
@@ -245,6 +246,8 @@ def _execute_command(config: Params, episodes, generated, view: bool, save: Path
 def execute(
     experiment: ExperimentArg,
     workers: Annotated[int | None, typer.Option(min=0, help="simulator processes (default execute.workers; 0 = per core)")] = None,
+    engine: Annotated[str | None, typer.Option(help="'local' processes or 'ray' (default execute.engine)")] = None,
+    address: Annotated[str | None, typer.Option(help="ray: the cluster to join (default execute.address)")] = None,
     params: ParamsOption = Path("params.yaml"),
 ) -> None:
     """Language→action, executed: every test item's generated motion run in its scene -> reports/execution/<experiment>.json."""
@@ -259,7 +262,8 @@ def execute(
             with progress("trajectories") as bar:
                 task = bar.add_task(f"execute {experiment}", total=len(plan.tasks))
                 outcomes = execute_all(plan.tasks, config.simulate, _workers(workers, config.execute.workers),
-                                       on_done=lambda: bar.advance(task))
+                                       on_done=lambda: bar.advance(task), engine=engine or config.execute.engine,
+                                       address=address or config.execute.address)
             result = summarise_execution(experiment, plan, outcomes)
             atomic_text(path, json.dumps(result, indent=1, sort_keys=True))
             atomic_text(paths.execution_results(experiment),

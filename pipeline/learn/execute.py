@@ -18,7 +18,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from pipeline.config import Params, SimulateConfig
+from pipeline.config import Engine, Params, SimulateConfig
+from pipeline.engines import run_tasks
 from pipeline.interrupts import ignoring_ctrl_c
 from pipeline.learn.data import DataError, EpisodeSet, Normaliser
 
@@ -42,11 +43,14 @@ def scene_task(meta: dict, joints: np.ndarray) -> tuple:
 
 
 def execute_all(tasks: Iterable[tuple], config: SimulateConfig, workers: int = 1,
-                on_done: Callable[[], None] | None = None) -> list[Outcome]:
-    """Execute every task (from :func:`scene_task`), in order; ``workers`` simulator processes."""
+                on_done: Callable[[], None] | None = None, engine: Engine = "local",
+                address: str | None = None) -> list[Outcome]:
+    """Execute every task (from :func:`scene_task`), in order; ``workers`` simulator processes, or Ray
+    tasks (``engine``, ``address``: ``pipeline.engines``)."""
     tasks = list(tasks)
     results = []
-    for outcome in _run(tasks, config, workers):
+    runs = _run(tasks, config, workers) if engine == "local" else _run_on(engine, address, tasks, config, workers)
+    for outcome in runs:
         results.append(outcome)
         if on_done:
             on_done()
@@ -62,6 +66,18 @@ def _run(tasks: list[tuple], config: SimulateConfig, workers: int) -> Iterator[O
         pool = mp.get_context("spawn").Pool(workers, initializer=_init, initargs=(config,))
     with pool:
         yield from pool.imap(_execute, tasks, chunksize=8)
+
+
+def _run_on(engine: Engine, address: str | None, tasks: list[tuple], config: SimulateConfig,
+            workers: int) -> Iterator[Outcome]:
+    """The outcomes in the tasks' order, from an engine that returns them as they finish."""
+    done = dict(run_tasks(_execute_numbered, list(enumerate(tasks)), engine=engine, workers=workers, address=address,
+                          init=_init, initargs=(config,), describe=lambda task: f"trajectory {task[0]}"))
+    yield from (done[i] for i in range(len(tasks)))
+
+
+def _execute_numbered(number: int, task: tuple) -> tuple[int, Outcome]:
+    return number, _execute(task)
 
 
 _recorder = None

@@ -26,14 +26,20 @@ def simulate(
     speeds: Annotated[str | None, typer.Option(help="speeds to record, e.g. 'fast' or 'slow,fast'")] = None,
     verbs: Annotated[str | None, typer.Option(help="action types, e.g. 'push,pull'")] = None,
     sides: Annotated[str | None, typer.Option(help="target sides, e.g. 'left'")] = None,
-    workers: Annotated[int, typer.Option(help="parallel processes (0 = one per CPU core)")] = 0,
+    workers: Annotated[int, typer.Option(help="parallel processes (0 = one per CPU core; ray: a new local "
+                                              "instance's CPUs)")] = 0,
+    engine: Annotated[str | None, typer.Option(help="'local' processes or 'ray' (default simulate.engine)")] = None,
+    address: Annotated[str | None, typer.Option(help="ray: the cluster to join, 'auto' or 'host:port' (default "
+                                                     "simulate.address; none: a new local instance)")] = None,
     out: Annotated[Path | None, typer.Option(help="output folder (default data/raw/<dataset>)")] = None,
     params: ParamsOption = Path("params.yaml"),
 ) -> None:
     """Record a dataset of MCAP episodes (resumes an interrupted run)."""
+    from pipeline.engines import EngineError
     from pipeline.sim.dataset import SimulationError, simulate_dataset
 
     overrides = _dataset_overrides(dataset, objects, named_by, arrangement, repetitions, seed, speeds, verbs, sides)
+    overrides |= {f"simulate.{key}": value for key, value in (("engine", engine), ("address", address)) if value}
     try:
         if not objects:
             load_params(params).dataset(dataset)  # a clear error for an unknown dataset name
@@ -62,10 +68,11 @@ def simulate(
         bar.update(task, total=len(plan(dataset, ds)))
         try:
             with output_lock(out):
-                summary = simulate_dataset(dataset, ds, config.simulate, out, workers=workers, progress=on_episode)
+                summary = simulate_dataset(dataset, ds, config.simulate, out, workers=workers, progress=on_episode,
+                                           engine=config.simulate.engine, address=config.simulate.address)
         except SimulationError as err:
             raise fail(str(err), code=1) from None
-        except OutputLocked as err:
+        except (EngineError, OutputLocked) as err:
             raise fail(str(err)) from None
     elapsed = time.perf_counter() - start
     console.print(

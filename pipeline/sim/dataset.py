@@ -10,9 +10,7 @@ or on which episodes an earlier, interrupted run finished.
 from __future__ import annotations
 
 import json
-import multiprocessing
 from collections.abc import Callable
-from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -21,9 +19,9 @@ import numpy as np
 
 from pipeline import language
 from pipeline.config import DatasetConfig, SimulateConfig, fingerprint
+from pipeline.engines import Engine, run_tasks
 from pipeline.files import atomic_text
 from pipeline.formats.mcap_episode import EpisodeFileError, verify_episode, write_episode
-from pipeline.interrupts import ignoring_ctrl_c
 from pipeline.schema import ActionSpec, all_actions
 from pipeline.sim.objects import ObjectSpec
 from pipeline.sim.recorder import EpisodeRecorder, EpisodeSpec
@@ -110,11 +108,13 @@ ProgressFn = Callable[[dict[str, Any]], None]
 
 
 def simulate_dataset(name: str, dataset: DatasetConfig, sim: SimulateConfig, out_dir: str | Path,
-                     workers: int = 1, progress: ProgressFn | None = None) -> SimulationSummary:
+                     workers: int = 1, progress: ProgressFn | None = None, engine: Engine = "local",
+                     address: str | None = None) -> SimulationSummary:
     """Record every episode of ``dataset`` into ``out_dir`` and write its ``manifest.json``.
 
     Finished episodes of an earlier run with the same config are kept (resume); stale or foreign
-    episode files and leftover temporary files are removed.
+    episode files and leftover temporary files are removed. ``engine`` / ``address``: where the
+    episodes are recorded (``pipeline.engines``); the files are the same whatever runs them.
     """
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -128,7 +128,7 @@ def simulate_dataset(name: str, dataset: DatasetConfig, sim: SimulateConfig, out
     for summary in done.values():
         progress and progress({**summary, "skipped": True})
     tasks = [(spec, dataset.seed, sim, config_hash, str(out / episode_filename(spec.episode_index))) for spec in todo]
-    for summary in _run(tasks, workers):
+    for summary in _run(tasks, workers, engine, address):
         results[summary["episode_index"]] = summary
         progress and progress({**summary, "skipped": False})
     manifest = _write_manifest(out, name, dataset, config_hash, [results[s.episode_index] for s in specs])
@@ -157,31 +157,17 @@ def _reusable(out: Path, specs: list[EpisodeSpec], config_hash: str) -> dict[int
     return done
 
 
-def _run(tasks: list[tuple], workers: int):
-    """Yield episode summaries as they finish, in-process or in ``workers`` processes."""
+def _run(tasks: list[tuple], workers: int, engine: Engine, address: str | None):
+    """Yield episode summaries as they finish: in-process, or on an engine (pipeline/engines.py)."""
     if not tasks:
         return
-    if workers <= 1:
+    if engine == "local" and workers <= 1:
         with EpisodeRecorder(tasks[0][2], tasks[0][3]) as recorder:
             for task in tasks:
                 yield _record_episode(recorder, *task)
         return
-    context = multiprocessing.get_context("spawn")  # fresh interpreters: no pybullet state is inherited
-    with ignoring_ctrl_c():  # the processes start on the first submits
-        pool = ProcessPoolExecutor(workers, mp_context=context, initializer=_init_worker,
-                                   initargs=(tasks[0][2], tasks[0][3]))
-        pending = {pool.submit(_worker_task, *task) for task in tasks[:workers]}
-    with pool:
-        try:
-            pending |= {pool.submit(_worker_task, *task) for task in tasks[workers:]}
-            while pending:
-                finished, pending = wait(pending, return_when=FIRST_COMPLETED)
-                for future in finished:
-                    yield future.result()
-        except BaseException:
-            for future in pending:
-                future.cancel()
-            raise
+    yield from run_tasks(_worker_task, tasks, engine=engine, workers=workers, address=address, init=_init_worker,
+                         initargs=(tasks[0][2], tasks[0][3]), describe=lambda task: f"episode {task[0].episode_index}")
 
 
 _WORKER_RECORDER: EpisodeRecorder | None = None

@@ -10,6 +10,7 @@ import sys
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 from tests.learn.common import EXPERIMENT, write_params
 
@@ -136,6 +137,17 @@ def test_execute_runs_every_test_trajectory_in_its_scene(trained):
     headline = json.loads((trained.root / "reports" / "results" / f"{EXPERIMENT}-execution.json").read_text())
     assert headline["recorded_success"] == 1.0
     assert headline["pvae"]["standard"]["mean"] == round(report["methods"]["pvae"]["summary"]["standard"]["success_mean"], 6)
+
+
+@pytest.mark.slow
+def test_execute_on_ray_writes_the_same_results_as_the_local_processes(trained):
+    path = trained.root / "reports" / "execution" / f"{EXPERIMENT}.json"
+    local = pvae(trained.root, "execute", EXPERIMENT, "--workers", "2", timeout=300)
+    assert local.returncode == 0, local.stderr
+    expected = path.read_bytes()
+    on_ray = pvae(trained.root, "execute", EXPERIMENT, "--workers", "2", "--engine", "ray", timeout=300)
+    assert on_ray.returncode == 0, on_ray.stderr
+    assert path.read_bytes() == expected
 
 
 def test_translate_executes_a_command_and_saves_it_beside_the_recording(trained, tmp_path):

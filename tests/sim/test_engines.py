@@ -1,0 +1,84 @@
+"""Recording on Ray (pipeline/engines.py): the same bytes as the local pool, on a local instance and on a
+simulated two-node cluster, with a worker killed mid-episode; an unreachable cluster is one line."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import pytest
+
+from pipeline.config import SimulateConfig
+from pipeline.sim.dataset import simulate_dataset
+from tests.conftest import small_dataset_config
+
+REPO = Path(__file__).resolve().parents[2]
+
+
+def _same_files(out: Path, reference: Path) -> None:
+    names = sorted(p.name for p in reference.iterdir())
+    assert sorted(p.name for p in out.iterdir()) == names
+    for name in names:
+        assert (out / name).read_bytes() == (reference / name).read_bytes(), name
+
+
+@pytest.mark.slow
+def test_a_local_ray_instance_records_the_same_bytes_as_the_local_pool(small_dataset, tmp_path):
+    simulate_dataset("small", small_dataset_config(), SimulateConfig(), tmp_path / "ray", workers=2, engine="ray")
+    _same_files(tmp_path / "ray", small_dataset)
+
+
+def _running_task_pids() -> list[int]:
+    """Ray worker processes running one of our tasks (Ray titles them ``ray::_ray_call``)."""
+    pids = []
+    for proc in Path("/proc").iterdir():
+        try:
+            if proc.name.isdigit() and (proc / "cmdline").read_bytes().startswith(b"ray::_ray_call"):
+                pids.append(int(proc.name))
+        except OSError:
+            continue
+    return pids
+
+
+@pytest.mark.slow
+def test_a_two_node_cluster_records_the_same_bytes_with_a_worker_killed_mid_episode(small_dataset, tmp_path):
+    from ray.cluster_utils import Cluster
+
+    cluster = Cluster(initialize_head=True, head_node_args={"num_cpus": 1})
+    cluster.add_node(num_cpus=1)
+    killed: list[int] = []
+
+    def kill_one_worker() -> None:
+        deadline = time.monotonic() + 120
+        while not killed and time.monotonic() < deadline:
+            pids = _running_task_pids()
+            if pids and list((tmp_path / "ray").glob("episode_*.mcap")):  # mid-run: some done, some running
+                os.kill(pids[0], signal.SIGKILL)
+                killed.append(pids[0])
+            time.sleep(0.05)
+
+    killer = threading.Thread(target=kill_one_worker)
+    try:
+        killer.start()
+        simulate_dataset("small", small_dataset_config(), SimulateConfig(), tmp_path / "ray", workers=2,
+                         engine="ray", address=cluster.address)
+    finally:
+        killer.join()
+        cluster.shutdown()
+    assert killed, "no worker was running a task to kill"
+    _same_files(tmp_path / "ray", small_dataset)
+
+
+def test_an_unreachable_cluster_is_one_line(tmp_path):
+    (tmp_path / "none.yaml").write_text("# every field at its code default\n")
+    result = subprocess.run([sys.executable, "-m", "pipeline", "simulate", "small", "--objects", "red,green,blue",
+                             "--engine", "ray", "--address", "127.0.0.1:1", "--out", str(tmp_path / "raw"),
+                             "--params", str(tmp_path / "none.yaml")], cwd=REPO, capture_output=True, text=True,
+                            timeout=120)
+    assert result.returncode == 2 and "Traceback" not in result.stderr, result.stderr
+    assert "error: cannot reach the Ray cluster at '127.0.0.1:1': Connection refused" in result.stderr
