@@ -102,8 +102,8 @@ def _connect(ray, address: str | None, workers: int) -> None:
     options = {"include_dashboard": False, "log_to_driver": False, "configure_logging": False}
     _reachable(address)
     try:
-        if address is None:
-            ray.init(num_cpus=max(workers, 1), **options)
+        if address is None:  # "local": a new instance, even where this machine is part of a running cluster
+            ray.init(address="local", num_cpus=max(workers, 1), **options)
         else:
             ray.init(address=address, **options)
     except (ConnectionError, RuntimeError, ValueError) as err:
