@@ -34,7 +34,7 @@ _EMPTY = torch.empty(0)
 # tests/nets/test_fused.py last showed them equal. An edit of the eager cell, recurrence or decoder
 # changes the digest, and the model then refuses the kernels (``use_fused``) until they compute the
 # same again and this is updated: the readable path stays the specification.
-CHECKED_AGAINST = "f42d555a5df0aaae"
+CHECKED_AGAINST = "78ed053ad013d70f"
 
 
 def build(name: str = "pvae_fused_cell", source: Path = SOURCE) -> ModuleType:

@@ -287,7 +287,11 @@ def eager_maths() -> list:
 
 
 def eager_maths_digest() -> str:
-    """A digest of the code of :func:`eager_maths`, blind to comments and docstrings."""
+    """A digest of the code of :func:`eager_maths`, blind to comments, layout and docstrings.
+
+    Hashes ``ast.unparse`` of each function rather than ``ast.dump``: the dump's fields change between
+    Python versions (3.12 added ``type_params``), the unparsed source does not.
+    """
     import ast
     import hashlib
     import inspect
@@ -301,7 +305,7 @@ def eager_maths_digest() -> str:
             if isinstance(body, list) and body and isinstance(body[0], ast.Expr) and isinstance(
                     getattr(body[0], "value", None), ast.Constant) and isinstance(body[0].value.value, str):
                 node.body = body[1:] or [ast.Pass()]
-        trees.append(ast.dump(tree))
+        trees.append(ast.unparse(tree))
     return hashlib.sha256("\n".join(trees).encode()).hexdigest()[:16]
 
 
