@@ -58,6 +58,9 @@ datasets:
     seed: 2
 
 convert:
+  engine: local            # where the episodes are converted: local processes, or ray (docs/scale.md)
+  address: null            # ray: the cluster to join; null starts one here
+  shards: 0                # slices converted apart, then merged into the same bytes (0: one pass locally, one per 100 episodes on Ray)
   data_file_size_mb: 100   # roll data/chunk-*/file-*.parquet over at this size
   chunks_size: 1000        # data files per chunk folder
   png_compress_level: 1    # zlib deflate level of the PNG frames, 0-9 (1: fast, files already small)

@@ -113,6 +113,7 @@ class CheckConfig(_Strict):
 
 
 Engine = Literal["local", "ray"]
+EPISODES_PER_SHARD = 100  # convert.shards 0 on Ray: about 20 MB of dataset per task
 
 
 class SimulateConfig(_Strict):
@@ -185,6 +186,11 @@ class DatasetConfig(_Strict):
 class ConvertConfig(_Strict):
     """MCAP episodes -> the LeRobot v3.0 Parquet dataset."""
 
+    # Where and in how many slices it runs changes no byte of the dataset (RUNTIME_FIELDS).
+    engine: Engine = Field("local", description="convert in local processes or on a Ray cluster")
+    address: str | None = Field(None, description="ray: the cluster to join; null starts a local Ray instance")
+    shards: int = Field(0, ge=0, description="slices converted apart, then merged (0: one pass on the local engine, "
+                        f"one per {EPISODES_PER_SHARD} episodes on Ray)")
     data_file_size_mb: float = Field(100, gt=0, description="start a new data file once one reaches this size (MB)")
     chunks_size: int = Field(1000, ge=1, description="data files per chunk folder")
     png_compress_level: int = Field(1, ge=0, le=9, description="zlib deflate level (0-9) of the PNG-encoded frames")
@@ -371,7 +377,7 @@ def validation_message(err: ValidationError, section: str = "") -> str:
     return "; ".join(prefix + _describe(e) for e in err.errors())
 
 
-RUNTIME_FIELDS = frozenset({"engine", "address"})  # where a stage runs, not what it makes
+RUNTIME_FIELDS = frozenset({"engine", "address", "shards"})  # where a stage runs, not what it makes
 
 
 def fingerprint(*models: BaseModel) -> str:

@@ -5,7 +5,7 @@ from __future__ import annotations
 import os
 import time
 from pathlib import Path
-from typing import Annotated
+from typing import TYPE_CHECKING, Annotated
 
 import typer
 
@@ -14,34 +14,112 @@ from pipeline.config import ConfigError, load_params
 from pipeline.files import OutputLocked, output_lock
 from pipeline.ui import ParamsOption, console, fail, progress
 
+if TYPE_CHECKING:
+    from pipeline.config import ConvertConfig
+    from pipeline.formats.lerobot import WriteSummary
+    from pipeline.formats.shards import Shard
+
 
 def convert(
     dataset: Annotated[str, typer.Argument(help="dataset name (reads data/raw/<dataset>)")],
     raw: Annotated[Path | None, typer.Option(help="raw MCAP folder (default data/raw/<dataset>)")] = None,
-    out: Annotated[Path | None, typer.Option(help="output folder (default data/lerobot/<dataset>)")] = None,
+    out: Annotated[Path | None, typer.Option(help="output folder (default data/lerobot/<dataset>; with --shard, "
+                                                "data/lerobot/<dataset>.shards/shard-KKKKK-of-NNNNN)")] = None,
     workers: Annotated[int, typer.Option(help="processes reading and encoding episodes (0 = one per core)")] = 0,
     limit: Annotated[int | None, typer.Option(min=1, help="convert only the first N episodes")] = None,
+    engine: Annotated[str | None, typer.Option(help="'local' processes or 'ray' (default convert.engine)")] = None,
+    address: Annotated[str | None, typer.Option(help="ray: the cluster to join (default convert.address)")] = None,
+    shards: Annotated[int | None, typer.Option(min=0, help="slices converted apart, then merged (default "
+                                                           "convert.shards)")] = None,
+    shard: Annotated[str | None, typer.Option(help="only slice K/N, as a shard to merge later with "
+                                                   "`pvae merge-shards` (one job of an array)")] = None,
     params: ParamsOption = Path("params.yaml"),
 ) -> None:
     """Convert MCAP episodes to a LeRobot v3.0 Parquet dataset."""
-    from pipeline.formats.convert import ConversionError, convert_dataset, load_manifest
+    from pipeline.engines import EngineError
+    from pipeline.formats.convert import ConversionError, load_manifest
+    from pipeline.formats.shards import Shard, ShardError, shards_folder
 
     raw = raw or paths.raw(dataset)
-    out = out or paths.dataset(dataset)
+    overrides = {f"convert.{key}": value for key, value in (("engine", engine), ("address", address),
+                                                            ("shards", shards)) if value is not None}
     try:
-        config = load_params(params)
+        config = load_params(params, overrides).convert
+        one = Shard.parse(shard) if shard else None
+        if one:
+            one.episodes(_episodes(raw, limit))  # a shard past the last episode is refused before any work
+        out = out or (paths.dataset(dataset) if one is None else shards_folder(paths.dataset(dataset)) / one.name)
         manifest = load_manifest(raw)
         total = sum(e["num_frames"] for e in manifest["episodes"][:limit])
         start = time.perf_counter()
-        with output_lock(out), progress() as bar:
-            task = bar.add_task(f"convert {dataset}", total=total)
-            summary = convert_dataset(raw, out, config.convert, workers=workers or os.cpu_count() or 1,
-                                      limit=limit, progress=lambda n: bar.update(task, advance=n))
-    except (ConfigError, ConversionError, OutputLocked) as err:
+        with output_lock(out):
+            summary = _convert(raw, out, config, workers or os.cpu_count() or 1, limit, one, total, dataset)
+    except (ConfigError, ConversionError, ShardError, EngineError, OutputLocked) as err:
         raise fail(str(err)) from None
     elapsed = time.perf_counter() - start
+    done = "kept: finished earlier with the same settings" if summary.kept else \
+        f"in {elapsed:.1f} s ({summary.frames / elapsed:.0f} frames/s)"
     console.print(f"{dataset}: {summary.episodes} episodes, {summary.frames} frames, {summary.data_files} data "
-                  f"file(s) in {elapsed:.1f} s ({summary.frames / elapsed:.0f} frames/s) -> {summary.output}",
+                  f"file(s) {done} -> {summary.output}", highlight=False)
+
+
+def _convert(raw: Path, out: Path, config: ConvertConfig, workers: int, limit: int | None, shard: Shard | None,
+             total: int, dataset: str) -> WriteSummary:
+    """One pass (one shard, or the whole dataset), or in shards on the engine, each with its progress bar."""
+    from pipeline.config import EPISODES_PER_SHARD
+    from pipeline.formats.convert import convert_dataset, convert_in_shards, convert_shard
+
+    count = config.shards or (0 if config.engine == "local" else -(-_episodes(raw, limit) // EPISODES_PER_SHARD))
+    with progress() as bar:
+        if shard is not None:  # a finished shard of the same settings is kept: an array job may run again
+            task = bar.add_task(f"convert {dataset} shard {shard}", total=None)
+            return convert_shard(raw, out, config, shard, limit, workers, lambda n: bar.update(task, advance=n))
+        if count <= 1 and config.engine == "local":
+            task = bar.add_task(f"convert {dataset}", total=total)
+            return convert_dataset(raw, out, config, workers=workers, limit=limit,
+                                   progress=lambda n: bar.update(task, advance=n))
+        converted = bar.add_task(f"convert {dataset} in {count} shard(s) ({config.engine})", total=total)
+        merged = bar.add_task(f"merge {dataset}", total=total, start=False)
+
+        def on_merge(frames: int) -> None:
+            bar.start_task(merged)  # the clock of the merge starts with it
+            bar.update(merged, advance=frames)
+
+        return convert_in_shards(raw, out, config, count, engine=config.engine, workers=workers,
+                                 address=config.address, limit=limit,
+                                 on_shard=lambda s: bar.update(converted, advance=s.frames), on_merge=on_merge)
+
+
+def _episodes(raw: Path, limit: int | None) -> int:
+    from pipeline.formats.convert import load_manifest
+
+    return len(load_manifest(raw)["episodes"][:limit])
+
+
+def merge_shards_command(
+    dataset: Annotated[str, typer.Argument(help="dataset name (merges data/lerobot/<dataset>.shards/shard-*)")],
+    shards: Annotated[list[Path] | None, typer.Argument(help="the shard folders (default: every one in "
+                                                             "data/lerobot/<dataset>.shards)")] = None,
+    out: Annotated[Path | None, typer.Option(help="output folder (default data/lerobot/<dataset>)")] = None,
+) -> None:
+    """Merge the shards of one conversion (`pvae convert --shard K/N`) into its dataset."""
+    from pipeline.formats.lerobot import DatasetReadError
+    from pipeline.formats.shards import ShardError, check_shards, merge_shards, read_shard, shards_folder
+
+    out = out or paths.dataset(dataset)
+    folders = shards or sorted(p for p in shards_folder(out).glob("shard-*-of-*") if p.is_dir())  # not the locks
+    if not folders:
+        raise fail(f"{shards_folder(out)}: no shard folders; run `pvae convert {dataset} --shard K/N` first")
+    start = time.perf_counter()
+    try:
+        total = sum(shard.info["total_frames"] for shard in check_shards([read_shard(f) for f in folders]))
+        with output_lock(out), progress() as bar:
+            task = bar.add_task(f"merge {dataset}", total=total)
+            summary = merge_shards(folders, out, lambda n: bar.update(task, advance=n))
+    except (ShardError, DatasetReadError, OutputLocked) as err:
+        raise fail(str(err)) from None
+    console.print(f"{dataset}: {len(folders)} shards merged: {summary.episodes} episodes, {summary.frames} frames, "
+                  f"{summary.data_files} data file(s) in {time.perf_counter() - start:.1f} s -> {summary.output}",
                   highlight=False)
 
 
@@ -130,4 +208,5 @@ def register(app: typer.Typer) -> None:
     """Add the dataset commands to the ``pvae`` app."""
     for command in (convert, validate, publish):
         app.command(rich_help_panel="Dataset")(command)
+    app.command("merge-shards", rich_help_panel="Dataset")(merge_shards_command)
     app.command("import-corpus", rich_help_panel="Dataset")(import_corpus_command)

@@ -3,12 +3,17 @@
 Episodes are read and their frames PNG-encoded in worker processes, a bounded window ahead of
 the writer, which appends them in episode order: memory stays bounded by the window, not by the
 dataset, and the output does not depend on the number of workers.
+
+Past one machine (:func:`convert_in_shards`), slices of the episodes are converted as tasks of an
+engine, each into a shard of its own, and the shards are merged in one streaming pass into the
+same bytes (pipeline/formats/shards.py).
 """
 
 from __future__ import annotations
 
 import json
 import multiprocessing
+import shutil
 from collections.abc import Callable, Iterator
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
@@ -16,9 +21,10 @@ from typing import Any
 
 import numpy as np
 
-from pipeline.config import ConvertConfig
+from pipeline.config import ConvertConfig, Engine
 from pipeline.formats.lerobot import DatasetSpec, EpisodeRows, WriteSummary, encode_png, write_dataset
 from pipeline.formats.mcap_episode import EpisodeFileError, read_episode
+from pipeline.formats.shards import SHARD_KEY, Shard, ShardError, merge_shards, read_shard, shard_record, shards_folder
 from pipeline.formats.stats import sample_indices
 from pipeline.interrupts import ignoring_ctrl_c
 
@@ -28,15 +34,20 @@ class ConversionError(RuntimeError):
 
 
 def convert_dataset(raw_dir: str | Path, out_dir: str | Path, config: ConvertConfig, workers: int = 1,
-                    limit: int | None = None, progress: Callable[[int], None] | None = None) -> WriteSummary:
-    """Convert the episodes listed in ``raw_dir/manifest.json`` (the first ``limit`` of them) into ``out_dir``."""
+                    limit: int | None = None, progress: Callable[[int], None] | None = None,
+                    shard: Shard | None = None) -> WriteSummary:
+    """Convert the episodes listed in ``raw_dir/manifest.json`` (the first ``limit`` of them) into ``out_dir``.
+
+    With ``shard``, only that slice of them, as a dataset of its own numbered from 0 (pipeline/formats/shards.py).
+    """
     raw = Path(raw_dir)
     manifest = load_manifest(raw)
     listed = manifest["episodes"][:limit] if limit else manifest["episodes"]
     if not listed:
         raise ConversionError(f"{raw / 'manifest.json'}: lists no episodes")
     _check_unlisted(raw, manifest)
-    paths = [raw / e["file"] for e in listed]
+    part = shard.episodes(len(listed)) if shard else range(len(listed))
+    paths = [raw / listed[i]["file"] for i in part]
     try:
         first = read_episode(paths[0]) if paths[0].exists() else None
     except EpisodeFileError as err:
@@ -48,10 +59,68 @@ def convert_dataset(raw_dir: str | Path, out_dir: str | Path, config: ConvertCon
         extra={"source": str(raw), "source_config_hash": manifest["config_hash"],
                "manifest_episodes": manifest["num_episodes"]},
     )
+    if shard:
+        spec.extra[SHARD_KEY] = shard_record(shard, part.start, len(part), config)
     try:
-        return write_dataset(_read_all(paths, config, workers, manifest["config_hash"]), out_dir, spec, config, progress)
+        episodes = _read_all(paths, config, workers, manifest["config_hash"], part.start)
+        return write_dataset(episodes, out_dir, spec, config, progress)
     except ValueError as err:
         raise ConversionError(str(err)) from None
+
+
+def convert_in_shards(raw_dir: str | Path, out_dir: str | Path, config: ConvertConfig, shards: int, *,
+                      engine: Engine = "local", workers: int = 1, address: str | None = None, limit: int | None = None,
+                      on_shard: Callable[[WriteSummary], None] | None = None,
+                      on_merge: Callable[[int], None] | None = None) -> WriteSummary:
+    """Convert in ``shards`` slices, as tasks of ``engine`` (pipeline/engines.py), then merge them into ``out_dir``.
+
+    The shards are written to ``<out_dir>.shards`` (a folder every node sees) and removed once merged;
+    a finished shard of the same settings is kept by a run that starts again. The result is the
+    dataset :func:`convert_dataset` writes in one pass, byte for byte.
+    """
+    from pipeline.engines import run_tasks
+
+    raw, out = Path(raw_dir), Path(out_dir)
+    total = _listed_count(raw, limit)
+    folder = shards_folder(out)
+    tasks = [(raw, folder / Shard(k, min(shards, total)).name, config, Shard(k, min(shards, total)), limit)
+             for k in range(min(shards, total))]
+    for summary in run_tasks(convert_shard, tasks, engine=engine, workers=workers, address=address,
+                             describe=lambda task: f"shard {task[3]} of {raw}"):
+        on_shard and on_shard(summary)
+    merged = merge_shards([task[1] for task in tasks], out, on_merge)
+    shutil.rmtree(folder, ignore_errors=True)
+    return merged
+
+
+def convert_shard(raw: Path, out: Path, config: ConvertConfig, shard: Shard, limit: int | None, workers: int = 1,
+                  progress: Callable[[int], None] | None = None) -> WriteSummary:
+    """One shard into ``out`` (a task of :func:`convert_in_shards`, or one job of an array), unless ``out``
+    already holds that shard, finished with the same settings from the same episodes."""
+    done = _finished_shard(raw, out, config, shard, limit)
+    if done:
+        progress and progress(done.frames)
+        return done
+    return convert_dataset(raw, out, config, workers=workers, limit=limit, shard=shard, progress=progress)
+
+
+def _finished_shard(raw: Path, out: Path, config: ConvertConfig, shard: Shard, limit: int | None) -> WriteSummary | None:
+    try:
+        found = read_shard(out)
+    except ShardError:
+        return None
+    part = shard.episodes(_listed_count(raw, limit))
+    expected = shard_record(shard, part.start, len(part), config)
+    if found.record != expected or found.pvae.get("source_config_hash") != load_manifest(raw)["config_hash"] \
+            or found.pvae.get("source") != str(raw):
+        return None
+    return WriteSummary(found.info["total_episodes"], found.info["total_frames"], found.pvae["data_files"], out, 0,
+                        kept=True)
+
+
+def _listed_count(raw: Path, limit: int | None) -> int:
+    listed = load_manifest(raw)["episodes"]
+    return len(listed[:limit] if limit else listed)
 
 
 def load_manifest(raw: str | Path) -> dict[str, Any]:
@@ -94,22 +163,32 @@ def _check_unlisted(raw: Path, manifest: dict[str, Any]) -> None:
                               "file(s)); run `pvae simulate` for this folder again, or remove them")
 
 
-def _read_all(paths: list[Path], config: ConvertConfig, workers: int, config_hash: str) -> Iterator[EpisodeRows]:
-    """Episodes in order; with workers, a window of 2 per worker is read and encoded ahead."""
+def _read_all(paths: list[Path], config: ConvertConfig, workers: int, config_hash: str,
+              first: int = 0) -> Iterator[EpisodeRows]:
+    """Episodes ``first, first + 1, ...`` in order, numbered from 0; with workers, a window of 2 per worker is
+    read and encoded ahead."""
+    for rows in _read_ahead(paths, config, workers, config_hash, first):
+        rows.episode_index -= first
+        yield rows
+
+
+def _read_ahead(paths: list[Path], config: ConvertConfig, workers: int, config_hash: str,
+                first: int) -> Iterator[EpisodeRows]:
     if workers <= 1:
         for i, path in enumerate(paths):
-            yield episode_rows(path, config, config_hash, i)
+            yield episode_rows(path, config, config_hash, first + i)
         return
     window = 2 * workers
     with ignoring_ctrl_c():  # the processes start on the first submits
         # spawned, not forked: forking a process that runs threads (the progress bar's) can deadlock the child
         pool = ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("spawn"))
-        pending = [pool.submit(episode_rows, path, config, config_hash, i) for i, path in enumerate(paths[:window])]
+        pending = [pool.submit(episode_rows, path, config, config_hash, first + i)
+                   for i, path in enumerate(paths[:window])]
     with pool:
         for i in range(len(paths)):
             rows = pending.pop(0).result()
             if i + window < len(paths):
-                pending.append(pool.submit(episode_rows, paths[i + window], config, config_hash, i + window))
+                pending.append(pool.submit(episode_rows, paths[i + window], config, config_hash, first + i + window))
             yield rows
 
 

@@ -120,6 +120,7 @@ class WriteSummary:
     data_files: int
     output: Path
     source_bytes: int
+    kept: bool = False  # found finished on disk (a shard of the same settings), not written again
 
 
 def frame_schema(features: dict[str, dict[str, Any]]) -> pa.Schema:
@@ -141,49 +142,84 @@ def frame_schema(features: dict[str, dict[str, Any]]) -> pa.Schema:
 def write_dataset(episodes: Iterable[EpisodeRows], out_dir: str | Path, spec: DatasetSpec, config: ConvertConfig,
                   progress: Callable[[int], None] | None = None) -> WriteSummary:
     """Write ``episodes`` (in episode-index order) as a LeRobot v3.0 dataset folder ``out_dir``."""
-    out = Path(out_dir)
-    writer = episodes_writer = None
-    features: dict[str, dict[str, Any]] = {}
-    aggregates: dict[str, StatsAggregate] = {}
-    tasks: dict[str, int] = {}
-    count = source_bytes = 0
-    with atomic_folder(out) as tmp, _closed_on_failure(lambda: (writer, episodes_writer)):
-        (tmp / "meta").mkdir()
+    output: DatasetOutput | None = None
+    source_bytes = 0
+    with atomic_folder(Path(out_dir)) as tmp, closed_on_failure(lambda: output):
         for rows in episodes:
-            if rows.episode_index != count:
-                raise ValueError(f"episode {rows.episode_index} arrived as number {count}; episodes must come in order")
-            if writer is None:
-                features = spec.features(rows.metadata)
-                writer = _DataWriter(tmp, DATA_PATH, config, frame_schema(features))
-                episodes_writer = _EpisodesWriter(tmp, config)
-                aggregates = {key: StatsAggregate() for key in features if features[key]["dtype"] != "string"}
-            task_index = tasks.setdefault(rows.metadata["description"], len(tasks))
-            start = writer.frames
-            columns = frame_columns(rows, task_index, start, spec.fps)
-            chunk, file = writer.write(_arrow_columns(columns, rows, features))
-            stats = episode_stats(columns, rows, features)
-            for key, aggregate in aggregates.items():
-                aggregate.add(stats[key])
-            episodes_writer.write(_episode_row(rows, start, chunk, file, stats))
-            count += 1
+            if output is None:
+                output = DatasetOutput(tmp, spec.features(rows.metadata), config)
+            description = rows.metadata["description"]
+            columns = frame_columns(rows, output.task_index(description), output.frames, spec.fps)
+            output.add(rows.episode_index, description, _arrow_columns(columns, rows, output.features),
+                       episode_stats(columns, rows, output.features))
             source_bytes += rows.source_bytes
             progress and progress(rows.length)
-        if writer is None:
+        if output is None:
             raise ValueError("no episodes to write")
-        writer.close()
-        episodes_writer.close()
-        _write_meta(tmp, spec, features, count, tasks, {k: a.stats() for k, a in aggregates.items()}, writer, config)
-    return WriteSummary(count, writer.frames, writer.files, out, source_bytes)
+        output.finish(spec)
+    return WriteSummary(output.count, output.frames, output.files, Path(out_dir), source_bytes)
+
+
+class DatasetOutput:
+    """The files of a dataset being written into ``root``, one episode at a time, in order: frame rows,
+    ``meta/episodes`` rows, the running stats aggregate and the task table; then the metadata."""
+
+    def __init__(self, root: Path, features: dict[str, dict[str, Any]], config: ConvertConfig) -> None:
+        (root / "meta").mkdir(exist_ok=True)
+        self.root, self.features, self.config = root, features, config
+        self.data = _DataWriter(root, DATA_PATH, config, frame_schema(features))
+        self.episodes = _EpisodesWriter(root, config)
+        self.aggregates = {key: StatsAggregate() for key in features if features[key]["dtype"] != "string"}
+        self.tasks: dict[str, int] = {}
+        self.count = 0
+
+    @property
+    def frames(self) -> int:
+        """Frames written so far: the dataset ``index`` of the next episode's first frame."""
+        return self.data.frames
+
+    @property
+    def files(self) -> int:
+        """Data files written so far."""
+        return self.data.files
+
+    def task_index(self, description: str) -> int:
+        """The index of a task, new ones numbered in order of first appearance."""
+        return self.tasks.setdefault(description, len(self.tasks))
+
+    def add(self, episode_index: int, description: str, arrays: dict[str, pa.Array], stats: dict[str, Stats]) -> None:
+        """Append the next episode: its frame columns (``index`` from :attr:`frames`) and its statistics."""
+        if episode_index != self.count:
+            raise ValueError(f"episode {episode_index} arrived as number {self.count}; episodes must come in order")
+        start = self.data.frames
+        chunk, file = self.data.write(arrays)
+        for key, aggregate in self.aggregates.items():
+            aggregate.add(stats[key])
+        self.episodes.write(_episode_row(episode_index, description, self.data.frames - start, start, chunk, file,
+                                         stats))
+        self.count += 1
+
+    def finish(self, spec: DatasetSpec) -> None:
+        """Close the files and write ``meta/``."""
+        self.data.close()
+        self.episodes.close()
+        stats = {key: aggregate.stats() for key, aggregate in self.aggregates.items()}
+        _write_meta(self.root, spec, self.features, self.count, self.tasks, stats, self.data, self.config)
+
+    def discard(self) -> None:
+        """Close the open files without finishing them (their folder is about to be removed)."""
+        self.data.discard()
+        self.episodes.discard()
 
 
 @contextmanager
-def _closed_on_failure(open_writers: Callable[[], tuple]) -> Iterator[None]:
-    """Close the writers that are open when the block fails, before their folder is removed."""
+def closed_on_failure(open_output: Callable[[], DatasetOutput | None]) -> Iterator[None]:
+    """Close the files that are open when the block fails, before their folder is removed."""
     try:
         yield
     except BaseException:
-        for writer in open_writers():
-            writer and writer.discard()
+        output = open_output()
+        output and output.discard()
         raise
 
 
@@ -378,12 +414,13 @@ def _fixed_list(values: np.ndarray) -> pa.FixedSizeListArray:
                                              values.shape[1])
 
 
-def _episode_row(rows: EpisodeRows, start: int, chunk: int, file: int, stats: dict[str, Stats]) -> dict[str, Any]:
+def _episode_row(episode_index: int, description: str, length: int, start: int, chunk: int, file: int,
+                 stats: dict[str, Stats]) -> dict[str, Any]:
     """LeRobot's columns of ``meta/episodes``, in its order (without the ``meta/episodes/*`` location)."""
     row = {
-        "episode_index": rows.episode_index, "tasks": [rows.metadata["description"]], "length": rows.length,
+        "episode_index": episode_index, "tasks": [description], "length": length,
         "data/chunk_index": chunk, "data/file_index": file,
-        "dataset_from_index": start, "dataset_to_index": start + rows.length,
+        "dataset_from_index": start, "dataset_to_index": start + length,
     }
     for key, feature_stats in stats.items():
         row.update({f"stats/{key}/{name}": value for name, value in stats_json(feature_stats).items()})

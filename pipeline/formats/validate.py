@@ -198,9 +198,11 @@ def _check_counts(info: dict, pvae: dict, episodes: list[dict], manifest: dict |
             break
     if manifest is None:
         return
-    # A conversion of the first N episodes (``--limit``) is checked against those N.
-    wanted = manifest["episodes"][: info["total_episodes"]] if info["total_episodes"] < manifest["num_episodes"] \
-        and pvae.get("manifest_episodes") == manifest["num_episodes"] else manifest["episodes"]
+    # A conversion of the first N episodes (``--limit``) is checked against those N, a shard against its slice.
+    first = pvae.get("shard", {}).get("first_episode", 0)
+    wanted = manifest["episodes"][first: first + info["total_episodes"]] \
+        if info["total_episodes"] < manifest["num_episodes"] and pvae.get("manifest_episodes") == manifest["num_episodes"] \
+        else manifest["episodes"]
     if len(wanted) != len(episodes):
         problems.append(f"episodes: {len(episodes)} in the dataset, {len(wanted)} in the manifest")
     manifest_frames = sum(m["num_frames"] for m in wanted)
