@@ -16,7 +16,10 @@ and ``lerobot[training]==0.6.1``. It makes a small dataset with our pipeline (``
 7. ``lerobot-edit-dataset`` ``split``, ``delete_episodes`` and ``merge`` keep the statistics (with
    quantiles, equal to the aggregate of the kept episodes), the task strings and our ``pvae.*``
    episode columns;
-8. ``lerobot-dataset-viz --save 1`` writes an ``.rrd`` recording.
+8. ``lerobot-dataset-viz --save 1`` writes an ``.rrd`` recording;
+9. shards of one conversion (``pvae convert --shard K/N``) merged by LeRobot's ``aggregate_datasets``
+   hold the frames, tasks, episodes and statistics of ``pvae merge-shards``, which is byte for byte
+   the one-pass dataset.
 
 Usage: python conformance/lerobot_check.py WORK_DIR  (WORK_DIR is replaced)
 """
@@ -364,6 +367,38 @@ def check_viz(root: Path, work: Path) -> None:
     assert files and files[0].stat().st_size > 10_000, files
 
 
+@step("our shards merged by LeRobot's aggregate_datasets and by pvae merge-shards")
+def check_shards(root: Path, work: Path) -> None:
+    from lerobot.datasets import LeRobotDataset
+    from lerobot.datasets.aggregate import aggregate_datasets
+
+    raw, shards = work / "raw", [work / "shards" / f"shard-{k}" for k in range(3)]
+    for k, shard in enumerate(shards):  # one job each, as on a SLURM array
+        sh(BIN / "pvae", "convert", "colours", "--raw", raw, "--shard", f"{k}/3", "--out", shard)
+    sh(BIN / "pvae", "merge-shards", "colours", *shards, "--out", work / "merged-by-pvae")
+    for path in sorted(p.relative_to(root) for p in root.rglob("*") if p.is_file()):
+        assert (work / "merged-by-pvae" / path).read_bytes() == (root / path).read_bytes(), path
+    aggregate_datasets([f"{REPO_ID}-shard-{k}" for k in range(3)], REPO_ID + "-aggregated", roots=shards,
+                       aggr_root=work / "aggregated")
+    ours, theirs = LeRobotDataset(REPO_ID, root=root), LeRobotDataset(REPO_ID + "-aggregated", root=work / "aggregated")
+    assert theirs.meta.total_episodes == ours.meta.total_episodes and len(theirs) == len(ours)
+    for e in range(ours.meta.total_episodes):
+        a, b = ours.meta.episodes[e], theirs.meta.episodes[e]
+        assert (a["length"], a["dataset_from_index"], a["tasks"]) == (b["length"], b["dataset_from_index"], b["tasks"])
+    for i in range(len(ours)):
+        x, y = ours[i], theirs[i]
+        assert x["task"] == y["task"] and int(x["index"]) == int(y["index"]), i
+        for key, value in x.items():
+            if hasattr(value, "shape"):
+                assert np.array_equal(value.numpy(), y[key].numpy()), (i, key)
+            else:
+                assert value == y[key], (i, key)
+    renumbered = ("episode_index", "index", "task_index")  # LeRobot's aggregate keeps the shards' own statistics
+    for key, stats in ((k, v) for k, v in ours.meta.stats.items() if k not in renumbered):  # of these; ours renumbers
+        for stat, value in stats.items():
+            np.testing.assert_allclose(theirs.meta.stats[key][stat], value, rtol=1e-6, err_msg=f"{key} {stat}")
+
+
 def main() -> None:
     import datasets
 
@@ -382,6 +417,7 @@ def main() -> None:
     check_train(root, work)
     check_edits(root, work)
     check_viz(root, work)
+    check_shards(root, work)
     print(f"LeRobot conformance: every check passed in {time.perf_counter() - start:.0f} s "
           f"(comparison table: {work / 'comparison.md'})")
 
