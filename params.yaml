@@ -151,3 +151,10 @@ execute:                   # language->action, executed in the simulator (pvae e
   workers: 0               # simulator processes, 0 = one per core
   engine: local            # local processes, or ray
   address: null            # ray: the cluster to join; null starts one here
+
+select:                    # choices made on validation patterns carved from each fold's training patterns (pvae select, docs/experiments.md)
+  validation_parts: 4      # validation: about 1/4 of a fold's training patterns, stratified as the folds are
+  steps: [250, 500, 750, 1000]   # step counts read on validation, the same for every method (one budget, one rule)
+  candidates:              # named settings tried, each a mapping of dotted params keys to values
+    ours: {}
+    paper-alpha: {model.alpha: 1.0}

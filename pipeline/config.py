@@ -302,6 +302,24 @@ class ExecuteConfig(_Strict):
     address: str | None = Field(None, description="ray: the cluster to join; null starts a local Ray instance")
 
 
+class SelectConfig(_Strict):
+    """Choices made on validation patterns carved from each fold's training patterns (``pvae select``)."""
+
+    validation_parts: int = Field(4, ge=2, description="validation: about 1/parts of a fold's training patterns")
+    steps: list[int] = Field([250, 500, 750, 1000], min_length=1,
+                             description="step counts read on validation: one budget and one rule for every method")
+    candidates: dict[str, dict[str, Any]] = Field(
+        {"ours": {}, "paper-alpha": {"model.alpha": 1.0}}, min_length=1,
+        description="named settings tried, each a mapping of dotted params keys to values")
+
+    @field_validator("steps")
+    @classmethod
+    def _increasing(cls, steps: list[int]) -> list[int]:
+        if any(s < 1 for s in steps) or steps != sorted(set(steps)):
+            raise ValueError("must be increasing step counts >= 1")
+        return steps
+
+
 class Params(_Strict):
     """The whole ``params.yaml``."""
 
@@ -315,6 +333,7 @@ class Params(_Strict):
     methods: dict[str, MethodConfig] = Field(default_factory=dict)
     experiments: dict[str, ExperimentConfig] = Field(default_factory=dict)
     execute: ExecuteConfig = ExecuteConfig()
+    select: SelectConfig = SelectConfig()
 
     @model_validator(mode="after")
     def _experiment_methods(self) -> Params:

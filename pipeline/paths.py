@@ -96,3 +96,13 @@ def timings(reports: Path = REPORTS) -> Path:
 
 def timing(name: str, reports: Path = REPORTS) -> Path:
     return timings(reports) / f"{name}.json"
+
+
+def selection_models(experiment: str, models: Path = MODELS) -> Path:
+    """The models of ``pvae select`` for an experiment: <candidate>/steps-<n>/ below this folder."""
+    return models / "selection" / experiment
+
+
+def selection(experiment: str, reports: Path = REPORTS) -> Path:
+    """What ``pvae select`` read on validation, and what it chose."""
+    return reports / "selection" / f"{experiment}.json"

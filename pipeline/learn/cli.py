@@ -283,7 +283,57 @@ def _workers(option: int | None, default: int) -> int:
     return chosen or os.cpu_count() or 1
 
 
+def select(
+    experiment: ExperimentArg,
+    candidate: Annotated[list[str] | None, typer.Option("--candidate", help="only these of select.candidates "
+                                                                          "(repeatable)")] = None,
+    fold: Annotated[list[int] | None, typer.Option("--fold", help="only these folds (repeatable)")] = None,
+    params: ParamsOption = Path("params.yaml"),
+) -> None:
+    """Choose each method's setting and steps on validation patterns of the training folds -> reports/selection/."""
+    from pipeline.files import atomic_text, output_lock
+    from pipeline.learn.select import candidates, choose, snapshot_models, validation_runs, validation_scores
+
+    try:
+        config, episodes = _load(params, experiment)
+        tried = candidates(params, config, candidate)
+        table: dict = {}
+        with output_lock(paths.selection_models(experiment)):
+            for entry, settings in tried:
+                runs = validation_runs(settings, experiment, episodes, fold)
+                models = snapshot_models(paths.selection_models(experiment), entry.name, settings.select.steps)
+                _train_for_selection(experiment, entry.name, runs, episodes, settings, models)
+                table[entry.name] = validation_scores(runs, episodes, models)
+        chosen = choose(table, [entry.name for entry, _ in tried])
+        result = {"experiment": experiment, "steps": config.select.steps, "folds": sorted({r.fold for r in runs}),
+                  "validation": {f"fold-{r.fold}": {"train_episodes": len(r.split.train),
+                                                    "validation_episodes": len(r.split.test)} for r in runs},
+                  "rule": "mean over folds of (action->language + language->language accuracy) / 2 on validation; "
+                          "ties: fewer steps, then the earlier candidate",
+                  "candidates": {e.name: {"overrides": e.overrides, "methods": table[e.name]} for e, _ in tried},
+                  "chosen": chosen}
+        atomic_text(paths.selection(experiment), json.dumps(result, indent=1, sort_keys=True) + "\n")
+    except _errors() as err:
+        raise fail(str(err)) from None
+    for method, pick in chosen.items():
+        console.print(f"{method}: {pick['candidate']} at {pick['steps']} steps (validation score "
+                      f"{100 * pick['score']:.2f} %)", highlight=False)
+    console.print(f"-> {paths.selection(experiment)}", highlight=False)
+
+
+def _train_for_selection(experiment: str, name: str, runs: list, episodes, config: Params, models: dict) -> None:
+    from pipeline.learn.select import train_candidate
+
+    with progress("steps", "loss") as bar:
+        def make(group):
+            task = bar.add_task(f"{experiment} {name}: {group[0].method}"
+                                + (f" +{len(group) - 1} runs" if len(group) > 1 else ""), total=group[0].iterations,
+                                loss="-")
+            return lambda s, n, t: bar.update(task, completed=s, loss=f"{t['total']:.3f}")
+        train_candidate(runs, episodes, config, models, progress=make)
+
+
 def register(app: typer.Typer) -> None:
     """Add the learning commands to the ``pvae`` app."""
-    for command in (train, evaluate, execute, describe, translate):
+    for command in (train, select, evaluate, execute, describe, translate):
         app.command(rich_help_panel="Learn")(command)

@@ -19,7 +19,7 @@ import numpy as np
 from pipeline import paths
 from pipeline.config import ConfigError, ExperimentConfig, MethodConfig, Params
 from pipeline.learn.data import EpisodeSet, Normaliser, load_episodes
-from pipeline.learn.splits import Split, make_splits, select_objects
+from pipeline.learn.splits import Split, make_splits, select_objects, validation_split
 
 
 @dataclass
@@ -65,8 +65,12 @@ def load_experiment_data(params: Params, experiment: str, data: Path = paths.DAT
 
 
 def plan_runs(params: Params, experiment: str, episodes: EpisodeSet, methods: list[str] | None = None,
-              folds: list[int] | None = None) -> list[Run]:
-    """The runs of ``experiment`` (optionally only some methods / folds), in method-then-fold order."""
+              folds: list[int] | None = None, validation: int | None = None) -> list[Run]:
+    """The runs of ``experiment`` (optionally only some methods / folds), in method-then-fold order.
+
+    With ``validation`` (parts), each fold's split is its training patterns split into training and
+    validation (:func:`validation_split`): runs that never see the fold's test episodes, for choosing.
+    """
     config: ExperimentConfig = params.experiment(experiment)
     chosen = methods or config.methods
     for method in chosen:
@@ -79,6 +83,8 @@ def plan_runs(params: Params, experiment: str, episodes: EpisodeSet, methods: li
         if bad:
             raise ConfigError(f"--fold {bad[0]}: experiment {experiment} has folds 0..{len(splits) - 1}")
         splits = [s for s in splits if s.fold in folds]
+    if validation:
+        splits = [validation_split(episodes, s, validation, config.fold_seed) for s in splits]
     runs = []
     for method in chosen:
         method_config = params.methods[method]

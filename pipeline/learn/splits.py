@@ -9,10 +9,15 @@ description and arrangement is ever seen in training.
 - ``folds``: k-fold cross-validation, stratified like a Latin square: with arrangements and actions
   shuffled by ``fold_seed``, pattern (a, b) goes to fold (a + b) mod k, so each fold tests every
   arrangement with about 1/k of the actions and every action in about 1/k of the arrangements.
+
+Choices (steps, loss weights, ...) are made on *validation* patterns (:func:`validation_split`),
+carved from a split's training patterns the way the folds are carved from the dataset: the test
+patterns of a split are never read to choose anything.
 """
 
 from __future__ import annotations
 
+from collections import Counter
 from dataclasses import dataclass
 
 import numpy as np
@@ -69,6 +74,37 @@ def fold_splits(episodes: EpisodeSet, folds: int, seed: int = 0) -> list[Split]:
     fold_of = np.array([(shift_a[m["arrangement"]] + shift_b[m["action"]]) % folds for m in episodes.meta])
     return [_checked(Split(k, np.flatnonzero(fold_of != k), np.flatnonzero(fold_of == k)), episodes)
             for k in range(folds)]
+
+
+def validation_split(episodes: EpisodeSet, split: Split, parts: int = 4, seed: int = 0) -> Split:
+    """A split of ``split``'s *training* episodes into training and validation: about 1/``parts`` of its
+    training patterns, stratified as the folds are, less any pattern whose arrangement or action would
+    then occur nowhere else in training (validation asks what the test asks: known words and scenes,
+    in unseen combinations).
+
+    Positions are into ``episodes``, like ``split``'s; ``test`` of the result holds the validation
+    episodes, and no episode of ``split.test`` is on either side."""
+    training = episodes.subset(split.train)
+    inner = fold_splits(training, parts, seed + 1 + split.fold)[0]  # its own shuffle per fold
+    held = {}  # pattern (arrangement, action) -> its rows, in the order the carve met them
+    for row in inner.test:
+        held.setdefault(_pattern(training, row), []).append(row)
+    rest = Counter(key for row in inner.train for key in _pattern(training, row))
+    validation = []
+    for (arrangement, action), rows in held.items():
+        if rest[arrangement] and rest[action]:
+            validation.extend(rows)
+        else:  # kept in training: its arrangement or action has no other pattern there yet
+            rest.update([arrangement, action] * len(rows))
+    if not validation:
+        raise SplitError(f"fold {split.fold}: no training pattern can be held out for validation without leaving "
+                         "an arrangement or an action unseen; record more arrangements")
+    chosen = np.isin(np.arange(len(training)), validation)
+    return Split(split.fold, split.train[~chosen], split.train[chosen])
+
+
+def _pattern(episodes: EpisodeSet, row: int) -> tuple[str, str]:
+    return episodes.meta[row]["arrangement"], episodes.meta[row]["action"]
 
 
 def make_splits(episodes: EpisodeSet, split: str, folds: int = 4, seed: int = 0) -> list[Split]:

@@ -234,8 +234,14 @@ def warn_emulated_bfloat16(precision: str, fused: bool, device: torch.device) ->
 
 
 def train_group(runs: list[Run], episodes: EpisodeSet, params: Params, models: Path = paths.MODELS,
-                progress: Progress | None = None, stop_after: int | None = None) -> TrainResult:
-    """Train one group of runs to the end (or, for tests of resuming, until ``stop_after`` steps)."""
+                progress: Progress | None = None, stop_after: int | None = None,
+                snapshots: dict[int, Path] | None = None) -> TrainResult:
+    """Train one group of runs to the end (or, for tests of resuming, until ``stop_after`` steps).
+
+    ``snapshots`` maps steps to model folders: at each such step every run's weights are also written
+    there, as a run of that many steps would have written them (the schedule does not depend on
+    where a run stops), so one run gives the models of several step counts.
+    """
     device = pick_device(params.train.device)
     warn_emulated_bfloat16(params.train.matmul_precision, params.train.fused, device)
     trainer = EnsembleTrainer(runs, episodes, params, device)
@@ -256,6 +262,10 @@ def train_group(runs: list[Run], episodes: EpisodeSet, params: Params, models: P
             curve.extend(_curve_rows(done, runs, last))
             if progress:
                 progress(done, iterations, {k: float(v.mean()) for k, v in last.items()})
+        if snapshots and done in snapshots and done < iterations:  # its curve ends at its step, as a run's does
+            ended = curve if curve and curve[-1]["step"] == done else [*curve, *_curve_rows(done, runs, last)]
+            _save_runs(trainer, snapshots[done], ended, done)
+            trainer.model.to(device)  # saving moved it to the CPU; its parameters stay those the optimiser holds
         if done % train.checkpoint_every == 0 and done < iterations:
             meta = {"step": done, "seconds": elapsed + time.perf_counter() - begun, "curve": curve,
                     "order": [o.tolist() for o in trainer.order]}
@@ -264,6 +274,8 @@ def train_group(runs: list[Run], episodes: EpisodeSet, params: Params, models: P
             return TrainResult([r.key for r in runs], done, elapsed, 0.0, {}, [])
     seconds = elapsed + time.perf_counter() - begun
     weights = _save_runs(trainer, models, curve, iterations)
+    if snapshots and iterations in snapshots:
+        _save_runs(trainer, snapshots[iterations], curve, iterations)
     checkpoint.unlink(missing_ok=True)
     final = {r.key: {k: float(last[k][e]) for k in TERMS} for e, r in enumerate(runs)} if last else {}
     return TrainResult([r.key for r in runs], iterations, seconds, seconds / max(1, iterations - start), final, weights)

@@ -1,0 +1,118 @@
+"""Choices made on validation data (``pvae select``), never on a test split.
+
+For every candidate setting (``select.candidates``: named params overrides), every method of an
+experiment trains on each fold's training patterns *minus* its validation patterns
+(:func:`pipeline.learn.splits.validation_split`) for the largest of ``select.steps``, with the
+models of the smaller step counts written on the way (the schedule does not depend on where a run
+stops); each model is read on its validation patterns. Every method gets the same step counts and
+the same rule, so a baseline has the budget of the method it is compared with:
+
+    score = mean over folds of (action→language + language→language accuracy) / 2 on validation;
+    the highest score wins, ties going to fewer steps, then to the earlier candidate.
+
+The runs' splits hold no test episode (tested), so whatever is chosen here was chosen without the
+test patterns; ``pvae evaluate`` reads those once, for the report.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from pipeline.config import Params, load_params
+from pipeline.learn.data import EpisodeSet
+from pipeline.learn.evaluate import evaluate_side, translate
+from pipeline.learn.runs import Run, plan_runs
+
+SCORE = ("action_to_language", "language_to_language")  # the accuracies averaged into the score
+
+
+@dataclass(frozen=True)
+class Candidate:
+    """A named setting: the params with ``overrides`` applied."""
+
+    name: str
+    overrides: dict[str, Any]
+
+
+def candidates(params_path: Path, params: Params, names: list[str] | None = None) -> list[tuple[Candidate, Params]]:
+    """The candidates of ``select.candidates`` (or only ``names``), each with its params."""
+    from pipeline.config import ConfigError
+
+    chosen = names or list(params.select.candidates)
+    unknown = [n for n in chosen if n not in params.select.candidates]
+    if unknown:
+        raise ConfigError(f"--candidate {unknown[0]!r}: not in select.candidates "
+                          f"({', '.join(params.select.candidates)})")
+    out = []
+    for name in chosen:
+        overrides = params.select.candidates[name]
+        out.append((Candidate(name, overrides), load_params(params_path, overrides)))
+    return out
+
+
+def validation_runs(params: Params, experiment: str, episodes: EpisodeSet, folds: list[int] | None = None) -> list[Run]:
+    """Every method x fold on its validation split, all for the largest step count."""
+    from pipeline.config import ConfigError
+
+    longest = params.select.steps[-1]
+    if params.train.schedule_steps < longest:  # 0: each run's own length, which the snapshots would not share
+        raise ConfigError(f"select.steps: train.schedule_steps ({params.train.schedule_steps}) must cover the largest "
+                          f"step count ({longest}), so that a run's schedule does not depend on where it stops")
+    runs = plan_runs(params, experiment, episodes, folds=folds, validation=params.select.validation_parts)
+    return [replace(run, iterations=longest) for run in runs]
+
+
+def snapshot_models(root: Path, candidate: str, steps: list[int]) -> dict[int, Path]:
+    """Where the models of one candidate after each step count go."""
+    return {s: root / candidate / f"steps-{s}" for s in steps}
+
+
+def train_candidate(runs: list[Run], episodes: EpisodeSet, params: Params, models: dict[int, Path],
+                    progress: Callable | None = None) -> None:
+    """Train the validation runs, writing the models of every step count."""
+    from pipeline.learn.train import group_runs, train_group
+
+    last = max(models)
+    for group in group_runs(runs, params.train.ensemble):
+        done = all(run.weights_path(models[s]).exists() for s in models for run in group)
+        if not done:
+            train_group(group, episodes, params, models[last], progress=progress and progress(group),
+                        snapshots={s: path for s, path in models.items() if s != last})
+
+
+def validation_scores(runs: list[Run], episodes: EpisodeSet, models: dict[int, Path]) -> dict[str, dict]:
+    """``{method: {steps: {"score", "folds": [...], directions...}}}`` read on the validation episodes."""
+    from pipeline.learn.checkpoint import load_member
+
+    scores: dict[str, dict] = {}
+    for steps, root in models.items():
+        for run in runs:
+            model, _ = load_member(run.weights_path(root))
+            validation = episodes.subset(run.split.test)
+            result = evaluate_side(translate(model, validation, run.normaliser, run.config.features), validation,
+                                   run.normaliser)
+            entry = scores.setdefault(run.method, {}).setdefault(str(steps), {"folds": []})
+            entry["folds"].append({"fold": run.fold, **{d: result[d]["accuracy"] for d in SCORE}})
+    for per_steps in scores.values():
+        for entry in per_steps.values():
+            entry["score"] = float(np.mean([np.mean([f[d] for d in SCORE]) for f in entry["folds"]]))
+    return scores
+
+
+def choose(table: dict[str, dict[str, dict]], order: list[str]) -> dict[str, dict]:
+    """Per method, the candidate and step count of the highest validation score (ties: fewer steps,
+    then the earlier candidate). ``table`` is ``{candidate: {method: {steps: {"score": ...}}}}``."""
+    best: dict[str, dict] = {}
+    for candidate in order:
+        for method, per_steps in table[candidate].items():
+            for steps, entry in sorted(per_steps.items(), key=lambda kv: int(kv[0])):
+                mine = (entry["score"], -int(steps))
+                held = best.get(method)
+                if held is None or mine > (held["score"], -held["steps"]):
+                    best[method] = {"candidate": candidate, "steps": int(steps), "score": entry["score"]}
+    return best

@@ -1,0 +1,172 @@
+"""Choices made on validation data (pipeline/learn/select.py): validation patterns are carved from training
+patterns only, selection runs never read a test episode, snapshots are the runs of fewer steps, and the rule."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from collections import Counter
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+from pipeline import paths
+from pipeline.config import DatasetConfig, SimulateConfig, parse_params
+from pipeline.learn.runs import load_experiment_data
+from pipeline.learn.select import choose, snapshot_models, train_candidate, validation_runs, validation_scores
+from pipeline.learn.splits import SplitError, combinations, make_splits, validation_split
+from tests.learn.common import FEATURES, raw_params, write_pose_features
+from tests.learn.test_splits import table_episodes
+
+REPO = Path(__file__).resolve().parents[2]
+EXPERIMENT = "select"
+
+
+def _patterns(episodes, rows) -> set[tuple[str, str]]:
+    return {(episodes.meta[r]["arrangement"], episodes.meta[r]["action"]) for r in rows}
+
+
+@pytest.mark.parametrize("split, folds", [("paper", 4), ("folds", 4), ("folds", 3)])
+def test_validation_patterns_come_from_training_and_never_from_test(split, folds):
+    episodes = table_episodes()
+    for fold in make_splits(episodes, split, folds=folds):
+        carved = validation_split(episodes, fold, parts=4)
+        assert set(carved.train) | set(carved.test) == set(fold.train)  # training, and only training, is split
+        assert not set(carved.train) & set(carved.test)
+        assert not (set(carved.test) | set(carved.train)) & set(fold.test)
+        assert not _patterns(episodes, carved.test) & _patterns(episodes, fold.test)
+        assert not _patterns(episodes, carved.test) & _patterns(episodes, carved.train)  # whole patterns
+        assert not combinations(episodes, carved.test) & combinations(episodes, carved.train)
+        rest = [episodes.meta[r] for r in carved.train]
+        for key in ("arrangement", "action"):  # known words and scenes, in unseen combinations
+            assert {episodes.meta[r][key] for r in carved.test} <= {m[key] for m in rest}
+        share = len(_patterns(episodes, carved.test)) / len(_patterns(episodes, fold.train))
+        assert 0.15 < share < 0.35, share  # about 1/4: the Latin square over what training holds
+
+
+def test_validation_is_stratified_and_differs_between_folds():
+    episodes = table_episodes()
+    carved = [validation_split(episodes, fold, parts=4) for fold in make_splits(episodes, "folds", folds=4)]
+    for split in carved:
+        arrangements = Counter(episodes.meta[r]["arrangement"] for r in split.test)
+        assert len(arrangements) > 0.8 * len({m["arrangement"] for m in episodes.meta})  # most scenes validated
+    assert len({frozenset(episodes.episode_index[s.test]) for s in carved}) == 4
+
+
+def test_a_split_with_nothing_to_hold_out_is_refused(learn_data):
+    from tests.learn.common import EXPERIMENT as ONE_ARRANGEMENT
+    from tests.learn.common import make_params
+
+    episodes = load_experiment_data(make_params(), ONE_ARRANGEMENT, learn_data)  # one arrangement: every
+    fold = make_splits(episodes, "folds", folds=2)[0]  # training action occurs once
+    with pytest.raises(SplitError, match="no training pattern can be held out for validation"):
+        validation_split(episodes, fold, parts=2)
+
+
+def test_the_rule_takes_the_best_score_then_fewer_steps_then_the_earlier_candidate():
+    table = {"a": {"m": {"4": {"score": 0.5}, "8": {"score": 0.7}}, "n": {"4": {"score": 0.6}, "8": {"score": 0.6}}},
+             "b": {"m": {"4": {"score": 0.7}, "8": {"score": 0.2}}, "n": {"4": {"score": 0.6}, "8": {"score": 0.9}}}}
+    assert choose(table, ["a", "b"]) == {"m": {"candidate": "b", "steps": 4, "score": 0.7},
+                                         "n": {"candidate": "b", "steps": 8, "score": 0.9}}
+    assert choose(table, ["b", "a"])["m"] == {"candidate": "b", "steps": 4, "score": 0.7}
+    tied = {"a": {"m": {"4": {"score": 0.5}}}, "b": {"m": {"4": {"score": 0.5}}}}
+    assert choose(tied, ["a", "b"])["m"]["candidate"] == "a"
+
+
+# A small real dataset of three arrangements (18 fast episodes): enough patterns to hold some out.
+ARRANGEMENTS = ["red+blue", "green+red", "blue+green"]
+
+
+def _raw(**select) -> dict:
+    raw = raw_params({"train.iterations": 8, "train.schedule_steps": 8})
+    raw["experiments"][EXPERIMENT] = {"dataset": "three", "methods": ["pvae", "prae"], "split": "folds", "folds": 2}
+    raw["select"] = {"validation_parts": 2, "steps": [4, 8],
+                     "candidates": {"ours": {}, "heavier-language": {"model.alpha": 3.0}}, **select}
+    return raw
+
+
+@pytest.fixture(scope="module")
+def three(tmp_path_factory) -> Path:
+    """A project folder: params.yaml and data/ with the dataset ``three`` and its pose features."""
+    from pipeline.config import ConvertConfig
+    from pipeline.formats.convert import convert_dataset
+    from pipeline.sim.dataset import simulate_dataset
+
+    root = tmp_path_factory.mktemp("three")
+    config = DatasetConfig(named_by="colour", groups=[["red", "green", "blue"]], arrangements=ARRANGEMENTS,
+                           speeds=["fast"], repetitions=1, seed=11)
+    simulate_dataset("three", config, SimulateConfig(), root / "raw", workers=2)
+    convert_dataset(root / "raw", paths.dataset("three", root / "data"), ConvertConfig(), workers=1)
+    write_pose_features(paths.dataset("three", root / "data"), paths.features("three", FEATURES, root / "data"))
+    (root / "params.yaml").write_text(yaml.safe_dump(_raw(), sort_keys=False))
+    return root
+
+
+def _files(folder: Path) -> dict[str, bytes]:
+    return {str(p.relative_to(folder)): p.read_bytes() for p in sorted(folder.rglob("fold-*")) if p.is_file()}
+
+
+def test_a_snapshot_is_the_run_of_that_many_steps(three, tmp_path):
+    params = parse_params(_raw())
+    episodes = load_experiment_data(params, EXPERIMENT, three / "data")
+    runs = validation_runs(params, EXPERIMENT, episodes)
+    train_candidate(runs, episodes, params, snapshot_models(tmp_path / "long", "ours", [4, 8]))
+    short = parse_params(_raw(steps=[4]))
+    train_candidate(validation_runs(short, EXPERIMENT, episodes), episodes, short,
+                    snapshot_models(tmp_path / "short", "ours", [4]))
+    snapshot, alone = _files(tmp_path / "long" / "ours" / "steps-4"), _files(tmp_path / "short" / "ours" / "steps-4")
+    assert snapshot and snapshot == alone
+    assert _files(tmp_path / "long" / "ours" / "steps-8") != snapshot
+
+
+def test_selection_reads_no_test_episode(three, tmp_path):
+    """Fold 0's test episodes replaced by NaN features and joints: the selection runs of fold 0 end with the
+    same weights and the same validation scores, so nothing of them was read."""
+    params = parse_params(_raw())
+    episodes = load_experiment_data(params, EXPERIMENT, three / "data")
+    test = make_splits(episodes, "folds", folds=2)[0].test
+    poisoned = load_experiment_data(params, EXPERIMENT, three / "data")
+    poisoned.joints[test] = np.nan
+    for values in poisoned.vision.values():
+        values[test] = np.nan
+    scores = {}
+    for name, data in (("clean", episodes), ("poisoned", poisoned)):
+        runs = validation_runs(params, EXPERIMENT, data, folds=[0])
+        assert not set(test) & {int(i) for r in runs for i in (*r.split.train, *r.split.test)}
+        models = snapshot_models(tmp_path / name, "ours", params.select.steps)
+        train_candidate(runs, data, params, models)
+        scores[name] = validation_scores(runs, data, models)
+    assert scores["clean"] == scores["poisoned"]
+    assert _files(tmp_path / "clean") == _files(tmp_path / "poisoned")
+    assert all(np.isfinite(e["score"]) for method in scores["clean"].values() for e in method.values())
+
+
+def test_pvae_select_writes_what_it_read_and_what_it_chose(three):
+    result = subprocess.run([sys.executable, "-m", "pipeline", "select", EXPERIMENT], cwd=three, capture_output=True,
+                            text=True, timeout=600)
+    assert result.returncode == 0, result.stderr
+    report = json.loads(paths.selection(EXPERIMENT, three / "reports").read_text())
+    assert set(report["chosen"]) == {"pvae", "prae"} and report["steps"] == [4, 8]
+    for method, pick in report["chosen"].items():
+        assert pick["candidate"] in ("ours", "heavier-language") and pick["steps"] in (4, 8)
+        scores = report["candidates"][pick["candidate"]]["methods"][method][str(pick["steps"])]
+        assert pick["score"] == scores["score"] and len(scores["folds"]) == 2
+        best = max(e["score"] for c in report["candidates"].values() for e in c["methods"][method].values())
+        assert pick["score"] == best
+    assert all(v["validation_episodes"] > 0 for v in report["validation"].values())
+    again = subprocess.run([sys.executable, "-m", "pipeline", "select", EXPERIMENT, "--candidate", "nope"], cwd=three,
+                           capture_output=True, text=True, timeout=120)
+    assert again.returncode == 2 and "--candidate 'nope': not in select.candidates (ours, heavier-language)" in \
+        " ".join(again.stderr.split())
+
+
+def test_selection_refuses_a_schedule_that_depends_on_where_a_run_stops(three):
+    from pipeline.config import ConfigError
+
+    params = parse_params({**_raw(), "train": {**_raw()["train"], "schedule_steps": 0}})
+    episodes = load_experiment_data(params, EXPERIMENT, three / "data")
+    with pytest.raises(ConfigError, match=r"train.schedule_steps \(0\) must cover the largest step count \(8\)"):
+        validation_runs(params, EXPERIMENT, episodes)
