@@ -108,29 +108,30 @@ def main() -> None:
                    f"convert, {shards} shards, ray 2 CPUs": (shards, "ray", None),
                    f"convert, {shards} shards, ray 2 nodes": (shards, "ray", cluster.address)}
     best = {label: (0.0, 0.0) for label in [*rows, *conversions]}
-    recorded = converted = None
+    reference: dict[str, dict] = {}
+
+    def measure(label: str, kind: str, call) -> None:
+        """One row: its figures (the best so far kept), its files checked against the first row of its kind."""
+        folder = Path(tmp) / label.replace(" ", "_").replace(",", "")
+        total, steady = call(folder)
+        best[label] = (max(best[label][0], total), max(best[label][1], steady))
+        reference.setdefault(kind, files(folder))
+        assert files(folder) == reference[kind], f"{label}: other bytes than the first {kind} row"
+
     with tempfile.TemporaryDirectory() as tmp:
         try:
             raw = Path(tmp) / "to-convert"
             simulate_dataset("bench", dataset(args.convert_episodes), SimulateConfig(), raw, workers=2)
             for _ in range(args.rounds):
                 for label, (workers, engine, address) in rows.items():
-                    folder = Path(tmp) / label.replace(" ", "_").replace(",", "")
-                    total, steady = record(folder, config, workers, engine, address)
-                    best[label] = (max(best[label][0], total), max(best[label][1], steady))
-                    recorded = recorded or files(folder)
-                    assert files(folder) == recorded, f"{label}: other bytes than the local pool"
+                    measure(label, "recording", lambda f, w=workers, e=engine, a=address: record(f, config, w, e, a))
                 for label, (count, engine, address) in conversions.items():
-                    folder = Path(tmp) / label.replace(" ", "_").replace(",", "")
-                    total, steady = convert(raw, folder, count, engine, address)
-                    best[label] = (max(best[label][0], total), max(best[label][1], steady))
-                    converted = converted or files(folder)
-                    assert files(folder) == converted, f"{label}: other bytes than the one-pass conversion"
+                    measure(label, "conversion", lambda f, c=count, e=engine, a=address: convert(raw, f, c, e, a))
         finally:
             cluster.shutdown()
     print(f"the best of {args.rounds} interleaved rounds; episodes/s over the call (with start-up) / steady "
           "after the first episode or shard")
-    report(f"recording, {len(recorded) - 1} episodes per row", {k: best[k] for k in rows},
+    report(f"recording, {len(reference['recording']) - 1} episodes per row", {k: best[k] for k in rows},
            [("ray, local instance, 1 CPU", "local, 1 worker"), ("ray, local instance, 2 CPUs", "local, 2 workers"),
             ("ray, 2 nodes x 1 CPU", "local, 2 workers")])
     labels = list(conversions)

@@ -15,6 +15,7 @@ from pipeline.config import ConvertConfig
 from pipeline.formats.convert import convert_dataset, convert_in_shards, convert_shard
 from pipeline.formats.shards import Shard, ShardError, merge_shards, read_shard
 from pipeline.formats.validate import validate_dataset
+from tests.ray_tasks import parent_pid, running_task_pids
 
 REPO = Path(__file__).resolve().parents[2]
 SMALL_FILES = ConvertConfig(data_file_size_mb=0.2)  # the small_lerobot fixture's: data files roll over mid-shard
@@ -169,7 +170,7 @@ def test_ray_converts_the_same_bytes_when_a_node_dies_mid_run(small_dataset, sma
         deadline = time.monotonic() + 180
         while not removed and time.monotonic() < deadline:
             done = any((tmp_path / "out.shards").glob("shard-*/meta/info.json"))
-            if done and any(_parent(pid) == raylet for pid in _running_task_pids()):
+            if done and any(parent_pid(pid) == raylet for pid in running_task_pids()):
                 cluster.remove_node(doomed, allow_graceful=False)
                 removed.append(doomed)
             time.sleep(0.02)
@@ -184,21 +185,3 @@ def test_ray_converts_the_same_bytes_when_a_node_dies_mid_run(small_dataset, sma
     assert removed, "the node never ran a shard while another was done"
     same_folder(tmp_path / "out", small_lerobot)
 
-
-def _running_task_pids() -> list[int]:
-    """Ray worker processes running one of our tasks (Ray titles them ``ray::_ray_call``)."""
-    pids = []
-    for proc in Path("/proc").iterdir():
-        try:
-            if proc.name.isdigit() and (proc / "cmdline").read_bytes().startswith(b"ray::_ray_call"):
-                pids.append(int(proc.name))
-        except OSError:
-            continue
-    return pids
-
-
-def _parent(pid: int) -> int | None:
-    try:
-        return int(Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[1])
-    except (OSError, IndexError, ValueError):
-        return None

@@ -16,6 +16,7 @@ import pytest
 from pipeline.config import SimulateConfig
 from pipeline.sim.dataset import simulate_dataset
 from tests.conftest import small_dataset_config
+from tests.ray_tasks import running_task_pids
 
 REPO = Path(__file__).resolve().parents[2]
 
@@ -33,18 +34,6 @@ def test_a_local_ray_instance_records_the_same_bytes_as_the_local_pool(small_dat
     _same_files(tmp_path / "ray", small_dataset)
 
 
-def _running_task_pids() -> list[int]:
-    """Ray worker processes running one of our tasks (Ray titles them ``ray::_ray_call``)."""
-    pids = []
-    for proc in Path("/proc").iterdir():
-        try:
-            if proc.name.isdigit() and (proc / "cmdline").read_bytes().startswith(b"ray::_ray_call"):
-                pids.append(int(proc.name))
-        except OSError:
-            continue
-    return pids
-
-
 @pytest.mark.slow
 def test_a_two_node_cluster_records_the_same_bytes_with_a_worker_killed_mid_episode(small_dataset, tmp_path):
     from ray.cluster_utils import Cluster
@@ -56,7 +45,7 @@ def test_a_two_node_cluster_records_the_same_bytes_with_a_worker_killed_mid_epis
     def kill_one_worker() -> None:
         deadline = time.monotonic() + 120
         while not killed and time.monotonic() < deadline:
-            pids = _running_task_pids()
+            pids = running_task_pids()
             if pids and list((tmp_path / "ray").glob("episode_*.mcap")):  # mid-run: some done, some running
                 os.kill(pids[0], signal.SIGKILL)
                 killed.append(pids[0])
