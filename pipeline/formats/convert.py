@@ -81,10 +81,9 @@ def convert_in_shards(raw_dir: str | Path, out_dir: str | Path, config: ConvertC
     from pipeline.engines import run_tasks
 
     raw, out = Path(raw_dir), Path(out_dir)
-    total = _listed_count(raw, limit)
+    count = min(shards, _listed_count(raw, limit))  # no empty shard
     folder = shards_folder(out)
-    tasks = [(raw, folder / Shard(k, min(shards, total)).name, config, Shard(k, min(shards, total)), limit)
-             for k in range(min(shards, total))]
+    tasks = [(raw, folder / Shard(k, count).name, config, Shard(k, count), limit) for k in range(count)]
     for summary in run_tasks(convert_shard, tasks, engine=engine, workers=workers, address=address,
                              describe=lambda task: f"shard {task[3]} of {raw}"):
         on_shard and on_shard(summary)

@@ -185,3 +185,24 @@ def test_ray_converts_the_same_bytes_when_a_node_dies_mid_run(small_dataset, sma
     assert removed, "the node never ran a shard while another was done"
     same_folder(tmp_path / "out", small_lerobot)
 
+
+
+def test_a_corrupt_episode_in_one_shard_is_named_and_the_finished_shards_are_kept(small_dataset, tmp_path):
+    from pipeline.formats.convert import ConversionError
+
+    raw = tmp_path / "raw"
+    shutil.copytree(small_dataset, raw)
+    victim = raw / json.loads((raw / "manifest.json").read_text())["episodes"][4]["file"]
+    good = victim.read_bytes()
+    victim.write_bytes(good[: len(good) // 2])  # truncated: the last of three shards cannot be read
+    with pytest.raises(ConversionError, match=str(victim)):
+        convert_in_shards(raw, tmp_path / "out", SMALL_FILES, 3, workers=2)
+    assert not (tmp_path / "out").exists()
+    assert sorted(p.name for p in (tmp_path / "out.shards").glob("*/")) == ["shard-00000-of-00003",
+                                                                          "shard-00001-of-00003"]
+    victim.write_bytes(good)
+    seen = []
+    convert_in_shards(raw, tmp_path / "out", SMALL_FILES, 3, workers=2, on_shard=seen.append)
+    assert sorted(s.kept for s in seen) == [False, True, True]
+    convert_dataset(raw, tmp_path / "one", SMALL_FILES)  # its meta/pvae.json names this copy as the source
+    same_folder(tmp_path / "out", tmp_path / "one")
