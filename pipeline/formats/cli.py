@@ -38,6 +38,7 @@ def convert(
     """Convert MCAP episodes to a LeRobot v3.0 Parquet dataset."""
     from pipeline.engines import EngineError
     from pipeline.formats.convert import ConversionError, load_manifest
+    from pipeline.formats.lerobot import DatasetReadError
     from pipeline.formats.shards import Shard, ShardError, shards_folder
 
     raw = raw or paths.raw(dataset)
@@ -54,7 +55,7 @@ def convert(
         start = time.perf_counter()
         with output_lock(out):
             summary = _convert(raw, out, config, workers or os.cpu_count() or 1, limit, one, total, dataset)
-    except (ConfigError, ConversionError, ShardError, EngineError, OutputLocked) as err:
+    except (ConfigError, ConversionError, ShardError, DatasetReadError, EngineError, OutputLocked) as err:
         raise fail(str(err)) from None
     elapsed = time.perf_counter() - start
     done = "kept: finished earlier with the same settings" if summary.kept else \

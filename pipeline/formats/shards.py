@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import json
 import re
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -169,12 +169,7 @@ def _append_shard(output: DatasetOutput, shard: _ShardFolder, progress: Callable
     tasks = _tasks(shard.root)
     first_episode = shard.record["first_episode"]
     for path in data_files(shard.root):
-        try:
-            file = pq.ParquetFile(path)
-            groups = [file.read_row_group(i) for i in range(file.num_row_groups)]
-        except (OSError, pa.ArrowException) as err:
-            raise DatasetReadError(path, f"cannot be read ({err})") from None
-        for table in groups:  # the converter writes one row group per episode
+        for table in _row_groups(path):  # the converter writes one row group per episode
             local = np.unique(table["episode_index"].to_numpy())
             if len(local) != 1:
                 raise ShardError(f"{path}: a row group holds episodes {local.tolist()}; not written by `pvae convert`")
@@ -190,6 +185,16 @@ def _append_shard(output: DatasetOutput, shard: _ShardFolder, progress: Callable
                      **{key: vector_stats(values) for key, values in renumbered.items()}}
             output.add(first_episode + int(local[0]), description, arrays, stats)
             progress and progress(n)
+
+
+def _row_groups(path: Path) -> Iterator[pa.Table]:
+    """The row groups of a data file, one at a time (memory: one episode)."""
+    try:
+        file = pq.ParquetFile(path)
+        for i in range(file.num_row_groups):
+            yield file.read_row_group(i)
+    except (OSError, pa.ArrowException) as err:
+        raise DatasetReadError(path, f"cannot be read ({err})") from None
 
 
 def _episode_rows(root: Path) -> dict[int, dict[str, Any]]:
