@@ -118,7 +118,7 @@ train:
   threads: 0
   device: auto
 
-methods:
+methods:                   # each may set its own iterations, lr and alpha (overriding train.* and model.alpha)
   prae-regular: {model: prae, features: regular}
   pvae-regular: {model: pvae, features: regular}
   pvae-cs: {model: pvae, features: channel_separated, iterations: 750}  # 750 steps of the 1,000-step cosine: by then exp1b's merged colours have come apart (docs/models.md)

@@ -281,6 +281,7 @@ class MethodConfig(_Strict):
     features: str = Field(description="feature file of the dataset: data/features/<dataset>/<features>.parquet")
     iterations: int | None = Field(None, ge=1, description="overrides train.iterations")
     lr: float | None = Field(None, gt=0, description="overrides train.lr")
+    alpha: float | None = Field(None, gt=0, description="overrides model.alpha (the language reconstruction weight)")
 
 
 class ExperimentConfig(_Strict):

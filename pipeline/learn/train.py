@@ -52,17 +52,21 @@ class TrainResult:
     weights: list[Path]
 
 
-def model_config(params: Params, vocabulary: int, vision: int) -> PVAEConfig:
-    """PVAE sizes from the params and the data's vocabulary and feature sizes."""
-    return PVAEConfig(vocabulary=vocabulary, vision=vision, **params.model.model_dump())  # the validated settings
+def model_config(params: Params, vocabulary: int, vision: int, alpha: float | None = None) -> PVAEConfig:
+    """PVAE sizes from the params and the data's vocabulary and feature sizes (``alpha``: a method's own)."""
+    settings = params.model.model_dump()  # the validated settings
+    if alpha is not None:
+        settings["alpha"] = alpha
+    return PVAEConfig(vocabulary=vocabulary, vision=vision, **settings)
 
 
 def group_runs(runs: list[Run], ensemble: bool) -> list[list[Run]]:
-    """Runs that can train as one batched model: same schedule and input width, LSTM language encoder."""
+    """Runs that can train as one batched model: same schedule, loss weights and input width, LSTM language encoder."""
     groups: dict[tuple, list[Run]] = {}
     for run in runs:
         width = len(run.normaliser.vision_mean)
-        key = ("bert", run.key) if run.uses_bert or not ensemble else ("lstm", run.iterations, run.lr, width)
+        key = ("bert", run.key) if run.uses_bert or not ensemble else \
+            ("lstm", run.iterations, run.lr, run.config.alpha, width)
         groups.setdefault(key, []).append(run)
     return list(groups.values())
 
@@ -81,7 +85,7 @@ class EnsembleTrainer:
     def __init__(self, runs: list[Run], episodes: EpisodeSet, params: Params, device: torch.device) -> None:
         self.runs, self.episodes, self.params, self.device = runs, episodes, params, device
         vision = episodes.vision[runs[0].config.features].shape[-1]
-        self.config = model_config(params, len(episodes.vocabulary), vision)
+        self.config = model_config(params, len(episodes.vocabulary), vision, runs[0].config.alpha)
         self.bert = params.bert if runs[0].uses_bert else None
         self.model = self._initial_model().to(device)
         self.fused = device.type == "cpu" and params.train.fused and use_fused(self.model)
@@ -314,5 +318,7 @@ def _group_id(runs: list[Run], params: Params) -> str:
     blob = json.dumps({"runs": [r.key for r in runs], "seeds": [r.seed for r in runs], "lr": runs[0].lr,
                        "iterations": runs[0].iterations, "train_episodes": [r.split.train.tolist() for r in runs],
                        "data": [r.normaliser.to_dict() for r in runs], "features": [r.config.features for r in runs],
-                       "train": train, "params": fingerprint(params.model, params.bert)}, sort_keys=True)
+                       "train": train, "params": fingerprint(params.model, params.bert),
+                       **({"alpha": runs[0].config.alpha} if runs[0].config.alpha is not None else {})},
+                      sort_keys=True)
     return hashlib.sha256(blob.encode()).hexdigest()[:12]
