@@ -46,15 +46,14 @@ def convert(
                                                             ("shards", shards)) if value is not None}
     try:
         config = load_params(params, overrides).convert
+        listed = load_manifest(raw)["episodes"][:limit]
         one = Shard.parse(shard) if shard else None
         if one:
-            one.episodes(_episodes(raw, limit))  # a shard past the last episode is refused before any work
+            one.episodes(len(listed))  # a shard past the last episode is refused before any work
         out = out or (paths.dataset(dataset) if one is None else shards_folder(paths.dataset(dataset)) / one.name)
-        manifest = load_manifest(raw)
-        total = sum(e["num_frames"] for e in manifest["episodes"][:limit])
         start = time.perf_counter()
         with output_lock(out):
-            summary = _convert(raw, out, config, workers or os.cpu_count() or 1, limit, one, total, dataset)
+            summary = _convert(raw, out, config, workers or os.cpu_count() or 1, limit, one, listed, dataset)
     except (ConfigError, ConversionError, ShardError, DatasetReadError, EngineError, OutputLocked) as err:
         raise fail(str(err)) from None
     elapsed = time.perf_counter() - start
@@ -65,12 +64,14 @@ def convert(
 
 
 def _convert(raw: Path, out: Path, config: ConvertConfig, workers: int, limit: int | None, shard: Shard | None,
-             total: int, dataset: str) -> WriteSummary:
-    """One pass (one shard, or the whole dataset), or in shards on the engine, each with its progress bar."""
+             listed: list[dict], dataset: str) -> WriteSummary:
+    """One pass (one shard, or the whole dataset), or in shards on the engine, each with its progress bar;
+    ``listed``: the manifest's entries of the episodes to convert."""
     from pipeline.config import EPISODES_PER_SHARD
     from pipeline.formats.convert import convert_dataset, convert_in_shards, convert_shard
 
-    count = config.shards or (0 if config.engine == "local" else -(-_episodes(raw, limit) // EPISODES_PER_SHARD))
+    total = sum(e["num_frames"] for e in listed)
+    count = config.shards or (0 if config.engine == "local" else -(-len(listed) // EPISODES_PER_SHARD))
     with progress() as bar:
         if shard is not None:  # a finished shard of the same settings is kept: an array job may run again
             task = bar.add_task(f"convert {dataset} shard {shard}", total=None)
@@ -89,12 +90,6 @@ def _convert(raw: Path, out: Path, config: ConvertConfig, workers: int, limit: i
         return convert_in_shards(raw, out, config, count, engine=config.engine, workers=workers,
                                  address=config.address, limit=limit,
                                  on_shard=lambda s: bar.update(converted, advance=s.frames), on_merge=on_merge)
-
-
-def _episodes(raw: Path, limit: int | None) -> int:
-    from pipeline.formats.convert import load_manifest
-
-    return len(load_manifest(raw)["episodes"][:limit])
 
 
 def merge_shards_command(

@@ -81,7 +81,7 @@ def convert_in_shards(raw_dir: str | Path, out_dir: str | Path, config: ConvertC
     from pipeline.engines import run_tasks
 
     raw, out = Path(raw_dir), Path(out_dir)
-    count = min(shards, _listed_count(raw, limit))  # no empty shard
+    count = min(shards, len(load_manifest(raw)["episodes"][:limit]))  # no empty shard
     folder = shards_folder(out)
     tasks = [(raw, folder / Shard(k, count).name, config, Shard(k, count), limit) for k in range(count)]
     for summary in run_tasks(convert_shard, tasks, engine=engine, workers=workers, address=address,
@@ -108,18 +108,14 @@ def _finished_shard(raw: Path, out: Path, config: ConvertConfig, shard: Shard, l
         found = read_shard(out)
     except ShardError:
         return None
-    part = shard.episodes(_listed_count(raw, limit))
+    manifest = load_manifest(raw)
+    part = shard.episodes(len(manifest["episodes"][:limit]))
     expected = shard_record(shard, part.start, len(part), config)
-    if found.record != expected or found.pvae.get("source_config_hash") != load_manifest(raw)["config_hash"] \
+    if found.record != expected or found.pvae.get("source_config_hash") != manifest["config_hash"] \
             or found.pvae.get("source") != str(raw):
         return None
     return WriteSummary(found.info["total_episodes"], found.info["total_frames"], found.pvae["data_files"], out, 0,
                         kept=True)
-
-
-def _listed_count(raw: Path, limit: int | None) -> int:
-    listed = load_manifest(raw)["episodes"]
-    return len(listed[:limit] if limit else listed)
 
 
 def load_manifest(raw: str | Path) -> dict[str, Any]:

@@ -82,15 +82,19 @@ def _train_runs(experiment: str, runs: list, episodes, config: Params) -> list[t
 
     rows = []
     for group in group_runs(runs, config.train.ensemble):
-        label = f"{experiment}: {group[0].method}" + (f" +{len(group) - 1} runs" if len(group) > 1 else "")
         with progress("steps", "loss") as bar:
-            task = bar.add_task(label, total=group[0].iterations, loss="-")
+            task = bar.add_task(_group_label(f"{experiment}:", group), total=group[0].iterations, loss="-")
             result = train_group(group, episodes, config, progress=lambda s, n, t, task=task: bar.update(
                 task, completed=s, loss=f"{t['total']:.3f} (lang {t['language']:.3f}, act {t['action']:.4f})"))
         rows.extend(result.final.items())
         console.print(f"{len(group)} run(s) in {result.seconds:.0f} s ({result.seconds_per_step:.3f} s/step)",
                       highlight=False)
     return rows
+
+
+def _group_label(prefix: str, group: list) -> str:
+    """A training group's progress-bar label: its first method and how many runs train with it."""
+    return f"{prefix} {group[0].method}" + (f" +{len(group) - 1} runs" if len(group) > 1 else "")
 
 
 def _write_curves(experiment: str, params: Params) -> None:
@@ -326,9 +330,7 @@ def _train_for_selection(experiment: str, name: str, runs: list, episodes, confi
 
     with progress("steps", "loss") as bar:
         def make(group):
-            task = bar.add_task(f"{experiment} {name}: {group[0].method}"
-                                + (f" +{len(group) - 1} runs" if len(group) > 1 else ""), total=group[0].iterations,
-                                loss="-")
+            task = bar.add_task(_group_label(f"{experiment} {name}:", group), total=group[0].iterations, loss="-")
             return lambda s, n, t: bar.update(task, completed=s, loss=f"{t['total']:.3f}")
         train_candidate(runs, episodes, config, models, progress=make)
 

@@ -23,7 +23,7 @@ from typing import Any
 
 import numpy as np
 
-from pipeline.config import Params, load_params
+from pipeline.config import ConfigError, Params, load_params
 from pipeline.learn.data import EpisodeSet
 from pipeline.learn.evaluate import evaluate_side, translate
 from pipeline.learn.runs import Run, plan_runs
@@ -41,8 +41,6 @@ class Candidate:
 
 def candidates(params_path: Path, params: Params, names: list[str] | None = None) -> list[tuple[Candidate, Params]]:
     """The candidates of ``select.candidates`` (or only ``names``), each with its params."""
-    from pipeline.config import ConfigError
-
     chosen = names or list(params.select.candidates)
     unknown = [n for n in chosen if n not in params.select.candidates]
     if unknown:
@@ -57,8 +55,6 @@ def candidates(params_path: Path, params: Params, names: list[str] | None = None
 
 def validation_runs(params: Params, experiment: str, episodes: EpisodeSet, folds: list[int] | None = None) -> list[Run]:
     """Every method x fold on its validation split, all for the largest step count."""
-    from pipeline.config import ConfigError
-
     longest = params.select.steps[-1]
     if params.train.schedule_steps < longest:  # 0: each run's own length, which the snapshots would not share
         raise ConfigError(f"select.steps: train.schedule_steps ({params.train.schedule_steps}) must cover the largest "
