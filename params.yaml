@@ -101,12 +101,12 @@ bert:
   fillers: true            # train with filler words around the descriptions ("now", "go ahead and"; none of Table 5's); docs/models.md
 
 train:
-  iterations: 500          # the paper: 20,000 (PVAE); here 500 steps of the 1,000-step schedule below, unless a method sets its own (docs/models.md)
+  iterations: 1000         # every method, one budget: on validation each scored best at the largest step count tried (pvae select; the paper: 20,000 / 40,000)
   batch_size: 100
   lr: 0.003                # peak lr after warm-up; at 1e-3 exp2's test action->language plateaued near 90 % (docs/notes/log.md, "Time to accuracy")
   lr_schedule: cosine      # constant, cosine (to zero at the schedule's end) or wsd (constant, then cosine over the last `decay`)
   decay: 0.2
-  schedule_steps: 1000     # the schedule's length; runs stop at their iterations: 500 at 59 % of the peak lr, pvae-cs's 750 at 18 %, pvae-bert-cs's 1,000 at 0 (docs/models.md)
+  schedule_steps: 1000     # the schedule's length (a run may stop before its end: the selection's snapshots at 250 / 500 / 750 steps do)
   warmup: 100
   seed: 0
   language_target: same    # same: reconstruct the alternative read (the paper); random: any alternative of the same meaning
@@ -119,10 +119,13 @@ train:
   device: auto
 
 methods:                   # each may set its own iterations, lr and alpha (overriding train.* and model.alpha)
-  prae-regular: {model: prae, features: regular}
+  prae-regular: {model: prae, features: regular, alpha: 1.0}  # the paper's alpha: chosen on validation (pvae select exp1b)
   pvae-regular: {model: pvae, features: regular}
-  pvae-cs: {model: pvae, features: channel_separated, iterations: 750}  # 750 steps of the 1,000-step cosine: by then exp1b's merged colours have come apart (docs/models.md)
-  pvae-bert-cs: {model: pvae-bert, features: channel_separated, iterations: 1000}
+  pvae-cs: {model: pvae, features: channel_separated}
+  pvae-bert-cs: {model: pvae-bert, features: channel_separated}
+  prae-original: {model: prae, features: original, alpha: 1.0}  # on the authors' corpus: their 30 visual features
+  pvae-original: {model: pvae, features: original}
+  pvae-bert-original: {model: pvae-bert, features: original}
 
 experiments:
   exp1a:                   # 3 colours (primary group)
@@ -155,6 +158,21 @@ execute:                   # language->action, executed in the simulator (pvae e
 select:                    # choices made on validation patterns carved from each fold's training patterns (pvae select, docs/experiments.md)
   validation_parts: 4      # validation: about 1/4 of a fold's training patterns, stratified as the folds are
   steps: [250, 500, 750, 1000]   # step counts read on validation, the same for every method (one budget, one rule)
-  candidates:              # named settings tried, each a mapping of dotted params keys to values
-    ours: {}
+  candidates:              # named settings tried, each a mapping of dotted params keys to values; a method a candidate
+    ours: {}               # leaves unchanged (a BERT setting for PRAE) is not trained again
     paper-alpha: {model.alpha: 1.0}
+    forward-input: {model.reverse_input: false}
+    last-output: {model.encoder_state: last_output}
+    lr-1e-3: {train.lr: 0.001}
+    bert-finetuned: {bert.freeze_layers: 0}
+    no-fillers: {bert.fillers: false}
+
+corpus:                    # the study on the authors' released corpus: dvc repro corpus/dvc.yaml (docs/experiments.md)
+  root: PVAE-BERT          # a clone of github.com/oo222bs/PVAE-BERT, relative to corpus/ (never committed)
+  datasets:                # imported into corpus/data/ by pvae import-corpus
+    original-colours: {folder: target, named_by: colour}
+    original-shapes: {folder: target_obj, named_by: shape}
+  experiments:             # as exp1b, exp1c and exp2, on the real NICO's joints and the authors' CAE features
+    original-exp1b: {dataset: original-colours, methods: [prae-original, pvae-original], split: folds, folds: 4}
+    original-exp1c: {dataset: original-shapes, methods: [prae-original, pvae-original], split: folds, folds: 4}
+    original-exp2: {dataset: original-colours, methods: [pvae-original, pvae-bert-original], split: paper}

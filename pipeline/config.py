@@ -248,7 +248,7 @@ class BertConfig(_Strict):
 class TrainConfig(_Strict):
     """The training loop shared by every method (a method may override iterations and lr)."""
 
-    iterations: int = Field(500, ge=1, description="Adam steps per model")
+    iterations: int = Field(1000, ge=1, description="Adam steps per model")
     batch_size: int = Field(100, ge=2, description="episodes per step (the binding loss needs pairs)")
     lr: float = Field(3e-3, gt=0, description="Adam learning rate")
     lr_schedule: Literal["constant", "cosine", "wsd"] = Field(
@@ -310,7 +310,9 @@ class SelectConfig(_Strict):
     steps: list[int] = Field([250, 500, 750, 1000], min_length=1,
                              description="step counts read on validation: one budget and one rule for every method")
     candidates: dict[str, dict[str, Any]] = Field(
-        {"ours": {}, "paper-alpha": {"model.alpha": 1.0}}, min_length=1,
+        {"ours": {}, "paper-alpha": {"model.alpha": 1.0}, "forward-input": {"model.reverse_input": False},
+         "last-output": {"model.encoder_state": "last_output"}, "lr-1e-3": {"train.lr": 0.001},
+         "bert-finetuned": {"bert.freeze_layers": 0}, "no-fillers": {"bert.fillers": False}}, min_length=1,
         description="named settings tried, each a mapping of dotted params keys to values")
 
     @field_validator("steps")
@@ -319,6 +321,21 @@ class SelectConfig(_Strict):
         if any(s < 1 for s in steps) or steps != sorted(set(steps)):
             raise ValueError("must be increasing step counts >= 1")
         return steps
+
+
+class CorpusDatasetConfig(_Strict):
+    """One dataset of the authors' released corpus: its folder in the clone and its vocabulary."""
+
+    folder: str = Field(description="folder inside corpus.root ({behavior,vision,language}_{train,test}/)")
+    named_by: Literal["colour", "shape"] = Field(description="which vocabulary its language files use")
+
+
+class CorpusConfig(_Strict):
+    """The study on the authors' released corpus (``corpus/dvc.yaml``; never part of ``dvc repro``)."""
+
+    root: str = Field("PVAE-BERT", description="a clone of the authors' public repository, relative to corpus/")
+    datasets: dict[str, CorpusDatasetConfig] = Field(default_factory=dict, description="imported as corpus/data/")
+    experiments: dict[str, ExperimentConfig] = Field(default_factory=dict, description="run by corpus/dvc.yaml")
 
 
 class Params(_Strict):
@@ -335,22 +352,29 @@ class Params(_Strict):
     experiments: dict[str, ExperimentConfig] = Field(default_factory=dict)
     execute: ExecuteConfig = ExecuteConfig()
     select: SelectConfig = SelectConfig()
+    corpus: CorpusConfig = CorpusConfig()
 
     @model_validator(mode="after")
     def _experiment_methods(self) -> Params:
-        for name, experiment in self.experiments.items():
-            for method in experiment.methods:
-                if method not in self.methods:
-                    known = ", ".join(self.methods) or "none"
-                    raise ValueError(f"experiments.{name}.methods: unknown method {method!r} (defined: {known})")
+        for section, experiments in (("experiments", self.experiments), ("corpus.experiments", self.corpus.experiments)):
+            for name, experiment in experiments.items():
+                for method in experiment.methods:
+                    if method not in self.methods:
+                        known = ", ".join(self.methods) or "none"
+                        raise ValueError(f"{section}.{name}.methods: unknown method {method!r} (defined: {known})")
+        clash = sorted(set(self.experiments) & set(self.corpus.experiments))
+        if clash:
+            raise ValueError(f"corpus.experiments.{clash[0]}: also a name in experiments (one name, one experiment)")
         return self
 
     def experiment(self, name: str) -> ExperimentConfig:
-        """The experiment called ``name``, with a clear error listing the defined ones."""
-        if name not in self.experiments:
-            known = ", ".join(self.experiments) or "none"
+        """The experiment called ``name`` (of ``experiments`` or ``corpus.experiments``), with a clear error
+        listing the defined ones."""
+        found = self.experiments.get(name) or self.corpus.experiments.get(name)
+        if found is None:
+            known = ", ".join([*self.experiments, *self.corpus.experiments]) or "none"
             raise ConfigError(f"experiments.{name}: no such experiment in the params (defined: {known})")
-        return self.experiments[name]
+        return found
 
     def dataset(self, name: str) -> DatasetConfig:
         """The dataset called ``name``, with a clear error listing the defined ones."""

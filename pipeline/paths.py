@@ -11,6 +11,7 @@ from __future__ import annotations
 from pathlib import Path
 
 DATA, MODELS, REPORTS = Path("data"), Path("models"), Path("reports")
+CORPUS_STUDY = Path("corpus")  # the study on the authors' corpus runs in here (corpus/dvc.yaml), with the same layout
 
 # under data/
 RAW = "raw/{dataset}"  # the MCAP episodes and manifest.json of `pvae simulate`

@@ -6,10 +6,11 @@ datasets:
   shapes: {repetitions: 1}
 cae: {iterations: 100}
 train: {iterations: 100, schedule_steps: 200, warmup: 20, checkpoint_every: 1000}
-methods:
-  pvae-cs: {iterations: 150}
-  pvae-bert-cs: {iterations: 200}
 experiments:
   exp1a: {folds: 2}
   exp1b: {folds: 2}
   exp1c: {folds: 2}
+corpus:
+  experiments:
+    original-exp1b: {folds: 2}
+    original-exp1c: {folds: 2}

@@ -5,11 +5,12 @@ datasets:
   shapes: {groups: [[house, cup, car]], repetitions: 1, speeds: [fast]}
 cae: {iterations: 4, batch_size: 8, frames_per_episode: 2, log_every: 2}
 train: {iterations: 4, schedule_steps: 8, warmup: 1, batch_size: 8, log_every: 2, checkpoint_every: 1000}
-methods:
-  pvae-cs: {iterations: 6}
-  pvae-bert-cs: {iterations: 4}
 experiments:
   exp1a: {folds: 2}
   exp1b: {folds: 2}
   exp1c: {folds: 2}
   exp2: {split: folds, folds: 2}
+corpus:
+  experiments:
+    original-exp1b: {folds: 2}
+    original-exp1c: {folds: 2}

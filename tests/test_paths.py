@@ -24,8 +24,8 @@ def _pattern(path: str) -> str:
     return re.sub(r"\$?\{[^}]+\}", "*", path)
 
 
-def _declared() -> list[str]:
-    stages = yaml.safe_load((REPO / "dvc.yaml").read_text())["stages"]
+def _declared(pipeline: str = "dvc.yaml") -> list[str]:
+    stages = yaml.safe_load((REPO / pipeline).read_text())["stages"]
     found = []
     for stage in stages.values():
         body = stage.get("do", stage)
@@ -47,6 +47,13 @@ def _known(path: str) -> bool:
 def test_every_output_dvc_declares_is_a_template_of_pipeline_paths():
     declared = _declared()
     assert len(declared) > 15
+    assert [path for path in declared if not _known(path)] == []
+
+
+def test_the_corpus_pipeline_writes_the_same_layout_in_its_own_folder():
+    """corpus/dvc.yaml runs in corpus/: its outputs are the templates below that folder."""
+    declared = _declared("corpus/dvc.yaml")
+    assert len(declared) > 5
     assert [path for path in declared if not _known(path)] == []
 
 

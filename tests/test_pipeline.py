@@ -18,7 +18,7 @@ import pytest
 import yaml
 
 REPO = Path(__file__).resolve().parents[1]
-SECTIONS = ("## Targets", "Table 3", "Which word is wrong", "Table 4", "Table 5", "executed in the simulator",
+SECTIONS = ("## Targets", "## Choices made on validation data", "Table 3", "## The authors' corpus", "Which word is wrong", "Table 4", "Table 5", "executed in the simulator",
             "Figure 4", "Figure 5", "Wall time of each stage", "Datasets", "object probe", "## Params")
 
 
@@ -58,9 +58,10 @@ def test_dvc_repro_on_the_tiny_profile_makes_every_output_and_the_report(tmp_pat
     report = (repo / "reports" / "report.md").read_text()
     for section in SECTIONS:
         assert section in report, section
-    # the tiny profile trains PVAE + channel-separated CAE 6 steps, the others 4; the report says so
+    # one budget: the tiny profile trains every method 4 steps; the report says so
     steps = report.split("Optimiser steps per model", 1)[1].split("\n", 1)[0]
-    assert "PVAE + channel-separated CAE 6" in steps and "PRAE + regular CAE 4" in steps, steps
+    assert "PVAE + channel-separated CAE 4" in steps and "PRAE + regular CAE 4" in steps, steps
+    assert "Not run in this checkout" in report.split("## The authors' corpus", 1)[1]  # no corpus given
     assert "(`train.matmul_precision: float32`)" in steps, steps  # the default
     for image in ("figure4.png", "figure5-pvae-cs.png", "figure5-pvae-bert-cs.png", "loss.png"):
         assert (repo / "reports" / "figures" / image).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n", image

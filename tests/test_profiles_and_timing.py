@@ -41,7 +41,7 @@ def test_profile_prints_the_dvc_experiment_and_writes_valid_params(tmp_path, mon
     assert written.exit_code == 0
     tiny = load_params("tiny.yaml")
     assert tiny.train.iterations == 4 and tiny.datasets["colours"].speeds == ["fast"]
-    assert tiny.experiments["exp2"].split == "folds" and tiny.methods["pvae-bert-cs"].iterations == 4
+    assert tiny.experiments["exp2"].split == "folds" and tiny.corpus.experiments["original-exp1b"].folds == 2
 
 
 def test_a_bad_profile_is_a_clear_error(tmp_path, monkeypatch):

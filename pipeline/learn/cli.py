@@ -296,25 +296,34 @@ def select(
 ) -> None:
     """Choose each method's setting and steps on validation patterns of the training folds -> reports/selection/."""
     from pipeline.files import atomic_text, output_lock
-    from pipeline.learn.select import candidates, choose, snapshot_models, validation_runs, validation_scores
+    from pipeline.learn.select import (candidates, choose, method_settings, same_as_earlier, snapshot_models,
+                                       validation_runs, validation_scores)
 
     try:
         config, episodes = _load(params, experiment)
         tried = candidates(params, config, candidate)
         table: dict = {}
+        reused: dict = {}
         with output_lock(paths.selection_models(experiment)):
-            for entry, settings in tried:
-                runs = validation_runs(settings, experiment, episodes, fold)
+            for index, (entry, settings) in enumerate(tried):
+                reused[entry.name] = same_as_earlier(tried, index, experiment)
+                runs = [r for r in validation_runs(settings, experiment, episodes, fold)
+                        if r.method not in reused[entry.name]]
                 models = snapshot_models(paths.selection_models(experiment), entry.name, settings.select.steps)
                 _train_for_selection(experiment, entry.name, runs, episodes, settings, models)
                 table[entry.name] = validation_scores(runs, episodes, models)
+                table[entry.name].update({m: table[e][m] for m, e in reused[entry.name].items()})
         chosen = choose(table, [entry.name for entry, _ in tried])
+        runs = validation_runs(config, experiment, episodes, fold)
         result = {"experiment": experiment, "steps": config.select.steps, "folds": sorted({r.fold for r in runs}),
                   "validation": {f"fold-{r.fold}": {"train_episodes": len(r.split.train),
                                                     "validation_episodes": len(r.split.test)} for r in runs},
                   "rule": "mean over folds of (action->language + language->language accuracy) / 2 on validation; "
                           "ties: fewer steps, then the earlier candidate",
-                  "candidates": {e.name: {"overrides": e.overrides, "methods": table[e.name]} for e, _ in tried},
+                  "candidates": {e.name: {"overrides": e.overrides, "methods": table[e.name],
+                                          "same_as": reused[e.name],
+                                          "settings": {m: method_settings(p, m) for m in table[e.name]}}
+                                 for e, p in tried},
                   "chosen": chosen}
         atomic_text(paths.selection(experiment), json.dumps(result, indent=1, sort_keys=True) + "\n")
     except _errors() as err:

@@ -16,6 +16,7 @@ test patterns; ``pvae evaluate`` reads those once, for the report.
 
 from __future__ import annotations
 
+import json
 from collections.abc import Callable
 from dataclasses import dataclass, replace
 from pathlib import Path
@@ -23,7 +24,7 @@ from typing import Any
 
 import numpy as np
 
-from pipeline.config import ConfigError, Params, load_params
+from pipeline.config import ConfigError, Params, fingerprint, load_params
 from pipeline.learn.data import EpisodeSet
 from pipeline.learn.evaluate import evaluate_side, translate
 from pipeline.learn.runs import Run, plan_runs
@@ -53,6 +54,43 @@ def candidates(params_path: Path, params: Params, names: list[str] | None = None
     return out
 
 
+def training_key(params: Params, experiment: str, method: str) -> str:
+    """What decides how ``method`` trains in ``experiment`` here: equal keys, equal runs. The step count
+    is left out: every validation run goes to the largest of ``select.steps``."""
+    method_config = params.methods[method]
+    model = params.model if method_config.alpha is None else params.model.model_copy(update={"alpha": method_config.alpha})
+    settings = [model, params.train.model_copy(update={"iterations": 1, "log_every": 1, "checkpoint_every": 1}),
+                method_config.model_copy(update={"iterations": None, "alpha": None}), params.experiment(experiment)]
+    if params.methods[method].model == "pvae-bert":
+        settings.append(params.bert)
+    return fingerprint(*settings)
+
+
+def method_settings(params: Params, method: str) -> dict[str, Any]:
+    """The settings a candidate can change, as ``method`` trains with them (for the record of a selection)."""
+    config = params.methods[method]
+    out = {"alpha": config.alpha if config.alpha is not None else params.model.alpha,
+           "lr": config.lr or params.train.lr, "reverse_input": params.model.reverse_input,
+           "encoder_state": params.model.encoder_state}
+    if config.model == "pvae-bert":
+        out |= {"bert.freeze_layers": params.bert.freeze_layers, "bert.fillers": params.bert.fillers}
+    return out
+
+
+def same_as_earlier(tried: list[tuple[Candidate, Params]], index: int, experiment: str) -> dict[str, str]:
+    """``{method: earlier candidate}`` for each method that candidate ``index`` trains exactly as an earlier
+    one does (a BERT setting leaves the other methods alone): those are scored once, not trained again."""
+    _, params = tried[index]
+    found = {}
+    for method in params.experiment(experiment).methods:
+        key = training_key(params, experiment, method)
+        for earlier, earlier_params in tried[:index]:
+            if training_key(earlier_params, experiment, method) == key:
+                found[method] = earlier.name
+                break
+    return found
+
+
 def validation_runs(params: Params, experiment: str, episodes: EpisodeSet, folds: list[int] | None = None) -> list[Run]:
     """Every method x fold on its validation split, all for the largest step count."""
     longest = params.select.steps[-1]
@@ -68,17 +106,28 @@ def snapshot_models(root: Path, candidate: str, steps: list[int]) -> dict[int, P
     return {s: root / candidate / f"steps-{s}" for s in steps}
 
 
+TRAINED = "trained.json"  # per candidate folder: {method: training_key} of the models stored there
+
+
 def train_candidate(runs: list[Run], episodes: EpisodeSet, params: Params, models: dict[int, Path],
                     progress: Callable | None = None) -> None:
-    """Train the validation runs, writing the models of every step count."""
+    """Train the validation runs, writing the models of every step count. Models already stored for the
+    same training key are kept; those of other settings (an edited candidate) are trained again."""
+    from pipeline.files import atomic_text
     from pipeline.learn.train import group_runs, train_group
 
     last = max(models)
+    stamp_path = models[last].parent / TRAINED
+    stamp = json.loads(stamp_path.read_text()) if stamp_path.exists() else {}
     for group in group_runs(runs, params.train.ensemble):
-        done = all(run.weights_path(models[s]).exists() for s in models for run in group)
+        keys = {run.method: training_key(params, run.experiment, run.method) for run in group}
+        done = all(stamp.get(m) == k for m, k in keys.items()) and \
+            all(run.weights_path(models[s]).exists() for s in models for run in group)
         if not done:
             train_group(group, episodes, params, models[last], progress=progress and progress(group),
                         snapshots={s: path for s, path in models.items() if s != last})
+            stamp.update(keys)
+            atomic_text(stamp_path, json.dumps(stamp, indent=1, sort_keys=True) + "\n")
 
 
 def validation_scores(runs: list[Run], episodes: EpisodeSet, models: dict[int, Path]) -> dict[str, dict]:

@@ -66,6 +66,8 @@ def render_markdown(study: Study, images: dict[str, str]) -> str:
         "differences are ours minus the paper's, in percentage points.",
         "## Targets",
         tables.targets_table(study, total),
+        "## Choices made on validation data",
+        _selection_section(study),
         f"## Table 3: action→language, Experiments 1a–1c ({_folds(study)}-fold cross-validation, mean ± std)",
         tables.table3(study),
         _steps_line(study, ("exp1a", "exp1b", "exp1c")),
@@ -86,6 +88,8 @@ def render_markdown(study: Study, images: dict[str, str]) -> str:
         "object moved at least 2 cm the named way and the other by under 5 mm. The recorded joint angles, "
         "executed the same way, give the ceiling of this protocol.",
         tables.execution_table(study),
+        "## The authors' corpus",
+        _corpus_section(study),
         "## Figure 4: language→action (PVAE-BERT and PVAE, Experiment 2, fold 0)",
         _image(images, "figure4"),
         "## Figure 5: latent space (joint PCA of the language and action latents of the test items)",
@@ -106,6 +110,37 @@ def render_markdown(study: Study, images: dict[str, str]) -> str:
         "```yaml\n" + study.params_text.rstrip() + "\n```",
     ]
     return "\n\n".join(s for s in sections if s) + "\n"
+
+
+def _selection_section(study: Study) -> str:
+    """What ``pvae select`` chose, and the ablation it measured on the way (validation patterns only)."""
+    if not study.selection:
+        return "No `pvae select` results in `reports/selection/`: the settings are params.yaml's as they stand."
+    legend = {}
+    for result in study.selection.values():
+        for name, candidate in result["candidates"].items():
+            legend.setdefault(name, ", ".join(f"`{k}: {v}`" for k, v in candidate["overrides"].items()) or "params.yaml")
+    return ("`pvae select <exp>` trains every method under every candidate setting on each fold's training patterns "
+            "minus validation patterns carved from them, and reads the validation patterns only; the test folds are "
+            "read once, by the tables below (docs/experiments.md, \"Choices made on validation data\"). Score: mean "
+            "over folds of (action→language + language→language accuracy) / 2; ties go to fewer steps, then to "
+            "the earlier candidate.\n\n" + tables.selection_table(study) +
+            "\n\nAblation on the same validation patterns: each candidate's score at the largest step count minus "
+            "ours, in points (=: the candidate leaves that method unchanged; –: not tried there). Candidates: " +
+            "; ".join(f"**{n}** {v}" for n, v in legend.items()) + ".\n\n" + tables.ablation_table(study))
+
+
+def _corpus_section(study: Study) -> str:
+    """Our models on the recordings the paper's numbers were measured on, or how to get them."""
+    if not study.corpus:
+        return ("Not run in this checkout: it needs a clone of the authors' public repository (their real NICO "
+                "recordings, not ours to redistribute), then `dvc repro corpus/dvc.yaml` and `pvae report` "
+                "(docs/experiments.md, \"The authors' corpus\").")
+    return ("The same models and training on the authors' released recordings: the real NICO's joints, the "
+            "visual features of their channel-separated CAE and their descriptions, imported by "
+            "`pvae import-corpus` and run by `dvc repro corpus/dvc.yaml` (docs/experiments.md). Test accuracy, mean "
+            "± std over folds; the paper's column is its number for the same model on the same data (PRAE: the "
+            "paper gives none on these features).\n\n" + tables.corpus_table(study))
 
 
 PRECISIONS = {"float32": "float32", "bfloat16": "bfloat16 inputs, float32 sums"}

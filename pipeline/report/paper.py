@@ -20,10 +20,14 @@ TABLE3: dict[str, dict[str, dict[str, tuple[float, float]]]] = {
 """Table 3: action→language translation accuracy at sentence level."""
 
 METHOD_TITLES = {"prae-regular": "PRAE + regular CAE", "pvae-regular": "PVAE + regular CAE",
-                 "pvae-cs": "PVAE + channel-separated CAE", "pvae-bert-cs": "PVAE-BERT + channel-separated CAE"}
+                 "pvae-cs": "PVAE + channel-separated CAE", "pvae-bert-cs": "PVAE-BERT + channel-separated CAE",
+                 "prae-original": "PRAE, the authors' features", "pvae-original": "PVAE, the authors' features",
+                 "pvae-bert-original": "PVAE-BERT, the authors' features"}
 
 EXPERIMENT_TITLES = {"exp1a": "Experiment 1a (3 colours)", "exp1b": "Experiment 1b (6 colours)",
-                     "exp1c": "Experiment 1c (6 shapes)", "exp2": "Experiment 2 (6 colours, paper split)"}
+                     "exp1c": "Experiment 1c (6 shapes)", "exp2": "Experiment 2 (6 colours, paper split)",
+                     "original-exp1b": "their 6 colours, 4 folds", "original-exp1c": "their 6 shapes, 4 folds",
+                     "original-exp2": "their 6 colours, paper split"}
 
 TABLE4: dict[str, dict[str, tuple[float, int, int]]] = {
     # method -> direction -> (test accuracy %, true, false)
@@ -37,3 +41,12 @@ TABLE5: dict[str, float] = {
     "full_command_please": 81.48, "changed_order_full_command_please": 81.48, "polite_request": 79.63,
 }
 """Table 5: PVAE-BERT language→language accuracy (%) per kind of description."""
+
+CORPUS: dict[str, tuple[str, dict[str, str]]] = {
+    # our experiment on the authors' corpus -> (the paper's experiment on that data, our method -> the paper's
+    # method with the same model and features: their corpus holds channel-separated CAE features)
+    "original-exp1b": ("exp1b", {"pvae-original": "pvae-cs"}),
+    "original-exp1c": ("exp1c", {"pvae-original": "pvae-cs"}),
+    "original-exp2": ("exp2", {"pvae-original": "pvae-cs", "pvae-bert-original": "pvae-bert-cs"}),
+}
+"""Where the paper reports a number for the same model on the same recordings."""

@@ -32,6 +32,8 @@ class Study:
     experiments: dict[str, dict] = field(default_factory=dict)  # experiment -> its params entry
     steps: dict[str, dict[str, int]] = field(default_factory=dict)  # experiment -> method -> steps trained
     matmul_precision: str = "float32"  # train.matmul_precision of the run
+    corpus: dict[str, dict] = field(default_factory=dict)  # corpus experiment -> corpus/reports/metrics/<exp>.json
+    selection: dict[str, dict] = field(default_factory=dict)  # experiment -> reports/selection/<exp>.json
 
 
 def load_study(params: dict, params_text: str, root: Path = Path(".")) -> Study:
@@ -50,7 +52,18 @@ def load_study(params: dict, params_text: str, root: Path = Path(".")) -> Study:
     steps = {name: training_steps(paths.train_curves(name, reports)) for name in experiments}
     precision = params.get("train", {}).get("matmul_precision", "float32")
     return Study(metrics, execution, probes, datasets, read_timings(paths.timings(reports)), params_text,
-                 code_version(root), experiments, steps, precision)
+                 code_version(root), experiments, steps, precision, corpus_metrics(params, root),
+                 {name: _json(paths.selection(name, reports), f"pvae select {name}") for name in experiments
+                  if paths.selection(name, reports).exists()})
+
+
+def corpus_metrics(params: dict, root: Path = Path(".")) -> dict[str, dict]:
+    """The metrics of the authors'-corpus experiments that ``dvc repro corpus/dvc.yaml`` has written (none
+    where the corpus was never given: that pipeline is not part of the main one)."""
+    reports = root / paths.CORPUS_STUDY / paths.REPORTS
+    names = params.get("corpus", {}).get("experiments", {})
+    return {name: _json(paths.metrics(name, reports), "dvc repro corpus/dvc.yaml") for name in names
+            if paths.metrics(name, reports).exists()}
 
 
 def training_steps(curve: Path) -> dict[str, int]:

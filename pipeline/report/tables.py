@@ -112,6 +112,74 @@ def table5(study: Study) -> str:
     return markdown_table(headers, rows)
 
 
+def corpus_table(study: Study) -> str:
+    """Our models on the authors' released corpus (test, mean ± std over folds) beside the paper's numbers
+    for the same model on the same recordings, where it gives one."""
+    rows = []
+    for experiment, metrics in study.corpus.items():
+        theirs_experiment, same = paper.CORPUS.get(experiment, ("", {}))
+        methods = metrics.get("methods", {})
+        for method in sorted(methods, key=lambda m: list(paper.METHOD_TITLES).index(m) if m in paper.METHOD_TITLES else 99):
+            test = methods[method]["summary"]["test"]
+            ours = {d: (100 * test[d]["accuracy_mean"], 100 * test[d]["accuracy_std"])
+                    for d in ("action_to_language", "language_to_language")}
+            theirs = _published(theirs_experiment, same.get(method))
+            rows.append([paper.EXPERIMENT_TITLES.get(experiment, experiment), paper.METHOD_TITLES.get(method, method),
+                         pct(*ours["action_to_language"]), pct(theirs.get("action_to_language")),
+                         diff(ours["action_to_language"][0], theirs.get("action_to_language")),
+                         pct(*ours["language_to_language"]), pct(theirs.get("language_to_language"))])
+    return markdown_table(["data", "method", "ours action→language", "paper", "ours − paper",
+                           "ours language→language", "paper"], rows)
+
+
+def _published(experiment: str, method: str | None) -> dict[str, float]:
+    """The paper's test accuracies of ``method`` in ``experiment`` (Table 3: action→language; Table 4: both)."""
+    if method is None:
+        return {}
+    if experiment in paper.TABLE3.get(method, {}):
+        return {"action_to_language": paper.TABLE3[method][experiment]["test"][0]}
+    if experiment == "exp2" and method in paper.TABLE4:
+        return {d: v[0] for d, v in paper.TABLE4[method].items()}
+    return {}
+
+
+def selection_table(study: Study) -> str:
+    """What ``pvae select`` chose per experiment and method, on validation patterns of the training folds."""
+    rows = []
+    for experiment, result in study.selection.items():
+        for method, pick in result["chosen"].items():
+            candidate = result["candidates"][pick["candidate"]]
+            settings = candidate.get("settings", {}).get(method) or candidate["overrides"]
+            setting = ", ".join(f"{k} {v}" for k, v in settings.items()) or "params.yaml as it was"
+            rows.append([experiment, paper.METHOD_TITLES.get(method, method), f"{pick['candidate']} ({setting})",
+                         f"{pick['steps']:,}", f"{100 * pick['score']:.1f} %"])
+    return markdown_table(["experiment", "method", "chosen", "steps", "validation score"], rows)
+
+
+def ablation_table(study: Study) -> str:
+    """Each candidate's validation score at the largest step count minus ours, per experiment and method: each
+    of our settings turned back, one at a time (a method a candidate leaves unchanged: "=")."""
+    rows, names = [], []
+    for result in study.selection.values():
+        names += [n for n in result["candidates"] if n != "ours" and n not in names]
+    for experiment, result in study.selection.items():
+        longest = str(result["steps"][-1])
+        ours = result["candidates"].get("ours", {}).get("methods", {})
+        for method, per_steps in ours.items():
+            base = per_steps[longest]["score"]
+            row = [experiment, paper.METHOD_TITLES.get(method, method), f"{100 * base:.1f} %"]
+            for name in names:
+                candidate = result["candidates"].get(name)
+                if candidate is None or method not in candidate["methods"]:
+                    row.append("–")
+                elif method in candidate.get("same_as", {}):
+                    row.append("=")
+                else:
+                    row.append(f"{100 * (candidate['methods'][method][longest]['score'] - base):+.1f}")
+            rows.append(row)
+    return markdown_table(["experiment", "method", "ours", *names], rows)
+
+
 def example(kind: str) -> str:
     from pipeline.learn.variants import phrase
 

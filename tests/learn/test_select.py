@@ -170,3 +170,35 @@ def test_selection_refuses_a_schedule_that_depends_on_where_a_run_stops(three):
     episodes = load_experiment_data(params, EXPERIMENT, three / "data")
     with pytest.raises(ConfigError, match=r"train.schedule_steps \(0\) must cover the largest step count \(8\)"):
         validation_runs(params, EXPERIMENT, episodes)
+
+
+def test_a_candidate_that_leaves_a_method_unchanged_does_not_train_it_and_an_edited_one_trains_again(three, tmp_path):
+    import shutil
+
+    root = tmp_path / "project"
+    shutil.copytree(three, root, ignore=shutil.ignore_patterns("models", "reports"))
+    raw = _raw(candidates={"ours": {}, "bert-only": {"bert.freeze_layers": 0}, "heavier-language": {"model.alpha": 3.0}})
+    (root / "params.yaml").write_text(yaml.safe_dump(raw, sort_keys=False))
+
+    def select() -> dict:
+        done = subprocess.run([sys.executable, "-m", "pipeline", "select", EXPERIMENT], cwd=root, capture_output=True,
+                              text=True, timeout=600)
+        assert done.returncode == 0, done.stderr
+        return json.loads(paths.selection(EXPERIMENT, root / "reports").read_text())
+
+    report = select()
+    stored = paths.selection_models(EXPERIMENT, root / "models")
+    bert_only = report["candidates"]["bert-only"]
+    assert bert_only["same_as"] == {"pvae": "ours", "prae": "ours"}  # neither uses BERT
+    assert bert_only["methods"] == report["candidates"]["ours"]["methods"]
+    assert not _files(stored / "bert-only")
+    assert report["candidates"]["heavier-language"]["same_as"] == {}
+    before = _files(stored)
+    raw["select"]["candidates"]["heavier-language"] = {"model.alpha": 2.0}
+    (root / "params.yaml").write_text(yaml.safe_dump(raw, sort_keys=False))
+    select()
+    after = _files(stored)
+    assert {k: v for k, v in after.items() if k.startswith("ours/")} == \
+        {k: v for k, v in before.items() if k.startswith("ours/")}  # kept
+    edited = [k for k in after if k.startswith("heavier-language/") and k.endswith(".safetensors")]
+    assert edited and all(after[k] != before[k] for k in edited)  # trained again at the new alpha
