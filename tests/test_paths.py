@@ -4,6 +4,7 @@
 from __future__ import annotations
 
 import re
+from fnmatch import fnmatch
 from pathlib import Path
 
 import yaml
@@ -39,7 +40,7 @@ def _known(path: str) -> bool:
     top, _, rest = _pattern(path).partition("/")
     for template in map(_pattern, TEMPLATES.get(top, [])):
         stem, suffix = template.rsplit(".", 1) if "." in template.rsplit("/", 1)[-1] else (template, "")
-        if rest == template or rest.startswith(template + "/") or (suffix and rest.startswith(stem + ".")):
+        if fnmatch(rest, template) or rest.startswith(template + "/") or (suffix and rest.startswith(stem + ".")):
             return True
     return False
 
