@@ -52,7 +52,7 @@ def test_dvc_repro_on_the_tiny_profile_makes_every_output_and_the_report(tmp_pat
     assert len(lock["stages"]) >= 25 and outputs
     missing = [path for path in outputs if not (repo / path).exists()]
     assert not missing, missing
-    status = _run(["dvc", "status"], repo)
+    status = _run(["dvc", "status", "dvc.yaml"], repo)
     assert "up to date" in status.stdout, status.stdout
 
     report = (repo / "reports" / "report.md").read_text()
@@ -81,7 +81,7 @@ def test_dvc_repro_on_the_tiny_profile_makes_every_output_and_the_report(tmp_pat
     params = yaml.safe_load((repo / "params.yaml").read_text())
     params["train"]["lr"] = 0.002
     (repo / "params.yaml").write_text(yaml.safe_dump(params, sort_keys=False))
-    stale = set(json.loads(_run(["dvc", "status", "--json"], repo).stdout))
+    stale = set(json.loads(_run(["dvc", "status", "--json", "dvc.yaml"], repo).stdout))
     assert {"train@exp1a", "train@exp2"} <= stale, stale
     assert all(name.split("@")[0] in {"train", "evaluate", "execute", "report"} for name in stale), stale
 
