@@ -176,3 +176,5 @@ corpus:                    # the study on the authors' released corpus: dvc repr
     original-exp1b: {dataset: original-colours, methods: [prae-original, pvae-original], split: folds, folds: 4}
     original-exp1c: {dataset: original-shapes, methods: [prae-original, pvae-original], split: folds, folds: 4}
     original-exp2: {dataset: original-colours, methods: [pvae-original, pvae-bert-original], split: paper}
+
+studies: [seed-1, seed-2, paper]  # the study again under these profiles, each into studies/<name>/: dvc repro studies/dvc.yaml (docs/experiments.md)

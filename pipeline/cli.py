@@ -14,7 +14,8 @@ from typing import Annotated
 
 import typer
 
-from pipeline.config import ConfigError
+from pipeline import paths
+from pipeline.config import ConfigError, use_study_profile
 from pipeline.formats import cli as formats_cli
 from pipeline.interrupts import INTERRUPTED
 from pipeline.learn import cli as learn_cli
@@ -31,8 +32,20 @@ def _options(
     ctx: typer.Context,
     timing: Annotated[str | None, typer.Option("--timing", metavar="NAME",
                                                help="write this step's wall time to reports/timings/NAME.json")] = None,
+    study: Annotated[str | None, typer.Option("--study", metavar="NAME",
+                                              help="run the variant NAME of the study: the params with "
+                                                   "profiles/NAME.yaml applied, models/ and reports/ under "
+                                                   "studies/NAME/ (data/ stays the project's)")] = None,
 ) -> None:
     """PVAE pipeline: simulate, convert, learn, report."""
+    if study is not None:
+        from pipeline.profiles import load_profile
+
+        try:
+            use_study_profile(load_profile(study))
+        except ConfigError as err:
+            raise fail(str(err)) from None
+        paths.set_outputs(paths.study_outputs(study))
     if timing:
         from pipeline.timing import StepTimer
 

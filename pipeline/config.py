@@ -353,6 +353,8 @@ class Params(_Strict):
     execute: ExecuteConfig = ExecuteConfig()
     select: SelectConfig = SelectConfig()
     corpus: CorpusConfig = CorpusConfig()
+    studies: list[str] = Field(default_factory=list, description="profiles run as variants of the study "
+                                                                 "(studies/dvc.yaml: studies/<name>/)")
 
     @model_validator(mode="after")
     def _experiment_methods(self) -> Params:
@@ -384,8 +386,29 @@ class Params(_Strict):
         return self.datasets[name]
 
 
+_STUDY: dict[str, Any] = {}  # the profile every load_params applies in this process (``pvae --study``)
+
+
+def use_study_profile(overrides: dict[str, Any]) -> None:
+    """Apply ``overrides`` (a profile's nested mapping) to every params file loaded from now on."""
+    global _STUDY
+    _STUDY = overrides
+
+
+def merged(params: dict[str, Any], overrides: dict[str, Any]) -> dict[str, Any]:
+    """``params`` with ``overrides`` merged in, mapping by mapping (lists and values replace)."""
+    out = dict(params)
+    for key, value in overrides.items():
+        if isinstance(value, dict) and isinstance(out.get(key), dict):
+            out[key] = merged(out[key], value)
+        else:
+            out[key] = value
+    return out
+
+
 def load_params(path: str | Path = "params.yaml", overrides: dict[str, Any] | None = None) -> Params:
-    """Load and validate ``path``; ``overrides`` maps dotted keys (``datasets.x.seed``) to values."""
+    """Load and validate ``path`` (with the study's profile, if one is in use); ``overrides`` maps dotted keys
+    (``datasets.x.seed``) to values."""
     path = Path(path)
     if path.is_dir():
         raise ConfigError(f"--params {path}: is a folder, not a params file")
@@ -402,6 +425,7 @@ def load_params(path: str | Path = "params.yaml", overrides: dict[str, Any] | No
         raw = {}
     if not isinstance(raw, dict):
         raise ConfigError(f"{path}: the top level must be a mapping of sections")
+    raw = merged(raw, _STUDY)
     for key, value in (overrides or {}).items():
         _set_dotted(raw, key, value)
     return parse_params(raw, source=str(path))

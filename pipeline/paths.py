@@ -13,6 +13,22 @@ from pathlib import Path
 DATA, MODELS, REPORTS = Path("data"), Path("models"), Path("reports")
 CORPUS_STUDY = Path("corpus")  # the study on the authors' corpus runs in here (corpus/dvc.yaml), with the same layout
 
+
+STUDIES = Path("studies")  # variants of the study (studies/dvc.yaml), each with models/ and reports/ of its own
+
+
+def study_outputs(name: str) -> Path:
+    """Where the variant ``name`` of the study writes its models/ and reports/."""
+    return STUDIES / name
+
+
+def set_outputs(root: Path) -> None:
+    """Write models/ and reports/ below ``root`` from now on (``pvae --outputs``: a variant of the study in a
+    folder of its own); data/ stays the project's."""
+    global MODELS, REPORTS
+    MODELS, REPORTS = root / "models", root / "reports"
+
+
 # under data/
 RAW = "raw/{dataset}"  # the MCAP episodes and manifest.json of `pvae simulate`
 DATASET = "lerobot/{dataset}"  # the LeRobot dataset of `pvae convert`
@@ -35,75 +51,75 @@ REPORT = "report.md"
 FIGURES = "figures"
 
 
-def raw(dataset: str, data: Path = DATA) -> Path:
-    return data / RAW.format(dataset=dataset)
+def raw(dataset: str, data: Path | None = None) -> Path:
+    return (data or DATA) / RAW.format(dataset=dataset)
 
 
-def dataset(name: str, data: Path = DATA) -> Path:
-    return data / DATASET.format(dataset=name)
+def dataset(name: str, data: Path | None = None) -> Path:
+    return (data or DATA) / DATASET.format(dataset=name)
 
 
-def features(dataset: str, kind: str, data: Path = DATA) -> Path:
-    return data / FEATURES.format(dataset=dataset, kind=kind)
+def features(dataset: str, kind: str, data: Path | None = None) -> Path:
+    return (data or DATA) / FEATURES.format(dataset=dataset, kind=kind)
 
 
-def publish(name: str, data: Path = DATA) -> Path:
-    return data / PUBLISH.format(name=name)
+def publish(name: str, data: Path | None = None) -> Path:
+    return (data or DATA) / PUBLISH.format(name=name)
 
 
-def cae_weights(dataset: str, kind: str, models: Path = MODELS) -> Path:
-    return models / CAE_WEIGHTS.format(dataset=dataset, kind=kind)
+def cae_weights(dataset: str, kind: str, models: Path | None = None) -> Path:
+    return (models or MODELS) / CAE_WEIGHTS.format(dataset=dataset, kind=kind)
 
 
-def experiment_models(experiment: str, models: Path = MODELS) -> Path:
-    return models / EXPERIMENT_MODELS.format(experiment=experiment)
+def experiment_models(experiment: str, models: Path | None = None) -> Path:
+    return (models or MODELS) / EXPERIMENT_MODELS.format(experiment=experiment)
 
 
-def run_weights(experiment: str, method: str, fold: int, models: Path = MODELS) -> Path:
-    return models / RUN_WEIGHTS.format(experiment=experiment, method=method, fold=fold)
+def run_weights(experiment: str, method: str, fold: int, models: Path | None = None) -> Path:
+    return (models or MODELS) / RUN_WEIGHTS.format(experiment=experiment, method=method, fold=fold)
 
 
-def cae_reports(dataset: str, kind: str, reports: Path = REPORTS) -> Path:
-    return reports / CAE_REPORTS.format(dataset=dataset, kind=kind)
+def cae_reports(dataset: str, kind: str, reports: Path | None = None) -> Path:
+    return (reports or REPORTS) / CAE_REPORTS.format(dataset=dataset, kind=kind)
 
 
-def train_curves(experiment: str, reports: Path = REPORTS) -> Path:
-    return reports / TRAIN_CURVES.format(experiment=experiment)
+def train_curves(experiment: str, reports: Path | None = None) -> Path:
+    return (reports or REPORTS) / TRAIN_CURVES.format(experiment=experiment)
 
 
-def metrics(experiment: str, reports: Path = REPORTS) -> Path:
-    return reports / METRICS.format(experiment=experiment)
+def metrics(experiment: str, reports: Path | None = None) -> Path:
+    return (reports or REPORTS) / METRICS.format(experiment=experiment)
 
 
-def latents(experiment: str, reports: Path = REPORTS) -> Path:
-    return reports / LATENTS.format(experiment=experiment)
+def latents(experiment: str, reports: Path | None = None) -> Path:
+    return (reports or REPORTS) / LATENTS.format(experiment=experiment)
 
 
-def execution(experiment: str, reports: Path = REPORTS) -> Path:
-    return reports / EXECUTION.format(experiment=experiment)
+def execution(experiment: str, reports: Path | None = None) -> Path:
+    return (reports or REPORTS) / EXECUTION.format(experiment=experiment)
 
 
-def results(experiment: str, reports: Path = REPORTS) -> Path:
-    return reports / RESULTS.format(experiment=experiment)
+def results(experiment: str, reports: Path | None = None) -> Path:
+    return (reports or REPORTS) / RESULTS.format(experiment=experiment)
 
 
-def execution_results(experiment: str, reports: Path = REPORTS) -> Path:
-    return reports / EXECUTION_RESULTS.format(experiment=experiment)
+def execution_results(experiment: str, reports: Path | None = None) -> Path:
+    return (reports or REPORTS) / EXECUTION_RESULTS.format(experiment=experiment)
 
 
-def timings(reports: Path = REPORTS) -> Path:
-    return reports / TIMINGS
+def timings(reports: Path | None = None) -> Path:
+    return (reports or REPORTS) / TIMINGS
 
 
-def timing(name: str, reports: Path = REPORTS) -> Path:
+def timing(name: str, reports: Path | None = None) -> Path:
     return timings(reports) / f"{name}.json"
 
 
-def selection_models(experiment: str, models: Path = MODELS) -> Path:
+def selection_models(experiment: str, models: Path | None = None) -> Path:
     """The models of ``pvae select`` for an experiment: <candidate>/steps-<n>/ below this folder."""
-    return models / "selection" / experiment
+    return (models or MODELS) / "selection" / experiment
 
 
-def selection(experiment: str, reports: Path = REPORTS) -> Path:
+def selection(experiment: str, reports: Path | None = None) -> Path:
     """What ``pvae select`` read on validation, and what it chose."""
-    return reports / "selection" / f"{experiment}.json"
+    return (reports or REPORTS) / "selection" / f"{experiment}.json"

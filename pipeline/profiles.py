@@ -14,7 +14,7 @@ from typing import Any
 
 import yaml
 
-from pipeline.config import ConfigError, parse_params
+from pipeline.config import ConfigError, merged, parse_params
 
 PROFILES = Path("profiles")
 
@@ -32,17 +32,6 @@ def load_profile(name: str, folder: Path = PROFILES) -> dict[str, Any]:
     if not isinstance(overrides, dict):
         raise ConfigError(f"{path}: the top level must be a mapping of params sections")
     return overrides
-
-
-def merged(params: dict[str, Any], overrides: dict[str, Any]) -> dict[str, Any]:
-    """``params`` with ``overrides`` merged in, mapping by mapping (lists and values replace)."""
-    out = dict(params)
-    for key, value in overrides.items():
-        if isinstance(value, dict) and isinstance(out.get(key), dict):
-            out[key] = merged(out[key], value)
-        else:
-            out[key] = value
-    return out
 
 
 def apply_profile(params_path: Path, name: str, folder: Path = PROFILES) -> dict[str, Any]:

@@ -23,7 +23,7 @@ from pipeline.files import atomic_text
 class StepTimer:
     """Started at construction; ``write`` stores the elapsed seconds as ``reports/timings/<name>.json``."""
 
-    def __init__(self, name: str, reports: Path = paths.REPORTS) -> None:
+    def __init__(self, name: str, reports: Path | None = None) -> None:
         self.name, self.path = name, paths.timing(name, reports)
         self.started = datetime.now(UTC)
         self._start = time.perf_counter()

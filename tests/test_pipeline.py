@@ -52,7 +52,7 @@ def test_dvc_repro_on_the_tiny_profile_makes_every_output_and_the_report(tmp_pat
     assert len(lock["stages"]) >= 25 and outputs
     missing = [path for path in outputs if not (repo / path).exists()]
     assert not missing, missing
-    status = _run(["dvc", "status"], repo)
+    status = _run(["dvc", "status", "dvc.yaml"], repo)
     assert "up to date" in status.stdout, status.stdout
 
     report = (repo / "reports" / "report.md").read_text()
@@ -77,11 +77,30 @@ def test_dvc_repro_on_the_tiny_profile_makes_every_output_and_the_report(tmp_pat
     results = json.loads((repo / "reports" / "results" / "exp1b.json").read_text())
     assert set(results["pvae-cs"]) == {"action_to_language_accuracy", "language_to_language_accuracy",
                                        "language_to_action_nrmse"}
+    # the variants of the study (seed replicates, the paper's configuration) on the main study's data
+    studies = _run(["dvc", "repro", "studies/dvc.yaml"], repo)
+    assert studies.returncode == 0, studies.stdout[-4000:] + studies.stderr[-4000:]
+    written = yaml.safe_load((repo / "params.yaml").read_text())
+    for study in written["studies"]:
+        for experiment in written["experiments"]:
+            assert (repo / "studies" / study / "reports" / "metrics" / f"{experiment}.json").exists(), (study, experiment)
+    weights = "exp1b/pvae-cs/fold-0.safetensors"
+    assert (repo / "studies" / "seed-1" / "models" / weights).read_bytes() != (repo / "models" / weights).read_bytes()
+    assert "up to date" in _run(["dvc", "status", "dvc.yaml"], repo).stdout  # the main study is untouched
+    assert _run(["dvc", "repro", "-f", "-s", "report"], repo).returncode == 0
+    report = (repo / "reports" / "report.md").read_text()
+    table3 = report.split("## Table 3", 1)[1].split("\n## ", 1)[0]
+    assert "paper configuration (runs)" in table3 and "seed-1" in table3, table3[:600]
+    row = next(r for r in table3.splitlines() if r.startswith("| PVAE + channel-separated CAE | Experiment 1b") and "| test |" in r)
+    assert row.count("(6)") == 1 and row.count("(2)") == 1, row  # ours: 2 folds x 3 seeds; the paper's: 2 folds
+    paired = report.split("### Paired comparison", 1)[1].split("\n## ", 1)[0]
+    assert "| 6 |" in paired and "Wilcoxon" in paired, paired
+
     # an edit of the learning rate reruns training and what follows, never the simulation or the CAEs
     params = yaml.safe_load((repo / "params.yaml").read_text())
     params["train"]["lr"] = 0.002
     (repo / "params.yaml").write_text(yaml.safe_dump(params, sort_keys=False))
-    stale = set(json.loads(_run(["dvc", "status", "--json"], repo).stdout))
+    stale = set(json.loads(_run(["dvc", "status", "--json", "dvc.yaml"], repo).stdout))
     assert {"train@exp1a", "train@exp2"} <= stale, stale
     assert all(name.split("@")[0] in {"train", "evaluate", "execute", "report"} for name in stale), stale
 

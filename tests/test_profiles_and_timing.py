@@ -49,7 +49,7 @@ def test_a_bad_profile_is_a_clear_error(tmp_path, monkeypatch):
     (tmp_path / "profiles" / "broken.yaml").write_text("train: {iterations: -1}\n")
     runner = CliRunner()
     missing = runner.invoke(app, ["profile", "nope"])
-    assert missing.exit_code == 2 and "profile 'nope': no profiles/nope.yaml (profiles: broken, paper, quick, tiny)" in missing.output
+    assert missing.exit_code == 2 and "profile 'nope': no profiles/nope.yaml (profiles: broken, paper, quick, seed-1, seed-2, tiny)" in missing.output
     broken = runner.invoke(app, ["profile", "broken"])
     assert broken.exit_code == 2 and "train.iterations" in broken.output and "Traceback" not in broken.output
 
@@ -94,3 +94,26 @@ def test_report_names_the_missing_output_and_the_stage_to_run(tmp_path, monkeypa
     assert result.exit_code == 2 and "Traceback" not in result.output
     assert "reports/metrics/exp1a.json: missing; run `pvae evaluate exp1a`" in result.output
     assert yaml.safe_load((tmp_path / "params.yaml").read_text())  # nothing was rewritten
+
+
+def test_a_study_runs_with_its_profile_and_writes_below_its_own_folder(tmp_path, monkeypatch):
+    """`pvae --study NAME`: every params file is read with profiles/NAME.yaml applied, models/ and reports/ move
+    to studies/NAME/, data/ stays; an unknown study is one line."""
+    from pipeline import config, paths
+
+    root = _project(tmp_path, monkeypatch)
+    monkeypatch.setattr(config, "_STUDY", {})
+    monkeypatch.setattr(paths, "MODELS", paths.MODELS)
+    monkeypatch.setattr(paths, "REPORTS", paths.REPORTS)
+    timed = CliRunner().invoke(app, ["--study", "seed-2", "--timing", "probe", "profile", "paper", "--flags"])
+    assert timed.exit_code == 0, timed.output
+    assert load_params(root / "params.yaml").train.seed == 2  # the study's profile, on every load
+    assert load_params(root / "params.yaml", {"train.seed": 7}).train.seed == 7  # a candidate's override on top
+    assert paths.metrics("exp1b") == Path("studies/seed-2/reports/metrics/exp1b.json")
+    assert paths.run_weights("exp1b", "pvae-cs", 0) == Path("studies/seed-2/models/exp1b/pvae-cs/fold-0.safetensors")
+    assert paths.features("colours", "regular") == Path("data/features/colours/regular.parquet")
+    assert (root / "studies" / "seed-2" / "reports" / "timings" / "probe.json").exists()
+
+    unknown = CliRunner().invoke(app, ["--study", "nope", "profile", "paper"])
+    assert unknown.exit_code == 2 and "profile 'nope': no profiles/nope.yaml" in unknown.output
+    assert "Traceback" not in unknown.output

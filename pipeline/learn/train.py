@@ -237,7 +237,7 @@ def warn_emulated_bfloat16(precision: str, fused: bool, device: torch.device) ->
                       stacklevel=2)
 
 
-def train_group(runs: list[Run], episodes: EpisodeSet, params: Params, models: Path = paths.MODELS,
+def train_group(runs: list[Run], episodes: EpisodeSet, params: Params, models: Path | None = None,
                 progress: Progress | None = None, stop_after: int | None = None,
                 snapshots: dict[int, Path] | None = None) -> TrainResult:
     """Train one group of runs to the end (or, for tests of resuming, until ``stop_after`` steps).
@@ -250,7 +250,7 @@ def train_group(runs: list[Run], episodes: EpisodeSet, params: Params, models: P
     warn_emulated_bfloat16(params.train.matmul_precision, params.train.fused, device)
     trainer = EnsembleTrainer(runs, episodes, params, device)
     iterations, train = runs[0].iterations, params.train
-    checkpoint = models / runs[0].experiment / f".checkpoint-{_group_id(runs, params)}.safetensors"
+    checkpoint = paths.experiment_models(runs[0].experiment, models) / f".checkpoint-{_group_id(runs, params)}.safetensors"
     curve: list[dict] = []
     start, elapsed = 0, 0.0
     if checkpoint.exists():

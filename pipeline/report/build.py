@@ -15,14 +15,14 @@ from pipeline.report.paper import METHOD_TITLES
 from pipeline.report.study import ReportError, Study
 
 
-def figure4_traces(experiment: str, episodes, models: Path = paths.MODELS) -> dict:
+def figure4_traces(experiment: str, episodes, models: Path | None = None) -> dict:
     """Recorded and generated joints for Figure 4, from fold 0 of the experiment's PVAE and PVAE-BERT."""
     from pipeline.learn.checkpoint import load_member, normaliser_of
     from pipeline.learn.evaluate import episode_descriptions, translate
 
     loaded = {}
     for key, method in (("bert", "pvae-bert-cs"), ("pvae", "pvae-cs")):
-        path = models / experiment / method / "fold-0.safetensors"
+        path = paths.run_weights(experiment, method, 0, models)
         if not path.exists():
             raise ReportError(f"{path}: missing; run `pvae train {experiment}` first")
         loaded[key] = load_member(path)
@@ -69,8 +69,15 @@ def render_markdown(study: Study, images: dict[str, str]) -> str:
         "## Choices made on validation data",
         _selection_section(study),
         f"## Table 3: action→language, Experiments 1a–1c ({_folds(study)}-fold cross-validation, mean ± std)",
+        _runs_line(study),
         tables.table3(study),
         _steps_line(study, ("exp1a", "exp1b", "exp1c")),
+        "### Paired comparison of the methods",
+        "PVAE + channel-separated CAE against each baseline on the same test folds and seeds (the same split and "
+        "the same training data for both in every pair): test action→language accuracy, ours minus theirs per "
+        "run, with the two-sided Wilcoxon signed-rank test over the pairs (with 4 pairs it cannot go below "
+        "p = 0.125).",
+        tables.paired_table(study),
         "## Which word is wrong (test action→language, all folds)",
         "Each wrong sentence is compared with the alternative it comes closest to; one with two wrong words "
         "counts under both.",
@@ -110,6 +117,18 @@ def render_markdown(study: Study, images: dict[str, str]) -> str:
         "```yaml\n" + study.params_text.rstrip() + "\n```",
     ]
     return "\n\n".join(s for s in sections if s) + "\n"
+
+
+def _runs_line(study: Study) -> str:
+    """Which runs the table's columns pool: the main study's folds and each seed replicate's."""
+    seeds = ", ".join(f"`{name}`" for name in study.seed_variants)
+    configs = [name for name in study.variants if name not in study.seed_variants]
+    pooled = (f"ours pools the main study's folds with those of the seed replicates {seeds} (`train.seed`; "
+              "`dvc repro studies/dvc.yaml`)" if seeds else
+              "ours is the main study's one seed (`dvc repro studies/dvc.yaml` adds the seed replicates)")
+    other = "; " + ", ".join(f"the `{c}` configuration is profiles/{c}.yaml trained at the same budget" for c in configs) \
+        if configs else ""
+    return f"Mean ± std over runs (folds × seeds; the number of runs in brackets): {pooled}{other}."
 
 
 def _selection_section(study: Study) -> str:
@@ -197,9 +216,10 @@ def render_html(markdown_text: str, base: Path) -> str:
             f"<style>{style}</style></head><body>\n{body}\n</body></html>\n")
 
 
-def write_report(study: Study, images: dict[str, str], reports: Path = paths.REPORTS) -> tuple[Path, Path]:
+def write_report(study: Study, images: dict[str, str], reports: Path | None = None) -> tuple[Path, Path]:
     """Write report.md and report.html (atomically)."""
     text = render_markdown(study, images)
+    reports = reports or paths.REPORTS
     md = reports / paths.REPORT
     html = md.with_suffix(".html")
     atomic_text(md, text)
@@ -207,11 +227,12 @@ def write_report(study: Study, images: dict[str, str], reports: Path = paths.REP
     return md, html
 
 
-def make_figures(params, reports: Path = paths.REPORTS) -> dict[str, str]:
+def make_figures(params, reports: Path | None = None) -> dict[str, str]:
     """Draw every figure the outputs allow; returns figure key -> path relative to reports/."""
     from pipeline.learn.runs import load_experiment_data
 
     images: dict[str, str] = {}
+    reports = reports or paths.REPORTS
     folder = reports / paths.FIGURES
     experiment = "exp2"
     if experiment in params.experiments and {"pvae-cs", "pvae-bert-cs"} <= set(params.experiments[experiment].methods):

@@ -34,11 +34,13 @@ class Study:
     matmul_precision: str = "float32"  # train.matmul_precision of the run
     corpus: dict[str, dict] = field(default_factory=dict)  # corpus experiment -> corpus/reports/metrics/<exp>.json
     selection: dict[str, dict] = field(default_factory=dict)  # experiment -> reports/selection/<exp>.json
+    variants: dict[str, dict[str, dict]] = field(default_factory=dict)  # study -> experiment -> its metrics
+    seed_variants: list[str] = field(default_factory=list)  # the studies that only set another train.seed
 
 
 def load_study(params: dict, params_text: str, root: Path = Path(".")) -> Study:
     """Read every output the report uses; a missing one is a :class:`ReportError` naming the stage to run."""
-    reports = root / paths.REPORTS
+    reports = root / "reports"
     experiments = params.get("experiments", {})
     metrics = {name: _json(paths.metrics(name, reports), f"pvae evaluate {name}") for name in experiments}
     execution = {name: _json(paths.execution(name, reports), f"pvae execute {name}") for name in experiments}
@@ -54,13 +56,32 @@ def load_study(params: dict, params_text: str, root: Path = Path(".")) -> Study:
     return Study(metrics, execution, probes, datasets, read_timings(paths.timings(reports)), params_text,
                  code_version(root), experiments, steps, precision, corpus_metrics(params, root),
                  {name: _json(paths.selection(name, reports), f"pvae select {name}") for name in experiments
-                  if paths.selection(name, reports).exists()})
+                  if paths.selection(name, reports).exists()},
+                 *variant_metrics(params, root))
+
+
+def variant_metrics(params: dict, root: Path = Path(".")) -> tuple[dict[str, dict[str, dict]], list[str]]:
+    """The metrics ``dvc repro studies/dvc.yaml`` has written, per study and experiment, and which studies are
+    seed replicates of ours (their profile sets ``train.seed`` and nothing else)."""
+    from pipeline.profiles import load_profile
+
+    found, seeds = {}, []
+    for name in params.get("studies", []):
+        reports = root / paths.study_outputs(name) / "reports"
+        metrics = {e: _json(paths.metrics(e, reports), "dvc repro studies/dvc.yaml") for e in params.get("experiments", {})
+                   if paths.metrics(e, reports).exists()}
+        if metrics:
+            found[name] = metrics
+            profile = load_profile(name, root / "profiles")
+            if set(profile) == {"train"} and set(profile["train"]) == {"seed"}:
+                seeds.append(name)
+    return found, seeds
 
 
 def corpus_metrics(params: dict, root: Path = Path(".")) -> dict[str, dict]:
     """The metrics of the authors'-corpus experiments that ``dvc repro corpus/dvc.yaml`` has written (none
     where the corpus was never given: that pipeline is not part of the main one)."""
-    reports = root / paths.CORPUS_STUDY / paths.REPORTS
+    reports = root / paths.CORPUS_STUDY / "reports"
     names = params.get("corpus", {}).get("experiments", {})
     return {name: _json(paths.metrics(name, reports), "dvc repro corpus/dvc.yaml") for name in names
             if paths.metrics(name, reports).exists()}
@@ -79,9 +100,9 @@ def training_steps(curve: Path) -> dict[str, int]:
 
 def dataset_statistics(root: Path, name: str) -> dict:
     """Episodes, frames, re-draws and size of a simulated and converted dataset."""
-    dataset = paths.dataset(name, root / paths.DATA)
+    dataset = paths.dataset(name, root / "data")
     info = _json(dataset / "meta" / "info.json", f"pvae convert {name}")
-    manifest_path = paths.raw(name, root / paths.DATA) / "manifest.json"
+    manifest_path = paths.raw(name, root / "data") / "manifest.json"
     manifest = json.loads(manifest_path.read_text()) if manifest_path.exists() else {}
     vocabulary = _json(dataset / "meta" / "pvae.json", f"pvae convert {name}").get("vocabulary", [])
     size = sum(p.stat().st_size for p in dataset.rglob("*") if p.is_file())

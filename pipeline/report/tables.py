@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import numpy as np
+
 from pipeline.learn.evaluate import SLOTS
 from pipeline.learn.variants import KINDS, TITLES
 from pipeline.report import paper
@@ -35,17 +37,67 @@ def _a2l(study: Study, experiment: str, method: str, side: str) -> tuple[float, 
     return 100 * a2l["accuracy_mean"], 100 * a2l["accuracy_std"]
 
 
+def fold_accuracies(metrics: dict, method: str, side: str, direction: str = "action_to_language") -> dict[int, float]:
+    """Fold -> accuracy (%) of ``method`` in one experiment's metrics (none if it did not run there)."""
+    entry = metrics.get("methods", {}).get(method)
+    if entry is None:
+        return {}
+    return {int(name.split("-")[1]): 100 * fold[side][direction]["accuracy"] for name, fold in entry["folds"].items()}
+
+
+def our_runs(study: Study, experiment: str, method: str, side: str = "test") -> dict[tuple[str, int], float]:
+    """(study, fold) -> action→language accuracy over our runs: the main study's and every seed replicate's."""
+    sources = [("main", study.metrics.get(experiment, {}))]
+    sources += [(name, study.variants[name].get(experiment, {})) for name in study.seed_variants]
+    return {(name, fold): acc for name, metrics in sources for fold, acc in fold_accuracies(metrics, method, side).items()}
+
+
+def spread(values: list[float]) -> str:
+    """Mean ± std (population, as over folds elsewhere) and the number of runs."""
+    if not values:
+        return "–"
+    return f"{np.mean(values):.2f} ± {np.std(values):.2f} % ({len(values)})"
+
+
 def table3(study: Study) -> str:
-    """Action→language accuracy (train / test, mean ± std over folds) for Experiments 1a–1c."""
+    """Action→language accuracy (train / test) for Experiments 1a–1c: ours over folds x seeds, the paper's
+    configuration trained here (the studies that are not seed replicates), and the paper's published numbers."""
+    configs = [name for name in study.variants if name not in study.seed_variants]
     rows = []
     for method, published in paper.TABLE3.items():
         for experiment in EXPERIMENTS_1:
             for side in ("train", "test"):
-                ours = _a2l(study, experiment, method, side)
+                ours = list(our_runs(study, experiment, method, side).values())
                 mean, std = published[experiment][side]
-                rows.append([paper.METHOD_TITLES[method], paper.EXPERIMENT_TITLES[experiment], side,
-                             pct(*ours) if ours else "–", pct(mean, std), diff(ours[0] if ours else None, mean)])
-    return markdown_table(["method", "experiment", "split", "ours", "paper", "ours − paper (points)"], rows)
+                rows.append([paper.METHOD_TITLES[method], paper.EXPERIMENT_TITLES[experiment], side, spread(ours),
+                             *(spread(list(fold_accuracies(study.variants[c].get(experiment, {}), method, side).values()))
+                               for c in configs),
+                             pct(mean, std), diff(float(np.mean(ours)) if ours else None, mean)])
+    headers = ["method", "experiment", "split", "ours (runs)", *(f"{c} configuration (runs)" for c in configs),
+               "paper", "ours − paper (points)"]
+    return markdown_table(headers, rows)
+
+
+def paired_table(study: Study, reference: str = "pvae-cs") -> str:
+    """``reference`` against every other method of each experiment on the same test folds and seeds: the mean
+    difference, wins – ties – losses, and the two-sided Wilcoxon signed-rank test over the paired runs."""
+    from scipy.stats import wilcoxon
+
+    rows = []
+    for experiment in EXPERIMENTS_1:
+        mine = our_runs(study, experiment, reference)
+        for method in paper.TABLE3:
+            theirs = our_runs(study, experiment, method)
+            keys = sorted(set(mine) & set(theirs))
+            if method == reference or not keys:
+                continue
+            d = np.array([mine[k] - theirs[k] for k in keys])
+            p = 1.0 if not d.any() else float(wilcoxon(d, alternative="two-sided").pvalue)
+            rows.append([paper.EXPERIMENT_TITLES[experiment], f"{paper.METHOD_TITLES[reference]} vs "
+                         f"{paper.METHOD_TITLES[method]}", str(len(keys)), f"{d.mean():+.2f}",
+                         f"{(d > 0).sum()} – {(d == 0).sum()} – {(d < 0).sum()}", f"{p:.4f}"])
+    return markdown_table(["experiment", "comparison", "paired runs", "mean difference (points)",
+                           "wins – ties – losses", "Wilcoxon p (two-sided)"], rows)
 
 
 def wrong_words_table(study: Study) -> str:
