@@ -45,9 +45,10 @@ def test_the_corpus_pipeline_runs_apart_from_the_main_one(tmp_path):
     assert "| 100.00 % |" in exp2_pvae  # the paper's Table 4 number for PVAE on that data
 
 
-def test_the_main_pipeline_has_no_edge_to_the_corpus_one():
-    """`dvc repro` of the main dvc.yaml must never need the corpus: no main stage reads a corpus output."""
+def test_the_main_pipeline_has_no_edge_to_the_corpus_or_the_studies():
+    """`dvc repro` of the main dvc.yaml must never need the corpus or run a study: no main stage reads their
+    outputs."""
     repo = Path(__file__).resolve().parents[1]
     dag = _run(["dvc", "dag", "--md", "report"], repo)  # the report and every stage upstream of it
     assert dag.returncode == 0, dag.stderr
-    assert "train@exp1b" in dag.stdout and "corpus/dvc.yaml" not in dag.stdout
+    assert "train@exp1b" in dag.stdout and "corpus/dvc.yaml" not in dag.stdout and "studies/dvc.yaml" not in dag.stdout
