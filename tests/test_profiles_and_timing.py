@@ -75,7 +75,8 @@ def test_dvc_takes_every_override_of_a_profile_command_as_printed(tmp_path, name
     assert command[:3] == ["dvc", "exp", "run"], command
     dry = _run([*command, "--dry"], repo)
     assert "Could not override" not in dry.stderr + dry.stdout, dry.stderr
-    assert "Running stage 'simulate@colours'" in dry.stdout, dry.stdout[-2000:] + dry.stderr[-2000:]
+    assert "Running stage 'simulate@" in dry.stdout, dry.stdout[-2000:] + dry.stderr[-2000:]
+    assert "corpus/dvc.yaml" not in dry.stdout and "studies/dvc.yaml" not in dry.stdout  # the main pipeline only
 
 
 def test_timing_is_written_for_a_step_that_succeeds_only(tmp_path, monkeypatch):
