@@ -318,8 +318,9 @@ def select(
         result = {"experiment": experiment, "steps": config.select.steps, "folds": sorted({r.fold for r in runs}),
                   "validation": {f"fold-{r.fold}": {"train_episodes": len(r.split.train),
                                                     "validation_episodes": len(r.split.test)} for r in runs},
-                  "rule": "mean over folds of (action->language + language->language accuracy) / 2 on validation; "
-                          "ties: fewer steps, then the earlier candidate",
+                  "rule": "mean over folds of (action->language + language->language accuracy) / 2 on validation, "
+                          "language->language averaged over the description kinds the model reads; ties: fewer "
+                          "steps, then the earlier candidate",
                   "candidates": {e.name: {"overrides": e.overrides, "methods": table[e.name],
                                           "same_as": reused[e.name],
                                           "settings": {m: method_settings(p, m) for m in table[e.name]}}

@@ -99,6 +99,27 @@ def translate(model: PairedAutoencoders, episodes: EpisodeSet, normaliser: Norma
     return Translations(**{k: np.concatenate(v) for k, v in parts.items()})
 
 
+@torch.no_grad()
+def read_sentences(model: PairedAutoencoders, episodes: EpisodeSet, normaliser: Normaliser, kind: str,
+                   texts: list[str] | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """The sentences of :func:`translate` alone (action→language, language→language), without generating
+    motion: what choosing on validation reads, at a fraction of the cost (tested equal to ``translate``)."""
+    model.eval()
+    choice = description_choice(episodes)
+    from_action, from_language = [], []
+    mask_all = episodes.mask
+    for start in range(0, len(episodes), BATCH):
+        rows = np.arange(start, min(start + BATCH, len(episodes)))
+        mask = torch.from_numpy(mask_all[rows]).unsqueeze(0)
+        vision = torch.from_numpy(normaliser.vision(episodes.vision[kind][rows]) * mask_all[rows, :, None]).unsqueeze(0)
+        joints = torch.from_numpy(normaliser.joints(episodes.joints[rows]) * mask_all[rows, :, None]).unsqueeze(0)
+        language_mean, _ = model.language_encoder(language_input(model, episodes, rows, choice[rows], texts))
+        action_mean, _ = model.encode_action(vision, joints, mask)
+        from_action.append(model.language_decoder(action_mean).argmax(-1)[0].numpy())
+        from_language.append(model.language_decoder(language_mean).argmax(-1)[0].numpy())
+    return np.concatenate(from_action), np.concatenate(from_language)
+
+
 def sentence_correct(generated: np.ndarray, episodes: EpisodeSet) -> np.ndarray:
     """(N,) bool: the 4 generated tokens equal one of the episode's alternatives (words + EOS)."""
     return (generated[:, None, :] == episodes.tokens[:, :, 1:]).all(-1).any(-1)

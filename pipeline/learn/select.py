@@ -7,7 +7,9 @@ models of the smaller step counts written on the way (the schedule does not depe
 stops); each model is read on its validation patterns. Every method gets the same step counts and
 the same rule, so a baseline has the budget of the method it is compared with:
 
-    score = mean over folds of (action→language + language→language accuracy) / 2 on validation;
+    score = mean over folds of (action→language + language→language accuracy) / 2 on validation,
+            language→language averaged over every description kind the model reads (the test's
+            Table 5 kinds: all 7 for PVAE-BERT, the two made of its vocabulary for an LSTM encoder);
     the highest score wins, ties going to fewer steps, then to the earlier candidate.
 
 The runs' splits hold no test episode (tested), so whatever is chosen here was chosen without the
@@ -26,10 +28,10 @@ import numpy as np
 
 from pipeline.config import ConfigError, Params, fingerprint, load_params
 from pipeline.learn.data import EpisodeSet
-from pipeline.learn.evaluate import evaluate_side, translate
+from pipeline.learn.evaluate import description_kinds, episode_descriptions, read_sentences, sentence_correct
 from pipeline.learn.runs import Run, plan_runs
 
-SCORE = ("action_to_language", "language_to_language")  # the accuracies averaged into the score
+SCORE = ("action_to_language", "language_to_language_kinds")  # the accuracies averaged into the score
 
 
 @dataclass(frozen=True)
@@ -139,10 +141,17 @@ def validation_scores(runs: list[Run], episodes: EpisodeSet, models: dict[int, P
         for run in runs:
             model, _ = load_member(run.weights_path(root))
             validation = episodes.subset(run.split.test)
-            result = evaluate_side(translate(model, validation, run.normaliser, run.config.features), validation,
-                                   run.normaliser)
+            features = run.config.features
+            from_action, from_language = read_sentences(model, validation, run.normaliser, features)
+            kinds = {kind: read_sentences(model, validation, run.normaliser, features,
+                                          episode_descriptions(validation, kind))[1] for kind in description_kinds(model)}
             entry = scores.setdefault(run.method, {}).setdefault(str(steps), {"folds": []})
-            entry["folds"].append({"fold": run.fold, **{d: result[d]["accuracy"] for d in SCORE}})
+            entry["folds"].append({
+                "fold": run.fold, "action_to_language": float(sentence_correct(from_action, validation).mean()),
+                "language_to_language": float(sentence_correct(from_language, validation).mean()),
+                "language_to_language_kinds": float(np.mean([sentence_correct(s, validation).mean()
+                                                             for s in kinds.values()])),
+                "kinds": sorted(kinds)})
     for per_steps in scores.values():
         for entry in per_steps.values():
             entry["score"] = float(np.mean([np.mean([f[d] for d in SCORE]) for f in entry["folds"]]))

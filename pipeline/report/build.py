@@ -142,8 +142,9 @@ def _selection_section(study: Study) -> str:
     return ("`pvae select <exp>` trains every method under every candidate setting on each fold's training patterns "
             "minus validation patterns carved from them, and reads the validation patterns only; the test folds are "
             "read once, by the tables below (docs/experiments.md, \"Choices made on validation data\"). Score: mean "
-            "over folds of (action→language + language→language accuracy) / 2; ties go to fewer steps, then to "
-            "the earlier candidate.\n\n" + tables.selection_table(study) +
+            "over folds of (action→language + language→language accuracy) / 2, language→language averaged over "
+            "the description kinds the model reads (all 7 of Table 5 for PVAE-BERT, 2 for an LSTM encoder); ties "
+            "go to fewer steps, then to the earlier candidate.\n\n" + tables.selection_table(study) +
             "\n\nAblation on the same validation patterns: each candidate's score at the largest step count minus "
             "ours, in points (=: the candidate leaves that method unchanged; –: not tried there). Candidates: " +
             "; ".join(f"**{n}** {v}" for n, v in legend.items()) + ".\n\n" + tables.ablation_table(study))

@@ -37,19 +37,35 @@ def _a2l(study: Study, experiment: str, method: str, side: str) -> tuple[float, 
     return 100 * a2l["accuracy_mean"], 100 * a2l["accuracy_std"]
 
 
-def fold_accuracies(metrics: dict, method: str, side: str, direction: str = "action_to_language") -> dict[int, float]:
-    """Fold -> accuracy (%) of ``method`` in one experiment's metrics (none if it did not run there)."""
+def fold_accuracies(metrics: dict, method: str, side: str, direction: str = "action_to_language",
+                    kind: str | None = None) -> dict[int, float]:
+    """Fold -> accuracy (%) of ``method`` in one experiment's metrics (none if it did not run there); with
+    ``kind``, language→language of that description kind (test)."""
     entry = metrics.get("methods", {}).get(method)
     if entry is None:
         return {}
-    return {int(name.split("-")[1]): 100 * fold[side][direction]["accuracy"] for name, fold in entry["folds"].items()}
+    out = {}
+    for name, fold in entry["folds"].items():
+        cell = fold[side] if kind is None else fold[side].get("description_kinds", {}).get(kind)
+        if cell is not None:
+            out[int(name.split("-")[1])] = 100 * cell[direction]["accuracy"]
+    return out
 
 
-def our_runs(study: Study, experiment: str, method: str, side: str = "test") -> dict[tuple[str, int], float]:
-    """(study, fold) -> action→language accuracy over our runs: the main study's and every seed replicate's."""
+def our_runs(study: Study, experiment: str, method: str, side: str = "test", direction: str = "action_to_language",
+             kind: str | None = None) -> dict[tuple[str, int], float]:
+    """(study, fold) -> accuracy over our runs: the main study's and every seed replicate's."""
     sources = [("main", study.metrics.get(experiment, {}))]
     sources += [(name, study.variants[name].get(experiment, {})) for name in study.seed_variants]
-    return {(name, fold): acc for name, metrics in sources for fold, acc in fold_accuracies(metrics, method, side).items()}
+    return {(name, fold): acc for name, metrics in sources
+            for fold, acc in fold_accuracies(metrics, method, side, direction, kind).items()}
+
+
+def config_runs(study: Study, experiment: str, method: str, side: str = "test", direction: str = "action_to_language",
+                kind: str | None = None) -> dict[str, list[float]]:
+    """Per study that is not a seed replicate (the paper's configuration): its runs' accuracies."""
+    return {name: list(fold_accuracies(metrics.get(experiment, {}), method, side, direction, kind).values())
+            for name, metrics in study.variants.items() if name not in study.seed_variants}
 
 
 def spread(values: list[float]) -> str:
@@ -62,7 +78,7 @@ def spread(values: list[float]) -> str:
 def table3(study: Study) -> str:
     """Action→language accuracy (train / test) for Experiments 1a–1c: ours over folds x seeds, the paper's
     configuration trained here (the studies that are not seed replicates), and the paper's published numbers."""
-    configs = [name for name in study.variants if name not in study.seed_variants]
+    configs = _configs(study)
     rows = []
     for method, published in paper.TABLE3.items():
         for experiment in EXPERIMENTS_1:
@@ -70,8 +86,7 @@ def table3(study: Study) -> str:
                 ours = list(our_runs(study, experiment, method, side).values())
                 mean, std = published[experiment][side]
                 rows.append([paper.METHOD_TITLES[method], paper.EXPERIMENT_TITLES[experiment], side, spread(ours),
-                             *(spread(list(fold_accuracies(study.variants[c].get(experiment, {}), method, side).values()))
-                               for c in configs),
+                             *map(spread, config_runs(study, experiment, method, side).values()),
                              pct(mean, std), diff(float(np.mean(ours)) if ours else None, mean)])
     headers = ["method", "experiment", "split", "ours (runs)", *(f"{c} configuration (runs)" for c in configs),
                "paper", "ours − paper (points)"]
@@ -124,18 +139,27 @@ def table4(study: Study) -> str:
         for direction, title in (("action_to_language", "action→language"),
                                  ("language_to_language", "language→language")):
             theirs, t_true, t_false = published[direction]
-            if test:
-                ours = 100 * test[direction]["accuracy_mean"]
-                cell = f"{ours:.2f} % ({test[direction]['true']} – {test[direction]['false']})"
+            runs = list(our_runs(study, "exp2", method, "test", direction).values())
+            if test and not study.seed_variants:
+                cell = f"{100 * test[direction]['accuracy_mean']:.2f} % ({test[direction]['true']} – " \
+                       f"{test[direction]['false']})"
             else:
-                ours, cell = None, "–"
-            rows.append([paper.METHOD_TITLES[method], title, cell, f"{theirs:.2f} % ({t_true} – {t_false})",
-                         diff(ours, theirs)])
+                cell = spread(runs)
+            rows.append([paper.METHOD_TITLES[method], title, cell,
+                         *map(spread, config_runs(study, "exp2", method, "test", direction).values()),
+                         f"{theirs:.2f} % ({t_true} – {t_false})", diff(float(np.mean(runs)) if runs else None, theirs)])
         if test:
             l2a = test["language_to_action"]
             rows.append([paper.METHOD_TITLES[method], "language→action", f"nRMSE {l2a['nrmse_mean']:.4f}, "
-                         f"MSE {l2a['mse_mean']:.5f}", "“very close to zero” (MSE, not given)", "–"])
-    return markdown_table(["method", "direction", "ours, test (T – F)", "paper, test (T – F)", "ours − paper"], rows)
+                         f"MSE {l2a['mse_mean']:.5f}", *("–" for _ in _configs(study)),
+                         "“very close to zero” (MSE, not given)", "–"])
+    ours = "ours, test (runs)" if study.seed_variants else "ours, test (T – F)"
+    return markdown_table(["method", "direction", ours, *(f"{c} configuration (runs)" for c in _configs(study)),
+                           "paper, test (T – F)", "ours − paper"], rows)
+
+
+def _configs(study: Study) -> list[str]:
+    return [name for name in study.variants if name not in study.seed_variants]
 
 
 def table5(study: Study) -> str:
@@ -156,10 +180,15 @@ def table5(study: Study) -> str:
             else:
                 row += ["cannot read the words", "–", "–"]
             if method == "pvae-bert-cs":
-                ours = 100 * kinds[kind]["language_to_language"]["accuracy_mean"] if kind in kinds else None
-                row += [pct(paper.TABLE5[kind]), diff(ours, paper.TABLE5[kind])]
+                runs = list(our_runs(study, "exp2", method, "test", "language_to_language", kind).values())
+                if study.seed_variants:
+                    row[-3] = spread(runs)
+                ours = float(np.mean(runs)) if runs else None
+                row += [*map(spread, config_runs(study, "exp2", method, "test", "language_to_language", kind).values()),
+                        pct(paper.TABLE5[kind]), diff(ours, paper.TABLE5[kind])]
         rows.append(row)
-    headers = ["kind", "example", "PVAE-BERT language→language", "nRMSE", "executed", "paper", "ours − paper",
+    headers = ["kind", "example", "PVAE-BERT language→language", "nRMSE", "executed",
+               *(f"{c} configuration" for c in _configs(study)), "paper", "ours − paper",
                "PVAE language→language", "nRMSE", "executed"]
     return markdown_table(headers, rows)
 

@@ -26,3 +26,18 @@ def test_a_synonym_mix_is_judged_against_the_closest_alternative():
     episodes = SimpleNamespace(tokens=ALTERNATIVES)
     # "move-up scarlet" + a wrong speed word: closest alternatives agree on verb and object
     assert wrong_words(np.array([[2, 4, 3, 0]]), episodes) == {"verb": 0, "object": 0, "speed": 1, "eos": 0}
+
+
+def test_the_sentences_alone_are_those_of_every_direction(trained):
+    """read_sentences, what choosing on validation reads, is translate without the motion: the same sentences,
+    from the evaluation alternatives and from the phrases of a description kind."""
+    from pipeline.learn.checkpoint import load_member
+    from pipeline.learn.evaluate import episode_descriptions, read_sentences, translate
+
+    run = trained.run("pvae", 0)
+    model, _ = load_member(run.weights_path(trained.models))
+    episodes = trained.episodes.subset(run.split.test)
+    for texts in (None, episode_descriptions(episodes, "changed_word_order")):
+        full = translate(model, episodes, run.normaliser, run.config.features, texts)
+        from_action, from_language = read_sentences(model, episodes, run.normaliser, run.config.features, texts)
+        assert np.array_equal(from_action, full.from_action) and np.array_equal(from_language, full.from_language)
