@@ -27,7 +27,8 @@ def _copy_repository(target: Path) -> None:
     listed = subprocess.run(["git", "ls-files", "-co", "--exclude-standard"], cwd=REPO, check=True,
                             capture_output=True, text=True).stdout.splitlines()
     for name in listed:
-        if name.startswith("reports/") or name == "dvc.lock" or not (REPO / name).is_file():
+        outputs = name.startswith(("reports/", "corpus/reports/")) or "/reports/" in name and name.startswith("studies/")
+        if outputs or name.endswith("dvc.lock") or not (REPO / name).is_file():
             continue
         (target / name).parent.mkdir(parents=True, exist_ok=True)
         shutil.copy2(REPO / name, target / name)
