@@ -171,6 +171,8 @@ stages:
         - reports/timings/execute-${key}.json:
             cache: false
 
+  # The report also reads studies/*/reports and corpus/reports where they exist; they are not deps, so that
+  # dvc repro never runs those pipelines: after them, dvc repro -f -s report (docs/experiments.md).
   report:
     cmd: pvae report
     deps:
@@ -181,6 +183,7 @@ stages:
       - reports/timings
       - reports/train
       - reports/cae
+      - reports/selection  # pvae select's results (committed, no stage writes them)
       - models/exp2
       - data/lerobot
       - data/features
