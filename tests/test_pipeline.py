@@ -28,8 +28,8 @@ def _copy_repository(target: Path) -> None:
                             capture_output=True, text=True).stdout.splitlines()
     for name in listed:
         # outputs are left out; pvae select's results are committed inputs of the report stage, as in a clone
-        outputs = name.startswith(("reports/", "corpus/reports/")) and not name.startswith("reports/selection/") \
-            or "/reports/" in name and name.startswith("studies/")
+        outputs = (name.startswith(("reports/", "corpus/reports/")) and not name.startswith("reports/selection/")) \
+            or (name.startswith("studies/") and "/reports/" in name)
         if outputs or name.endswith("dvc.lock") or not (REPO / name).is_file():
             continue
         (target / name).parent.mkdir(parents=True, exist_ok=True)

@@ -296,8 +296,15 @@ def select(
 ) -> None:
     """Choose each method's setting and steps on validation patterns of the training folds -> reports/selection/."""
     from pipeline.files import atomic_text, output_lock
-    from pipeline.learn.select import (candidates, choose, method_settings, same_as_earlier, snapshot_models,
-                                       validation_runs, validation_scores)
+    from pipeline.learn.select import (
+        candidates,
+        choose,
+        method_settings,
+        same_as_earlier,
+        snapshot_models,
+        validation_runs,
+        validation_scores,
+    )
 
     try:
         config, episodes = _load(params, experiment)
