@@ -29,13 +29,14 @@ def run_pvae(*args: str, cwd: Path = REPO, timeout: float = 300, **kwargs) -> su
 
 def interrupt_when(args: list[str], ready: Callable[[], bool], delay: float, sig: int, cwd: Path = REPO,
                    timeout: float = 300) -> subprocess.CompletedProcess:
-    """Start ``pvae ARGS`` in its own process group; once ``ready()`` holds, wait ``delay`` s and send ``sig``
-    to the whole group (as a terminal's Ctrl-C reaches the command and its workers)."""
+    """Start ``pvae ARGS`` in its own process group; once the command runs and ``ready()`` holds, wait ``delay``
+    s and send ``sig`` to the whole group (as a terminal's Ctrl-C reaches the command and its workers)."""
     proc = subprocess.Popen(pvae_command(*args), cwd=cwd, env=ENV, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                             text=True, start_new_session=True)
     deadline = time.monotonic() + timeout
-    while not ready() and proc.poll() is None and time.monotonic() < deadline:
-        time.sleep(0.02)
+    for condition in (lambda: _command_started(proc.pid), ready):
+        while not condition() and proc.poll() is None and time.monotonic() < deadline:
+            time.sleep(0.01)
     time.sleep(delay)
     try:
         os.killpg(proc.pid, sig)
@@ -44,6 +45,20 @@ def interrupt_when(args: list[str], ready: Callable[[], bool], delay: float, sig
     out, err = proc.communicate(timeout=timeout)
     _reap_group(proc.pid)
     return subprocess.CompletedProcess(proc.args, proc.returncode, out, err)
+
+
+def _command_started(pid: int) -> bool:
+    """The interpreter has handed over to the command: its first library extension module is mapped.
+
+    A SIGINT in CPython's own start-up, while ``site`` runs and before any line of the command, ends
+    any Python program with a fatal error; no command can take it, so the signal waits for the
+    command's imports, the earliest moment the command owns (they run inside its Ctrl-C handling).
+    """
+    try:
+        maps = Path(f"/proc/{pid}/maps").read_text()
+    except OSError:  # it has already ended
+        return True
+    return any("site-packages/" in line and ".so" in line for line in maps.splitlines())
 
 
 def _reap_group(pgid: int) -> None:
