@@ -35,7 +35,7 @@ class StepTimer:
             return
         seconds = time.perf_counter() - self._start
         record = {"step": self.name, "seconds": round(seconds, 2), "started": self.started.isoformat(timespec="seconds"),
-                  "cpu": _cpu_name(), "cores": os.cpu_count()}
+                  "cpu": cpu_name(), "cores": os.cpu_count()}
         atomic_text(self.path, json.dumps(record, indent=1) + "\n")
 
 
@@ -45,7 +45,8 @@ def read_timings(folder: Path = paths.timings()) -> list[dict]:
     return sorted(records, key=lambda r: r["started"])
 
 
-def _cpu_name() -> str:
+def cpu_name() -> str:
+    """The CPU's model name: outputs from the CAEs on are byte-identical per CPU kind."""
     try:
         for line in Path("/proc/cpuinfo").read_text().splitlines():
             if line.startswith("model name"):

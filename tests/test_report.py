@@ -1,9 +1,9 @@
 """The report's statement of how many steps each method trained (from ``pvae train``'s loss curves) and in which
-precision."""
+precision, and whether each validation choice was made on the data it reports."""
 
 from __future__ import annotations
 
-from pipeline.report.build import _steps_line
+from pipeline.report.build import _measured_on, _steps_line
 from pipeline.report.study import Study, training_steps
 
 
@@ -29,3 +29,14 @@ def test_the_steps_line_names_every_method_and_unequal_counts_across_experiments
     assert _steps_line(Study({}, {}, {}, {}, [], "", "abc", {}, steps), ("exp1a",)).endswith(
         "products: float32 (`train.matmul_precision: float32`).")
     assert _steps_line(Study({}, {}, {}, {}, [], "", "abc"), ("exp1a",)) == ""
+
+
+def test_a_selection_made_on_other_data_than_the_present_is_flagged():
+    study = Study({}, {}, {}, {}, [], "", "abc", present_data={"exp1b": "aaaa", "exp2": "bbbb", "exp1c": "cccc"})
+    study.selection = {"exp1b": {"measured_on": {"data": "aaaa", "cpu": "CPU X"}},
+                       "exp2": {"measured_on": {"data": "ffff", "cpu": "CPU Y"}}, "exp1c": {}}
+    line = _measured_on(study)
+    assert "exp1b: the present data (digest `aaaa`), on CPU X" in line
+    assert "exp2: **other data than the present** (digest `ffff` on CPU Y; present `bbbb`): rerun `pvae select exp2`" \
+        in line
+    assert "exp1c: the data it was measured on is not recorded" in line

@@ -299,12 +299,14 @@ def select(
     from pipeline.learn.select import (
         candidates,
         choose,
+        data_digest,
         method_settings,
         same_as_earlier,
         snapshot_models,
         validation_runs,
         validation_scores,
     )
+    from pipeline.timing import cpu_name
 
     try:
         config, episodes = _load(params, experiment)
@@ -332,7 +334,7 @@ def select(
                                           "same_as": reused[e.name],
                                           "settings": {m: method_settings(p, m) for m in table[e.name]}}
                                  for e, p in tried},
-                  "chosen": chosen}
+                  "chosen": chosen, "measured_on": {"data": data_digest(episodes), "cpu": cpu_name()}}
         atomic_text(paths.selection(experiment), json.dumps(result, indent=1, sort_keys=True) + "\n")
     except _errors() as err:
         raise fail(str(err)) from None

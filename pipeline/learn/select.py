@@ -18,6 +18,7 @@ test patterns; ``pvae evaluate`` reads those once, for the report.
 
 from __future__ import annotations
 
+import hashlib
 import json
 from collections.abc import Callable
 from dataclasses import dataclass, replace
@@ -103,6 +104,19 @@ def validation_runs(params: Params, experiment: str, episodes: EpisodeSet, folds
     return [replace(run, iterations=longest) for run in runs]
 
 
+def data_digest(episodes: EpisodeSet) -> str:
+    """A short hash of all a selection run reads of the episodes (joints, visual features, lengths,
+    descriptions): equal digests, equal data. A selection records it, so that models trained on other
+    data are not reused and the report can tell whether a choice was made on the data it reports."""
+    digest = hashlib.sha256()
+    arrays = [episodes.joints, episodes.lengths, episodes.tokens, episodes.episode_index, episodes.pattern_index,
+              *(episodes.vision[kind] for kind in sorted(episodes.vision))]
+    for array in arrays:
+        digest.update(np.ascontiguousarray(array).tobytes())
+    digest.update(json.dumps([sorted(episodes.vision), episodes.texts]).encode())
+    return digest.hexdigest()[:16]
+
+
 def snapshot_models(root: Path, candidate: str, steps: list[int]) -> dict[int, Path]:
     """Where the models of one candidate after each step count go."""
     return {s: root / candidate / f"steps-{s}" for s in steps}
@@ -114,15 +128,17 @@ TRAINED = "trained.json"  # per candidate folder: {method: training_key} of the 
 def train_candidate(runs: list[Run], episodes: EpisodeSet, params: Params, models: dict[int, Path],
                     progress: Callable | None = None) -> None:
     """Train the validation runs, writing the models of every step count. Models already stored for the
-    same training key are kept; those of other settings (an edited candidate) are trained again."""
+    same training key and the same data are kept; those of other settings (an edited candidate) or of
+    other data (features rebuilt on another CPU kind) are trained again."""
     from pipeline.files import atomic_text
     from pipeline.learn.train import group_runs, train_group
 
     last = max(models)
     stamp_path = models[last].parent / TRAINED
     stamp = json.loads(stamp_path.read_text()) if stamp_path.exists() else {}
+    data = data_digest(episodes)
     for group in group_runs(runs, params.train.ensemble):
-        keys = {run.method: training_key(params, run.experiment, run.method) for run in group}
+        keys = {run.method: f"{training_key(params, run.experiment, run.method)}-{data}" for run in group}
         done = all(stamp.get(m) == k for m, k in keys.items()) and \
             all(run.weights_path(models[s]).exists() for s in models for run in group)
         if not done:

@@ -4,11 +4,13 @@ from __future__ import annotations
 
 import base64
 import re
+from collections.abc import Iterable
 from pathlib import Path
 
 import numpy as np
 
 from pipeline import paths
+from pipeline.config import Params
 from pipeline.files import atomic_text
 from pipeline.report import figures, tables
 from pipeline.report.paper import METHOD_TITLES
@@ -144,10 +146,36 @@ def _selection_section(study: Study) -> str:
             "read once, by the tables below (docs/experiments.md, \"Choices made on validation data\"). Score: mean "
             "over folds of (action→language + language→language accuracy) / 2, language→language averaged over "
             "the description kinds the model reads (all 7 of Table 5 for PVAE-BERT, 2 for an LSTM encoder); ties "
-            "go to fewer steps, then to the earlier candidate.\n\n" + tables.selection_table(study) +
+            "go to fewer steps, then to the earlier candidate. " + _measured_on(study) + "\n\n" +
+            tables.selection_table(study) +
             "\n\nAblation on the same validation patterns: each candidate's score at the largest step count minus "
             "ours, in points (=: the candidate leaves that method unchanged; –: not tried there). Candidates: " +
             "; ".join(f"**{n}** {v}" for n, v in legend.items()) + ".\n\n" + tables.ablation_table(study))
+
+
+def present_data(params: Params, experiments: Iterable[str]) -> dict[str, str]:
+    """The digest of each experiment's data as this checkout has it, to hold against what ``pvae select``
+    recorded it chose on."""
+    from pipeline.learn.runs import load_experiment_data
+    from pipeline.learn.select import data_digest
+
+    return {name: data_digest(load_experiment_data(params, name)) for name in experiments if name in params.experiments}
+
+
+def _measured_on(study: Study) -> str:
+    """Whether each selection was made on the data the tables below report, and on which CPU."""
+    lines = []
+    for experiment, result in study.selection.items():
+        recorded, present = result.get("measured_on", {}), study.present_data.get(experiment)
+        if not recorded:
+            lines.append(f"{experiment}: the data it was measured on is not recorded (a selection from before "
+                         f"`pvae select` recorded it); rerun `pvae select {experiment}` to check it on the present data")
+        elif recorded["data"] == present:
+            lines.append(f"{experiment}: the present data (digest `{present}`), on {recorded['cpu']}")
+        else:
+            lines.append(f"{experiment}: **other data than the present** (digest `{recorded['data']}` on "
+                         f"{recorded['cpu']}; present `{present}`): rerun `pvae select {experiment}`")
+    return "Measured on: " + "; ".join(lines) + "."
 
 
 def _corpus_section(study: Study) -> str:

@@ -36,6 +36,7 @@ class Study:
     selection: dict[str, dict] = field(default_factory=dict)  # experiment -> reports/selection/<exp>.json
     variants: dict[str, dict[str, dict]] = field(default_factory=dict)  # study -> experiment -> its metrics
     seed_variants: list[str] = field(default_factory=list)  # the studies that only set another train.seed
+    present_data: dict[str, str] = field(default_factory=dict)  # experiment -> digest of its data in this checkout
 
 
 def load_study(params: dict, params_text: str, root: Path = Path(".")) -> Study:

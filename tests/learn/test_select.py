@@ -16,7 +16,14 @@ import yaml
 from pipeline import paths
 from pipeline.config import DatasetConfig, SimulateConfig, parse_params
 from pipeline.learn.runs import load_experiment_data
-from pipeline.learn.select import choose, snapshot_models, train_candidate, validation_runs, validation_scores
+from pipeline.learn.select import (
+    choose,
+    data_digest,
+    snapshot_models,
+    train_candidate,
+    validation_runs,
+    validation_scores,
+)
 from pipeline.learn.splits import SplitError, combinations, make_splits, validation_split
 from tests.learn.common import FEATURES, raw_params, write_pose_features
 from tests.learn.test_splits import table_episodes
@@ -157,6 +164,8 @@ def test_pvae_select_writes_what_it_read_and_what_it_chose(three):
         best = max(e["score"] for c in report["candidates"].values() for e in c["methods"][method].values())
         assert pick["score"] == best
     assert all(v["validation_episodes"] > 0 for v in report["validation"].values())
+    episodes = load_experiment_data(parse_params(_raw()), EXPERIMENT, three / "data")
+    assert report["measured_on"]["data"] == data_digest(episodes) and report["measured_on"]["cpu"]
     again = subprocess.run([sys.executable, "-m", "pipeline", "select", EXPERIMENT, "--candidate", "nope"], cwd=three,
                            capture_output=True, text=True, timeout=120)
     assert again.returncode == 2 and "--candidate 'nope': not in select.candidates (ours, heavier-language)" in \
@@ -202,3 +211,23 @@ def test_a_candidate_that_leaves_a_method_unchanged_does_not_train_it_and_an_edi
         {k: v for k, v in before.items() if k.startswith("ours/")}  # kept
     edited = [k for k in after if k.startswith("heavier-language/") and k.endswith(".safetensors")]
     assert edited and all(after[k] != before[k] for k in edited)  # trained again at the new alpha
+
+
+def test_models_trained_on_other_data_are_trained_again(three, tmp_path):
+    """The same settings on rebuilt features (here: every feature nudged) are not the same runs: the stored
+    models are replaced, and the data digest tells the two data sets apart."""
+    params = parse_params(_raw(steps=[4]))
+    episodes = load_experiment_data(params, EXPERIMENT, three / "data")
+    runs = validation_runs(params, EXPERIMENT, episodes, folds=[0])
+    models = snapshot_models(tmp_path, "ours", params.select.steps)
+    train_candidate(runs, episodes, params, models)
+    first = _files(tmp_path)
+    train_candidate(runs, episodes, params, models)
+    assert _files(tmp_path) == first  # the same data: kept
+    rebuilt = load_experiment_data(params, EXPERIMENT, three / "data")
+    for values in rebuilt.vision.values():
+        values += np.float32(1e-3)
+    assert data_digest(rebuilt) != data_digest(episodes)
+    train_candidate(runs, rebuilt, params, models)
+    weights = [k for k in first if k.endswith(".safetensors")]
+    assert weights and all(_files(tmp_path)[k] != first[k] for k in weights)
