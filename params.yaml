@@ -125,7 +125,7 @@ methods:                   # each may set its own iterations, lr and alpha (over
   pvae-bert-cs: {model: pvae-bert, features: channel_separated, iterations: 750}  # best on validation at 750 (pvae select exp2)
   prae-original: {model: prae, features: original, alpha: 1.0}  # on the authors' corpus: their 30 visual features
   pvae-original: {model: pvae, features: original}
-  pvae-bert-original: {model: pvae-bert, features: original}
+  pvae-bert-original: {model: pvae-bert, features: original, iterations: 750}  # PVAE-BERT's steps (pvae select exp2)
 
 experiments:
   exp1a:                   # 3 colours (primary group)
