@@ -309,6 +309,9 @@ class SelectConfig(_Strict):
     validation_parts: int = Field(4, ge=2, description="validation: about 1/parts of a fold's training patterns")
     steps: list[int] = Field([250, 500, 750, 1000], min_length=1,
                              description="step counts read on validation: one budget and one rule for every method")
+    seeds: list[int] = Field([0], min_length=1,
+                             description="train.seed of the validation runs, each run trained once per seed; the "
+                                         "score is the mean over folds and seeds")
     candidates: dict[str, dict[str, Any]] = Field(
         {"ours": {}, "paper-alpha": {"model.alpha": 1.0}, "forward-input": {"model.reverse_input": False},
          "last-output": {"model.encoder_state": "last_output"}, "lr-1e-3": {"train.lr": 0.001},
@@ -321,6 +324,13 @@ class SelectConfig(_Strict):
         if any(s < 1 for s in steps) or steps != sorted(set(steps)):
             raise ValueError("must be increasing step counts >= 1")
         return steps
+
+    @field_validator("seeds")
+    @classmethod
+    def _distinct(cls, seeds: list[int]) -> list[int]:
+        if len(set(seeds)) != len(seeds):
+            raise ValueError("must be distinct seeds")
+        return seeds
 
 
 class CorpusDatasetConfig(_Strict):

@@ -292,6 +292,8 @@ def select(
     candidate: Annotated[list[str] | None, typer.Option("--candidate", help="only these of select.candidates "
                                                                           "(repeatable)")] = None,
     fold: Annotated[list[int] | None, typer.Option("--fold", help="only these folds (repeatable)")] = None,
+    seed: Annotated[list[int] | None, typer.Option("--seed", help="only these train seeds, in place of "
+                                                                "select.seeds (repeatable)")] = None,
     params: ParamsOption = Path("params.yaml"),
 ) -> None:
     """Choose each method's setting and steps on validation patterns of the training folds -> reports/selection/."""
@@ -302,32 +304,40 @@ def select(
         data_digest,
         method_settings,
         same_as_earlier,
+        pooled,
         snapshot_models,
         validation_runs,
         validation_scores,
+        with_seed,
     )
     from pipeline.timing import cpu_name
 
     try:
         config, episodes = _load(params, experiment)
         tried = candidates(params, config, candidate)
+        seeds = sorted(set(seed)) if seed else config.select.seeds
         table: dict = {}
         reused: dict = {}
         with output_lock(paths.selection_models(experiment)):
             for index, (entry, settings) in enumerate(tried):
                 reused[entry.name] = same_as_earlier(tried, index, experiment)
-                runs = [r for r in validation_runs(settings, experiment, episodes, fold)
-                        if r.method not in reused[entry.name]]
-                models = snapshot_models(paths.selection_models(experiment), entry.name, settings.select.steps)
-                _train_for_selection(experiment, entry.name, runs, episodes, settings, models)
-                table[entry.name] = validation_scores(runs, episodes, models)
+                per_seed = []
+                for s in seeds:
+                    seeded = with_seed(settings, s)
+                    runs = [r for r in validation_runs(seeded, experiment, episodes, fold)
+                            if r.method not in reused[entry.name]]
+                    models = snapshot_models(paths.selection_models(experiment), entry.name, seeded.select.steps, s)
+                    _train_for_selection(experiment, f"{entry.name} seed {s}", runs, episodes, seeded, models)
+                    per_seed.append(validation_scores(runs, episodes, models, s))
+                table[entry.name] = pooled(per_seed)
                 table[entry.name].update({m: table[e][m] for m, e in reused[entry.name].items()})
         chosen = choose(table, [entry.name for entry, _ in tried])
         runs = validation_runs(config, experiment, episodes, fold)
         result = {"experiment": experiment, "steps": config.select.steps, "folds": sorted({r.fold for r in runs}),
+                  "seeds": seeds,
                   "validation": {f"fold-{r.fold}": {"train_episodes": len(r.split.train),
                                                     "validation_episodes": len(r.split.test)} for r in runs},
-                  "rule": "mean over folds of (action->language + language->language accuracy) / 2 on validation, "
+                  "rule": "mean over folds and seeds of (action->language + language->language accuracy) / 2 on validation, "
                           "language->language averaged over the description kinds the model reads; ties: fewer "
                           "steps, then the earlier candidate",
                   "candidates": {e.name: {"overrides": e.overrides, "methods": table[e.name],

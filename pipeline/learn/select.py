@@ -7,10 +7,14 @@ models of the smaller step counts written on the way (the schedule does not depe
 stops); each model is read on its validation patterns. Every method gets the same step counts and
 the same rule, so a baseline has the budget of the method it is compared with:
 
-    score = mean over folds of (action→language + language→language accuracy) / 2 on validation,
+    score = mean over folds and seeds (``select.seeds``: each run trained once per ``train.seed``)
+            of (action→language + language→language accuracy) / 2 on validation,
             language→language averaged over every description kind the model reads (the test's
             Table 5 kinds: all 7 for PVAE-BERT, the two made of its vocabulary for an LSTM encoder);
     the highest score wins, ties going to fewer steps, then to the earlier candidate.
+
+Several seeds keep a setting whose training is unstable (one seed learns, another does not) from
+winning on its luckiest run.
 
 The runs' splits hold no test episode (tested), so whatever is chosen here was chosen without the
 test patterns; ``pvae evaluate`` reads those once, for the report.
@@ -117,9 +121,14 @@ def data_digest(episodes: EpisodeSet) -> str:
     return digest.hexdigest()[:16]
 
 
-def snapshot_models(root: Path, candidate: str, steps: list[int]) -> dict[int, Path]:
-    """Where the models of one candidate after each step count go."""
-    return {s: root / candidate / f"steps-{s}" for s in steps}
+def snapshot_models(root: Path, candidate: str, steps: list[int], seed: int) -> dict[int, Path]:
+    """Where the models of one candidate, trained with ``train.seed`` ``seed``, go after each step count."""
+    return {s: root / candidate / f"seed-{seed}" / f"steps-{s}" for s in steps}
+
+
+def with_seed(params: Params, seed: int) -> Params:
+    """``params`` with ``train.seed`` set: the seed of every run's initialisation and batch draws."""
+    return params.model_copy(update={"train": params.train.model_copy(update={"seed": seed})})
 
 
 TRAINED = "trained.json"  # per candidate folder: {method: training_key} of the models stored there
@@ -148,8 +157,9 @@ def train_candidate(runs: list[Run], episodes: EpisodeSet, params: Params, model
             atomic_text(stamp_path, json.dumps(stamp, indent=1, sort_keys=True) + "\n")
 
 
-def validation_scores(runs: list[Run], episodes: EpisodeSet, models: dict[int, Path]) -> dict[str, dict]:
-    """``{method: {steps: {"score", "folds": [...], directions...}}}`` read on the validation episodes."""
+def validation_scores(runs: list[Run], episodes: EpisodeSet, models: dict[int, Path], seed: int) -> dict[str, dict]:
+    """``{method: {steps: {"score", "folds": [...]}}}`` read on the validation episodes; each fold's entry
+    names the ``seed`` its run trained with."""
     from pipeline.learn.checkpoint import load_member
 
     scores: dict[str, dict] = {}
@@ -163,11 +173,25 @@ def validation_scores(runs: list[Run], episodes: EpisodeSet, models: dict[int, P
                                           episode_descriptions(validation, kind))[1] for kind in description_kinds(model)}
             entry = scores.setdefault(run.method, {}).setdefault(str(steps), {"folds": []})
             entry["folds"].append({
-                "fold": run.fold, "action_to_language": float(sentence_correct(from_action, validation).mean()),
+                "fold": run.fold, "seed": seed, "action_to_language": float(sentence_correct(from_action, validation).mean()),
                 "language_to_language": float(sentence_correct(from_language, validation).mean()),
                 "language_to_language_kinds": float(np.mean([sentence_correct(s, validation).mean()
                                                              for s in kinds.values()])),
                 "kinds": sorted(kinds)})
+    return _scored(scores)
+
+
+def pooled(tables: list[dict[str, dict]]) -> dict[str, dict]:
+    """Several seeds' :func:`validation_scores` as one: every fold entry kept, the score their mean."""
+    out: dict[str, dict] = {}
+    for table in tables:
+        for method, per_steps in table.items():
+            for steps, entry in per_steps.items():
+                out.setdefault(method, {}).setdefault(steps, {"folds": []})["folds"] += entry["folds"]
+    return _scored(out)
+
+
+def _scored(scores: dict[str, dict]) -> dict[str, dict]:
     for per_steps in scores.values():
         for entry in per_steps.values():
             entry["score"] = float(np.mean([np.mean([f[d] for d in SCORE]) for f in entry["folds"]]))

@@ -144,7 +144,7 @@ def _selection_section(study: Study) -> str:
     return ("`pvae select <exp>` trains every method under every candidate setting on each fold's training patterns "
             "minus validation patterns carved from them, and reads the validation patterns only; the test folds are "
             "read once, by the tables below (docs/experiments.md, \"Choices made on validation data\"). Score: mean "
-            "over folds of (action→language + language→language accuracy) / 2, language→language averaged over "
+            "over folds and seeds (each run trained once per seed of `select.seeds`) of (action→language + language→language accuracy) / 2, language→language averaged over "
             "the description kinds the model reads (all 7 of Table 5 for PVAE-BERT, 2 for an LSTM encoder); ties "
             "go to fewer steps, then to the earlier candidate. " + _measured_on(study) + "\n\n" +
             tables.selection_table(study) +

@@ -232,9 +232,10 @@ def selection_table(study: Study) -> str:
             candidate = result["candidates"][pick["candidate"]]
             settings = candidate.get("settings", {}).get(method) or candidate["overrides"]
             setting = ", ".join(f"{k} {v}" for k, v in settings.items()) or "params.yaml as it was"
+            seeds = ", ".join(map(str, result.get("seeds", [0])))  # unrecorded: a selection of train.seed 0 alone
             rows.append([experiment, paper.METHOD_TITLES.get(method, method), f"{pick['candidate']} ({setting})",
-                         f"{pick['steps']:,}", f"{100 * pick['score']:.1f} %"])
-    return markdown_table(["experiment", "method", "chosen", "steps", "validation score"], rows)
+                         f"{pick['steps']:,}", seeds, f"{100 * pick['score']:.1f} %"])
+    return markdown_table(["experiment", "method", "chosen", "steps", "seeds", "validation score"], rows)
 
 
 def ablation_table(study: Study) -> str:

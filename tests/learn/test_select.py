@@ -120,13 +120,13 @@ def test_a_snapshot_is_the_run_of_that_many_steps(three, tmp_path):
     params = parse_params(_raw())
     episodes = load_experiment_data(params, EXPERIMENT, three / "data")
     runs = validation_runs(params, EXPERIMENT, episodes)
-    train_candidate(runs, episodes, params, snapshot_models(tmp_path / "long", "ours", [4, 8]))
+    train_candidate(runs, episodes, params, snapshot_models(tmp_path / "long", "ours", [4, 8], 0))
     short = parse_params(_raw(steps=[4]))
     train_candidate(validation_runs(short, EXPERIMENT, episodes), episodes, short,
-                    snapshot_models(tmp_path / "short", "ours", [4]))
-    snapshot, alone = _files(tmp_path / "long" / "ours" / "steps-4"), _files(tmp_path / "short" / "ours" / "steps-4")
+                    snapshot_models(tmp_path / "short", "ours", [4], 0))
+    snapshot, alone = _files(tmp_path / "long" / "ours" / "seed-0" / "steps-4"), _files(tmp_path / "short" / "ours" / "seed-0" / "steps-4")
     assert snapshot and snapshot == alone
-    assert _files(tmp_path / "long" / "ours" / "steps-8") != snapshot
+    assert _files(tmp_path / "long" / "ours" / "seed-0" / "steps-8") != snapshot
 
 
 def test_selection_reads_no_test_episode(three, tmp_path):
@@ -143,9 +143,9 @@ def test_selection_reads_no_test_episode(three, tmp_path):
     for name, data in (("clean", episodes), ("poisoned", poisoned)):
         runs = validation_runs(params, EXPERIMENT, data, folds=[0])
         assert not set(test) & {int(i) for r in runs for i in (*r.split.train, *r.split.test)}
-        models = snapshot_models(tmp_path / name, "ours", params.select.steps)
+        models = snapshot_models(tmp_path / name, "ours", params.select.steps, 0)
         train_candidate(runs, data, params, models)
-        scores[name] = validation_scores(runs, data, models)
+        scores[name] = validation_scores(runs, data, models, 0)
     assert scores["clean"] == scores["poisoned"]
     assert _files(tmp_path / "clean") == _files(tmp_path / "poisoned")
     assert all(np.isfinite(e["score"]) for method in scores["clean"].values() for e in method.values())
@@ -219,7 +219,7 @@ def test_models_trained_on_other_data_are_trained_again(three, tmp_path):
     params = parse_params(_raw(steps=[4]))
     episodes = load_experiment_data(params, EXPERIMENT, three / "data")
     runs = validation_runs(params, EXPERIMENT, episodes, folds=[0])
-    models = snapshot_models(tmp_path, "ours", params.select.steps)
+    models = snapshot_models(tmp_path, "ours", params.select.steps, 0)
     train_candidate(runs, episodes, params, models)
     first = _files(tmp_path)
     train_candidate(runs, episodes, params, models)
@@ -231,3 +231,44 @@ def test_models_trained_on_other_data_are_trained_again(three, tmp_path):
     train_candidate(runs, rebuilt, params, models)
     weights = [k for k in first if k.endswith(".safetensors")]
     assert weights and all(_files(tmp_path)[k] != first[k] for k in weights)
+
+
+def test_every_seed_is_scored_and_the_score_is_their_mean(three, tmp_path):
+    """With ``select.seeds`` each validation run trains once per seed, apart; the record keeps every fold of
+    every seed, the score is their mean, and a seed's entries are those it gets when selected alone."""
+    import shutil
+
+    root = tmp_path / "project"
+    shutil.copytree(three, root, ignore=shutil.ignore_patterns("models", "reports"))
+    (root / "params.yaml").write_text(yaml.safe_dump(_raw(seeds=[0, 1]), sort_keys=False))
+
+    def select(*args: str) -> dict:
+        done = subprocess.run([sys.executable, "-m", "pipeline", "select", EXPERIMENT, "--candidate", "ours", *args],
+                              cwd=root, capture_output=True, text=True, timeout=600)
+        assert done.returncode == 0, done.stderr
+        return json.loads(paths.selection(EXPERIMENT, root / "reports").read_text())
+
+    both = select()
+    assert both["seeds"] == [0, 1]
+    for per_steps in both["candidates"]["ours"]["methods"].values():
+        for entry in per_steps.values():
+            assert sorted((f["seed"], f["fold"]) for f in entry["folds"]) == [(0, 0), (0, 1), (1, 0), (1, 1)]
+            assert entry["score"] == pytest.approx(np.mean([(f["action_to_language"] + f["language_to_language_kinds"])
+                                                            / 2 for f in entry["folds"]]))
+    stored = paths.selection_models(EXPERIMENT, root / "models") / "ours"
+    seed0, seed1 = _files(stored / "seed-0"), _files(stored / "seed-1")
+    assert seed0.keys() == seed1.keys() and all(seed0[k] != seed1[k] for k in seed0 if k.endswith(".safetensors"))
+    alone = select("--seed", "0")
+    assert alone["seeds"] == [0]
+    for method, per_steps in alone["candidates"]["ours"]["methods"].items():
+        for steps, entry in per_steps.items():
+            assert entry["folds"] == [f for f in both["candidates"]["ours"]["methods"][method][steps]["folds"]
+                                      if f["seed"] == 0]
+    assert _files(stored / "seed-0") == seed0  # kept, not trained again
+
+
+def test_select_refuses_a_repeated_seed():
+    from pipeline.config import ConfigError
+
+    with pytest.raises(ConfigError, match="select.seeds: .*must be distinct seeds"):
+        parse_params(_raw(seeds=[0, 0]))
