@@ -40,3 +40,24 @@ def test_a_selection_made_on_other_data_than_the_present_is_flagged():
     assert "exp2: **other data than the present** (digest `ffff` on CPU Y; present `bbbb`): rerun `pvae select exp2`" \
         in line
     assert "exp1c: the data it was measured on is not recorded" in line
+
+
+def test_the_selection_table_says_whether_params_yaml_applies_each_choice():
+    from pipeline.learn.select import method_settings
+    from pipeline.report.build import present_settings
+    from pipeline.report.tables import selection_table
+    from tests.learn.common import make_params
+
+    params = make_params()
+    now = method_settings(params, "pvae")
+    flipped = {**now, "reverse_input": not now["reverse_input"]}
+    selection = {"exp": {"chosen": {"pvae": {"candidate": "ours", "steps": 8, "score": 0.5}},
+                         "candidates": {"ours": {"overrides": {}, "settings": {"pvae": now}}}},
+                 "other": {"chosen": {"pvae": {"candidate": "flip", "steps": 8, "score": 0.5}},
+                           "candidates": {"flip": {"overrides": {"model.reverse_input": flipped["reverse_input"]},
+                                                   "settings": {"pvae": flipped}}}}}
+    study = Study({}, {}, {}, {}, [], "", "abc", selection=selection)
+    study.present_settings = present_settings(params, selection)
+    rows = selection_table(study).splitlines()[2:]
+    assert rows[0].endswith("| yes |")
+    assert rows[1].endswith(f"| **no**: reverse_input {now['reverse_input']} |")

@@ -162,6 +162,14 @@ def present_data(params: Params, experiments: Iterable[str]) -> dict[str, str]:
     return {name: data_digest(load_experiment_data(params, name)) for name in experiments if name in params.experiments}
 
 
+def present_settings(params: Params, selection: dict[str, dict]) -> dict[str, dict[str, dict]]:
+    """The settings each selected method trains with under ``params``, to tell whether a choice is applied."""
+    from pipeline.learn.select import method_settings
+
+    return {name: {m: method_settings(params, m) for m in result.get("chosen", {}) if m in params.methods}
+            for name, result in selection.items()}
+
+
 def _measured_on(study: Study) -> str:
     """Whether each selection was made on the data the tables below report, and on which CPU."""
     lines = []

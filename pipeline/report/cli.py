@@ -17,7 +17,7 @@ def report(params: ParamsOption = Path("params.yaml")) -> None:
     import yaml
 
     from pipeline.learn.data import DataError
-    from pipeline.report.build import make_figures, present_data, write_report
+    from pipeline.report.build import make_figures, present_data, present_settings, write_report
     from pipeline.report.study import ReportError, load_study
 
     try:
@@ -26,6 +26,7 @@ def report(params: ParamsOption = Path("params.yaml")) -> None:
             text = params.read_text()
             study = load_study(yaml.safe_load(text), text)
             study.present_data = present_data(config, study.selection)
+            study.present_settings = present_settings(config, study.selection)
             md, html = write_report(study, make_figures(config))
     except (ConfigError, ReportError, DataError, OutputLocked) as err:
         raise fail(str(err)) from None

@@ -37,6 +37,7 @@ class Study:
     variants: dict[str, dict[str, dict]] = field(default_factory=dict)  # study -> experiment -> its metrics
     seed_variants: list[str] = field(default_factory=list)  # the studies that only set another train.seed
     present_data: dict[str, str] = field(default_factory=dict)  # experiment -> digest of its data in this checkout
+    present_settings: dict[str, dict[str, dict]] = field(default_factory=dict)  # experiment -> method -> its settings now
 
 
 def load_study(params: dict, params_text: str, root: Path = Path(".")) -> Study:

@@ -234,8 +234,19 @@ def selection_table(study: Study) -> str:
             setting = ", ".join(f"{k} {v}" for k, v in settings.items()) or "params.yaml as it was"
             seeds = ", ".join(map(str, result.get("seeds", [0])))  # unrecorded: a selection of train.seed 0 alone
             rows.append([experiment, paper.METHOD_TITLES.get(method, method), f"{pick['candidate']} ({setting})",
-                         f"{pick['steps']:,}", seeds, f"{100 * pick['score']:.1f} %"])
-    return markdown_table(["experiment", "method", "chosen", "steps", "seeds", "validation score"], rows)
+                         f"{pick['steps']:,}", seeds, f"{100 * pick['score']:.1f} %",
+                         _applied(candidate.get("settings", {}).get(method),
+                                  study.present_settings.get(experiment, {}).get(method))])
+    return markdown_table(["experiment", "method", "chosen", "steps", "seeds", "validation score", "in params.yaml"],
+                          rows)
+
+
+def _applied(chosen: dict | None, present: dict | None) -> str:
+    """Whether params.yaml trains the method with the chosen settings; if not, what differs."""
+    if chosen is None or present is None:
+        return "–"
+    differ = [f"{k} {present.get(k)}" for k, v in chosen.items() if present.get(k) != v]
+    return "yes" if not differ else "**no**: " + ", ".join(differ)
 
 
 def ablation_table(study: Study) -> str:
