@@ -51,13 +51,17 @@ def test_the_selection_table_says_whether_params_yaml_applies_each_choice():
     params = make_params()
     now = method_settings(params, "pvae")
     flipped = {**now, "reverse_input": not now["reverse_input"]}
-    selection = {"exp": {"chosen": {"pvae": {"candidate": "ours", "steps": 8, "score": 0.5}},
+    steps = params.train.iterations
+    selection = {"exp": {"chosen": {"pvae": {"candidate": "ours", "steps": steps, "score": 0.5}},
                          "candidates": {"ours": {"overrides": {}, "settings": {"pvae": now}}}},
-                 "other": {"chosen": {"pvae": {"candidate": "flip", "steps": 8, "score": 0.5}},
+                 "shorter": {"chosen": {"pvae": {"candidate": "ours", "steps": steps // 2, "score": 0.5}},
+                             "candidates": {"ours": {"overrides": {}, "settings": {"pvae": now}}}},
+                 "other": {"chosen": {"pvae": {"candidate": "flip", "steps": steps, "score": 0.5}},
                            "candidates": {"flip": {"overrides": {"model.reverse_input": flipped["reverse_input"]},
                                                    "settings": {"pvae": flipped}}}}}
     study = Study({}, {}, {}, {}, [], "", "abc", selection=selection)
     study.present_settings = present_settings(params, selection)
     rows = selection_table(study).splitlines()[2:]
     assert rows[0].endswith("| yes |")
-    assert rows[1].endswith(f"| **no**: reverse_input {now['reverse_input']} |")
+    assert rows[1].endswith(f"| **no**: steps {steps} |")
+    assert rows[2].endswith(f"| **no**: reverse_input {now['reverse_input']} |")

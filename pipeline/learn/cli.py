@@ -337,8 +337,8 @@ def select(
                   "seeds": seeds,
                   "validation": {f"fold-{r.fold}": {"train_episodes": len(r.split.train),
                                                     "validation_episodes": len(r.split.test)} for r in runs},
-                  "rule": "mean over folds and seeds of (action->language + language->language accuracy) / 2 on validation, "
-                          "language->language averaged over the description kinds the model reads; ties: fewer "
+                  "rule": "mean over folds and seeds of (action->language + language->language accuracy) / 2 on "
+                          "validation, language->language averaged over the description kinds the model reads; ties: fewer "
                           "steps, then the earlier candidate",
                   "candidates": {e.name: {"overrides": e.overrides, "methods": table[e.name],
                                           "same_as": reused[e.name],

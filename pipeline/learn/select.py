@@ -173,7 +173,8 @@ def validation_scores(runs: list[Run], episodes: EpisodeSet, models: dict[int, P
                                           episode_descriptions(validation, kind))[1] for kind in description_kinds(model)}
             entry = scores.setdefault(run.method, {}).setdefault(str(steps), {"folds": []})
             entry["folds"].append({
-                "fold": run.fold, "seed": seed, "action_to_language": float(sentence_correct(from_action, validation).mean()),
+                "fold": run.fold, "seed": seed,
+                "action_to_language": float(sentence_correct(from_action, validation).mean()),
                 "language_to_language": float(sentence_correct(from_language, validation).mean()),
                 "language_to_language_kinds": float(np.mean([sentence_correct(s, validation).mean()
                                                              for s in kinds.values()])),

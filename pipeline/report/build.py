@@ -144,8 +144,8 @@ def _selection_section(study: Study) -> str:
     return ("`pvae select <exp>` trains every method under every candidate setting on each fold's training patterns "
             "minus validation patterns carved from them, and reads the validation patterns only; the test folds are "
             "read once, by the tables below (docs/experiments.md, \"Choices made on validation data\"). Score: mean "
-            "over folds and seeds (each run trained once per seed of `select.seeds`) of (action→language + language→language accuracy) / 2, language→language averaged over "
-            "the description kinds the model reads (all 7 of Table 5 for PVAE-BERT, 2 for an LSTM encoder); ties "
+            "over folds and seeds (each run trained once per seed of `select.seeds`) of (action→language + "
+            "language→language accuracy) / 2, language→language averaged over the description kinds the model reads (all 7 of Table 5 for PVAE-BERT, 2 for an LSTM encoder); ties "
             "go to fewer steps, then to the earlier candidate. " + _measured_on(study) + "\n\n" +
             tables.selection_table(study) +
             "\n\nAblation on the same validation patterns: each candidate's score at the largest step count minus "
@@ -163,10 +163,12 @@ def present_data(params: Params, experiments: Iterable[str]) -> dict[str, str]:
 
 
 def present_settings(params: Params, selection: dict[str, dict]) -> dict[str, dict[str, dict]]:
-    """The settings each selected method trains with under ``params``, to tell whether a choice is applied."""
+    """The settings and steps each selected method trains with under ``params``, to tell whether a choice is
+    applied."""
     from pipeline.learn.select import method_settings
 
-    return {name: {m: method_settings(params, m) for m in result.get("chosen", {}) if m in params.methods}
+    return {name: {m: {**method_settings(params, m), "steps": params.methods[m].iterations or params.train.iterations}
+                   for m in result.get("chosen", {}) if m in params.methods}
             for name, result in selection.items()}
 
 

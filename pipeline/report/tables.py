@@ -230,19 +230,20 @@ def selection_table(study: Study) -> str:
     for experiment, result in study.selection.items():
         for method, pick in result["chosen"].items():
             candidate = result["candidates"][pick["candidate"]]
-            settings = candidate.get("settings", {}).get(method) or candidate["overrides"]
-            setting = ", ".join(f"{k} {v}" for k, v in settings.items()) or "params.yaml as it was"
+            recorded = candidate.get("settings", {}).get(method)
+            setting = ", ".join(f"{k} {v}" for k, v in (recorded or candidate["overrides"]).items()) \
+                or "params.yaml as it was"
             seeds = ", ".join(map(str, result.get("seeds", [0])))  # unrecorded: a selection of train.seed 0 alone
+            chosen = {**recorded, "steps": pick["steps"]} if recorded else None
             rows.append([experiment, paper.METHOD_TITLES.get(method, method), f"{pick['candidate']} ({setting})",
                          f"{pick['steps']:,}", seeds, f"{100 * pick['score']:.1f} %",
-                         _applied(candidate.get("settings", {}).get(method),
-                                  study.present_settings.get(experiment, {}).get(method))])
+                         _applied(chosen, study.present_settings.get(experiment, {}).get(method))])
     return markdown_table(["experiment", "method", "chosen", "steps", "seeds", "validation score", "in params.yaml"],
                           rows)
 
 
 def _applied(chosen: dict | None, present: dict | None) -> str:
-    """Whether params.yaml trains the method with the chosen settings; if not, what differs."""
+    """Whether params.yaml trains the method with the chosen settings and steps; if not, what it has instead."""
     if chosen is None or present is None:
         return "–"
     differ = [f"{k} {present.get(k)}" for k, v in chosen.items() if present.get(k) != v]

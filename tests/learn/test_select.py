@@ -124,7 +124,8 @@ def test_a_snapshot_is_the_run_of_that_many_steps(three, tmp_path):
     short = parse_params(_raw(steps=[4]))
     train_candidate(validation_runs(short, EXPERIMENT, episodes), episodes, short,
                     snapshot_models(tmp_path / "short", "ours", [4], 0))
-    snapshot, alone = _files(tmp_path / "long" / "ours" / "seed-0" / "steps-4"), _files(tmp_path / "short" / "ours" / "seed-0" / "steps-4")
+    snapshot = _files(tmp_path / "long" / "ours" / "seed-0" / "steps-4")
+    alone = _files(tmp_path / "short" / "ours" / "seed-0" / "steps-4")
     assert snapshot and snapshot == alone
     assert _files(tmp_path / "long" / "ours" / "seed-0" / "steps-8") != snapshot
 
