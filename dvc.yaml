@@ -130,6 +130,8 @@ stages:
         - data/lerobot/${item.dataset}
         - data/features/${item.dataset}
         - pipeline/learn/evaluate.py
+        - pipeline/learn/runs.py  # the runs and their splits; the settings each model was trained with
+        - pipeline/learn/splits.py
         - pipeline/learn/variants.py
         - pipeline/learn/data.py
         - pipeline/learn/checkpoint.py

@@ -118,7 +118,7 @@ train:
   threads: 0
   device: auto
 
-methods:                   # each may set its own iterations, lr and alpha (overriding train.* and model.alpha)
+methods:                   # each may set its own iterations, lr, alpha and reverse_input (overriding train.* and model.*)
   prae-regular: {model: prae, features: regular, alpha: 1.0}  # the paper's alpha: chosen on validation (pvae select exp1b)
   pvae-regular: {model: pvae, features: regular}
   pvae-cs: {model: pvae, features: channel_separated}

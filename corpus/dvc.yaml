@@ -76,6 +76,8 @@ stages:
         - data/lerobot/${item.dataset}
         - data/features/${item.dataset}
         - ../pipeline/learn/evaluate.py
+        - ../pipeline/learn/runs.py
+        - ../pipeline/learn/splits.py
         - ../pipeline/learn/variants.py
         - ../pipeline/learn/data.py
         - ../pipeline/learn/checkpoint.py

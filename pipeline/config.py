@@ -282,6 +282,14 @@ class MethodConfig(_Strict):
     iterations: int | None = Field(None, ge=1, description="overrides train.iterations")
     lr: float | None = Field(None, gt=0, description="overrides train.lr")
     alpha: float | None = Field(None, gt=0, description="overrides model.alpha (the language reconstruction weight)")
+    # left out of the dump while unset, so the fingerprints of methods that do not set it stay as they were
+    reverse_input: bool | None = Field(None, exclude_if=lambda v: v is None,
+                                       description="overrides model.reverse_input (the encoders' reading order)")
+
+    def model_settings(self, model: ModelConfig) -> ModelConfig:
+        """``model`` with this method's own settings (alpha, reverse_input) in place of the shared ones."""
+        own = {k: v for k, v in {"alpha": self.alpha, "reverse_input": self.reverse_input}.items() if v is not None}
+        return model.model_copy(update=own) if own else model
 
 
 class ExperimentConfig(_Strict):

@@ -53,6 +53,8 @@ stages:
       - data/lerobot  # both datasets: DVC cannot look up the experiment's own here
       - data/features
       - pipeline/learn/evaluate.py
+      - pipeline/learn/runs.py
+      - pipeline/learn/splits.py
       - pipeline/learn/variants.py
       - pipeline/learn/data.py
       - pipeline/learn/checkpoint.py

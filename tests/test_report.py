@@ -3,7 +3,9 @@ precision, and whether each validation choice was made on the data it reports.""
 
 from __future__ import annotations
 
-from pipeline.report.build import _measured_on, _steps_line
+import re
+
+from pipeline.report.build import _measured_on, _runs_line, _steps_line
 from pipeline.report.study import Study, training_steps
 
 
@@ -65,3 +67,44 @@ def test_the_selection_table_says_whether_params_yaml_applies_each_choice():
     assert rows[0].endswith("| yes |")
     assert rows[1].endswith(f"| **no**: steps {steps} |")
     assert rows[2].endswith(f"| **no**: reverse_input {now['reverse_input']} |")
+
+
+def test_the_report_holds_every_evaluation_to_the_settings_the_params_give_now(tmp_path):
+    """A study (the params with its profile) or corpus experiment whose models trained with other settings is
+    left out with the reason; the main study's is refused: no table mixes runs of two settings."""
+    import pytest
+
+    from pipeline.config import load_params, parse_params
+    from pipeline.learn.runs import training_settings
+    from pipeline.profiles import apply_profile
+    from pipeline.report.study import ReportError, check_settings
+    from tests.learn.common import write_params
+
+    write_params(tmp_path / "params.yaml")
+    (tmp_path / "profiles").mkdir()
+    (tmp_path / "profiles" / "seed-1.yaml").write_text("train: {seed: 1}\n")
+    (tmp_path / "profiles" / "paper.yaml").write_text("model: {alpha: 3.0}\n")
+    params = load_params(tmp_path / "params.yaml")
+    now = training_settings(params, "pvae")
+    paper = training_settings(parse_params(apply_profile(tmp_path / "params.yaml", "paper", tmp_path / "profiles")),
+                              "pvae")
+    assert paper["model"]["alpha"] == 3.0
+    flipped = {**now, "model": {**now["model"], "reverse_input": not now["model"]["reverse_input"]}}
+
+    def evaluated(settings: dict | None) -> dict:
+        return {"methods": {"pvae": {"folds": {}} | ({"trained_with": settings} if settings else {})}}
+
+    study = Study({"learn": evaluated(now)}, {}, {}, {}, [], "", "abc", variants={
+        "seed-1": {"learn": evaluated(flipped)}, "paper": {"learn": evaluated(paper)}}, seed_variants=["seed-1"],
+        corpus={"original": evaluated(flipped), "kept": evaluated(now)})
+    check_settings(study, params, tmp_path / "params.yaml", tmp_path)
+    assert list(study.variants) == ["paper"] and study.seed_variants == []
+    why = (f"pvae was trained with other settings than the params give now (model.reverse_input "
+           f"{flipped['model']['reverse_input']!r} -> {now['model']['reverse_input']!r})")
+    assert study.left_out == {"seed-1": f"learn: {why}; run `dvc repro studies/dvc.yaml`"}
+    assert list(study.corpus) == ["kept"] and study.corpus_left_out == {"original": f"{why}; run `dvc repro corpus/dvc.yaml`"}
+    assert _runs_line(study).endswith(f" **Left out: `seed-1`** (learn: {why}; run `dvc repro studies/dvc.yaml`).")
+    for stale, problem in ((flipped, why), (None, "pvae records no training settings")):
+        study.metrics["learn"] = evaluated(stale)
+        with pytest.raises(ReportError, match=r"reports/metrics/learn\.json: " + re.escape(problem)):
+            check_settings(study, params, tmp_path / "params.yaml", tmp_path)

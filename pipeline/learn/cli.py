@@ -128,7 +128,9 @@ def evaluate(experiment: ExperimentArg, params: ParamsOption = Path("params.yaml
             task = bar.add_task(f"evaluate {experiment}", total=len(runs))
             for run in runs:
                 metrics, latents = evaluate_run(run.weights_path(), episodes)
-                result["methods"].setdefault(run.method, {"folds": {}})["folds"][f"fold-{run.fold}"] = metrics
+                entry = result["methods"].setdefault(run.method, {"folds": {}})
+                entry["folds"][f"fold-{run.fold}"] = metrics
+                _record_settings(entry, run)
                 with atomic_path(latents_dir / f"{run.method}-fold-{run.fold}.npz") as tmp, open(tmp, "wb") as f:
                     np.savez(f, **latents)
                 bar.advance(task)
@@ -146,6 +148,20 @@ def evaluate(experiment: ExperimentArg, params: ParamsOption = Path("params.yaml
                       f"{100 * test['language_to_language']['accuracy_mean']:.2f} %, language→action nRMSE "
                       f"{test['language_to_action']['nrmse_mean']:.4f}", highlight=False)
     console.print(f"wrote {path}", highlight=False)
+
+
+def _record_settings(entry: dict, run) -> None:
+    """Store what ``run``'s model was trained with in its method's ``trained_with``; every fold of a method
+    must agree (a method retrained in part holds models of two settings)."""
+    from pipeline.learn.checkpoint import sidecar_path
+    from pipeline.learn.runs import recorded_settings, settings_differences
+
+    settings = recorded_settings(json.loads(sidecar_path(run.weights_path()).read_text()))
+    held = entry.setdefault("trained_with", settings)
+    differences = settings_differences(settings, held)
+    if differences:
+        raise ConfigError(f"{run.weights_path().parent}: fold {run.fold} was trained with other settings than the "
+                          f"folds before it ({'; '.join(differences)}); run `pvae train {run.experiment}` again")
 
 
 def _weights(config: Params, experiment: str, method: str | None, fold: int) -> Path:

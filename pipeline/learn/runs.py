@@ -13,11 +13,12 @@ from __future__ import annotations
 import zlib
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
 from pipeline import paths
-from pipeline.config import ConfigError, ExperimentConfig, MethodConfig, Params
+from pipeline.config import ConfigError, ExperimentConfig, MethodConfig, ModelConfig, Params
 from pipeline.learn.data import EpisodeSet, Normaliser, load_episodes
 from pipeline.learn.splits import Split, make_splits, select_objects, validation_split
 
@@ -94,6 +95,35 @@ def plan_runs(params: Params, experiment: str, episodes: EpisodeSet, methods: li
                             method_config.iterations or params.train.iterations, method_config.lr or params.train.lr,
                             run_seed(params.train.seed, method, split.fold)))
     return runs
+
+
+def training_settings(params: Params, method: str) -> dict[str, Any]:
+    """What ``method``'s runs train with as ``params`` set it: the model settings (its own alpha and reading
+    order in place of the shared ones), lr, steps and, for PVAE-BERT, the BERT settings. ``pvae evaluate``
+    stores what the models were trained with in the same form (:func:`recorded_settings`), so whoever reads
+    the metrics can tell models trained with other settings than the params give now."""
+    config = params.methods[method]
+    return {"model": config.model_settings(params.model).model_dump(mode="json"),
+            "lr": config.lr or params.train.lr, "iterations": config.iterations or params.train.iterations,
+            "bert": params.bert.model_dump(mode="json") if config.model == "pvae-bert" else None}
+
+
+def recorded_settings(sidecar: dict[str, Any]) -> dict[str, Any]:
+    """:func:`training_settings` as a trained run's sidecar records them."""
+    return {"model": {k: sidecar["model"][k] for k in ModelConfig.model_fields},
+            "lr": sidecar["training"]["lr"], "iterations": sidecar["training"]["iterations"], "bert": sidecar["bert"]}
+
+
+def settings_differences(recorded: dict[str, Any], expected: dict[str, Any]) -> list[str]:
+    """``key recorded -> expected`` for every setting that differs (dotted keys; empty when they agree)."""
+    out = []
+    for key in expected:
+        got, want = recorded.get(key), expected[key]
+        if isinstance(want, dict) and isinstance(got, dict):
+            out += [f"{key}.{k} {got.get(k)!r} -> {v!r}" for k, v in want.items() if got.get(k) != v]
+        elif got != want:
+            out.append(f"{key} {got!r} -> {want!r}")
+    return out
 
 
 def run_seed(seed: int, method: str, fold: int) -> int:

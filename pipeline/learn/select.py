@@ -65,9 +65,11 @@ def training_key(params: Params, experiment: str, method: str) -> str:
     """What decides how ``method`` trains in ``experiment`` here: equal keys, equal runs. The step count
     is left out: every validation run goes to the largest of ``select.steps``."""
     method_config = params.methods[method]
-    model = params.model if method_config.alpha is None else params.model.model_copy(update={"alpha": method_config.alpha})
-    settings = [model, params.train.model_copy(update={"iterations": 1, "log_every": 1, "checkpoint_every": 1}),
-                method_config.model_copy(update={"iterations": None, "alpha": None}), params.experiment(experiment)]
+    # the method's own model settings count as the model's, so a setting gives one key wherever it is set
+    own = method_config.model_copy(update={"iterations": None, "alpha": None, "reverse_input": None})
+    settings = [method_config.model_settings(params.model),
+                params.train.model_copy(update={"iterations": 1, "log_every": 1, "checkpoint_every": 1}),
+                own, params.experiment(experiment)]
     if params.methods[method].model == "pvae-bert":
         settings.append(params.bert)
     return fingerprint(*settings)
@@ -76,9 +78,9 @@ def training_key(params: Params, experiment: str, method: str) -> str:
 def method_settings(params: Params, method: str) -> dict[str, Any]:
     """The settings a candidate can change, as ``method`` trains with them (for the record of a selection)."""
     config = params.methods[method]
-    out = {"alpha": config.alpha if config.alpha is not None else params.model.alpha,
-           "lr": config.lr or params.train.lr, "reverse_input": params.model.reverse_input,
-           "encoder_state": params.model.encoder_state}
+    model = config.model_settings(params.model)
+    out = {"alpha": model.alpha, "lr": config.lr or params.train.lr, "reverse_input": model.reverse_input,
+           "encoder_state": model.encoder_state}
     if config.model == "pvae-bert":
         out |= {"bert.freeze_layers": params.bert.freeze_layers, "bert.fillers": params.bert.fillers}
     return out

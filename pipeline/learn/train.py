@@ -27,7 +27,7 @@ import numpy as np
 import torch
 
 from pipeline import paths
-from pipeline.config import Params, fingerprint
+from pipeline.config import MethodConfig, Params, fingerprint
 from pipeline.learn.checkpoint import build_model, load_checkpoint, save_checkpoint, save_member, sidecar_for
 from pipeline.learn.data import EpisodeSet
 from pipeline.learn.runs import Run, run_arrays
@@ -52,21 +52,21 @@ class TrainResult:
     weights: list[Path]
 
 
-def model_config(params: Params, vocabulary: int, vision: int, alpha: float | None = None) -> PVAEConfig:
-    """PVAE sizes from the params and the data's vocabulary and feature sizes (``alpha``: a method's own)."""
-    settings = params.model.model_dump()  # the validated settings
-    if alpha is not None:
-        settings["alpha"] = alpha
-    return PVAEConfig(vocabulary=vocabulary, vision=vision, **settings)
+def model_config(params: Params, vocabulary: int, vision: int, method: MethodConfig | None = None) -> PVAEConfig:
+    """PVAE sizes from the params and the data's vocabulary and feature sizes, with ``method``'s own
+    settings (its alpha, its reading order) where it has them."""
+    model = method.model_settings(params.model) if method else params.model
+    return PVAEConfig(vocabulary=vocabulary, vision=vision, **model.model_dump())
 
 
 def group_runs(runs: list[Run], ensemble: bool) -> list[list[Run]]:
-    """Runs that can train as one batched model: same schedule, loss weights and input width, LSTM language encoder."""
+    """Runs that can train as one batched model: same schedule, model settings and input width, LSTM language
+    encoder."""
     groups: dict[tuple, list[Run]] = {}
     for run in runs:
         width = len(run.normaliser.vision_mean)
         key = ("bert", run.key) if run.uses_bert or not ensemble else \
-            ("lstm", run.iterations, run.lr, run.config.alpha, width)
+            ("lstm", run.iterations, run.lr, run.config.alpha, run.config.reverse_input, width)
         groups.setdefault(key, []).append(run)
     return list(groups.values())
 
@@ -85,7 +85,7 @@ class EnsembleTrainer:
     def __init__(self, runs: list[Run], episodes: EpisodeSet, params: Params, device: torch.device) -> None:
         self.runs, self.episodes, self.params, self.device = runs, episodes, params, device
         vision = episodes.vision[runs[0].config.features].shape[-1]
-        self.config = model_config(params, len(episodes.vocabulary), vision, runs[0].config.alpha)
+        self.config = model_config(params, len(episodes.vocabulary), vision, runs[0].config)
         self.bert = params.bert if runs[0].uses_bert else None
         self.model = self._initial_model().to(device)
         self.fused = device.type == "cpu" and params.train.fused and use_fused(self.model)
@@ -318,7 +318,6 @@ def _group_id(runs: list[Run], params: Params) -> str:
     blob = json.dumps({"runs": [r.key for r in runs], "seeds": [r.seed for r in runs], "lr": runs[0].lr,
                        "iterations": runs[0].iterations, "train_episodes": [r.split.train.tolist() for r in runs],
                        "data": [r.normaliser.to_dict() for r in runs], "features": [r.config.features for r in runs],
-                       "train": train, "params": fingerprint(params.model, params.bert),
-                       **({"alpha": runs[0].config.alpha} if runs[0].config.alpha is not None else {})},
+                       "train": train, "params": fingerprint(runs[0].config.model_settings(params.model), params.bert)},
                       sort_keys=True)
     return hashlib.sha256(blob.encode()).hexdigest()[:12]

@@ -130,7 +130,9 @@ def _runs_line(study: Study) -> str:
               "ours is the main study's one seed (`dvc repro studies/dvc.yaml` adds the seed replicates)")
     other = "; " + ", ".join(f"the `{c}` configuration is profiles/{c}.yaml trained at the same budget" for c in configs) \
         if configs else ""
-    return f"Mean ± std over runs (folds × seeds; the number of runs in brackets): {pooled}{other}."
+    stale = _left_out_line(study.left_out)
+    return f"Mean ± std over runs (folds × seeds; the number of runs in brackets): {pooled}{other}." + \
+        (f" {stale}" if stale else "")
 
 
 def _selection_section(study: Study) -> str:
@@ -190,15 +192,21 @@ def _measured_on(study: Study) -> str:
 
 def _corpus_section(study: Study) -> str:
     """Our models on the recordings the paper's numbers were measured on, or how to get them."""
+    stale = _left_out_line(study.corpus_left_out)
     if not study.corpus:
-        return ("Not run in this checkout: it needs a clone of the authors' public repository (their real NICO "
+        return stale or ("Not run in this checkout: it needs a clone of the authors' public repository (their real NICO "
                 "recordings, not ours to redistribute), then `dvc repro corpus/dvc.yaml` and `pvae report` "
                 "(docs/experiments.md, \"The authors' corpus\").")
     return ("The same models and training on the authors' released recordings: the real NICO's joints, the "
             "visual features of their channel-separated CAE and their descriptions, imported by "
             "`pvae import-corpus` and run by `dvc repro corpus/dvc.yaml` (docs/experiments.md). Test accuracy, mean "
             "± std over folds; the paper's column is its number for the same model on the same data (PRAE: the "
-            "paper gives none on these features).\n\n" + tables.corpus_table(study))
+            "paper gives none on these features)." + (f" {stale}" if stale else "") + "\n\n" + tables.corpus_table(study))
+
+
+def _left_out_line(left_out: dict[str, str]) -> str:
+    """What the report leaves out because its models were trained with other settings, and why."""
+    return " ".join(f"**Left out: `{name}`** ({why})." for name, why in left_out.items())
 
 
 PRECISIONS = {"float32": "float32", "bfloat16": "bfloat16 inputs, float32 sums"}

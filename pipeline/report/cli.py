@@ -18,13 +18,16 @@ def report(params: ParamsOption = Path("params.yaml")) -> None:
 
     from pipeline.learn.data import DataError
     from pipeline.report.build import make_figures, present_data, present_settings, write_report
-    from pipeline.report.study import ReportError, load_study
+    from pipeline.report.study import ReportError, check_settings, load_study
 
     try:
         config = load_params(params)
         with output_lock(paths.REPORTS / "report"):
             text = params.read_text()
             study = load_study(yaml.safe_load(text), text)
+            check_settings(study, config, params)
+            for name, why in {**study.left_out, **study.corpus_left_out}.items():
+                console.print(f"[yellow]left out of the report[/]: {name}: {why}")
             study.present_data = present_data(config, study.selection)
             study.present_settings = present_settings(config, study.selection)
             md, html = write_report(study, make_figures(config))

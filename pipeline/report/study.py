@@ -9,6 +9,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from pipeline import paths
+from pipeline.config import Params, parse_params
+from pipeline.profiles import apply_profile, load_profile
 from pipeline.timing import read_timings
 
 EXPERIMENTS_1 = ("exp1a", "exp1b", "exp1c")
@@ -38,6 +40,8 @@ class Study:
     seed_variants: list[str] = field(default_factory=list)  # the studies that only set another train.seed
     present_data: dict[str, str] = field(default_factory=dict)  # experiment -> digest of its data in this checkout
     present_settings: dict[str, dict[str, dict]] = field(default_factory=dict)  # experiment -> method -> its settings now
+    left_out: dict[str, str] = field(default_factory=dict)  # study -> why the report leaves it out
+    corpus_left_out: dict[str, str] = field(default_factory=dict)  # corpus experiment -> why it is left out
 
 
 def load_study(params: dict, params_text: str, root: Path = Path(".")) -> Study:
@@ -65,8 +69,6 @@ def load_study(params: dict, params_text: str, root: Path = Path(".")) -> Study:
 def variant_metrics(params: dict, root: Path = Path(".")) -> tuple[dict[str, dict[str, dict]], list[str]]:
     """The metrics ``dvc repro studies/dvc.yaml`` has written, per study and experiment, and which studies are
     seed replicates of ours (their profile sets ``train.seed`` and nothing else)."""
-    from pipeline.profiles import load_profile
-
     found, seeds = {}, []
     for name in params.get("studies", []):
         reports = root / paths.study_outputs(name) / "reports"
@@ -78,6 +80,45 @@ def variant_metrics(params: dict, root: Path = Path(".")) -> tuple[dict[str, dic
             if set(profile) == {"train"} and set(profile["train"]) == {"seed"}:
                 seeds.append(name)
     return found, seeds
+
+
+def check_settings(study: Study, params: Params, params_path: Path, root: Path = Path(".")) -> None:
+    """Hold every evaluation to the settings the params give now (``trained_with``, written by ``pvae
+    evaluate`` from the models' sidecars). The main study's must agree, or this is a :class:`ReportError`;
+    a study under ``studies/`` (the params with its profile) or a corpus experiment that does not is left
+    out of ``study``, with the reason in ``study.left_out`` / ``corpus_left_out``, so no table mixes runs of
+    two settings."""
+    for experiment, metrics in study.metrics.items():
+        problem = _stale(metrics, params)
+        if problem:
+            raise ReportError(f"{paths.metrics(experiment, root / 'reports')}: {problem}; run `dvc repro`")
+    for name in list(study.variants):
+        profiled = parse_params(apply_profile(params_path, name, root / "profiles"), source=f"profile {name}")
+        problems = [f"{e}: {p}" for e, m in study.variants[name].items() if (p := _stale(m, profiled))]
+        if problems:
+            study.left_out[name] = f"{problems[0]}; run `dvc repro studies/dvc.yaml`"
+            del study.variants[name]
+            study.seed_variants = [s for s in study.seed_variants if s != name]
+    for experiment in list(study.corpus):
+        problem = _stale(study.corpus[experiment], params)
+        if problem:
+            study.corpus_left_out[experiment] = f"{problem}; run `dvc repro corpus/dvc.yaml`"
+            del study.corpus[experiment]
+
+
+def _stale(metrics: dict, params: Params) -> str | None:
+    """Why an experiment's evaluation is not of the models ``params`` trains now (None: it is)."""
+    from pipeline.learn.runs import settings_differences, training_settings
+
+    for method, entry in metrics.get("methods", {}).items():
+        if method not in params.methods:
+            return f"{method} is no longer a method of the params"
+        if "trained_with" not in entry:
+            return f"{method} records no training settings (evaluated before they were recorded)"
+        differences = settings_differences(entry["trained_with"], training_settings(params, method))
+        if differences:
+            return f"{method} was trained with other settings than the params give now ({'; '.join(differences)})"
+    return None
 
 
 def corpus_metrics(params: dict, root: Path = Path(".")) -> dict[str, dict]:

@@ -12,6 +12,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from pipeline.config import load_params
+from pipeline.learn.runs import training_settings
 from tests.learn.common import EXPERIMENT, write_params
 
 NONE_WRONG = {"verb": 0, "object": 0, "speed": 0, "eos": 0}
@@ -84,7 +86,9 @@ def test_evaluate_writes_the_metrics_of_every_run(trained):
     metrics = json.loads(path.read_text())
     assert metrics["experiment"] == EXPERIMENT and metrics["dataset"] == "small" and metrics["split"] == "folds"
     assert set(metrics["methods"]) == {"pvae", "prae"}
+    params = load_params(trained.root / "params.yaml")
     for method, entry in metrics["methods"].items():
+        assert entry["trained_with"] == training_settings(params, method)  # read from the models, equal to the params'
         assert set(entry["folds"]) == {"fold-0", "fold-1"}
         for fold in entry["folds"].values():
             for side in ("train", "test"):
@@ -108,6 +112,21 @@ def test_evaluate_writes_the_metrics_of_every_run(trained):
         "std": round(test["action_to_language"]["accuracy_std"], 6)}
     assert set(headline["prae"]) == {"action_to_language_accuracy", "language_to_language_accuracy",
                                      "language_to_action_nrmse"}
+
+
+def test_evaluate_refuses_a_method_whose_folds_trained_with_other_settings(trained, tmp_path):
+    import shutil
+
+    root = tmp_path / "project"
+    shutil.copytree(trained.root, root, symlinks=True)
+    sidecar = root / "models" / EXPERIMENT / "prae" / "fold-1.json"
+    edited = json.loads(sidecar.read_text())
+    edited["model"]["alpha"] += 1.0
+    sidecar.write_text(json.dumps(edited))
+    result = pvae(root, "evaluate", EXPERIMENT)
+    _clean_error(result)
+    assert f"{Path('models') / EXPERIMENT / 'prae'}: fold 1 was trained with other settings than the folds before it " \
+           f"(model.alpha {edited['model']['alpha']!r} -> {edited['model']['alpha'] - 1.0!r})" in result.stderr
 
 
 def test_evaluate_scores_the_description_kinds_the_lstm_can_read(trained):

@@ -3,6 +3,7 @@ patterns only, selection runs never read a test episode, snapshots are the runs 
 
 from __future__ import annotations
 
+import copy
 import json
 import subprocess
 import sys
@@ -21,6 +22,7 @@ from pipeline.learn.select import (
     data_digest,
     snapshot_models,
     train_candidate,
+    training_key,
     validation_runs,
     validation_scores,
 )
@@ -171,6 +173,19 @@ def test_pvae_select_writes_what_it_read_and_what_it_chose(three):
                            capture_output=True, text=True, timeout=120)
     assert again.returncode == 2 and "--candidate 'nope': not in select.candidates (ours, heavier-language)" in \
         " ".join(again.stderr.split())
+
+
+@pytest.mark.parametrize("setting, value", [("alpha", 3.0), ("reverse_input", True)])
+def test_a_model_setting_gives_one_training_key_wherever_it_is_set(setting, value):
+    """A method's own alpha / reading order trains as the shared one set to the same value, so a candidate
+    that sets the shared one is scored with the models stored for the method's own."""
+    raw = _raw()
+    shared, own = copy.deepcopy(raw), copy.deepcopy(raw)
+    shared["model"][setting] = value
+    own["methods"]["prae"][setting] = value
+    assert training_key(parse_params(shared), EXPERIMENT, "prae") == training_key(parse_params(own), EXPERIMENT, "prae")
+    assert training_key(parse_params(own), EXPERIMENT, "prae") != training_key(parse_params(raw), EXPERIMENT, "prae")
+    assert training_key(parse_params(own), EXPERIMENT, "pvae") == training_key(parse_params(raw), EXPERIMENT, "pvae")
 
 
 def test_selection_refuses_a_schedule_that_depends_on_where_a_run_stops(three):

@@ -258,25 +258,27 @@ def test_a_method_with_its_own_iterations_trains_apart_for_that_many_steps(learn
     assert sidecar["training"]["iterations"] == 3
 
 
-def test_a_method_with_its_own_alpha_trains_apart_with_it(learn_data, tmp_path):
-    """``methods.<m>.alpha`` overrides ``model.alpha`` for that method only; its runs train in a group of their own
-    and end as they would with ``model.alpha`` set to it for every method."""
-    params = make_params({"train.iterations": 3, "methods.prae.alpha": 4.0})
+@pytest.mark.parametrize("setting, value", [("alpha", 4.0), ("reverse_input", True)])
+def test_a_method_with_its_own_model_setting_trains_apart_with_it(learn_data, tmp_path, setting, value):
+    """``methods.<m>.alpha`` / ``.reverse_input`` override ``model.*`` for that method only; its runs train in a
+    group of their own and end as they would with ``model.*`` set to it for every method."""
+    params = make_params({"train.iterations": 3, f"methods.prae.{setting}": value})
+    assert getattr(params.model, setting) != value
     episodes = load_experiment_data(params, EXPERIMENT, learn_data)
     groups = group_runs(plan_runs(params, EXPERIMENT, episodes, folds=[0, 1]), True)
     assert sorted((g[0].method, len(g)) for g in groups) == [("prae", 2), ("pvae", 2)]
     for group in groups:
         train_group(group, episodes, params, tmp_path / "own")
-    everyone = make_params({"train.iterations": 3, "model.alpha": 4.0})
+    everyone = make_params({"train.iterations": 3, f"model.{setting}": value})
     (prae,) = group_runs(plan_runs(everyone, EXPERIMENT, episodes, ["prae"], folds=[0, 1]), True)
     train_group(prae, episodes, everyone, tmp_path / "all")
     for run in prae:
         own, alone = run.weights_path(tmp_path / "own"), run.weights_path(tmp_path / "all")
         assert own.read_bytes() == alone.read_bytes()
-        assert json.loads(sidecar_path(own).read_text())["model"]["alpha"] == 4.0
+        assert json.loads(sidecar_path(own).read_text())["model"][setting] == value
     pvae = json.loads(sidecar_path(groups[[g[0].method for g in groups].index("pvae")][0].weights_path(
         tmp_path / "own")).read_text())
-    assert pvae["model"]["alpha"] == params.model.alpha
+    assert pvae["model"][setting] == getattr(params.model, setting)
 
 
 def test_pvae_learns_with_bfloat16_products_too(learn_data, tmp_path):
