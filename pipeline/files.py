@@ -26,6 +26,8 @@ def atomic_path(path: str | Path, suffix: str = ".tmp") -> Iterator[Path]:
     tmp = path.with_name(path.name + suffix)
     try:
         yield tmp
+        if tmp.is_file():  # some writers (safetensors) create their file private; give it a plain file's mode
+            os.chmod(tmp, 0o666 & ~_umask())
         os.replace(tmp, path)
     except BaseException as err:
         with ignoring_ctrl_c():
@@ -54,6 +56,12 @@ def atomic_folder(path: str | Path) -> Iterator[Path]:
         _name_the_output(err, path)
         raise
     replace_dir(tmp, path)
+
+
+def _umask() -> int:
+    mask = os.umask(0o022)  # reading the mask means setting it: put it straight back
+    os.umask(mask)
+    return mask
 
 
 def _name_the_output(err: BaseException, path: Path) -> None:

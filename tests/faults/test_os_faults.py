@@ -40,3 +40,19 @@ def test_simulate_onto_a_full_disk_keeps_the_episodes_it_finished(small_dataset,
     episodes = {k: v for k, v in left.items() if k.endswith(".mcap")}
     assert episodes and set(left) - set(episodes) <= {"raw.lock"}  # no .tmp, no manifest
     assert all(finished[k] == v for k, v in episodes.items())  # every file left is a whole, correct episode
+
+
+def test_an_atomically_written_file_gets_a_plain_files_mode(tmp_path):
+    """safetensors creates its file private (0600); the output gets the mode open() would give it."""
+    import os
+
+    import torch
+    from safetensors.torch import save_file
+
+    from pipeline.files import atomic_path
+
+    plain = tmp_path / "plain"
+    plain.write_text("x")
+    with atomic_path(tmp_path / "weights.safetensors") as tmp:
+        save_file({"w": torch.zeros(2)}, tmp)
+    assert os.stat(tmp_path / "weights.safetensors").st_mode & 0o777 == os.stat(plain).st_mode & 0o777
