@@ -120,6 +120,7 @@ def selection_models(experiment: str, models: Path | None = None) -> Path:
     return (models or MODELS) / "selection" / experiment
 
 
-def selection(experiment: str, reports: Path | None = None) -> Path:
-    """What ``pvae select`` read on validation, and what it chose."""
-    return (reports or REPORTS) / "selection" / f"{experiment}.json"
+def selection(experiment: str, reports: Path | None = None, record: str | None = None) -> Path:
+    """What ``pvae select`` read on validation, and what it chose: the experiment's record, or a named one
+    beside it (``--record``: a narrower question, such as two candidates over more seeds)."""
+    return (reports or REPORTS) / "selection" / (f"{experiment}-{record}.json" if record else f"{experiment}.json")

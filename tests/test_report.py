@@ -108,3 +108,23 @@ def test_the_report_holds_every_evaluation_to_the_settings_the_params_give_now(t
         study.metrics["learn"] = evaluated(stale)
         with pytest.raises(ReportError, match=r"reports/metrics/learn\.json: " + re.escape(problem)):
             check_settings(study, params, tmp_path / "params.yaml", tmp_path)
+
+
+def test_the_report_reads_each_experiments_record_and_its_named_ones(tmp_path):
+    import json
+
+    from pipeline.report.study import selection_records
+
+    folder = tmp_path / "selection"
+    folder.mkdir()
+    for stem, experiment in (("exp1b", "exp1b"), ("exp1b-reading-order", "exp1b"), ("exp1b-x", "exp1b-x"),
+                             ("exp2-more", "exp2")):
+        (folder / f"{stem}.json").write_text(json.dumps({"experiment": experiment, "measured_on": {
+            "data": "aaaa", "cpu": "CPU X"}}))
+    records = selection_records({"exp1b": {}, "exp2": {}}, tmp_path)
+    assert list(records) == ["exp1b", "exp1b-reading-order", "exp2-more"]  # exp1b-x is another experiment's
+    study = Study({}, {}, {}, {}, [], "", "abc", selection=records, present_data={"exp1b": "aaaa", "exp2": "bbbb"})
+    line = _measured_on(study)
+    assert "exp1b-reading-order: the present data (digest `aaaa`), on CPU X" in line
+    assert "exp2-more: **other data than the present** (digest `aaaa` on CPU X; present `bbbb`): rerun " \
+           "`pvae select exp2 --record more`" in line

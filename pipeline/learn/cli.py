@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 from dataclasses import replace
 from pathlib import Path
 from typing import Annotated
@@ -310,6 +311,8 @@ def select(
     fold: Annotated[list[int] | None, typer.Option("--fold", help="only these folds (repeatable)")] = None,
     seed: Annotated[list[int] | None, typer.Option("--seed", help="only these train seeds, in place of "
                                                                 "select.seeds (repeatable)")] = None,
+    record: Annotated[str | None, typer.Option("--record", metavar="NAME", help="write reports/selection/"
+                                               "<experiment>-NAME.json, beside the experiment's own record")] = None,
     params: ParamsOption = Path("params.yaml"),
 ) -> None:
     """Choose each method's setting and steps on validation patterns of the training folds -> reports/selection/."""
@@ -329,6 +332,8 @@ def select(
     from pipeline.timing import cpu_name
 
     try:
+        if record is not None and not re.fullmatch(r"[a-z0-9][a-z0-9-]*", record):
+            raise ConfigError(f"--record {record!r}: use lower-case letters, digits and '-' (it names a file)")
         config, episodes = _load(params, experiment)
         tried = candidates(params, config, candidate)
         seeds = sorted(set(seed)) if seed else config.select.seeds
@@ -361,13 +366,13 @@ def select(
                                           "settings": {m: method_settings(p, m) for m in table[e.name]}}
                                  for e, p in tried},
                   "chosen": chosen, "measured_on": {"data": data_digest(episodes), "cpu": cpu_name()}}
-        atomic_text(paths.selection(experiment), json.dumps(result, indent=1, sort_keys=True) + "\n")
+        atomic_text(paths.selection(experiment, record=record), json.dumps(result, indent=1, sort_keys=True) + "\n")
     except _errors() as err:
         raise fail(str(err)) from None
     for method, pick in chosen.items():
         console.print(f"{method}: {pick['candidate']} at {pick['steps']} steps (validation score "
                       f"{100 * pick['score']:.2f} %)", highlight=False)
-    console.print(f"-> {paths.selection(experiment)}", highlight=False)
+    console.print(f"-> {paths.selection(experiment, record=record)}", highlight=False)
 
 
 def _train_for_selection(experiment: str, name: str, runs: list, episodes, config: Params, models: dict) -> None:

@@ -177,16 +177,18 @@ def present_settings(params: Params, selection: dict[str, dict]) -> dict[str, di
 def _measured_on(study: Study) -> str:
     """Whether each selection was made on the data the tables below report, and on which CPU."""
     lines = []
-    for experiment, result in study.selection.items():
+    for name, result in study.selection.items():
+        experiment = result.get("experiment", name)
         recorded, present = result.get("measured_on", {}), study.present_data.get(experiment)
+        rerun = f"pvae select {experiment}" + (f" --record {name[len(experiment) + 1:]}" if name != experiment else "")
         if not recorded:
-            lines.append(f"{experiment}: the data it was measured on is not recorded (a selection from before "
-                         f"`pvae select` recorded it); rerun `pvae select {experiment}` to check it on the present data")
+            lines.append(f"{name}: the data it was measured on is not recorded (a selection from before "
+                         f"`pvae select` recorded it); rerun `{rerun}` to check it on the present data")
         elif recorded["data"] == present:
-            lines.append(f"{experiment}: the present data (digest `{present}`), on {recorded['cpu']}")
+            lines.append(f"{name}: the present data (digest `{present}`), on {recorded['cpu']}")
         else:
-            lines.append(f"{experiment}: **other data than the present** (digest `{recorded['data']}` on "
-                         f"{recorded['cpu']}; present `{present}`): rerun `pvae select {experiment}`")
+            lines.append(f"{name}: **other data than the present** (digest `{recorded['data']}` on "
+                         f"{recorded['cpu']}; present `{present}`): rerun `{rerun}`")
     return "Measured on: " + "; ".join(lines) + "."
 
 

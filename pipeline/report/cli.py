@@ -28,7 +28,7 @@ def report(params: ParamsOption = Path("params.yaml")) -> None:
             check_settings(study, config, params)
             for name, why in {**study.left_out, **study.corpus_left_out}.items():
                 console.print(f"[yellow]left out of the report[/]: {name}: {why}")
-            study.present_data = present_data(config, study.selection)
+            study.present_data = present_data(config, {r["experiment"] for r in study.selection.values()})
             study.present_settings = present_settings(config, study.selection)
             md, html = write_report(study, make_figures(config))
     except (ConfigError, ReportError, DataError, OutputLocked) as err:

@@ -35,7 +35,7 @@ class Study:
     steps: dict[str, dict[str, int]] = field(default_factory=dict)  # experiment -> method -> steps trained
     matmul_precision: str = "float32"  # train.matmul_precision of the run
     corpus: dict[str, dict] = field(default_factory=dict)  # corpus experiment -> corpus/reports/metrics/<exp>.json
-    selection: dict[str, dict] = field(default_factory=dict)  # experiment -> reports/selection/<exp>.json
+    selection: dict[str, dict] = field(default_factory=dict)  # record -> reports/selection/<record>.json
     variants: dict[str, dict[str, dict]] = field(default_factory=dict)  # study -> experiment -> its metrics
     seed_variants: list[str] = field(default_factory=list)  # the studies that only set another train.seed
     present_data: dict[str, str] = field(default_factory=dict)  # experiment -> digest of its data in this checkout
@@ -61,9 +61,22 @@ def load_study(params: dict, params_text: str, root: Path = Path(".")) -> Study:
     precision = params.get("train", {}).get("matmul_precision", "float32")
     return Study(metrics, execution, probes, datasets, read_timings(paths.timings(reports)), params_text,
                  code_version(root), experiments, steps, precision, corpus_metrics(params, root),
-                 {name: _json(paths.selection(name, reports), f"pvae select {name}") for name in experiments
-                  if paths.selection(name, reports).exists()},
+                 selection_records(experiments, reports),
                  *variant_metrics(params, root))
+
+
+def selection_records(experiments: dict, reports: Path) -> dict[str, dict]:
+    """Every ``pvae select`` record, by its file's stem: each experiment's own, then its named ones
+    (``--record``), in experiment order."""
+    found = {}
+    for name in experiments:
+        own = paths.selection(name, reports)
+        named = sorted(own.parent.glob(f"{name}-*.json"))
+        for path in ([own] if own.exists() else []) + named:
+            result = _json(path, f"pvae select {name}")
+            if result.get("experiment") == name:  # not the record of another experiment called <name>-...
+                found[path.stem] = result
+    return found
 
 
 def variant_metrics(params: dict, root: Path = Path(".")) -> tuple[dict[str, dict[str, dict]], list[str]]:

@@ -227,7 +227,7 @@ def _published(experiment: str, method: str | None) -> dict[str, float]:
 def selection_table(study: Study) -> str:
     """What ``pvae select`` chose per experiment and method, on validation patterns of the training folds."""
     rows = []
-    for experiment, result in study.selection.items():
+    for record, result in study.selection.items():
         for method, pick in result["chosen"].items():
             candidate = result["candidates"][pick["candidate"]]
             recorded = candidate.get("settings", {}).get(method)
@@ -235,10 +235,10 @@ def selection_table(study: Study) -> str:
                 or "params.yaml as it was"
             seeds = ", ".join(map(str, result.get("seeds", [0])))  # unrecorded: a selection of train.seed 0 alone
             chosen = {**recorded, "steps": pick["steps"]} if recorded else None
-            rows.append([experiment, paper.METHOD_TITLES.get(method, method), f"{pick['candidate']} ({setting})",
+            rows.append([record, paper.METHOD_TITLES.get(method, method), f"{pick['candidate']} ({setting})",
                          f"{pick['steps']:,}", seeds, f"{100 * pick['score']:.1f} %",
-                         _applied(chosen, study.present_settings.get(experiment, {}).get(method))])
-    return markdown_table(["experiment", "method", "chosen", "steps", "seeds", "validation score", "in params.yaml"],
+                         _applied(chosen, study.present_settings.get(record, {}).get(method))])
+    return markdown_table(["record", "method", "chosen", "steps", "seeds", "validation score", "in params.yaml"],
                           rows)
 
 
@@ -256,12 +256,12 @@ def ablation_table(study: Study) -> str:
     rows, names = [], []
     for result in study.selection.values():
         names += [n for n in result["candidates"] if n != "ours" and n not in names]
-    for experiment, result in study.selection.items():
+    for record, result in study.selection.items():
         longest = str(result["steps"][-1])
         ours = result["candidates"].get("ours", {}).get("methods", {})
         for method, per_steps in ours.items():
             base = per_steps[longest]["score"]
-            row = [experiment, paper.METHOD_TITLES.get(method, method), f"{100 * base:.1f} %"]
+            row = [record, paper.METHOD_TITLES.get(method, method), f"{100 * base:.1f} %"]
             for name in names:
                 candidate = result["candidates"].get(name)
                 if candidate is None or method not in candidate["methods"]:
@@ -271,7 +271,7 @@ def ablation_table(study: Study) -> str:
                 else:
                     row.append(f"{100 * (candidate['methods'][method][longest]['score'] - base):+.1f}")
             rows.append(row)
-    return markdown_table(["experiment", "method", "ours", *names], rows)
+    return markdown_table(["record", "method", "ours", *names], rows)
 
 
 def example(kind: str) -> str:

@@ -173,6 +173,15 @@ def test_pvae_select_writes_what_it_read_and_what_it_chose(three):
                            capture_output=True, text=True, timeout=120)
     assert again.returncode == 2 and "--candidate 'nope': not in select.candidates (ours, heavier-language)" in \
         " ".join(again.stderr.split())
+    named = subprocess.run([sys.executable, "-m", "pipeline", "select", EXPERIMENT, "--candidate", "ours",
+                            "--record", "ours-only"], cwd=three, capture_output=True, text=True, timeout=600)
+    assert named.returncode == 0, named.stderr
+    beside = json.loads(paths.selection(EXPERIMENT, three / "reports", "ours-only").read_text())
+    assert list(beside["candidates"]) == ["ours"]  # a record of its own; the experiment's own record is kept
+    assert json.loads(paths.selection(EXPERIMENT, three / "reports").read_text()) == report
+    bad = subprocess.run([sys.executable, "-m", "pipeline", "select", EXPERIMENT, "--record", "../x"], cwd=three,
+                         capture_output=True, text=True, timeout=120)
+    assert bad.returncode == 2 and "--record '../x': use lower-case letters, digits and '-'" in " ".join(bad.stderr.split())
 
 
 @pytest.mark.parametrize("setting, value", [("alpha", 3.0), ("reverse_input", True)])
