@@ -14,6 +14,7 @@ Which members are variational (PVAE) and which deterministic (PRAE) is a per-mem
 
 from __future__ import annotations
 
+import inspect
 import math
 from collections.abc import Sequence
 
@@ -69,8 +70,9 @@ class LSTMEncoder(nn.Module):
 
     The reference code reads the sequence backwards (``reverse_input``: its first steps come last,
     next to the latent, after Sutskever et al. 2014) and the latent from the final (h, c) of every
-    layer (``encoder_state: all_layers``). Both are options; on our data they learn more slowly
-    than the defaults, forwards and the last layer's h (docs/models.md).
+    layer (``encoder_state: all_layers``). Both are options; on validation the latent from every
+    layer wins for every method, and the reading order splits them: PVAE forwards, PRAE backwards
+    (docs/models.md).
     """
 
     def __init__(self, inputs: int, layers: int, config: PVAEConfig, members: int = 1) -> None:
@@ -299,7 +301,7 @@ def eager_maths_digest() -> str:
 
     trees = []
     for function in eager_maths():
-        tree = ast.parse(textwrap.dedent(inspect.getsource(function)))
+        tree = ast.parse(textwrap.dedent(_AS_LOADED.get(function) or inspect.getsource(function)))
         for node in ast.walk(tree):  # a docstring is the first statement of a body, when it is a string
             body = getattr(node, "body", None)
             if isinstance(body, list) and body and isinstance(body[0], ast.Expr) and isinstance(
@@ -307,6 +309,11 @@ def eager_maths_digest() -> str:
                 node.body = body[1:] or [ast.Pass()]
         trees.append(ast.unparse(tree))
     return hashlib.sha256("\n".join(trees).encode()).hexdigest()[:16]
+
+
+# The source of the eager maths as this process loaded it: read later, an edited file (a line added
+# above a function) would hand inspect other lines than the code that runs, and refuse the kernels.
+_AS_LOADED = {function: inspect.getsource(function) for function in eager_maths()}
 
 
 def use_fused(module: nn.Module, enabled: bool = True) -> bool:
