@@ -321,7 +321,8 @@ class SelectConfig(_Strict):
                              description="train.seed of the validation runs, each run trained once per seed; the "
                                          "score is the mean over folds and seeds")
     candidates: dict[str, dict[str, Any]] = Field(
-        {"ours": {}, "paper-alpha": {"model.alpha": 1.0}, "forward-input": {"model.reverse_input": False},
+        {"ours": {}, "paper-alpha": {"model.alpha": 1.0}, "backward-input": {"model.reverse_input": True},
+         "prae-forward-input": {"methods.prae-regular.reverse_input": False},
          "last-output": {"model.encoder_state": "last_output"}, "lr-1e-3": {"train.lr": 0.001},
          "bert-finetuned": {"bert.freeze_layers": 0}, "no-fillers": {"bert.fillers": False}}, min_length=1,
         description="named settings tried, each a mapping of dotted params keys to values")
