@@ -221,7 +221,8 @@ class ModelConfig(_Strict):
     noise_std: float = Field(0.1, ge=0, description="std of the sampling noise epsilon (PVAE)")
     forget_bias: float = Field(0.8, description="added to the forget gate's pre-activation")
     peepholes: bool = Field(True, description="peephole LSTM cells (False: standard LSTM cells)")
-    reverse_input: bool = Field(True, description="the encoders read each sequence backwards, as the reference does")
+    reverse_input: bool = Field(False, description="the encoders read each sequence backwards, as the reference does "
+                                "(False: forwards; a method may set its own)")
     encoder_state: Literal["last_output", "all_layers"] = Field(
         "all_layers", description="the latent from the last encoder layer's output h, or from the final (h, c) "
                                    "of every layer (the reference)")

@@ -38,7 +38,13 @@ CHECKED_AGAINST = "78ed053ad013d70f"
 
 
 def build(name: str = "pvae_fused_cell", source: Path = SOURCE) -> ModuleType:
-    """Compile ``source`` (fused_cell.cpp; a benchmark may pass a variant of it) as the module ``name``."""
+    """Compile ``source`` (fused_cell.cpp; a benchmark may pass a variant of it) as the module ``name``.
+
+    torch marks a build in progress with a plain ``lock`` file in the build folder, which a killed build
+    leaves behind and on which every later build then waits forever. The build runs under an OS file
+    lock of our own instead (released when its process dies): whoever holds it may remove that file.
+    """
+    from filelock import FileLock
     from torch.utils.cpp_extension import load
 
     scripts = Path(sys.executable).parent  # pip's ninja lives beside the interpreter, maybe not on PATH
@@ -46,8 +52,19 @@ def build(name: str = "pvae_fused_cell", source: Path = SOURCE) -> ModuleType:
         os.environ["PATH"] = f"{scripts}{os.pathsep}{os.environ.get('PATH', '')}"
     # -march=native is safe: the kernel is built on the machine that runs it
     flags = ["-O3", "-march=native", "-ffast-math", "-fopenmp"]
-    return load(name=name, sources=[str(source)], verbose=False, extra_cflags=flags,
-                extra_ldflags=["-lmvec", "-fopenmp"])
+    folder = build_folder(name)
+    folder.mkdir(parents=True, exist_ok=True)
+    with FileLock(str(folder.with_name(f"{name}.building"))):
+        (folder / "lock").unlink(missing_ok=True)  # a killed build's: no build of ours runs now
+        return load(name=name, sources=[str(source)], verbose=False, extra_cflags=flags,
+                    extra_ldflags=["-lmvec", "-fopenmp"], build_directory=str(folder))
+
+
+def build_folder(name: str) -> Path:
+    """Where the module ``name`` is built and cached: torch's extension root, one folder per torch version."""
+    from torch.utils.cpp_extension import get_default_build_root
+
+    return Path(get_default_build_root()) / f"pvae-torch-{torch.__version__}" / name
 
 
 @cache

@@ -211,3 +211,19 @@ def test_an_edited_eager_cell_refuses_the_kernels_instead_of_being_skipped(monke
         use_fused(model)
     assert use_fused(model, enabled=False) is False  # the eager path stays open
 
+
+
+def test_a_build_killed_halfway_does_not_hold_up_the_next(tmp_path):
+    """torch's in-progress marker (a plain file) outlives a killed build; the next build goes on regardless."""
+    import subprocess
+    import sys
+
+    from pipeline.nets.fused import build_folder
+
+    folder = build_folder("pvae_fused_cell")
+    folder.mkdir(parents=True, exist_ok=True)
+    (folder / "lock").touch()  # as a build killed between creating the marker and removing it leaves it
+    done = subprocess.run([sys.executable, "-c", "from pipeline.nets.fused import build; build()"],
+                          capture_output=True, text=True, timeout=600)
+    assert done.returncode == 0, done.stderr
+    assert not (folder / "lock").exists()
