@@ -11,7 +11,7 @@ from __future__ import annotations
 import hashlib
 import json
 from pathlib import Path
-from typing import Any, Literal
+from typing import Any, ClassVar, Literal
 
 import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, ValidationInfo, field_validator, model_validator
@@ -287,9 +287,15 @@ class MethodConfig(_Strict):
     reverse_input: bool | None = Field(None, exclude_if=lambda v: v is None,
                                        description="overrides model.reverse_input (the encoders' reading order)")
 
+    MODEL_FIELDS: ClassVar[tuple[str, ...]] = ("alpha", "reverse_input")  # the model.* a method may set
+
+    def own_model_settings(self) -> dict[str, Any]:
+        """The model settings this method sets itself (the fields of ``MODEL_FIELDS`` it does not leave unset)."""
+        return {k: getattr(self, k) for k in self.MODEL_FIELDS if getattr(self, k) is not None}
+
     def model_settings(self, model: ModelConfig) -> ModelConfig:
-        """``model`` with this method's own settings (alpha, reverse_input) in place of the shared ones."""
-        own = {k: v for k, v in {"alpha": self.alpha, "reverse_input": self.reverse_input}.items() if v is not None}
+        """``model`` with this method's own settings in place of the shared ones."""
+        own = self.own_model_settings()
         return model.model_copy(update=own) if own else model
 
 

@@ -66,7 +66,7 @@ def training_key(params: Params, experiment: str, method: str) -> str:
     is left out: every validation run goes to the largest of ``select.steps``."""
     method_config = params.methods[method]
     # the method's own model settings count as the model's, so a setting gives one key wherever it is set
-    own = method_config.model_copy(update={"iterations": None, "alpha": None, "reverse_input": None})
+    own = method_config.model_copy(update=dict.fromkeys(("iterations", *method_config.MODEL_FIELDS)))
     settings = [method_config.model_settings(params.model),
                 params.train.model_copy(update={"iterations": 1, "log_every": 1, "checkpoint_every": 1}),
                 own, params.experiment(experiment)]

@@ -66,7 +66,7 @@ def group_runs(runs: list[Run], ensemble: bool) -> list[list[Run]]:
     for run in runs:
         width = len(run.normaliser.vision_mean)
         key = ("bert", run.key) if run.uses_bert or not ensemble else \
-            ("lstm", run.iterations, run.lr, run.config.alpha, run.config.reverse_input, width)
+            ("lstm", run.iterations, run.lr, tuple(sorted(run.config.own_model_settings().items())), width)
         groups.setdefault(key, []).append(run)
     return list(groups.values())
 
