@@ -6,17 +6,24 @@ here: one line, exit 130, never a traceback out of someone else's import.
 
 import sys
 
+_STARTING = b"interrupted while starting; nothing was written\n"
+
 
 def main() -> None:
     """Console-script entry point."""
     try:
         import signal
 
+        # While the libraries load, a Ctrl-C ends the process at once: raised inside an import, a
+        # KeyboardInterrupt may come out wrapped in another error (pydantic's class set-up does so).
+        signal.signal(signal.SIGINT, _interrupted_while_starting)
         from pipeline.cli import run
         from pipeline.interrupts import INTERRUPTED
-    except KeyboardInterrupt:
+
+        signal.signal(signal.SIGINT, signal.default_int_handler)
+    except KeyboardInterrupt:  # before the handler was in place
         _interrupt_handled()
-        sys.stderr.write("interrupted while starting; nothing was written\n")
+        sys.stderr.write(_STARTING.decode())
         sys.exit(130)  # pipeline.interrupts.INTERRUPTED, which may not have loaded yet
     try:
         run()
@@ -26,6 +33,14 @@ def main() -> None:
         raise
     finally:  # the command has ended: a late Ctrl-C must not turn its exit into a traceback
         signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+def _interrupted_while_starting(signum: int, frame: object) -> None:
+    """SIGINT while the command's modules load: nothing is written yet, so leave at once."""
+    import os
+
+    os.write(2, _STARTING)
+    os._exit(130)
 
 
 def _interrupt_handled() -> None:

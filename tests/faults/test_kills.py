@@ -54,6 +54,22 @@ def test_simulate_interrupted_twice_then_resumed_is_byte_identical(small_dataset
     assert {p.name: p.read_bytes() for p in out.iterdir() if p.is_file()} == reference
 
 
+def test_ctrl_c_while_the_command_loads_is_one_line_at_every_moment(tmp_path):
+    """A sweep of the start-up: Ctrl-C lands inside one import or another (pydantic's class set-up among them,
+    which wraps a KeyboardInterrupt in its own error); every moment gives one line and exit 130."""
+    args = ["convert", "small", "--raw", str(tmp_path / "raw"), "--out", str(tmp_path / "out"), "--params",
+            "params.yaml"]
+    interrupted = 0
+    for delay in np.arange(0.0, 3.0, 0.05):
+        result = interrupt_when(args, lambda: True, float(delay), signal.SIGINT)
+        if "manifest.json: not found" in result.stderr:  # it had loaded and reached its first check
+            break
+        assert_one_line_error(result, 130, "interrupted")
+        interrupted += 1
+    assert interrupted >= 5, interrupted  # the sweep covered the start-up
+    assert not (tmp_path / "out").exists()
+
+
 def test_convert_interrupted_at_random_moments_never_touches_the_finished_dataset(small_dataset, tmp_path):
     out = tmp_path / "lerobot"
     args = ["convert", "small", "--raw", str(small_dataset), "--out", str(out), "--params", "params.yaml"]
