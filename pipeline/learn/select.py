@@ -153,10 +153,32 @@ def train_candidate(runs: list[Run], episodes: EpisodeSet, params: Params, model
         done = all(stamp.get(m) == k for m, k in keys.items()) and \
             all(run.weights_path(models[s]).exists() for s in models for run in group)
         if not done:
-            train_group(group, episodes, params, models[last], progress=progress and progress(group),
-                        snapshots={s: path for s, path in models.items() if s != last})
+            if not copy_stored(group, keys, models):
+                train_group(group, episodes, params, models[last], progress=progress and progress(group),
+                            snapshots={s: path for s, path in models.items() if s != last})
             stamp.update(keys)
             atomic_text(stamp_path, json.dumps(stamp, indent=1, sort_keys=True) + "\n")
+
+
+def copy_stored(group: list[Run], keys: dict[str, str], models: dict[int, Path]) -> bool:
+    """Copy ``group``'s models from another candidate's folder of the same seed that stores them under the
+    same training keys (a candidate renamed, or redefined to what another one was): equal keys, equal
+    runs, so they are not trained again. False when no folder holds all of them."""
+    from pipeline.files import atomic_bytes
+    from pipeline.learn.checkpoint import sidecar_path
+
+    here = next(iter(models.values())).parent  # <root>/<candidate>/seed-<s>
+    for stamp in sorted(here.parent.parent.glob(f"*/{here.name}/{TRAINED}")):
+        theirs, there = json.loads(stamp.read_text()), stamp.parent
+        if stamp.parent == here or any(theirs.get(m) != k for m, k in keys.items()):
+            continue
+        pairs = [(run.weights_path(there / path.name), run.weights_path(path)) for path in models.values() for run in group]
+        pairs += [(sidecar_path(a), sidecar_path(b)) for a, b in pairs]
+        if all(source.exists() for source, _ in pairs):
+            for source, target in pairs:
+                atomic_bytes(target, source.read_bytes())
+            return True
+    return False
 
 
 def validation_scores(runs: list[Run], episodes: EpisodeSet, models: dict[int, Path], seed: int) -> dict[str, dict]:

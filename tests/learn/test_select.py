@@ -25,6 +25,7 @@ from pipeline.learn.select import (
     training_key,
     validation_runs,
     validation_scores,
+    with_seed,
 )
 from pipeline.learn.splits import SplitError, combinations, make_splits, validation_split
 from tests.learn.common import FEATURES, raw_params, write_pose_features
@@ -256,6 +257,29 @@ def test_models_trained_on_other_data_are_trained_again(three, tmp_path):
     train_candidate(runs, rebuilt, params, models)
     weights = [k for k in first if k.endswith(".safetensors")]
     assert weights and all(_files(tmp_path)[k] != first[k] for k in weights)
+
+
+def test_models_stored_under_another_candidate_name_are_copied_not_trained(three, tmp_path, monkeypatch):
+    """A candidate renamed (or redefined to what another one trained) finds its runs in the other candidate's
+    folder of the same seed by their training keys: copied byte for byte, not trained again."""
+    import pipeline.learn.train
+
+    params = parse_params(_raw(steps=[2, 4]))
+    episodes = load_experiment_data(params, EXPERIMENT, three / "data")
+    runs = validation_runs(params, EXPERIMENT, episodes, folds=[0])
+    train_candidate(runs, episodes, params, snapshot_models(tmp_path, "before", params.select.steps, 0))
+    stored = _files(tmp_path / "before")
+
+    def no_training(*args, **kwargs):
+        raise AssertionError("trained again")
+
+    monkeypatch.setattr(pipeline.learn.train, "train_group", no_training)
+    train_candidate(runs, episodes, params, snapshot_models(tmp_path, "renamed", params.select.steps, 0))
+    assert _files(tmp_path / "renamed") == stored  # every step count's weights and sidecars
+    seeded = with_seed(params, 1)  # another seed: other runs, which no folder holds
+    with pytest.raises(AssertionError, match="trained again"):
+        train_candidate(validation_runs(seeded, EXPERIMENT, episodes, folds=[0]), episodes, seeded,
+                        snapshot_models(tmp_path, "renamed", params.select.steps, 1))
 
 
 def test_every_seed_is_scored_and_the_score_is_their_mean(three, tmp_path):
