@@ -128,3 +128,35 @@ def test_the_report_reads_each_experiments_record_and_its_named_ones(tmp_path):
     assert "exp1b-reading-order: the present data (digest `aaaa`), on CPU X" in line
     assert "exp2-more: **other data than the present** (digest `aaaa` on CPU X; present `bbbb`): rerun " \
            "`pvae select exp2 --record more`" in line
+
+
+def test_a_question_asked_on_several_experiments_gets_one_row_per_setting_and_the_pooled_choice():
+    from pipeline.learn.select import method_settings
+    from pipeline.report.build import present_settings
+    from pipeline.report.tables import pooled_selection_table
+    from tests.learn.common import make_params
+
+    params = make_params()
+    now = method_settings(params, "pvae")
+    flipped = {**now, "reverse_input": not now["reverse_input"]}
+    steps = params.train.iterations
+
+    def record(experiment: str, scores: tuple[float, float]) -> dict:
+        return {"experiment": experiment, "chosen": {"pvae": {"candidate": "ours", "steps": steps, "score": 0.5}},
+                "candidates": {"ours": {"settings": {"pvae": now}, "methods": {"pvae": {str(steps): {"score": scores[0]}}}},
+                               "flip": {"settings": {"pvae": flipped},
+                                        "methods": {"pvae": {str(steps): {"score": scores[1]}}}}}}
+
+    selection = {"exp1b": record("exp1b", (0.1, 0.2)), "exp1b-order": record("exp1b", (0.60, 0.90)),
+                 "exp1c-order": record("exp1c", (0.80, 0.30)), "exp2-alone": record("exp2", (0.5, 0.5))}
+    study = Study({}, {}, {}, {}, [], "", "abc", selection=selection)
+    study.present_settings = present_settings(params, selection)
+    rows = pooled_selection_table(study).splitlines()[2:]
+    assert len(rows) == 2  # one question ("order"), one method, two settings; "alone" is on one experiment
+    ours, flip = rows
+    assert ours.startswith(f"| order | pvae | reverse_input {now['reverse_input']} | {steps:,} | exp1b 60.0, exp1c 80.0 "
+                           "| **70.0 %** | yes |")
+    assert flip.startswith(f"| order | pvae | reverse_input {flipped['reverse_input']} |") and "| 60.0 % |" in flip
+    selection["exp1c-order"]["candidates"]["ours"]["methods"]["pvae"][str(steps)]["score"] = 0.1
+    rows = pooled_selection_table(study).splitlines()[2:]
+    assert rows[1].endswith(f"| **60.0 %** | **no**: reverse_input {now['reverse_input']} |")

@@ -235,3 +235,35 @@ def choose(table: dict[str, dict[str, dict]], order: list[str]) -> dict[str, dic
                 if held is None or mine > (held["score"], -held["steps"]):
                     best[method] = {"candidate": candidate, "steps": int(steps), "score": entry["score"]}
     return best
+
+
+def choose_over_experiments(records: dict[str, dict]) -> dict[str, dict]:
+    """One choice per method from the records of one question asked on several experiments (``{experiment:
+    record}``, e.g. every ``<exp>-reading-order.json``). A candidate is known by the settings a method trained
+    with, not by its name (``ours`` is whatever params.yaml was then); each setting and step count recorded on
+    every experiment the method was selected on scores the mean of its validation scores there, and the rule
+    of :func:`choose` picks (highest; ties: fewer steps, then the setting first recorded).
+
+    Returns ``{method: {"experiments": [...], "options": [{"settings", "steps", "score", "per_experiment"}],
+    "chosen": <index into options>}}`` for each method selected on two experiments or more."""
+    found: dict[str, dict[tuple, dict]] = {}  # method -> (settings, steps) -> {experiment: score}
+    experiments: dict[str, list[str]] = {}
+    for experiment, record in records.items():
+        for candidate in record["candidates"].values():
+            for method, per_steps in candidate["methods"].items():
+                settings = tuple(sorted(candidate["settings"][method].items()))
+                if experiment not in experiments.setdefault(method, []):
+                    experiments[method].append(experiment)
+                for steps, entry in per_steps.items():
+                    found.setdefault(method, {}).setdefault((settings, int(steps)), {})[experiment] = entry["score"]
+    out = {}
+    for method, where in experiments.items():
+        if len(where) < 2:
+            continue
+        options = [{"settings": dict(settings), "steps": steps, "per_experiment": scores,
+                    "score": float(np.mean([scores[e] for e in where]))}
+                   for (settings, steps), scores in found[method].items() if set(scores) == set(where)]
+        if options:
+            best = max(range(len(options)), key=lambda i: (options[i]["score"], -options[i]["steps"], -i))
+            out[method] = {"experiments": where, "options": options, "chosen": best}
+    return out

@@ -149,10 +149,22 @@ def _selection_section(study: Study) -> str:
             "over folds and seeds (each run trained once per seed of `select.seeds`) of (action→language + "
             "language→language accuracy) / 2, language→language averaged over the description kinds the model reads (all 7 of Table 5 for PVAE-BERT, 2 for an LSTM encoder); ties "
             "go to fewer steps, then to the earlier candidate. " + _measured_on(study) + "\n\n" +
-            tables.selection_table(study) +
+            tables.selection_table(study) + _pooled_section(study) +
             "\n\nAblation on the same validation patterns: each candidate's score at the largest step count minus "
             "ours, in points (=: the candidate leaves that method unchanged; –: not tried there). Candidates: " +
             "; ".join(f"**{n}** {v}" for n, v in legend.items()) + ".\n\n" + tables.ablation_table(study))
+
+
+def _pooled_section(study: Study) -> str:
+    """A question asked on several experiments (one ``--record`` name), answered over all of them."""
+    table = tables.pooled_selection_table(study)
+    if not table:
+        return ""
+    return ("\n\nA question asked on several experiments (records of one `--record` name) is answered over all "
+            "of them, so that one setting serves every experiment a method runs in: each setting, known by what "
+            "the method trained with (a candidate's name means what params.yaml was then), scores the mean of its "
+            "validation scores over the experiments, and the same rule chooses; a record's own choice above may "
+            "then differ from params.yaml's.\n\n" + table)
 
 
 def present_data(params: Params, experiments: Iterable[str]) -> dict[str, str]:

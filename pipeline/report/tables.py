@@ -250,6 +250,50 @@ def _applied(chosen: dict | None, present: dict | None) -> str:
     return "yes" if not differ else "**no**: " + ", ".join(differ)
 
 
+def questions(study: Study) -> dict[str, dict[str, dict]]:
+    """The named records (``--record NAME``) of one name on two experiments or more: ``{NAME: {experiment:
+    (record stem, record)}}``, each a question asked on several experiments, to be answered over them all."""
+    found: dict[str, dict[str, tuple[str, dict]]] = {}
+    for stem, result in study.selection.items():
+        experiment = result.get("experiment", stem)
+        if stem != experiment:
+            found.setdefault(stem[len(experiment) + 1:], {})[experiment] = (stem, result)
+    return {name: records for name, records in found.items() if len(records) > 1}
+
+
+def pooled_selection_table(study: Study) -> str:
+    """Per question asked on several experiments and per method, each setting at its best step count scored by
+    the mean of its validation scores over the experiments (the choice: bold), and whether params.yaml has it."""
+    from pipeline.learn.select import choose_over_experiments
+
+    rows = []
+    for name, records in questions(study).items():
+        pooled = choose_over_experiments({e: result for e, (_, result) in records.items()})
+        for method, answer in pooled.items():
+            options, chosen = answer["options"], answer["options"][answer["chosen"]]
+            differ = sorted({k for o in options for k, v in o["settings"].items() if v != chosen["settings"].get(k)})
+            best: dict[tuple, dict] = {}  # each setting at its best step count, by the same rule
+            for option in options:
+                key = tuple(option["settings"].get(k) for k in differ)
+                held = best.get(key)
+                if held is None or (option["score"], -option["steps"]) > (held["score"], -held["steps"]):
+                    best[key] = option
+            present = next((study.present_settings.get(stem, {}).get(method) for stem, _ in records.values()
+                            if method in study.present_settings.get(stem, {})), None)
+            for option in best.values():
+                mark = "**" if option is chosen else ""
+                setting = ", ".join(f"{k} {option['settings'][k]}" for k in differ) or "as recorded"
+                per = ", ".join(f"{e} {100 * option['per_experiment'][e]:.1f}" for e in answer["experiments"])
+                rows.append([name, paper.METHOD_TITLES.get(method, method), setting, f"{option['steps']:,}", per,
+                             f"{mark}{100 * option['score']:.1f} %{mark}",
+                             _applied({**option["settings"], "steps": option["steps"]}, present)
+                             if option is chosen else ""])
+    if not rows:
+        return ""
+    return markdown_table(["question", "method", "setting", "steps", "validation score per experiment",
+                           "mean over experiments", "in params.yaml"], rows)
+
+
 def ablation_table(study: Study) -> str:
     """Each candidate's validation score at the largest step count minus ours, per experiment and method: each
     of our settings turned back, one at a time (a method a candidate leaves unchanged: "=")."""

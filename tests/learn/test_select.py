@@ -321,3 +321,31 @@ def test_select_refuses_a_repeated_seed():
 
     with pytest.raises(ConfigError, match="select.seeds: .*must be distinct seeds"):
         parse_params(_raw(seeds=[0, 0]))
+
+
+def _record(candidates: dict[str, dict[str, tuple[dict, dict[int, float]]]]) -> dict:
+    """A selection record: {candidate: {method: (settings, {steps: score})}}."""
+    return {"candidates": {name: {"settings": {m: s for m, (s, _) in methods.items()},
+                                  "methods": {m: {str(k): {"score": v} for k, v in scores.items()}
+                                              for m, (_, scores) in methods.items()}}
+                           for name, methods in candidates.items()}}
+
+
+def test_a_question_on_several_experiments_is_answered_by_the_settings_mean_not_by_candidate_names():
+    from pipeline.learn.select import choose_over_experiments
+
+    back, fwd, other = {"reverse_input": True}, {"reverse_input": False}, {"reverse_input": None}
+    records = {  # "ours" reads backwards on exp1b's record and forwards on exp1c's, as params.yaml then did
+        "exp1b": _record({"ours": {"pvae": (back, {500: 0.90, 1000: 0.94}), "only-here": (back, {1000: 0.5})},
+                          "forward-input": {"pvae": (fwd, {500: 0.95, 1000: 0.98})}}),
+        "exp1c": _record({"ours": {"pvae": (fwd, {500: 0.70, 1000: 0.80})},
+                          "backward-input": {"pvae": (back, {500: 0.97, 1000: 0.97}), "x": (other, {1000: 1.0})}})}
+    answer = choose_over_experiments(records)
+    assert set(answer) == {"pvae"}  # the others were selected on one experiment only
+    chosen = answer["pvae"]["options"][answer["pvae"]["chosen"]]
+    assert chosen["settings"] == back and chosen["steps"] == 1000  # (0.94 + 0.97) / 2 against (0.98 + 0.80) / 2
+    assert chosen["score"] == pytest.approx(0.955) and chosen["per_experiment"] == {"exp1b": 0.94, "exp1c": 0.97}
+    records["exp1c"]["candidates"]["backward-input"]["methods"]["pvae"]["1000"]["score"] = 0.50
+    answer = choose_over_experiments(records)
+    chosen = answer["pvae"]["options"][answer["pvae"]["chosen"]]
+    assert chosen["settings"] == back and chosen["steps"] == 500  # 0.935 at 500 beats both at 1,000 (0.72, 0.89)
