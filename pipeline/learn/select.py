@@ -170,7 +170,7 @@ def copy_stored(group: list[Run], keys: dict[str, str], models: dict[int, Path])
     here = next(iter(models.values())).parent  # <root>/<candidate>/seed-<s>
     for stamp in sorted(here.parent.parent.glob(f"*/{here.name}/{TRAINED}")):
         theirs, there = json.loads(stamp.read_text()), stamp.parent
-        if stamp.parent == here or any(theirs.get(m) != k for m, k in keys.items()):
+        if there == here or any(theirs.get(m) != k for m, k in keys.items()):
             continue
         pairs = [(run.weights_path(there / path.name), run.weights_path(path)) for path in models.values() for run in group]
         pairs += [(sidecar_path(a), sidecar_path(b)) for a, b in pairs]
@@ -230,9 +230,8 @@ def choose(table: dict[str, dict[str, dict]], order: list[str]) -> dict[str, dic
     for candidate in order:
         for method, per_steps in table[candidate].items():
             for steps, entry in sorted(per_steps.items(), key=lambda kv: int(kv[0])):
-                mine = (entry["score"], -int(steps))
                 held = best.get(method)
-                if held is None or mine > (held["score"], -held["steps"]):
+                if held is None or _by_rule({"score": entry["score"], "steps": int(steps)}) > _by_rule(held):
                     best[method] = {"candidate": candidate, "steps": int(steps), "score": entry["score"]}
     return best
 
@@ -245,7 +244,8 @@ def choose_over_experiments(records: dict[str, dict]) -> dict[str, dict]:
     of :func:`choose` picks (highest; ties: fewer steps, then the setting first recorded).
 
     Returns ``{method: {"experiments": [...], "options": [{"settings", "steps", "score", "per_experiment"}],
-    "chosen": <index into options>}}`` for each method selected on two experiments or more."""
+    "chosen": <index into options>}}`` for each method selected on two experiments or more; the options are
+    each setting at its best step count."""
     found: dict[str, dict[tuple, dict]] = {}  # method -> (settings, steps) -> {experiment: score}
     experiments: dict[str, list[str]] = {}
     for experiment, record in records.items():
@@ -260,10 +260,22 @@ def choose_over_experiments(records: dict[str, dict]) -> dict[str, dict]:
     for method, where in experiments.items():
         if len(where) < 2:
             continue
-        options = [{"settings": dict(settings), "steps": steps, "per_experiment": scores,
-                    "score": float(np.mean([scores[e] for e in where]))}
-                   for (settings, steps), scores in found[method].items() if set(scores) == set(where)]
+        best: dict[tuple, dict] = {}  # settings -> its best step count, by the rule
+        for (settings, steps), scores in found[method].items():
+            if set(scores) != set(where):
+                continue
+            option = {"settings": dict(settings), "steps": steps, "per_experiment": scores,
+                      "score": float(np.mean([scores[e] for e in where]))}
+            held = best.get(settings)
+            if held is None or _by_rule(option) > _by_rule(held):
+                best[settings] = option
+        options = list(best.values())
         if options:
-            best = max(range(len(options)), key=lambda i: (options[i]["score"], -options[i]["steps"], -i))
-            out[method] = {"experiments": where, "options": options, "chosen": best}
+            chosen = max(range(len(options)), key=lambda i: (*_by_rule(options[i]), -i))
+            out[method] = {"experiments": where, "options": options, "chosen": chosen}
     return out
+
+
+def _by_rule(option: dict) -> tuple[float, int]:
+    """The selection rule as a sort key: the higher score, then the fewer steps."""
+    return option["score"], -option["steps"]

@@ -263,7 +263,8 @@ def questions(study: Study) -> dict[str, dict[str, dict]]:
 
 def pooled_selection_table(study: Study) -> str:
     """Per question asked on several experiments and per method, each setting at its best step count scored by
-    the mean of its validation scores over the experiments (the choice: bold), and whether params.yaml has it."""
+    the mean of its validation scores over the experiments (:func:`choose_over_experiments`; the choice: bold),
+    and whether params.yaml has it."""
     from pipeline.learn.select import choose_over_experiments
 
     rows = []
@@ -272,15 +273,9 @@ def pooled_selection_table(study: Study) -> str:
         for method, answer in pooled.items():
             options, chosen = answer["options"], answer["options"][answer["chosen"]]
             differ = sorted({k for o in options for k, v in o["settings"].items() if v != chosen["settings"].get(k)})
-            best: dict[tuple, dict] = {}  # each setting at its best step count, by the same rule
-            for option in options:
-                key = tuple(option["settings"].get(k) for k in differ)
-                held = best.get(key)
-                if held is None or (option["score"], -option["steps"]) > (held["score"], -held["steps"]):
-                    best[key] = option
             present = next((study.present_settings.get(stem, {}).get(method) for stem, _ in records.values()
                             if method in study.present_settings.get(stem, {})), None)
-            for option in best.values():
+            for option in options:
                 mark = "**" if option is chosen else ""
                 setting = ", ".join(f"{k} {option['settings'][k]}" for k in differ) or "as recorded"
                 per = ", ".join(f"{e} {100 * option['per_experiment'][e]:.1f}" for e in answer["experiments"])
