@@ -85,7 +85,7 @@ model:                     # PRAE / PVAE / PVAE-BERT (the study's sizes, docs/mo
   noise_std: 0.1
   forget_bias: 0.8
   peepholes: true
-  reverse_input: false     # the encoders read each sequence forwards: PVAE's choice on validation (pvae select exp1b, 3 seeds); true: backwards, as the reference code and PRAE (below)
+  reverse_input: true      # the encoders read each sequence backwards, as the reference code: chosen on every experiment's validation (pvae select --record reading-order); the regular-CAE PVAE reads forwards (below)
   encoder_state: all_layers  # the latent from every layer's final (h, c), as the reference; last_output: the last layer's h
   alpha: 5.0               # language reconstruction; the paper: 1 (at 500 steps 1 lets the binding merge the language latents, docs/models.md)
   beta: 1.0                # action reconstruction
@@ -119,8 +119,8 @@ train:
   device: auto
 
 methods:                   # each may set its own iterations, lr, alpha and reverse_input (overriding train.* and model.*)
-  prae-regular: {model: prae, features: regular, alpha: 1.0, reverse_input: true}  # the paper's alpha, read backwards: both chosen on validation (pvae select exp1b)
-  pvae-regular: {model: pvae, features: regular}
+  prae-regular: {model: prae, features: regular, alpha: 1.0, reverse_input: true}  # the paper's alpha, read backwards: both chosen on validation
+  pvae-regular: {model: pvae, features: regular, reverse_input: false}  # forwards: chosen on validation (57.1 against 42.1 %)
   pvae-cs: {model: pvae, features: channel_separated}
   pvae-bert-cs: {model: pvae-bert, features: channel_separated}
   prae-original: {model: prae, features: original, alpha: 1.0, reverse_input: true}  # on the authors' corpus: their 30 visual features
@@ -162,7 +162,8 @@ select:                    # choices made on validation patterns carved from eac
   candidates:              # named settings tried, each a mapping of dotted params keys to values; a method a candidate
     ours: {}               # leaves unchanged (a BERT setting for PRAE) is not trained again
     paper-alpha: {model.alpha: 1.0}
-    backward-input: {model.reverse_input: true}
+    forward-input: {model.reverse_input: false}
+    regular-backward-input: {methods.pvae-regular.reverse_input: true}
     prae-forward-input: {methods.prae-regular.reverse_input: false}
     last-output: {model.encoder_state: last_output}
     lr-1e-3: {train.lr: 0.001}

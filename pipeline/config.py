@@ -221,7 +221,7 @@ class ModelConfig(_Strict):
     noise_std: float = Field(0.1, ge=0, description="std of the sampling noise epsilon (PVAE)")
     forget_bias: float = Field(0.8, description="added to the forget gate's pre-activation")
     peepholes: bool = Field(True, description="peephole LSTM cells (False: standard LSTM cells)")
-    reverse_input: bool = Field(False, description="the encoders read each sequence backwards, as the reference does "
+    reverse_input: bool = Field(True, description="the encoders read each sequence backwards, as the reference does "
                                 "(False: forwards; a method may set its own)")
     encoder_state: Literal["last_output", "all_layers"] = Field(
         "all_layers", description="the latent from the last encoder layer's output h, or from the final (h, c) "
@@ -328,7 +328,8 @@ class SelectConfig(_Strict):
                              description="train.seed of the validation runs, each run trained once per seed; the "
                                          "score is the mean over folds and seeds")
     candidates: dict[str, dict[str, Any]] = Field(
-        {"ours": {}, "paper-alpha": {"model.alpha": 1.0}, "backward-input": {"model.reverse_input": True},
+        {"ours": {}, "paper-alpha": {"model.alpha": 1.0}, "forward-input": {"model.reverse_input": False},
+         "regular-backward-input": {"methods.pvae-regular.reverse_input": True},
          "prae-forward-input": {"methods.prae-regular.reverse_input": False},
          "last-output": {"model.encoder_state": "last_output"}, "lr-1e-3": {"train.lr": 0.001},
          "bert-finetuned": {"bert.freeze_layers": 0}, "no-fillers": {"bert.fillers": False}}, min_length=1,

@@ -71,7 +71,7 @@ class LSTMEncoder(nn.Module):
     The reference code reads the sequence backwards (``reverse_input``: its first steps come last,
     next to the latent, after Sutskever et al. 2014) and the latent from the final (h, c) of every
     layer (``encoder_state: all_layers``). Both are options; on validation the latent from every
-    layer wins for every method, and the reading order splits them: PVAE forwards, PRAE backwards
+    layer wins for every method, and backwards wins for every method but the regular-CAE PVAE
     (docs/models.md).
     """
 
