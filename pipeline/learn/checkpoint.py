@@ -32,14 +32,16 @@ def sidecar_path(weights: Path) -> Path:
     return weights.with_suffix(".json")
 
 
-def build_model(config: PVAEConfig, variational: list[bool], bert: BertConfig | None = None) -> PairedAutoencoders:
-    """The model of a sidecar or run: an LSTM ensemble, or one PVAE-BERT member (``bert`` settings)."""
+def build_model(config: PVAEConfig, variational: list[bool], bert: BertConfig | None = None,
+                reverse: list[bool] | None = None) -> PairedAutoencoders:
+    """The model of a sidecar or run: an LSTM ensemble, or one PVAE-BERT member (``bert`` settings);
+    ``reverse``: each member's reading order (None: ``config.reverse_input``)."""
     encoder = None
     if bert is not None:
         from pipeline.nets.bert import BertLanguageEncoder
 
         encoder = BertLanguageEncoder(bert.model, config.latent, bert.pooling, bert.freeze_layers)
-    return PairedAutoencoders(config, variational, encoder)
+    return PairedAutoencoders(config, variational, encoder, reverse)
 
 
 def member_state(model: PairedAutoencoders, member: int) -> dict[str, torch.Tensor]:

@@ -61,12 +61,13 @@ def model_config(params: Params, vocabulary: int, vision: int, method: MethodCon
 
 def group_runs(runs: list[Run], ensemble: bool) -> list[list[Run]]:
     """Runs that can train as one batched model: same schedule, model settings and input width, LSTM language
-    encoder."""
+    encoder. The reading order may differ: it is each member's own (``LSTMEncoder.reverse``)."""
     groups: dict[tuple, list[Run]] = {}
     for run in runs:
         width = len(run.normaliser.vision_mean)
+        shared = {k: v for k, v in run.config.own_model_settings().items() if k != "reverse_input"}
         key = ("bert", run.key) if run.uses_bert or not ensemble else \
-            ("lstm", run.iterations, run.lr, tuple(sorted(run.config.own_model_settings().items())), width)
+            ("lstm", run.iterations, run.lr, tuple(sorted(shared.items())), width)
         groups.setdefault(key, []).append(run)
     return list(groups.values())
 
@@ -85,7 +86,9 @@ class EnsembleTrainer:
     def __init__(self, runs: list[Run], episodes: EpisodeSet, params: Params, device: torch.device) -> None:
         self.runs, self.episodes, self.params, self.device = runs, episodes, params, device
         vision = episodes.vision[runs[0].config.features].shape[-1]
-        self.config = model_config(params, len(episodes.vocabulary), vision, runs[0].config)
+        # a config a member: they share every setting but the reading order (group_runs)
+        self.configs = [model_config(params, len(episodes.vocabulary), vision, r.config) for r in runs]
+        self.config = self.configs[0]
         self.bert = params.bert if runs[0].uses_bert else None
         self.model = self._initial_model().to(device)
         self.fused = device.type == "cpu" and params.train.fused and use_fused(self.model)
@@ -105,7 +108,8 @@ class EnsembleTrainer:
     def _initial_model(self) -> PairedAutoencoders:
         """Each member initialised from its own seed, as it would be alone."""
         torch.manual_seed(self.runs[0].seed)
-        model = build_model(self.config, [r.variational for r in self.runs], self.bert)
+        model = build_model(self.config, [r.variational for r in self.runs], self.bert,
+                            [c.reverse_input for c in self.configs])
         if len(self.runs) == 1:
             return model
         state = model.state_dict()
@@ -303,7 +307,7 @@ def _save_runs(trainer: EnsembleTrainer, models: Path, curve: list[dict], iterat
                     "curve": [row for row in curve if row["method"] == run.method and row["fold"] == run.fold]}
         if trainer.params.train.matmul_precision != "float32":  # absent: float32, as before the setting existed
             training["matmul_precision"] = trainer.params.train.matmul_precision
-        sidecar = sidecar_for(run, trainer.config, trainer.episodes.vocabulary, trainer.episodes.dataset,
+        sidecar = sidecar_for(run, trainer.configs[e], trainer.episodes.vocabulary, trainer.episodes.dataset,
                               trainer.bert, training)
         path = run.weights_path(models)
         save_member(model, e, path, sidecar)
@@ -318,6 +322,7 @@ def _group_id(runs: list[Run], params: Params) -> str:
     blob = json.dumps({"runs": [r.key for r in runs], "seeds": [r.seed for r in runs], "lr": runs[0].lr,
                        "iterations": runs[0].iterations, "train_episodes": [r.split.train.tolist() for r in runs],
                        "data": [r.normaliser.to_dict() for r in runs], "features": [r.config.features for r in runs],
-                       "train": train, "params": fingerprint(runs[0].config.model_settings(params.model), params.bert)},
+                       "train": train,
+                       "params": [fingerprint(r.config.model_settings(params.model), params.bert) for r in runs]},
                       sort_keys=True)
     return hashlib.sha256(blob.encode()).hexdigest()[:12]

@@ -72,27 +72,46 @@ class LSTMEncoder(nn.Module):
     next to the latent, after Sutskever et al. 2014) and the latent from the final (h, c) of every
     layer (``encoder_state: all_layers``). Both are options; on validation the latent from every
     layer wins for every method, and backwards wins for every method but the regular-CAE PVAE
-    (docs/models.md).
+    (docs/models.md). The reading order is each member's own (``reverse``, one flag a member;
+    default ``config.reverse_input`` for all), so methods that differ only in it train as one ensemble.
     """
 
-    def __init__(self, inputs: int, layers: int, config: PVAEConfig, members: int = 1) -> None:
+    def __init__(self, inputs: int, layers: int, config: PVAEConfig, members: int = 1,
+                 reverse: Sequence[bool] | None = None) -> None:
         super().__init__()
-        self.reverse = config.reverse_input
+        self.reverse = _member_flags(config.reverse_input if reverse is None else reverse, members)
         self.all_layers = config.encoder_state == "all_layers"
         self.lstm = PeepholeLSTM(inputs, config.hidden, layers, config.forget_bias, config.peepholes, members)
         width = 2 * config.hidden * layers if self.all_layers else config.hidden
         self.head = GaussianHead(width, config.latent, members)
 
     def forward(self, x: torch.Tensor, mask: torch.Tensor | None = None) -> tuple[torch.Tensor, torch.Tensor]:
-        _, state = self.lstm(reverse_steps(x, mask) if self.reverse else x, mask, outputs=False)
+        _, state = self.lstm(self.in_reading_order(x, mask), mask, outputs=False)
         return self.head(torch.cat([t for h_c in state for t in h_c], -1) if self.all_layers else state[-1][0])
+
+    def in_reading_order(self, x: torch.Tensor, mask: torch.Tensor | None = None) -> torch.Tensor:
+        """``x`` (E, B, T, D) as each member reads it: backwards over the valid steps where ``reverse`` is set."""
+        if not any(self.reverse):
+            return x
+        backwards = reverse_steps(x, mask)
+        if all(self.reverse):
+            return backwards
+        return torch.where(torch.tensor(self.reverse, device=x.device).view(-1, 1, 1, 1), backwards, x)
+
+
+def _member_flags(flags: bool | Sequence[bool], members: int) -> tuple[bool, ...]:
+    """One flag a member: ``flags`` itself, or one flag for all."""
+    out = (bool(flags),) * members if isinstance(flags, bool) else tuple(bool(f) for f in flags)
+    if len(out) != members:
+        raise ValueError(f"{len(out)} reading-order flags for {members} ensemble members")
+    return out
 
 
 class WordEncoder(LSTMEncoder):
     """The PVAE language encoder: the LSTM over the one-hot words of a description (BOS ... EOS)."""
 
-    def __init__(self, config: PVAEConfig, members: int = 1) -> None:
-        super().__init__(config.vocabulary, config.language_layers, config, members)
+    def __init__(self, config: PVAEConfig, members: int = 1, reverse: Sequence[bool] | None = None) -> None:
+        super().__init__(config.vocabulary, config.language_layers, config, members, reverse)
         self.vocabulary = config.vocabulary
 
     def forward(self, tokens: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:  # type: ignore[override]
@@ -209,18 +228,21 @@ class PairedAutoencoders(nn.Module):
     """An ensemble of PVAE / PRAE members (``variational`` per member), optionally with a BERT language encoder.
 
     ``language_encoder`` replaces the LSTM word encoder (PVAE-BERT); it maps its own input to a
-    latent mean and log-variance shaped (E, B, latent).
+    latent mean and log-variance shaped (E, B, latent). ``reverse`` gives each member's reading order
+    (None: ``config.reverse_input`` for every member).
     """
 
     def __init__(self, config: PVAEConfig, variational: Sequence[bool] = (True,),
-                 language_encoder: nn.Module | None = None) -> None:
+                 language_encoder: nn.Module | None = None, reverse: Sequence[bool] | None = None) -> None:
         super().__init__()
         members = len(variational)
         self.config = config
         self.register_buffer("variational", torch.tensor([bool(v) for v in variational]), persistent=False)
-        self.language_encoder = language_encoder if language_encoder is not None else WordEncoder(config, members)
+        self.language_encoder = language_encoder if language_encoder is not None else \
+            WordEncoder(config, members, reverse)
         self.language_decoder = LanguageDecoder(config, members)
-        self.action_encoder = LSTMEncoder(config.vision + config.joints, config.action_layers, config, members)
+        self.action_encoder = LSTMEncoder(config.vision + config.joints, config.action_layers, config, members,
+                                          reverse)
         self.action_decoder = ActionDecoder(config, members)
 
     @property

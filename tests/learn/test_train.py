@@ -258,27 +258,49 @@ def test_a_method_with_its_own_iterations_trains_apart_for_that_many_steps(learn
     assert sidecar["training"]["iterations"] == 3
 
 
-@pytest.mark.parametrize("setting, value", [("alpha", 4.0), ("reverse_input", True)])
-def test_a_method_with_its_own_model_setting_trains_apart_with_it(learn_data, tmp_path, setting, value):
-    """``methods.<m>.alpha`` / ``.reverse_input`` override ``model.*`` for that method only; its runs train in a
-    group of their own and end as they would with ``model.*`` set to it for every method."""
+def _own_and_everyones(learn_data, tmp_path, setting, value, methods=None):
+    """Train fold 0 and 1 with ``methods.prae.<setting>`` set, and PRAE with ``model.<setting>`` set for all."""
     params = make_params({"train.iterations": 3, f"methods.prae.{setting}": value})
     assert getattr(params.model, setting) != value
     episodes = load_experiment_data(params, EXPERIMENT, learn_data)
-    groups = group_runs(plan_runs(params, EXPERIMENT, episodes, folds=[0, 1]), True)
-    assert sorted((g[0].method, len(g)) for g in groups) == [("prae", 2), ("pvae", 2)]
+    groups = group_runs(plan_runs(params, EXPERIMENT, episodes, methods, folds=[0, 1]), True)
     for group in groups:
         train_group(group, episodes, params, tmp_path / "own")
     everyone = make_params({"train.iterations": 3, f"model.{setting}": value})
     (prae,) = group_runs(plan_runs(everyone, EXPERIMENT, episodes, ["prae"], folds=[0, 1]), True)
     train_group(prae, episodes, everyone, tmp_path / "all")
+    return params, groups, prae
+
+
+def test_a_method_with_its_own_alpha_trains_apart_with_it(learn_data, tmp_path):
+    """``methods.<m>.alpha`` overrides ``model.alpha`` for that method only; its runs train in a group of their
+    own and end as they would with ``model.alpha`` set to it for every method."""
+    params, groups, prae = _own_and_everyones(learn_data, tmp_path, "alpha", 4.0)
+    assert sorted((g[0].method, len(g)) for g in groups) == [("prae", 2), ("pvae", 2)]
     for run in prae:
         own, alone = run.weights_path(tmp_path / "own"), run.weights_path(tmp_path / "all")
         assert own.read_bytes() == alone.read_bytes()
-        assert json.loads(sidecar_path(own).read_text())["model"][setting] == value
+        assert json.loads(sidecar_path(own).read_text())["model"]["alpha"] == 4.0
     pvae = json.loads(sidecar_path(groups[[g[0].method for g in groups].index("pvae")][0].weights_path(
         tmp_path / "own")).read_text())
-    assert pvae["model"][setting] == getattr(params.model, setting)
+    assert pvae["model"]["alpha"] == params.model.alpha
+
+
+def test_a_method_with_its_own_reading_order_trains_in_the_shared_ensemble(learn_data, tmp_path):
+    """``methods.<m>.reverse_input`` is a member's own: PRAE backwards and PVAE forwards train as one batched
+    model, and PRAE ends as it does in an ensemble where every method reads backwards; each sidecar
+    records its member's order."""
+    params, groups, prae = _own_and_everyones(learn_data, tmp_path, "reverse_input", True)
+    assert [sorted(r.key for r in g) for g in groups] == [["prae/fold-0", "prae/fold-1", "pvae/fold-0",
+                                                          "pvae/fold-1"]]
+    for run in prae:
+        own, alone = run.weights_path(tmp_path / "own"), run.weights_path(tmp_path / "all")
+        together, apart = load_file(own), load_file(alone)
+        for name in together:  # the same batches and updates; only float summation order may differ
+            torch.testing.assert_close(together[name], apart[name], rtol=1e-3, atol=1e-4, msg=name)
+        assert json.loads(sidecar_path(own).read_text())["model"]["reverse_input"] is True
+    pvae = next(r for r in groups[0] if r.method == "pvae")
+    assert json.loads(sidecar_path(pvae.weights_path(tmp_path / "own")).read_text())["model"]["reverse_input"] is False
 
 
 def test_pvae_learns_with_bfloat16_products_too(learn_data, tmp_path):

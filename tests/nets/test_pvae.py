@@ -76,6 +76,28 @@ def test_the_encoder_reads_backwards_from_every_layers_final_state():
     torch.testing.assert_close(backwards_mean[:, 1], short_by_hand[:, 1])
 
 
+def test_each_member_reads_in_its_own_order():
+    """One member backwards and one forwards encode, word and action, exactly as in an ensemble of one
+    order: methods that differ only in their reading order train as one batched model."""
+    torch.manual_seed(0)
+    config = PVAEConfig(**{**PLAIN, "encoder_state": "all_layers"})
+    words, _, vision, joints, mask = _batch(members=2)
+    encodings = {}
+    for order in [(True, False), (True, True), (False, False)]:
+        model = PairedAutoencoders(config, [True, True], reverse=order).eval()
+        if encodings:
+            model.load_state_dict(first)
+        else:
+            first = model.state_dict()
+        encodings[order] = (model.language_encoder(words)[0], model.encode_action(vision, joints, mask)[0])
+    for part in (0, 1):  # language, action
+        mixed, backwards, forwards = (encodings[o][part] for o in [(True, False), (True, True), (False, False)])
+        assert torch.equal(mixed[0], backwards[0]) and torch.equal(mixed[1], forwards[1])
+        assert not torch.equal(backwards[1], forwards[1])
+    with pytest.raises(ValueError, match="1 reading-order flags for 2 ensemble members"):
+        PairedAutoencoders(config, [True, True], reverse=[True])
+
+
 @pytest.mark.parametrize("fused", [False, True])
 def test_a_batch_sorted_longest_first_gives_the_same_losses_and_gradients(fused):
     """Sorted, the recurrences skip the rows that have ended (row_segments); nothing may change."""
