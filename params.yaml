@@ -112,7 +112,7 @@ train:
   language_target: same    # same: reconstruct the alternative read (the paper); random: any alternative of the same meaning
   log_every: 50
   checkpoint_every: 250
-  ensemble: true           # an experiment's LSTM runs (methods x folds) with the same schedule train as one batched model
+  ensemble: true           # an experiment's LSTM runs (methods x folds) with the same schedule and alpha train as one batched model
   fused: true              # fused C++ LSTM cell (built on first use; same maths as the eager cell)
   matmul_precision: float32  # bfloat16: bfloat16 inputs, float32 sums (AMX CPUs; 1.15-1.5x faster a step; docs/models.md, "Speed")
   threads: 0
@@ -124,7 +124,7 @@ methods:                   # each may set its own iterations, lr, alpha and reve
   pvae-cs: {model: pvae, features: channel_separated}
   pvae-bert-cs: {model: pvae-bert, features: channel_separated}
   prae-original: {model: prae, features: original, alpha: 1.0, reverse_input: true}  # on the authors' corpus: their 30 visual features
-  pvae-original: {model: pvae, features: original}
+  pvae-original: {model: pvae, features: original}  # backwards (model.reverse_input), as the reference code reads these features
   pvae-bert-original: {model: pvae-bert, features: original}
 
 experiments:

@@ -333,7 +333,7 @@ def _accuracy(trainer, member: int, run, episodes) -> dict[str, float]:
     from pipeline.learn.checkpoint import build_model, member_state
     from pipeline.learn.evaluate import evaluate_side, translate
 
-    model = build_model(trainer.config, [run.variational], trainer.bert)
+    model = build_model(trainer.configs[member], [run.variational], trainer.bert)
     model.load_state_dict(member_state(trainer.model, member))
     model.eval()
     result = {}

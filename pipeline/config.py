@@ -288,6 +288,7 @@ class MethodConfig(_Strict):
                                        description="overrides model.reverse_input (the encoders' reading order)")
 
     MODEL_FIELDS: ClassVar[tuple[str, ...]] = ("alpha", "reverse_input")  # the model.* a method may set
+    MEMBER_FIELDS: ClassVar[tuple[str, ...]] = ("reverse_input",)  # of those, what an ensemble member sets alone
 
     def own_model_settings(self) -> dict[str, Any]:
         """The model settings this method sets itself (the fields of ``MODEL_FIELDS`` it does not leave unset)."""

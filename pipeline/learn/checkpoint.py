@@ -10,6 +10,7 @@ Both are written to a temporary file and renamed.
 from __future__ import annotations
 
 import json
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
@@ -33,7 +34,7 @@ def sidecar_path(weights: Path) -> Path:
 
 
 def build_model(config: PVAEConfig, variational: list[bool], bert: BertConfig | None = None,
-                reverse: list[bool] | None = None) -> PairedAutoencoders:
+                reverse: Sequence[bool] | None = None) -> PairedAutoencoders:
     """The model of a sidecar or run: an LSTM ensemble, or one PVAE-BERT member (``bert`` settings);
     ``reverse``: each member's reading order (None: ``config.reverse_input``)."""
     encoder = None

@@ -1,7 +1,8 @@
 """The training loop: an experiment's runs trained as batched ensembles, resumable, with loss curves.
 
-Runs that share a schedule and use the LSTM language encoder (PRAE, PVAE — every fold, every
-method) train as *one* ensemble model (``train.ensemble``): each member has its own weights, its
+Runs that share a schedule and α and use the LSTM language encoder (PRAE, PVAE — every fold, every
+method) train as *one* ensemble model (``train.ensemble``), each in its own reading order (``group_runs``):
+each member has its own weights, its
 own batches (from its own fold's training episodes), its own random streams and, through Adam's
 per-element updates, exactly the optimisation it would get alone. PVAE-BERT runs train one by one.
 
@@ -65,7 +66,7 @@ def group_runs(runs: list[Run], ensemble: bool) -> list[list[Run]]:
     groups: dict[tuple, list[Run]] = {}
     for run in runs:
         width = len(run.normaliser.vision_mean)
-        shared = {k: v for k, v in run.config.own_model_settings().items() if k != "reverse_input"}
+        shared = {k: v for k, v in run.config.own_model_settings().items() if k not in MethodConfig.MEMBER_FIELDS}
         key = ("bert", run.key) if run.uses_bert or not ensemble else \
             ("lstm", run.iterations, run.lr, tuple(sorted(shared.items())), width)
         groups.setdefault(key, []).append(run)
@@ -86,7 +87,7 @@ class EnsembleTrainer:
     def __init__(self, runs: list[Run], episodes: EpisodeSet, params: Params, device: torch.device) -> None:
         self.runs, self.episodes, self.params, self.device = runs, episodes, params, device
         vision = episodes.vision[runs[0].config.features].shape[-1]
-        # a config a member: they share every setting but the reading order (group_runs)
+        # one config per member: they share every setting but those a member sets alone (group_runs)
         self.configs = [model_config(params, len(episodes.vocabulary), vision, r.config) for r in runs]
         self.config = self.configs[0]
         self.bert = params.bert if runs[0].uses_bert else None
@@ -115,7 +116,7 @@ class EnsembleTrainer:
         state = model.state_dict()
         for e, run in enumerate(self.runs):
             torch.manual_seed(run.seed)
-            single = PairedAutoencoders(self.config, [run.variational]).state_dict()
+            single = PairedAutoencoders(self.configs[e], [run.variational]).state_dict()
             for name, value in single.items():
                 state[name][e] = value[0]
         model.load_state_dict(state)

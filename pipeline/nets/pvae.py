@@ -80,6 +80,7 @@ class LSTMEncoder(nn.Module):
                  reverse: Sequence[bool] | None = None) -> None:
         super().__init__()
         self.reverse = _member_flags(config.reverse_input if reverse is None else reverse, members)
+        self.register_buffer("reads_backwards", torch.tensor(self.reverse).view(-1, 1, 1, 1), persistent=False)
         self.all_layers = config.encoder_state == "all_layers"
         self.lstm = PeepholeLSTM(inputs, config.hidden, layers, config.forget_bias, config.peepholes, members)
         width = 2 * config.hidden * layers if self.all_layers else config.hidden
@@ -96,7 +97,7 @@ class LSTMEncoder(nn.Module):
         backwards = reverse_steps(x, mask)
         if all(self.reverse):
             return backwards
-        return torch.where(torch.tensor(self.reverse, device=x.device).view(-1, 1, 1, 1), backwards, x)
+        return torch.where(self.reads_backwards, backwards, x)
 
 
 def _member_flags(flags: bool | Sequence[bool], members: int) -> tuple[bool, ...]:
@@ -229,7 +230,7 @@ class PairedAutoencoders(nn.Module):
 
     ``language_encoder`` replaces the LSTM word encoder (PVAE-BERT); it maps its own input to a
     latent mean and log-variance shaped (E, B, latent). ``reverse`` gives each member's reading order
-    (None: ``config.reverse_input`` for every member).
+    (None: ``config.reverse_input`` for every member; given, it is the order, whatever the config says).
     """
 
     def __init__(self, config: PVAEConfig, variational: Sequence[bool] = (True,),

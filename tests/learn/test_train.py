@@ -258,12 +258,13 @@ def test_a_method_with_its_own_iterations_trains_apart_for_that_many_steps(learn
     assert sidecar["training"]["iterations"] == 3
 
 
-def _own_and_everyones(learn_data, tmp_path, setting, value, methods=None):
-    """Train fold 0 and 1 with ``methods.prae.<setting>`` set, and PRAE with ``model.<setting>`` set for all."""
+def _train_with_prae_setting_and_shared_setting(learn_data, tmp_path, setting, value):
+    """Folds 0 and 1 trained with ``methods.prae.<setting>`` set (into own/), and PRAE's with ``model.<setting>``
+    set for every method (into all/): the params, the groups of the first and PRAE's group of the second."""
     params = make_params({"train.iterations": 3, f"methods.prae.{setting}": value})
     assert getattr(params.model, setting) != value
     episodes = load_experiment_data(params, EXPERIMENT, learn_data)
-    groups = group_runs(plan_runs(params, EXPERIMENT, episodes, methods, folds=[0, 1]), True)
+    groups = group_runs(plan_runs(params, EXPERIMENT, episodes, folds=[0, 1]), True)
     for group in groups:
         train_group(group, episodes, params, tmp_path / "own")
     everyone = make_params({"train.iterations": 3, f"model.{setting}": value})
@@ -275,7 +276,7 @@ def _own_and_everyones(learn_data, tmp_path, setting, value, methods=None):
 def test_a_method_with_its_own_alpha_trains_apart_with_it(learn_data, tmp_path):
     """``methods.<m>.alpha`` overrides ``model.alpha`` for that method only; its runs train in a group of their
     own and end as they would with ``model.alpha`` set to it for every method."""
-    params, groups, prae = _own_and_everyones(learn_data, tmp_path, "alpha", 4.0)
+    params, groups, prae = _train_with_prae_setting_and_shared_setting(learn_data, tmp_path, "alpha", 4.0)
     assert sorted((g[0].method, len(g)) for g in groups) == [("prae", 2), ("pvae", 2)]
     for run in prae:
         own, alone = run.weights_path(tmp_path / "own"), run.weights_path(tmp_path / "all")
@@ -290,7 +291,7 @@ def test_a_method_with_its_own_reading_order_trains_in_the_shared_ensemble(learn
     """``methods.<m>.reverse_input`` is a member's own: PRAE backwards and PVAE forwards train as one batched
     model, and PRAE ends as it does in an ensemble where every method reads backwards; each sidecar
     records its member's order."""
-    params, groups, prae = _own_and_everyones(learn_data, tmp_path, "reverse_input", True)
+    params, groups, prae = _train_with_prae_setting_and_shared_setting(learn_data, tmp_path, "reverse_input", True)
     assert [sorted(r.key for r in g) for g in groups] == [["prae/fold-0", "prae/fold-1", "pvae/fold-0",
                                                           "pvae/fold-1"]]
     for run in prae:
@@ -301,6 +302,21 @@ def test_a_method_with_its_own_reading_order_trains_in_the_shared_ensemble(learn
         assert json.loads(sidecar_path(own).read_text())["model"]["reverse_input"] is True
     pvae = next(r for r in groups[0] if r.method == "pvae")
     assert json.loads(sidecar_path(pvae.weights_path(tmp_path / "own")).read_text())["model"]["reverse_input"] is False
+
+
+def test_a_checkpoint_is_keyed_by_every_members_settings(learn_data):
+    """A group's checkpoint name changes with any member's reading order, not only the first member's, so a
+    run started again under other settings does not resume a checkpoint of the old ones."""
+    from pipeline.learn.train import _group_id
+
+    ids = []
+    for order in (False, True):
+        params = make_params({"methods.prae.reverse_input": order})
+        episodes = load_experiment_data(params, EXPERIMENT, learn_data)
+        (group,) = group_runs(plan_runs(params, EXPERIMENT, episodes, folds=[0]), True)
+        assert [r.method for r in group] == ["pvae", "prae"]
+        ids.append(_group_id(group, params))
+    assert ids[0] != ids[1]
 
 
 def test_pvae_learns_with_bfloat16_products_too(learn_data, tmp_path):

@@ -82,18 +82,17 @@ def test_each_member_reads_in_its_own_order():
     torch.manual_seed(0)
     config = PVAEConfig(**{**PLAIN, "encoder_state": "all_layers"})
     words, _, vision, joints, mask = _batch(members=2)
-    encodings = {}
-    for order in [(True, False), (True, True), (False, False)]:
+    weights = PairedAutoencoders(config, [True, True]).state_dict()
+
+    def encodings(order):  # (language, action) latent means of both members
         model = PairedAutoencoders(config, [True, True], reverse=order).eval()
-        if encodings:
-            model.load_state_dict(first)
-        else:
-            first = model.state_dict()
-        encodings[order] = (model.language_encoder(words)[0], model.encode_action(vision, joints, mask)[0])
-    for part in (0, 1):  # language, action
-        mixed, backwards, forwards = (encodings[o][part] for o in [(True, False), (True, True), (False, False)])
-        assert torch.equal(mixed[0], backwards[0]) and torch.equal(mixed[1], forwards[1])
-        assert not torch.equal(backwards[1], forwards[1])
+        model.load_state_dict(weights)
+        return model.language_encoder(words)[0], model.encode_action(vision, joints, mask)[0]
+
+    mixed, backwards, forwards = encodings((True, False)), encodings((True, True)), encodings((False, False))
+    for part in (0, 1):
+        assert torch.equal(mixed[part][0], backwards[part][0]) and torch.equal(mixed[part][1], forwards[part][1])
+        assert not torch.equal(backwards[part][1], forwards[part][1])
     with pytest.raises(ValueError, match="1 reading-order flags for 2 ensemble members"):
         PairedAutoencoders(config, [True, True], reverse=[True])
 
