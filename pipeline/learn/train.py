@@ -1,10 +1,10 @@
 """The training loop: an experiment's runs trained as batched ensembles, resumable, with loss curves.
 
 Runs that share a schedule and α and use the LSTM language encoder (PRAE, PVAE — every fold, every
-method) train as *one* ensemble model (``train.ensemble``), each in its own reading order (``group_runs``):
-each member has its own weights, its
-own batches (from its own fold's training episodes), its own random streams and, through Adam's
-per-element updates, exactly the optimisation it would get alone. PVAE-BERT runs train one by one.
+method) train as *one* ensemble model (``train.ensemble``), each in its own reading order
+(``group_runs``): each member has its own weights, its own batches (from its own fold's training
+episodes), its own random streams and, through Adam's per-element updates, exactly the
+optimisation it would get alone. PVAE-BERT runs train one by one.
 
 Per step and member: ``batch_size`` training episodes (a fresh permutation each epoch), a random
 one of the 8 alternatives per sample, the loss of ``pipeline.nets.pvae``. The learning rate warms

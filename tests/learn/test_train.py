@@ -258,9 +258,10 @@ def test_a_method_with_its_own_iterations_trains_apart_for_that_many_steps(learn
     assert sidecar["training"]["iterations"] == 3
 
 
-def _train_with_prae_setting_and_shared_setting(learn_data, tmp_path, setting, value):
-    """Folds 0 and 1 trained with ``methods.prae.<setting>`` set (into own/), and PRAE's with ``model.<setting>``
-    set for every method (into all/): the params, the groups of the first and PRAE's group of the second."""
+def _train_with_prae_setting_and_shared_setting(learn_data, tmp_path, setting, value, shared_methods):
+    """Folds 0 and 1 trained with ``methods.prae.<setting>`` set (into own/), and ``shared_methods`` with
+    ``model.<setting>`` set for every method (into all/): the params, the groups of the first and PRAE's runs
+    of the second."""
     params = make_params({"train.iterations": 3, f"methods.prae.{setting}": value})
     assert getattr(params.model, setting) != value
     episodes = load_experiment_data(params, EXPERIMENT, learn_data)
@@ -268,15 +269,15 @@ def _train_with_prae_setting_and_shared_setting(learn_data, tmp_path, setting, v
     for group in groups:
         train_group(group, episodes, params, tmp_path / "own")
     everyone = make_params({"train.iterations": 3, f"model.{setting}": value})
-    (prae,) = group_runs(plan_runs(everyone, EXPERIMENT, episodes, ["prae"], folds=[0, 1]), True)
-    train_group(prae, episodes, everyone, tmp_path / "all")
-    return params, groups, prae
+    (shared,) = group_runs(plan_runs(everyone, EXPERIMENT, episodes, shared_methods, folds=[0, 1]), True)
+    train_group(shared, episodes, everyone, tmp_path / "all")
+    return params, groups, [r for r in shared if r.method == "prae"]
 
 
 def test_a_method_with_its_own_alpha_trains_apart_with_it(learn_data, tmp_path):
     """``methods.<m>.alpha`` overrides ``model.alpha`` for that method only; its runs train in a group of their
     own and end as they would with ``model.alpha`` set to it for every method."""
-    params, groups, prae = _train_with_prae_setting_and_shared_setting(learn_data, tmp_path, "alpha", 4.0)
+    params, groups, prae = _train_with_prae_setting_and_shared_setting(learn_data, tmp_path, "alpha", 4.0, ["prae"])
     assert sorted((g[0].method, len(g)) for g in groups) == [("prae", 2), ("pvae", 2)]
     for run in prae:
         own, alone = run.weights_path(tmp_path / "own"), run.weights_path(tmp_path / "all")
@@ -289,16 +290,15 @@ def test_a_method_with_its_own_alpha_trains_apart_with_it(learn_data, tmp_path):
 
 def test_a_method_with_its_own_reading_order_trains_in_the_shared_ensemble(learn_data, tmp_path):
     """``methods.<m>.reverse_input`` is a member's own: PRAE backwards and PVAE forwards train as one batched
-    model, and PRAE ends as it does in an ensemble where every method reads backwards; each sidecar
-    records its member's order."""
-    params, groups, prae = _train_with_prae_setting_and_shared_setting(learn_data, tmp_path, "reverse_input", True)
+    model, and PRAE ends with the same bytes as in the same ensemble where every method reads backwards;
+    each sidecar records its member's order."""
+    params, groups, prae = _train_with_prae_setting_and_shared_setting(learn_data, tmp_path, "reverse_input", True,
+                                                                       None)
     assert [sorted(r.key for r in g) for g in groups] == [["prae/fold-0", "prae/fold-1", "pvae/fold-0",
                                                           "pvae/fold-1"]]
     for run in prae:
-        own, alone = run.weights_path(tmp_path / "own"), run.weights_path(tmp_path / "all")
-        together, apart = load_file(own), load_file(alone)
-        for name in together:  # the same batches and updates; only float summation order may differ
-            torch.testing.assert_close(together[name], apart[name], rtol=1e-3, atol=1e-4, msg=name)
+        own, uniform = run.weights_path(tmp_path / "own"), run.weights_path(tmp_path / "all")
+        assert own.read_bytes() == uniform.read_bytes()
         assert json.loads(sidecar_path(own).read_text())["model"]["reverse_input"] is True
     pvae = next(r for r in groups[0] if r.method == "pvae")
     assert json.loads(sidecar_path(pvae.weights_path(tmp_path / "own")).read_text())["model"]["reverse_input"] is False
