@@ -107,7 +107,10 @@ def render_markdown(study: Study, images: dict[str, str]) -> str:
         _image(images, "loss"),
         "## Visual features: CAE reconstructions and the object probe",
         "Nearest-centroid probe of which object stands left / right from the first frame's features "
-        "(5-fold cross-validation; chance 1/6).",
+        "(5-fold cross-validation; chance 1/6). How strongly the objects show in what the models read: "
+        "with each feature standardised over every frame, as the training normaliser does, the first "
+        "frames' variance across episodes (the arm starts in one pose, so this is the scene) as a share "
+        "of all the variance, and the share of it that the arrangement explains.",
         tables.probe_table(study),
         *[_image(images, key) for key in images if key.startswith("cae/")],
         "## Datasets",

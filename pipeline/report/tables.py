@@ -339,17 +339,22 @@ def execution_table(study: Study) -> str:
 
 
 def probe_table(study: Study) -> str:
-    """Nearest-centroid object probe on the CAE features (chance 1/6)."""
+    """Nearest-centroid object probe on the CAE features (chance 1/6) and the objects' share of the input."""
     rows = []
     for (dataset, kind), probe in sorted(study.probes.items()):
-        rows.append([dataset, kind.replace("_", "-"), *(f"{probe.get(k, float('nan')):.3f}"
+        rows.append([dataset, kind.replace("_", "-"), *(_probe_cell(k, probe.get(k, float("nan")))
                                                        for k in _probe_keys(probe))])
     keys = _probe_keys(next(iter(study.probes.values()))) if study.probes else []
     return markdown_table(["dataset", "CAE", *(k.replace("_", " ") for k in keys)], rows)
 
 
 def _probe_keys(probe: dict) -> list[str]:
-    return [k for k in ("left_accuracy", "right_accuracy", "mean_accuracy", "left_chance") if k in probe]
+    return [k for k in ("left_accuracy", "right_accuracy", "mean_accuracy", "left_chance", "first_frame_variance",
+                        "arrangement_share") if k in probe]
+
+
+def _probe_cell(key: str, value: float) -> str:
+    return f"{100 * value:.3g} %" if key == "first_frame_variance" else f"{value:.3f}"  # spans 1e-4 to 0.3
 
 
 def dataset_table(study: Study) -> str:

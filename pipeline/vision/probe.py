@@ -5,6 +5,12 @@ features) predicts the left and the right object; accuracy is measured by k-fold
 cross-validation over episodes, stratified by label. This is where channel separation should
 show its advantage: the objects cover a small part of the image and differ (for the colours
 dataset) only in colour.
+
+A probe reads the first frame on its own scale; the models read every frame on one scale. So the
+probe also says how strongly the objects show in the model's input: with each feature standardised
+over every frame (as the training normaliser does), the share of the variance that the first frames'
+spread across episodes amounts to (the arm starts every episode in one pose, so that spread is the
+scene), and how much of that spread the arrangement (which object stands where) explains.
 """
 
 from __future__ import annotations
@@ -36,7 +42,24 @@ def object_probe(features: FeatureTable, dataset_root: str | Path, folds: int = 
         result[f"{side}_accuracy"] = round(_cross_validate(x, labels, folds, seed), 4)
         result[f"{side}_chance"] = round(1 / len(set(labels)), 4)
     result["mean_accuracy"] = round((result["left_accuracy"] + result["right_accuracy"]) / 2, 4)
-    return result
+    arrangements = np.array([e["arrangement"] for e in episodes])
+    return result | object_signal(features, arrangements)
+
+
+def object_signal(features: FeatureTable, arrangements: np.ndarray) -> dict:
+    """``first_frame_variance``: the first frames' variance across episodes as a share of every frame's,
+    each feature standardised over every frame; ``arrangement_share``: the share of the first frames'
+    variance that their arrangement (``arrangements[episode_index]``) explains."""
+    x = features.features.astype(np.float64)
+    x = (x - x.mean(0)) / np.maximum(x.std(0), 1e-12)  # the model's input scale: unit variance per feature
+    first = features.frame_index == 0
+    x0, groups = x[first], arrangements[features.episode_index[first]]
+    spread = x0 - x0.mean(0)
+    between = sum(int((groups == g).sum()) * float((spread[groups == g].mean(0) ** 2).sum())
+                  for g in np.unique(groups))
+    total = float((spread ** 2).sum())
+    return {"first_frame_variance": float(f"{total / x0.size:.4g}"),
+            "arrangement_share": round(between / total, 4) if total else 0.0}
 
 
 def write_probe(result: dict, path: str | Path) -> None:

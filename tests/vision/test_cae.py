@@ -9,10 +9,10 @@ import pytest
 import torch
 
 from pipeline.config import CAETrainConfig
-from pipeline.formats.features import FeatureFileError, read_features, write_features
+from pipeline.formats.features import FeatureFileError, FeatureTable, read_features, write_features
 from pipeline.vision.cae import ChannelSeparatedCAE, ConvAutoencoder, RegularCAE
 from pipeline.vision.extract import extract_features
-from pipeline.vision.probe import object_probe
+from pipeline.vision.probe import object_probe, object_signal
 from pipeline.vision.train import load_cae, save_cae, train_cae
 
 
@@ -97,11 +97,29 @@ def test_features_are_aligned_with_the_dataset_and_probed(small_lerobot, tmp_pat
     np.testing.assert_array_equal(back.features, table.features)
     probe = object_probe(back, small_lerobot, folds=2)
     assert 0 <= probe["left_accuracy"] <= 1 and probe["episodes"] == 6
+    assert 0 < probe["first_frame_variance"] < 1 and 0 <= probe["arrangement_share"] <= 1
     shifted = back
     shifted.frame_index = np.roll(shifted.frame_index, 1)
     write_features(tmp_path / "bad.parquet", shifted)
     with pytest.raises(FeatureFileError, match="row 0 is episode 0 frame 49"):
         read_features(tmp_path / "bad.parquet", dataset_root=small_lerobot)
+
+
+def _scene_and_arm(offsets: list[float], frames: int = 10) -> FeatureTable:
+    """Every episode the same arm motion over time plus its own constant scene offset."""
+    arm = np.sin(np.arange(frames))
+    values = np.concatenate([arm + offset for offset in offsets])[:, None].repeat(2, 1)
+    return FeatureTable(np.repeat(np.arange(len(offsets)), frames), np.tile(np.arange(frames), len(offsets)),
+                        values.astype(np.float32), "toy", "regular")
+
+
+def test_the_object_signal_is_the_scenes_share_of_the_models_input():
+    a, arm_variance = 0.1, np.var(np.sin(np.arange(10)))
+    by_arrangement = object_signal(_scene_and_arm([a, a, -a, -a]), np.array(["x", "x", "y", "y"]))
+    assert by_arrangement["first_frame_variance"] == pytest.approx(a ** 2 / (arm_variance + a ** 2), rel=1e-3)
+    assert by_arrangement["arrangement_share"] == 1.0
+    within = object_signal(_scene_and_arm([a, -a, a, -a]), np.array(["x", "x", "y", "y"]))
+    assert within["arrangement_share"] == 0.0  # each arrangement's two episodes differ, the arrangements do not
 
 
 def test_cli_rejects_an_unknown_kind(tmp_path):
