@@ -77,8 +77,8 @@ def render_markdown(study: Study, images: dict[str, str]) -> str:
         "### Paired comparison of the methods",
         "PVAE + channel-separated CAE against each baseline on the same test folds and seeds (the same split and "
         "the same training data for both in every pair): test action→language accuracy, ours minus theirs per "
-        "run, with the two-sided Wilcoxon signed-rank test over the pairs (with 4 pairs it cannot go below "
-        "p = 0.125).",
+        "run, with the two-sided Wilcoxon signed-rank test over the pairs (the smallest p that n pairs allow "
+        "is 2 / 2ⁿ: 0.125 for 4, 0.0078 for 8, 0.0005 for 12).",
         tables.paired_table(study),
         "## Which word is wrong (test action→language, all folds)",
         "Each wrong sentence is compared with the alternative it comes closest to; one with two wrong words "
