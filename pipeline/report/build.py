@@ -77,8 +77,8 @@ def render_markdown(study: Study, images: dict[str, str]) -> str:
         "### Paired comparison of the methods",
         "PVAE + channel-separated CAE against each baseline on the same test folds and seeds (the same split and "
         "the same training data for both in every pair): test action→language accuracy, ours minus theirs per "
-        "run, with the two-sided Wilcoxon signed-rank test over the pairs (with 4 pairs it cannot go below "
-        "p = 0.125).",
+        "run, with the two-sided Wilcoxon signed-rank test over the pairs (the smallest p that n pairs allow "
+        "is 2 / 2ⁿ: 0.125 for 4, 0.0078 for 8, 0.0005 for 12).",
         tables.paired_table(study),
         "## Which word is wrong (test action→language, all folds)",
         "Each wrong sentence is compared with the alternative it comes closest to; one with two wrong words "
@@ -107,7 +107,10 @@ def render_markdown(study: Study, images: dict[str, str]) -> str:
         _image(images, "loss"),
         "## Visual features: CAE reconstructions and the object probe",
         "Nearest-centroid probe of which object stands left / right from the first frame's features "
-        "(5-fold cross-validation; chance 1/6).",
+        "(5-fold cross-validation; chance 1/6). How strongly the objects show in what the models read: "
+        "with each feature standardised over every frame, as the training normaliser does, the first "
+        "frames' variance across episodes (the arm starts in one pose, so this is the scene) as a share "
+        "of all the variance, and the share of it that the arrangement explains.",
         tables.probe_table(study),
         *[_image(images, key) for key in images if key.startswith("cae/")],
         "## Datasets",
