@@ -35,7 +35,7 @@ class StepTimer:
             return
         seconds = time.perf_counter() - self._start
         record = {"step": self.name, "seconds": round(seconds, 2), "started": self.started.isoformat(timespec="seconds"),
-                  "cpu": cpu_name(), "cores": os.cpu_count()}
+                  "cpu": cpu_name(), "cpu_kind": cpu_kind(), "cores": os.cpu_count()}
         atomic_text(self.path, json.dumps(record, indent=1) + "\n")
 
 
@@ -46,14 +46,44 @@ def read_timings(folder: Path = paths.timings()) -> list[dict]:
 
 
 def cpu_name() -> str:
-    """The CPU's model name: outputs from the CAEs on are byte-identical per CPU kind."""
+    """The CPU's model name, as the report prints it (``cpu_kind`` tells apart CPUs of one name)."""
+    return _cpuinfo().get("model name") or platform.processor() or platform.machine()
+
+
+def cpu_kind(cache: Path = Path("/sys/devices/system/cpu/cpu0/cache")) -> str:
+    """What the float kernels choose by: family, model, stepping, and each cache level's size.
+
+    Outputs from the CAEs on are byte-identical per CPU kind, and the model name alone does not
+    say the kind: two virtual machines named "AMD EPYC" trained other CAE bits (docs/models.md,
+    *Determinism*). oneDNN and MKL pick their kernels and blocking by the instruction set and the
+    cache sizes, so those are recorded. Empty where the system tells none of it.
+    """
+    info = _cpuinfo()
+    parts = [f"{key} {info[key]}" for key in ("cpu family", "model", "stepping") if key in info]
+    levels = {}
+    for index in sorted(cache.glob("index[0-9]*")):
+        try:
+            kind, level, size = ((index / name).read_text().strip() for name in ("type", "level", "size"))
+        except OSError:
+            continue
+        if kind != "Instruction":
+            levels[f"L{level}"] = size
+    return ", ".join(parts + [f"{level} {size}" for level, size in levels.items()])
+
+
+def _cpuinfo() -> dict[str, str]:
+    """The first processor's fields of /proc/cpuinfo (none where it cannot be read)."""
+    fields: dict[str, str] = {}
     try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
+        lines = Path("/proc/cpuinfo").read_text().splitlines()
     except OSError:
-        pass
-    return platform.processor() or platform.machine()
+        return fields
+    for line in lines:
+        if not line.strip():
+            break
+        key, _, value = line.partition(":")
+        fields.setdefault(key.strip(), value.strip())
+    return fields
 
 
 def _code(error: BaseException) -> int:

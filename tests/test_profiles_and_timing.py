@@ -14,6 +14,7 @@ from typer.testing import CliRunner
 from pipeline.cli import app
 from pipeline.config import load_params
 from pipeline.profiles import flags, merged
+from pipeline.timing import cpu_kind
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -87,6 +88,21 @@ def test_timing_is_written_for_a_step_that_succeeds_only(tmp_path, monkeypatch):
     assert runner.invoke(app, ["--timing", "worked", "profile", "quick"]).exit_code == 0
     record = json.loads((tmp_path / "reports" / "timings" / "worked.json").read_text())
     assert record["step"] == "worked" and record["seconds"] >= 0 and record["cores"] >= 1
+    assert record["cpu"] and record["cpu_kind"] == cpu_kind()
+
+
+def test_the_cpu_kind_names_what_the_kernels_choose_by(tmp_path):
+    for index, (kind, level, size) in enumerate([("Data", 1, "32K"), ("Instruction", 1, "32K"), ("Unified", 2, "512K"),
+                                                 ("Unified", 3, "32768K")]):
+        folder = tmp_path / f"index{index}"
+        folder.mkdir()
+        for name, value in (("type", kind), ("level", level), ("size", size)):
+            (folder / name).write_text(f"{value}\n")
+    (tmp_path / "index4").mkdir()  # unreadable: skipped, not an error
+    kind = cpu_kind(tmp_path)
+    assert kind.endswith("L1 32K, L2 512K, L3 32768K"), kind  # the instruction cache is not a float kernel's choice
+    if Path("/proc/cpuinfo").exists() and "cpu family" in Path("/proc/cpuinfo").read_text():
+        assert kind.startswith("cpu family "), kind
 
 
 def test_report_names_the_missing_output_and_the_stage_to_run(tmp_path, monkeypatch):

@@ -329,7 +329,7 @@ def select(
         validation_scores,
         with_seed,
     )
-    from pipeline.timing import cpu_name
+    from pipeline.timing import cpu_kind, cpu_name
 
     try:
         if record is not None and not re.fullmatch(r"[a-z0-9][a-z0-9-]*", record):
@@ -365,7 +365,8 @@ def select(
                                           "same_as": reused[e.name],
                                           "settings": {m: method_settings(p, m) for m in table[e.name]}}
                                  for e, p in tried},
-                  "chosen": chosen, "measured_on": {"data": data_digest(episodes), "cpu": cpu_name()}}
+                  "chosen": chosen, "measured_on": {"data": data_digest(episodes), "cpu": cpu_name(),
+                                                  "cpu_kind": cpu_kind()}}
         atomic_text(paths.selection(experiment, record=record), json.dumps(result, indent=1, sort_keys=True) + "\n")
     except _errors() as err:
         raise fail(str(err)) from None

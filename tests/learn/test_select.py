@@ -28,6 +28,7 @@ from pipeline.learn.select import (
     with_seed,
 )
 from pipeline.learn.splits import SplitError, combinations, make_splits, validation_split
+from pipeline.timing import cpu_kind
 from tests.learn.common import FEATURES, raw_params, write_pose_features
 from tests.learn.test_splits import table_episodes
 
@@ -170,6 +171,7 @@ def test_pvae_select_writes_what_it_read_and_what_it_chose(three):
     assert all(v["validation_episodes"] > 0 for v in report["validation"].values())
     episodes = load_experiment_data(parse_params(_raw()), EXPERIMENT, three / "data")
     assert report["measured_on"]["data"] == data_digest(episodes) and report["measured_on"]["cpu"]
+    assert report["measured_on"]["cpu_kind"] == cpu_kind()
     again = subprocess.run([sys.executable, "-m", "pipeline", "select", EXPERIMENT, "--candidate", "nope"], cwd=three,
                            capture_output=True, text=True, timeout=120)
     assert again.returncode == 2 and "--candidate 'nope': not in select.candidates (ours, heavier-language)" in \
