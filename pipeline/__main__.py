@@ -18,9 +18,10 @@ def main() -> None:
         # KeyboardInterrupt may come out wrapped in another error (pydantic's class set-up does so).
         signal.signal(signal.SIGINT, _interrupted_while_starting)
         from pipeline.cli import run
-        from pipeline.interrupts import INTERRUPTED
+        from pipeline.interrupts import INTERRUPTED, TERMINATED, take_sigterm
 
         signal.signal(signal.SIGINT, signal.default_int_handler)
+        take_sigterm()
     except KeyboardInterrupt:  # before the handler was in place
         _interrupt_handled()
         sys.stderr.write(_STARTING.decode())
@@ -28,11 +29,12 @@ def main() -> None:
     try:
         run()
     except SystemExit as done:
-        if done.code == INTERRUPTED:
+        if done.code in (INTERRUPTED, TERMINATED):
             _interrupt_handled()
         raise
-    finally:  # the command has ended: a late Ctrl-C must not turn its exit into a traceback
+    finally:  # the command has ended: a late Ctrl-C or SIGTERM must not turn its exit into a traceback
         signal.signal(signal.SIGINT, signal.SIG_IGN)
+        signal.signal(signal.SIGTERM, signal.SIG_IGN)
 
 
 def _interrupted_while_starting(signum: int, frame: object) -> None:

@@ -14,10 +14,9 @@ from typing import Annotated
 
 import typer
 
-from pipeline import paths
-from pipeline.config import ConfigError, use_study_profile
+from pipeline.errors import PipelineError
 from pipeline.formats import cli as formats_cli
-from pipeline.interrupts import INTERRUPTED
+from pipeline.interrupts import INTERRUPTED, TERMINATED, terminated
 from pipeline.learn import cli as learn_cli
 from pipeline.report import cli as report_cli
 from pipeline.sim import cli as sim_cli
@@ -38,18 +37,13 @@ def _options(
                                                    "studies/NAME/ (data/ stays the project's)")] = None,
 ) -> None:
     """PVAE pipeline: simulate, convert, learn, report."""
-    if study is not None:
-        from pipeline.profiles import load_profile
+    from pipeline.workspace import Workspace
 
-        try:
-            use_study_profile(load_profile(study))
-        except ConfigError as err:
-            raise fail(str(err)) from None
-        paths.set_outputs(paths.study_outputs(study))
+    ctx.obj = Workspace.for_study(study) if study is not None else Workspace()
     if timing:
         from pipeline.timing import StepTimer
 
-        ctx.call_on_close(StepTimer(timing).write)
+        ctx.call_on_close(StepTimer(timing, ctx.obj.reports).write)
 
 
 def profile(
@@ -66,11 +60,8 @@ def profile(
     from pipeline.files import atomic_text
     from pipeline.profiles import apply_profile, flags, load_profile
 
-    try:
-        result = apply_profile(params, name)  # validated against the params' schema
-        overrides = load_profile(name)
-    except ConfigError as err:
-        raise fail(str(err)) from None
+    result = apply_profile(params, name)  # validated against the params' schema
+    overrides = load_profile(name)
     if write:
         atomic_text(write, yaml.safe_dump(result, sort_keys=False))
         console.print(f"wrote {write} (params + profile {name})", highlight=False)
@@ -87,20 +78,22 @@ app.command(rich_help_panel="Report")(profile)
 def run(args: list[str] | None = None) -> None:
     """Run one ``pvae`` command inside the command line's one error boundary.
 
-    A user's mistake is reported by the command itself. What the operating system refuses (a full
-    disk, a read-only or foreign folder), a worker process that died and Ctrl-C end here: one line
-    naming the path and the cause, exit 2 (130 for Ctrl-C). Every writer has by then removed its
+    Every error a stage raises for its user (a :class:`PipelineError`), what the operating system
+    refuses (a full disk, a read-only or foreign folder), a worker process that died, Ctrl-C and
+    SIGTERM end here: one line naming the path and the cause, exit 2 (130 for Ctrl-C, 143 for SIGTERM). Every writer has by then removed its
     temporary files (``pipeline.files``); finished outputs are never touched.
     """
     try:
         app(args=args)
     except SystemExit as done:
-        if done.code == INTERRUPTED:  # typer turns Ctrl-C in a command into this exit
-            console.print(INTERRUPTED_LINE, highlight=False)
+        if done.code == INTERRUPTED:  # typer turns Ctrl-C (and SIGTERM, a KeyboardInterrupt) into this exit
+            _interrupted()
         raise
     except KeyboardInterrupt:
-        console.print(INTERRUPTED_LINE, highlight=False)
-        sys.exit(INTERRUPTED)
+        _interrupted()
+    except PipelineError as err:  # a user's mistake, named by the stage that met it
+        fail(str(err))
+        sys.exit(err.exit_code)
     except OSError as err:
         fail(os_error_line(err))
         sys.exit(2)
@@ -110,6 +103,16 @@ def run(args: list[str] | None = None) -> None:
         sys.exit(2)
 
 
+def _interrupted() -> None:
+    """One line for Ctrl-C or SIGTERM, and the shell's exit code of each."""
+    if terminated():
+        console.print(TERMINATED_LINE, highlight=False)
+        sys.exit(TERMINATED)
+    console.print(INTERRUPTED_LINE, highlight=False)
+    sys.exit(INTERRUPTED)
+
+
+TERMINATED_LINE = "terminated (SIGTERM): finished outputs are kept and no temporary file is left: run the command again to go on"
 INTERRUPTED_LINE = "interrupted: finished outputs are kept and no temporary file is left: run the command again to go on"
 _CAUSES = {errno.ENOSPC: "no space left on the device", errno.EDQUOT: "disk quota exceeded",
            errno.EROFS: "the file system is read-only", errno.EACCES: "permission denied",

@@ -17,18 +17,39 @@ import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, ValidationInfo, field_validator, model_validator
 
 from pipeline import language
+from pipeline.errors import PipelineError
 
 Speed = Literal["slow", "fast"]
 Verb = Literal["push", "pull", "slide"]
 Side = Literal["left", "right"]
 
 
-class ConfigError(ValueError):
+class ConfigError(PipelineError):
     """A problem with the params, with the key (or file) it is about in the message."""
 
 
 class _Strict(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True)
+    # strict: "160" is not a width and "no" is not a boolean (an int is still a float)
+    model_config = ConfigDict(extra="forbid", frozen=True, strict=True)
+
+
+class _UniqueKeyLoader(yaml.SafeLoader):
+    """YAML's safe loader, but a key given twice in one mapping is an error, not the last value silently."""
+
+    def construct_mapping(self, node: yaml.MappingNode, deep: bool = False) -> dict[Any, Any]:
+        seen: set[Any] = set()
+        for key_node, _ in node.value:
+            key = self.construct_object(key_node, deep=deep)
+            if key in seen:
+                raise yaml.constructor.ConstructorError(None, None, f"the key {key!r} is given twice",
+                                                        key_node.start_mark)
+            seen.add(key)
+        return super().construct_mapping(node, deep)
+
+
+def read_yaml(path: Path) -> Any:
+    """The YAML document of ``path``, refusing a key given twice in one mapping."""
+    return yaml.load(path.read_text(), Loader=_UniqueKeyLoader)  # noqa: S506 (a safe loader)
 
 
 class CameraConfig(_Strict):
@@ -414,15 +435,6 @@ class Params(_Strict):
         return self.datasets[name]
 
 
-_STUDY: dict[str, Any] = {}  # the profile every load_params applies in this process (``pvae --study``)
-
-
-def use_study_profile(overrides: dict[str, Any]) -> None:
-    """Apply ``overrides`` (a profile's nested mapping) to every params file loaded from now on."""
-    global _STUDY
-    _STUDY = overrides
-
-
 def merged(params: dict[str, Any], overrides: dict[str, Any]) -> dict[str, Any]:
     """``params`` with ``overrides`` merged in, mapping by mapping (lists and values replace)."""
     out = dict(params)
@@ -434,14 +446,15 @@ def merged(params: dict[str, Any], overrides: dict[str, Any]) -> dict[str, Any]:
     return out
 
 
-def load_params(path: str | Path = "params.yaml", overrides: dict[str, Any] | None = None) -> Params:
-    """Load and validate ``path`` (with the study's profile, if one is in use); ``overrides`` maps dotted keys
-    (``datasets.x.seed``) to values."""
+def load_params(path: str | Path = "params.yaml", overrides: dict[str, Any] | None = None,
+                profile: dict[str, Any] | None = None) -> Params:
+    """Load and validate ``path`` with ``profile`` (a study's nested overrides) merged in; ``overrides`` maps
+    dotted keys (``datasets.x.seed``) to values."""
     path = Path(path)
     if path.is_dir():
         raise ConfigError(f"--params {path}: is a folder, not a params file")
     try:
-        raw = yaml.safe_load(path.read_text())
+        raw = read_yaml(path)
     except FileNotFoundError:
         raise ConfigError(f"--params {path}: no such file (run from the project folder, or give --params PATH); "
                           "no stage runs on built-in defaults") from None
@@ -453,7 +466,7 @@ def load_params(path: str | Path = "params.yaml", overrides: dict[str, Any] | No
         raw = {}
     if not isinstance(raw, dict):
         raise ConfigError(f"{path}: the top level must be a mapping of sections")
-    raw = merged(raw, _STUDY)
+    raw = merged(raw, profile or {})
     for key, value in (overrides or {}).items():
         _set_dotted(raw, key, value)
     return parse_params(raw, source=str(path))

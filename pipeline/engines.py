@@ -21,6 +21,7 @@ from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from typing import Any, get_args
 
 from pipeline.config import Engine
+from pipeline.errors import PipelineError
 from pipeline.interrupts import ignoring_ctrl_c
 
 ENGINES: tuple[str, ...] = get_args(Engine)
@@ -28,7 +29,7 @@ RAY_RETRIES = 3  # attempts after a worker or node died mid-task
 WINDOW_PER_WORKER = 4  # tasks in flight per worker: the driver never holds a whole dataset's tasks
 
 
-class EngineError(RuntimeError):
+class EngineError(PipelineError):
     """The engine could not run the tasks (an unreachable cluster, a task lost for good); one line."""
 
 

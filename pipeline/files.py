@@ -10,6 +10,7 @@ from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
 
+from pipeline.errors import PipelineError
 from pipeline.interrupts import ignoring_ctrl_c
 
 
@@ -40,22 +41,24 @@ def atomic_path(path: str | Path, suffix: str = ".tmp") -> Iterator[Path]:
 def atomic_folder(path: str | Path) -> Iterator[Path]:
     """A temporary folder ``<path>.tmp`` to fill; swapped in for ``path`` when the block ends well.
 
-    On any failure the temporary folder is removed and ``path`` is untouched. The swap renames the
-    old folder aside (``<path>.old``) and the new one into place, with Ctrl-C held off between the
-    two renames; a kill between them leaves both whole, and the next run starts again.
+    On any failure, the swap's included, the temporary folder is removed and ``path`` is untouched. The
+    swap renames the old folder aside (``<path>.old``) and the new one into place, with Ctrl-C held off
+    between the two renames; a kill between them leaves both whole, and the next run first puts the old
+    folder back.
     """
     path = Path(path)
     tmp = path.with_name(path.name + ".tmp")
     shutil.rmtree(tmp, ignore_errors=True)
+    recover_swap(path)
     try:
         tmp.mkdir(parents=True)
         yield tmp
-    except BaseException as err:
+        replace_dir(tmp, path)
+    except BaseException as err:  # a failed swap (a read-only mount) too: the new copy goes, the old stays
         with ignoring_ctrl_c():
             shutil.rmtree(tmp, ignore_errors=True)
         _name_the_output(err, path)
         raise
-    replace_dir(tmp, path)
 
 
 def _umask() -> int:
@@ -77,8 +80,20 @@ def replace_dir(new: Path, target: Path) -> None:
     with ignoring_ctrl_c():  # both renames of the swap, never one of them
         if target.exists():
             os.replace(target, old)
-        os.replace(new, target)
+        try:
+            os.replace(new, target)
+        except OSError:  # the old folder goes back where it was
+            if old.exists() and not target.exists():
+                os.replace(old, target)
+            raise
     shutil.rmtree(old, ignore_errors=True)
+
+
+def recover_swap(target: Path) -> None:
+    """Put back an old folder that a killed swap left aside (``<target>.old`` with no ``target``)."""
+    old = target.with_name(target.name + ".old")
+    if old.is_dir() and not target.exists() and not target.is_symlink():
+        os.replace(old, target)
 
 
 def atomic_text(path: str | Path, text: str) -> None:
@@ -93,7 +108,7 @@ def atomic_bytes(path: str | Path, data: bytes) -> None:
         tmp.write_bytes(data)
 
 
-class OutputLocked(RuntimeError):
+class OutputLocked(PipelineError):
     """Another run writes the same output folder; the message names its pid and host."""
 
 
@@ -107,7 +122,7 @@ def output_lock(folder: Path) -> Iterator[None]:
     """
     from filelock import FileLock, Timeout
 
-    folder = Path(folder)
+    folder = Path(folder).resolve()  # one lock per folder, however its path is spelt (a symlink, ..)
     folder.parent.mkdir(parents=True, exist_ok=True)
     path = folder.with_name(folder.name + ".lock")
     owner = path.with_name(path.name + ".owner")

@@ -12,6 +12,8 @@ from __future__ import annotations
 
 from typing import Literal
 
+from pipeline.errors import PipelineError
+
 NamedBy = Literal["colour", "shape"]
 
 BOS_EOS = "<BOS/EOS>"
@@ -73,7 +75,7 @@ SPEED_OF: dict[str, str] = {"slow": "slowly", "fast": "fast"}
 """Action speed (as in PUSH-LEFT-SLOWLY / the params) -> the adverb that describes it."""
 
 
-class UnknownWordError(ValueError):
+class UnknownWordError(PipelineError):
     """A word that the vocabulary of the study does not know."""
 
 

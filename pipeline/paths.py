@@ -22,13 +22,6 @@ def study_outputs(name: str) -> Path:
     return STUDIES / name
 
 
-def set_outputs(root: Path) -> None:
-    """Write models/ and reports/ below ``root`` from now on (``pvae --outputs``: a variant of the study in a
-    folder of its own); data/ stays the project's."""
-    global MODELS, REPORTS
-    MODELS, REPORTS = root / "models", root / "reports"
-
-
 # under data/
 RAW = "raw/{dataset}"  # the MCAP episodes and manifest.json of `pvae simulate`
 DATASET = "lerobot/{dataset}"  # the LeRobot dataset of `pvae convert`

@@ -14,7 +14,7 @@ from typing import Any
 
 import yaml
 
-from pipeline.config import ConfigError, merged, parse_params
+from pipeline.config import ConfigError, merged, parse_params, read_yaml
 
 PROFILES = Path("profiles")
 
@@ -26,7 +26,7 @@ def load_profile(name: str, folder: Path = PROFILES) -> dict[str, Any]:
         known = ", ".join(sorted(p.stem for p in folder.glob("*.yaml"))) or "none"
         raise ConfigError(f"profile {name!r}: no {path} (profiles: {known})")
     try:
-        overrides = yaml.safe_load(path.read_text()) or {}
+        overrides = read_yaml(path) or {}
     except yaml.YAMLError as err:
         raise ConfigError(f"{path}: not valid YAML: {err}") from None
     if not isinstance(overrides, dict):
@@ -39,7 +39,7 @@ def apply_profile(params_path: Path, name: str, folder: Path = PROFILES) -> dict
 
     A profile changes only keys the params file holds: ``dvc exp run -S key=value`` cannot add one,
     so a profile's command would fail where its merged file did not."""
-    raw = yaml.safe_load(params_path.read_text()) or {}
+    raw = read_yaml(params_path) or {}
     overrides = load_profile(name, folder)
     unheld = list(_unheld(raw, overrides))
     if unheld:

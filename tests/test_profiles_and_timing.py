@@ -115,21 +115,22 @@ def test_report_names_the_missing_output_and_the_stage_to_run(tmp_path, monkeypa
 
 def test_a_study_runs_with_its_profile_and_writes_below_its_own_folder(tmp_path, monkeypatch):
     """`pvae --study NAME`: every params file is read with profiles/NAME.yaml applied, models/ and reports/ move
-    to studies/NAME/, data/ stays; an unknown study is one line."""
-    from pipeline import config, paths
+    to studies/NAME/, data/ stays; an unknown study is one line. The study lives in a Workspace, not in a global:
+    the default workspace of the same process is untouched."""
+    from pipeline.workspace import Workspace
 
     root = _project(tmp_path, monkeypatch)
-    monkeypatch.setattr(config, "_STUDY", {})
-    monkeypatch.setattr(paths, "MODELS", paths.MODELS)
-    monkeypatch.setattr(paths, "REPORTS", paths.REPORTS)
     timed = CliRunner().invoke(app, ["--study", "seed-2", "--timing", "probe", "profile", "paper", "--flags"])
     assert timed.exit_code == 0, timed.output
-    assert load_params(root / "params.yaml").train.seed == 2  # the study's profile, on every load
-    assert load_params(root / "params.yaml", {"train.seed": 7}).train.seed == 7  # a candidate's override on top
-    assert paths.metrics("exp1b") == Path("studies/seed-2/reports/metrics/exp1b.json")
-    assert paths.run_weights("exp1b", "pvae-cs", 0) == Path("studies/seed-2/models/exp1b/pvae-cs/fold-0.safetensors")
-    assert paths.features("colours", "regular") == Path("data/features/colours/regular.parquet")
     assert (root / "studies" / "seed-2" / "reports" / "timings" / "probe.json").exists()
+    study = Workspace.for_study("seed-2")
+    assert study.params().train.seed == 2  # the study's profile, on every load
+    assert study.params({"train.seed": 7}).train.seed == 7  # a candidate's override on top
+    assert study.metrics("exp1b") == Path("studies/seed-2/reports/metrics/exp1b.json")
+    assert study.run_weights("exp1b", "pvae-cs", 0) == Path("studies/seed-2/models/exp1b/pvae-cs/fold-0.safetensors")
+    assert study.features("colours", "regular") == Path("data/features/colours/regular.parquet")
+    assert load_params(root / "params.yaml").train.seed == Workspace().params().train.seed != 2
+    assert Workspace().metrics("exp1b") == Path("reports/metrics/exp1b.json")
 
     unknown = CliRunner().invoke(app, ["--study", "nope", "profile", "paper"])
     assert unknown.exit_code == 2 and "profile 'nope': no profiles/nope.yaml" in unknown.output

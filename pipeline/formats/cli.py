@@ -5,27 +5,22 @@ from __future__ import annotations
 import os
 import time
 from pathlib import Path
-from typing import TYPE_CHECKING, Annotated
+from typing import Annotated
 
 import typer
 
-from pipeline import paths
-from pipeline.config import ConfigError, load_params
-from pipeline.files import OutputLocked, output_lock
-from pipeline.ui import ParamsOption, console, fail, progress
-
-if TYPE_CHECKING:
-    from pipeline.config import ConvertConfig
-    from pipeline.formats.lerobot import WriteSummary
-    from pipeline.formats.shards import Shard
+from pipeline.files import output_lock
+from pipeline.outputs import DATASET, PUBLISH, claimed, resolved
+from pipeline.ui import ParamsOption, console, fail, nonempty, progress, tracker, workspace
 
 
 def convert(
+    ctx: typer.Context,
     dataset: Annotated[str, typer.Argument(help="dataset name (reads data/raw/<dataset>)")],
     raw: Annotated[Path | None, typer.Option(help="raw MCAP folder (default data/raw/<dataset>)")] = None,
     out: Annotated[Path | None, typer.Option(help="output folder (default data/lerobot/<dataset>; with --shard, "
                                                 "data/lerobot/<dataset>.shards/shard-KKKKK-of-NNNNN)")] = None,
-    workers: Annotated[int, typer.Option(help="processes reading and encoding episodes (0 = one per core)")] = 0,
+    workers: Annotated[int, typer.Option(min=0, help="processes reading and encoding episodes (0 = one per core)")] = 0,
     limit: Annotated[int | None, typer.Option(min=1, help="convert only the first N episodes")] = None,
     engine: Annotated[str | None, typer.Option(help="'local' processes or 'ray' (default convert.engine)")] = None,
     address: Annotated[str | None, typer.Option(help="ray: the cluster to join (default convert.address)")] = None,
@@ -36,26 +31,24 @@ def convert(
     params: ParamsOption = Path("params.yaml"),
 ) -> None:
     """Convert MCAP episodes to a LeRobot v3.0 Parquet dataset."""
-    from pipeline.engines import EngineError
-    from pipeline.formats.convert import ConversionError, load_manifest
-    from pipeline.formats.lerobot import DatasetReadError
-    from pipeline.formats.shards import Shard, ShardError, shards_folder
+    from pipeline.formats.convert import convert as convert_stage
+    from pipeline.formats.convert import load_manifest
+    from pipeline.formats.shards import Shard, shards_folder
 
-    raw = raw or paths.raw(dataset)
-    overrides = {f"convert.{key}": value for key, value in (("engine", engine), ("address", address),
-                                                            ("shards", shards)) if value is not None}
-    try:
-        config = load_params(params, overrides).convert
-        listed = load_manifest(raw)["episodes"][:limit]
-        one = Shard.parse(shard) if shard else None
-        if one:
-            one.episodes(len(listed))  # a shard past the last episode is refused before any work
-        out = out or (paths.dataset(dataset) if one is None else shards_folder(paths.dataset(dataset)) / one.name)
-        start = time.perf_counter()
-        with output_lock(out):
-            summary = _convert(raw, out, config, workers or os.cpu_count() or 1, limit, one, listed, dataset)
-    except (ConfigError, ConversionError, ShardError, DatasetReadError, EngineError, OutputLocked) as err:
-        raise fail(str(err)) from None
+    ws = workspace(ctx, params)
+    raw = raw or ws.raw(dataset)
+    overrides = {f"convert.{key}": nonempty(f"--{key}", value) for key, value in
+                 (("engine", engine), ("address", address), ("shards", shards)) if value is not None}
+    config = ws.params(overrides).convert
+    listed = load_manifest(raw)["episodes"][:limit]
+    one = Shard.parse(nonempty("--shard", shard)) if shard is not None else None
+    if one:
+        one.episodes(len(listed))  # a shard past the last episode is refused before any work
+    out = out or (ws.dataset(dataset) if one is None else shards_folder(ws.dataset(dataset)) / one.name)
+    start = time.perf_counter()
+    with claimed(out, DATASET, inputs=[raw]) as real, progress() as bar:
+        summary = convert_stage(raw, real, config, workers=workers or os.cpu_count() or 1, limit=limit, shard=one,
+                                track=tracker(bar))
     elapsed = time.perf_counter() - start
     done = "kept: finished earlier with the same settings" if summary.kept else \
         f"in {elapsed:.1f} s ({summary.frames / elapsed:.0f} frames/s)"
@@ -63,57 +56,24 @@ def convert(
                   f"file(s) {done} -> {summary.output}", highlight=False)
 
 
-def _convert(raw: Path, out: Path, config: ConvertConfig, workers: int, limit: int | None, shard: Shard | None,
-             listed: list[dict], dataset: str) -> WriteSummary:
-    """One pass (one shard, or the whole dataset), or in shards on the engine, each with its progress bar;
-    ``listed``: the manifest's entries of the episodes to convert."""
-    from pipeline.config import EPISODES_PER_SHARD
-    from pipeline.formats.convert import convert_dataset, convert_in_shards, convert_shard
-
-    total = sum(e["num_frames"] for e in listed)
-    count = config.shards or (0 if config.engine == "local" else -(-len(listed) // EPISODES_PER_SHARD))
-    with progress() as bar:
-        if shard is not None:  # a finished shard of the same settings is kept: an array job may run again
-            task = bar.add_task(f"convert {dataset} shard {shard}", total=None)
-            return convert_shard(raw, out, config, shard, limit, workers, lambda n: bar.update(task, advance=n))
-        if count <= 1 and config.engine == "local":
-            task = bar.add_task(f"convert {dataset}", total=total)
-            return convert_dataset(raw, out, config, workers=workers, limit=limit,
-                                   progress=lambda n: bar.update(task, advance=n))
-        converted = bar.add_task(f"convert {dataset} in {count} shard(s) ({config.engine})", total=total)
-        merged = bar.add_task(f"merge {dataset}", total=total, start=False)
-
-        def on_merge(frames: int) -> None:
-            bar.start_task(merged)  # the clock of the merge starts with it
-            bar.update(merged, advance=frames)
-
-        return convert_in_shards(raw, out, config, count, engine=config.engine, workers=workers,
-                                 address=config.address, limit=limit,
-                                 on_shard=lambda s: bar.update(converted, advance=s.frames), on_merge=on_merge)
-
-
 def merge_shards_command(
+    ctx: typer.Context,
     dataset: Annotated[str, typer.Argument(help="dataset name (merges data/lerobot/<dataset>.shards/shard-*)")],
     shards: Annotated[list[Path] | None, typer.Argument(help="the shard folders (default: every one in "
                                                              "data/lerobot/<dataset>.shards)")] = None,
     out: Annotated[Path | None, typer.Option(help="output folder (default data/lerobot/<dataset>)")] = None,
 ) -> None:
     """Merge the shards of one conversion (`pvae convert --shard K/N`) into its dataset."""
-    from pipeline.formats.lerobot import DatasetReadError
-    from pipeline.formats.shards import ShardError, check_shards, merge_shards, read_shard, shards_folder
+    from pipeline.formats.shards import check_shards, merge_shards, read_shard, shards_folder
 
-    out = out or paths.dataset(dataset)
+    out = out or workspace(ctx).dataset(dataset)
     folders = shards or sorted(p for p in shards_folder(out).glob("shard-*-of-*") if p.is_dir())  # not the locks
     if not folders:
         raise fail(f"{shards_folder(out)}: no shard folders; run `pvae convert {dataset} --shard K/N` first")
     start = time.perf_counter()
-    try:
-        total = sum(shard.info["total_frames"] for shard in check_shards([read_shard(f) for f in folders]))
-        with output_lock(out), progress() as bar:
-            task = bar.add_task(f"merge {dataset}", total=total)
-            summary = merge_shards(folders, out, lambda n: bar.update(task, advance=n))
-    except (ShardError, DatasetReadError, OutputLocked) as err:
-        raise fail(str(err)) from None
+    total = sum(shard.info["total_frames"] for shard in check_shards([read_shard(f) for f in folders]))
+    with claimed(out, DATASET, inputs=folders) as real, progress() as bar:
+        summary = merge_shards(folders, real, tracker(bar)(f"merge {dataset}", total))
     console.print(f"{dataset}: {len(folders)} shards merged: {summary.episodes} episodes, {summary.frames} frames, "
                   f"{summary.data_files} data file(s) in {time.perf_counter() - start:.1f} s -> {summary.output}",
                   highlight=False)
@@ -143,6 +103,7 @@ def validate(
 
 
 def publish(
+    ctx: typer.Context,
     dataset: Annotated[str, typer.Argument(help="dataset name (data/lerobot/<dataset>) or a dataset folder")],
     repo_id: Annotated[str, typer.Option("--repo-id", help="Hub dataset repo, 'user/name'")],
     dry_run: Annotated[bool, typer.Option("--dry-run", help="only write the folder that would be uploaded")] = False,
@@ -151,29 +112,27 @@ def publish(
     private: Annotated[bool, typer.Option(help="create the Hub repo as private")] = False,
 ) -> None:
     """Publish a converted dataset to the Hugging Face Hub with a dataset card."""
-    from pipeline.formats.hub import PublishError, build_publish_folder, upload_folder
+    from pipeline.formats.hub import build_publish_folder, upload_folder
 
-    root = Path(dataset) if Path(dataset).is_dir() else paths.dataset(dataset)
+    ws = workspace(ctx)
+    root = Path(dataset) if Path(dataset).is_dir() else ws.dataset(dataset)
     if fmt not in ("parquet", "arrow"):
         raise fail(f"--format {fmt!r}: choose 'parquet' or 'arrow'")
-    folder = out or paths.publish(root.name)
-    try:
-        with output_lock(folder):
-            files = build_publish_folder(root, folder, repo_id, fmt)
-        size = sum(f.stat().st_size for f in files) / 1e6
-        console.print(f"{folder}: {len(files)} files, {size:.1f} MB (dataset card: {folder / 'README.md'})", highlight=False)
-        if dry_run:
-            for f in files:
-                console.print(f"  {f.relative_to(folder)}", highlight=False)
-            return
-        with output_lock(folder):
-            url = upload_folder(folder, repo_id, private=private)
-    except (PublishError, OutputLocked) as err:
-        raise fail(str(err)) from None
+    with claimed(out or ws.publish(root.name), PUBLISH, inputs=[root]) as folder:
+        files = build_publish_folder(root, folder, repo_id, fmt)
+    size = sum(f.stat().st_size for f in files) / 1e6
+    console.print(f"{folder}: {len(files)} files, {size:.1f} MB (dataset card: {folder / 'README.md'})", highlight=False)
+    if dry_run:
+        for f in files:
+            console.print(f"  {f.relative_to(folder)}", highlight=False)
+        return
+    with output_lock(folder):
+        url = upload_folder(folder, repo_id, private=private)
     console.print(f"uploaded to {url}", highlight=False)
 
 
 def import_corpus_command(
+    ctx: typer.Context,
     root: Annotated[Path, typer.Argument(help="the original corpus folder ({behavior,vision,language}_{train,test}/)")],
     name: Annotated[str, typer.Option(help="dataset name to import it as")] = "original",
     named_by: Annotated[str, typer.Option(help="'colour' or 'shape' (which vocabulary the files use)")] = "colour",
@@ -184,18 +143,15 @@ def import_corpus_command(
     params: ParamsOption = Path("params.yaml"),
 ) -> None:
     """Import the original study's text corpus into our dataset and feature formats."""
-    from pipeline.formats.corpus import CorpusError, import_corpus
+    from pipeline.formats.corpus import import_corpus
 
     if named_by not in ("colour", "shape"):
         raise fail(f"--named-by {named_by!r}: choose 'colour' or 'shape'")
-    out = out or paths.dataset(name)
-    features = features or paths.features(name, "original")
-    try:
-        config = load_params(params)
-        with output_lock(out), output_lock(features.with_suffix("")):
-            summary = import_corpus(root, out, features, name, named_by, config.convert, fps=fps, patterns_dir=patterns)
-    except (ConfigError, CorpusError, OutputLocked) as err:
-        raise fail(str(err)) from None
+    ws = workspace(ctx, params)
+    features = resolved(features or ws.features(name, "original"))
+    config = ws.params()
+    with claimed(out or ws.dataset(name), DATASET, inputs=[root]) as out, output_lock(features.with_suffix("")):
+        summary = import_corpus(root, out, features, name, named_by, config.convert, fps=fps, patterns_dir=patterns)
     console.print(f"{name}: {summary.episodes} episodes, {summary.frames} frames -> {out}, features -> {features}",
                   highlight=False)
 

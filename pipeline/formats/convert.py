@@ -22,15 +22,48 @@ from typing import Any
 import numpy as np
 
 from pipeline.config import ConvertConfig, Engine
+from pipeline.errors import PipelineError
 from pipeline.formats.lerobot import DatasetSpec, EpisodeRows, WriteSummary, encode_png, write_dataset
 from pipeline.formats.mcap_episode import EpisodeFileError, read_episode
 from pipeline.formats.shards import SHARD_KEY, Shard, ShardError, merge_shards, read_shard, shard_record, shards_folder
 from pipeline.formats.stats import sample_indices
 from pipeline.interrupts import ignoring_ctrl_c
+from pipeline.tracking import Tracker, silent
 
 
-class ConversionError(RuntimeError):
+class ConversionError(PipelineError):
     """The input cannot be converted (a missing manifest, an unreadable episode, ...)."""
+
+
+def convert(raw_dir: str | Path, out_dir: str | Path, config: ConvertConfig, *, workers: int = 1,
+            limit: int | None = None, shard: Shard | None = None, track: Tracker = silent) -> WriteSummary:
+    """The convert stage: the episodes of ``raw_dir`` (the first ``limit``) into the dataset ``out_dir``.
+
+    In one pass, as the single ``shard`` (one job of an array, merged later), or in ``config.shards``
+    slices on ``config.engine`` merged into the same bytes. ``out_dir`` must already be the stage's to
+    write (``pipeline.outputs.claimed``); ``track`` is told the progress, in frames."""
+    from pipeline.config import EPISODES_PER_SHARD
+
+    raw = Path(raw_dir)
+    listed = load_manifest(raw)["episodes"][:limit]
+    total = sum(e["num_frames"] for e in listed)
+    name = raw.name
+    if shard is not None:  # a finished shard of the same settings is kept: an array job may run again
+        return convert_shard(raw, Path(out_dir), config, shard, limit, workers, track(f"convert {name} shard {shard}", None))
+    count = config.shards or (0 if config.engine == "local" else -(-len(listed) // EPISODES_PER_SHARD))
+    if count <= 1 and config.engine == "local":
+        return convert_dataset(raw, out_dir, config, workers=workers, limit=limit, progress=track(f"convert {name}", total))
+    merged: list = []
+
+    def on_merge(frames: int) -> None:
+        if not merged:  # the merge's row (and clock) starts with it
+            merged.append(track(f"merge {name}", total))
+        merged[0](frames)
+
+    converted = track(f"convert {name} in {count} shard(s) ({config.engine})", total)
+    return convert_in_shards(raw, out_dir, config, count, engine=config.engine, workers=workers,
+                             address=config.address, limit=limit, on_shard=lambda s: converted(s.frames),
+                             on_merge=on_merge)
 
 
 def convert_dataset(raw_dir: str | Path, out_dir: str | Path, config: ConvertConfig, workers: int = 1,
@@ -61,11 +94,8 @@ def convert_dataset(raw_dir: str | Path, out_dir: str | Path, config: ConvertCon
     )
     if shard:
         spec.extra[SHARD_KEY] = shard_record(shard, part.start, len(part), config)
-    try:
-        episodes = _read_all(paths, config, workers, manifest["config_hash"], part.start)
-        return write_dataset(episodes, out_dir, spec, config, progress)
-    except ValueError as err:
-        raise ConversionError(str(err)) from None
+    episodes = _read_all(paths, config, workers, manifest["config_hash"], part.start)
+    return write_dataset(episodes, out_dir, spec, config, progress)
 
 
 def convert_in_shards(raw_dir: str | Path, out_dir: str | Path, config: ConvertConfig, shards: int, *,
@@ -121,6 +151,8 @@ def _finished_shard(raw: Path, out: Path, config: ConvertConfig, shard: Shard, l
 def load_manifest(raw: str | Path) -> dict[str, Any]:
     """The simulator's ``manifest.json`` of a raw dataset folder, with a clear error if absent."""
     path = Path(raw) / "manifest.json"
+    if path.is_dir():
+        raise ConversionError(f"{path}: is a folder, not the manifest of `pvae simulate`")
     try:
         manifest = json.loads(path.read_text())
     except FileNotFoundError:
@@ -147,6 +179,9 @@ def _check_manifest_shape(path: Path, manifest: Any) -> None:
         bad = [k for k, kind in EPISODE_KEYS.items() if not isinstance(episode, dict) or not isinstance(episode.get(k), kind)]
         if bad:
             raise ConversionError(f"{path}: episodes[{i}] has no {bad[0]!r} of type {EPISODE_KEYS[bad[0]].__name__}")
+    if manifest["num_episodes"] != len(manifest["episodes"]):
+        raise ConversionError(f"{path}: num_episodes is {manifest['num_episodes']} but {len(manifest['episodes'])} "
+                              "episodes are listed; run `pvae simulate` for this folder again")
 
 
 def _check_unlisted(raw: Path, manifest: dict[str, Any]) -> None:

@@ -27,6 +27,7 @@ import numpy as np
 
 from pipeline import language
 from pipeline.config import ConvertConfig
+from pipeline.errors import PipelineError
 from pipeline.formats.features import FeatureTable, write_features
 from pipeline.formats.lerobot import DatasetSpec, EpisodeRows, WriteSummary, write_dataset
 from pipeline.schema import ActionSpec
@@ -39,7 +40,7 @@ _SIDE = {"L": "left", "R": "right"}
 _SPEED = {"SLOW": "slow", "FAST": "fast"}
 
 
-class CorpusError(ValueError):
+class CorpusError(PipelineError):
     """The corpus does not have the expected layout or content; the message names the file."""
 
 

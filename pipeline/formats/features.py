@@ -15,13 +15,14 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 
+from pipeline.errors import PipelineError
 from pipeline.files import atomic_path
 from pipeline.formats.lerobot import data_files, read_pvae_info
 
 METADATA_KEY = b"pvae_features"
 
 
-class FeatureFileError(ValueError):
+class FeatureFileError(PipelineError):
     """A feature file that is missing, unreadable or does not match its dataset."""
 
 

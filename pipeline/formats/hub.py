@@ -17,8 +17,10 @@ from typing import Literal
 import yaml
 
 from pipeline import __version__
+from pipeline.errors import PipelineError
 from pipeline.files import atomic_folder
 from pipeline.formats.lerobot import CODEBASE_VERSION, PVAE_INFO_PATH, frame_schema, read_pvae_info
+from pipeline.outputs import PUBLISH, check_owned, check_place
 
 PublishFormat = Literal["parquet", "arrow"]
 
@@ -30,7 +32,7 @@ CITATION = """@article{oezdemir2022pvaebert,
 }"""
 
 
-class PublishError(RuntimeError):
+class PublishError(PipelineError):
     """The dataset cannot be published as asked (no dataset, no token, a bad repo id, ...)."""
 
 
@@ -46,7 +48,8 @@ def build_publish_folder(dataset_root: str | Path, out: str | Path, repo_id: str
     info_path = root / "meta" / "info.json"
     if not info_path.exists():
         raise PublishError(f"{root}: not a converted dataset (no meta/info.json); run `pvae convert` first")
-    _check_out(root, out)
+    check_place(out, [root])
+    check_owned(out, PUBLISH)
     info = json.loads(info_path.read_text())
     pvae = read_pvae_info(root) if (root / PVAE_INFO_PATH).exists() else {}
     if not pvae:
@@ -64,14 +67,7 @@ def build_publish_folder(dataset_root: str | Path, out: str | Path, repo_id: str
     return sorted(p for p in out.rglob("*") if p.is_file() and p.name != MARKER)
 
 
-MARKER = ".pvae-publish"
-
-
-def _check_out(root: Path, out: Path) -> None:
-    if out == root or root in out.parents or out in root.parents:
-        raise PublishError(f"--out {out}: must not hold or lie inside the dataset {root}")
-    if out.exists() and any(out.iterdir()) and not (out / MARKER).exists():
-        raise PublishError(f"--out {out}: exists and is not an earlier publish folder; give a new or empty folder")
+MARKER = PUBLISH.markers[0]
 
 
 def _save_arrow(root: Path, target: Path) -> None:

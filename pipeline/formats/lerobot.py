@@ -9,7 +9,7 @@ field-by-field comparison)::
     meta/stats.json                             min / max / mean / std / count / q01..q99 per feature
     meta/tasks.parquet                          task (the pandas index) -> task_index
     meta/episodes/chunk-CCC/file-FFF.parquet    one row per episode: length, offsets, stats/<feature>/<stat>
-    meta/pvae.json                              ours: dataset name, words, vocabulary, provenance
+    meta/pvae.json                              ours: dataset name, words, vocabulary, provenance, checksums
     data/chunk-CCC/file-FFF.parquet             one row per frame; a new file past the size limit
 
 Each episode's own facts (arrangement, action, the 8 alternative descriptions, seed, ...) are
@@ -20,10 +20,15 @@ Images are stored inside the frame rows as PNG (the Hugging Face ``Image`` featu
 ``datasets`` opens the files as they are. Memory is bounded by one episode, never by the dataset;
 everything is written to a temporary folder that replaces the old one only once complete, and
 the bytes depend only on the input.
+
+``meta/pvae.json`` is written last: it records the sha256 of every other file of the dataset
+(``checksums``, by relative path, in path order) and of its own other fields (``record_sha256``,
+of their canonical JSON), so ``pvae validate`` finds any byte changed since.
 """
 
 from __future__ import annotations
 
+import hashlib
 import io
 import json
 import struct
@@ -40,6 +45,7 @@ import pyarrow.parquet as pq
 from PIL import Image
 
 from pipeline.config import ConvertConfig
+from pipeline.errors import PipelineError
 from pipeline.files import atomic_folder
 from pipeline.formats.stats import ImageHistogram, Stats, StatsAggregate, stats_json, vector_stats
 from pipeline.schema import ARM_JOINTS
@@ -49,6 +55,9 @@ ROBOT_TYPE = "nico_like_left_arm_sim"
 DATA_PATH = "data/chunk-{chunk_index:03d}/file-{file_index:03d}.parquet"
 EPISODES_PATH = "meta/episodes/chunk-{chunk_index:03d}/file-{file_index:03d}.parquet"
 PVAE_INFO_PATH = "meta/pvae.json"
+CHECKSUMS_KEY = "checksums"  # of meta/pvae.json: {relative path: sha256} of every other file of the dataset
+DIGEST_KEY = "record_sha256"  # of meta/pvae.json: the sha256 of its other fields (record_digest)
+WRITTEN_KEYS = (CHECKSUMS_KEY, DIGEST_KEY)  # what the writer adds to meta/pvae.json of itself, for this folder
 IMAGE_KEY = "observation.images.head"
 STATE_KEY = "observation.state"
 ACTION_KEY = "action"
@@ -155,7 +164,7 @@ def write_dataset(episodes: Iterable[EpisodeRows], out_dir: str | Path, spec: Da
             source_bytes += rows.source_bytes
             progress and progress(rows.length)
         if output is None:
-            raise ValueError("no episodes to write")
+            raise DatasetWriteError("no episodes to write")
         output.finish(spec)
     return WriteSummary(output.count, output.frames, output.files, Path(out_dir), source_bytes)
 
@@ -254,7 +263,7 @@ def episode_fact_text(key: str, value: Any) -> str:
     if key in JSON_COLUMNS:
         return json.dumps(list(value))
     if not isinstance(value, str):
-        raise ValueError(f"episode fact {key!r} is a {type(value).__name__}; expected an int, a string or one of "
+        raise DatasetWriteError(f"episode fact {key!r} is a {type(value).__name__}; expected an int, a string or one of "
                          f"{', '.join(JSON_COLUMNS)}")
     return value
 
@@ -270,7 +279,7 @@ def _arrow_columns(columns: dict[str, np.ndarray], rows: EpisodeRows, features: 
             [pa.array(rows.images, pa.binary()), pa.nulls(rows.length, pa.string())], names=["bytes", "path"])
     missing = set(features) - set(arrays)
     if missing:
-        raise ValueError(f"episode {rows.episode_index} lacks {', '.join(sorted(missing))}, which the first episode has")
+        raise DatasetWriteError(f"episode {rows.episode_index} lacks {', '.join(sorted(missing))}, which the first episode has")
     return arrays
 
 
@@ -452,20 +461,66 @@ def _write_meta(root: Path, spec: DatasetSpec, features: dict, episodes: int, ta
         "splits": {"train": f"0:{episodes}"},
     }
     _write_json(meta / "info.json", info)
-    _write_json(root / PVAE_INFO_PATH, {"dataset": spec.name, "named_by": spec.named_by, "objects": spec.objects,
-                                        "vocabulary": spec.vocabulary, "data_files": writer.files, **spec.extra})
+    record = {"dataset": spec.name, "named_by": spec.named_by, "objects": spec.objects, "vocabulary": spec.vocabulary,
+              "data_files": writer.files, **{k: v for k, v in spec.extra.items() if k not in WRITTEN_KEYS},
+              CHECKSUMS_KEY: dataset_checksums(root)}
+    record[DIGEST_KEY] = record_digest(record)
+    _write_json(root / PVAE_INFO_PATH, record)
 
 
 def _write_json(path: Path, data: Any) -> None:
     path.write_text(json.dumps(data, indent=4) + "\n")
 
 
+def checksummed_files(root: str | Path) -> list[Path]:
+    """The files of a dataset that ``meta/pvae.json`` records the checksums of: every one but itself."""
+    root = Path(root)
+    meta = [root / "meta" / name for name in ("info.json", "stats.json", "tasks.parquet")]
+    return [*data_files(root), *episode_files(root), *(p for p in meta if p.is_file())]
+
+
+def file_sha256(path: Path) -> str:
+    """The sha256 (hex) of a file's bytes, read in blocks."""
+    with open(path, "rb") as f:
+        return hashlib.file_digest(f, "sha256").hexdigest()
+
+
+def dataset_checksums(root: Path) -> dict[str, str]:
+    """{relative posix path: sha256} of :func:`checksummed_files`, sorted by path (the bytes are deterministic)."""
+    return {p.relative_to(root).as_posix(): file_sha256(p)
+            for p in sorted(checksummed_files(root), key=lambda p: p.relative_to(root).as_posix())}
+
+
+def record_digest(record: dict[str, Any]) -> str:
+    """The sha256 of ``meta/pvae.json``'s fields but :data:`DIGEST_KEY`, as canonical JSON (sorted keys, no
+    spaces): the key order and the layout of the file are not part of it, every value is."""
+    fields = {k: v for k, v in record.items() if k != DIGEST_KEY}
+    return hashlib.sha256(json.dumps(fields, sort_keys=True, separators=(",", ":")).encode()).hexdigest()
+
+
 def read_pvae_info(root: str | Path) -> dict[str, Any]:
-    """Our own ``meta/pvae.json`` (dataset, vocabulary, provenance) of the dataset at ``root``."""
-    return json.loads((Path(root) / PVAE_INFO_PATH).read_text())
+    """Our own ``meta/pvae.json`` (dataset, vocabulary, provenance) of the dataset at ``root``; a
+    :class:`DatasetReadError` naming it if it is missing, not JSON or not a JSON object
+    (``pipeline.formats.metadata`` holds its full schema, which ``pvae validate`` checks)."""
+    path = Path(root) / PVAE_INFO_PATH
+    try:
+        record = json.loads(path.read_bytes().decode())
+    except FileNotFoundError:
+        raise DatasetReadError(path, "missing; a dataset written by `pvae convert` has it") from None
+    except OSError as err:
+        raise DatasetReadError(path, f"cannot be read ({err.strerror or err})") from None
+    except (UnicodeDecodeError, json.JSONDecodeError) as err:
+        raise DatasetReadError(path, f"not valid JSON ({err})") from None
+    if not isinstance(record, dict):
+        raise DatasetReadError(path, f"not a JSON object (a JSON {type(record).__name__})")
+    return record
 
 
-class DatasetReadError(ValueError):
+class DatasetWriteError(PipelineError):
+    """Episodes that cannot be written as one dataset (none at all, or of different shapes)."""
+
+
+class DatasetReadError(PipelineError):
     """A file of the dataset cannot be read; the message names it."""
 
     def __init__(self, path: Path, reason: str) -> None:
@@ -491,17 +546,22 @@ def read_episodes(root: str | Path) -> list[dict[str, Any]]:
     if not episode_files(root):
         raise DatasetReadError(root / "meta" / "episodes", "no episode files")
     rows = pa.concat_tables([_read_table(path, columns) for path in episode_files(root)]).to_pylist()
+    if any(not isinstance(r["episode_index"], int) or not r["tasks"] or not isinstance(r["tasks"][0], str) for r in rows):
+        raise DatasetReadError(root / "meta" / "episodes", "an episode row without its index or its task")
     facts: dict[int, dict[str, Any]] = {}
     for path in data_files(root):
         table = _read_table(path, lambda names: ["episode_index", *(n for n in names if n.startswith(EPISODE_PREFIX))])
+        if table["episode_index"].null_count or not pa.types.is_integer(table.schema.field("episode_index").type):
+            raise DatasetReadError(path, "episode_index is not an integer in every frame")
         _, first = np.unique(table["episode_index"].to_numpy(), return_index=True)
-        for fact in table.take(pa.array(first)).to_pylist():
-            facts[fact.pop("episode_index")] = {key.removeprefix(EPISODE_PREFIX): value for key, value in fact.items()}
-    out = []
-    for row in sorted(rows, key=lambda r: r["episode_index"]):
-        fact = facts.get(row["episode_index"], {})
-        for key in JSON_COLUMNS:
-            if key in fact:
-                fact[key] = json.loads(fact[key])
-        out.append({**row, "description": row["tasks"][0], **fact})
-    return out
+        for row in table.take(pa.array(first)).to_pylist():
+            episode_index = row.pop("episode_index")
+            facts[episode_index] = fact = {key.removeprefix(EPISODE_PREFIX): value for key, value in row.items()}
+            for key in JSON_COLUMNS:
+                if key in fact:
+                    try:
+                        fact[key] = json.loads(fact[key])
+                    except (TypeError, ValueError):
+                        raise DatasetReadError(path, f"{EPISODE_PREFIX}{key} is not JSON text") from None
+    return [{**row, "description": row["tasks"][0], **facts.get(row["episode_index"], {})}
+            for row in sorted(rows, key=lambda r: r["episode_index"])]

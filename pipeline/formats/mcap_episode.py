@@ -35,6 +35,7 @@ from mcap_ros2._dynamic import generate_dynamic, serialize_dynamic
 
 from pipeline import __version__
 from pipeline.episode import Episode, EpisodeRecord
+from pipeline.errors import PipelineError
 from pipeline.files import atomic_path
 from pipeline.poses import compose, relative
 
@@ -57,7 +58,7 @@ _EPISODE_SCHEMA = {
 }
 
 
-class EpisodeFileError(ValueError):
+class EpisodeFileError(PipelineError):
     """An MCAP episode file that cannot be read (corrupt, truncated or not one of ours)."""
 
 

@@ -24,9 +24,11 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 
 from pipeline.config import RUNTIME_FIELDS, ConvertConfig
+from pipeline.errors import PipelineError
 from pipeline.files import atomic_folder
 from pipeline.formats.lerobot import (
     PVAE_INFO_PATH,
+    WRITTEN_KEYS,
     DatasetOutput,
     DatasetReadError,
     DatasetSpec,
@@ -42,7 +44,7 @@ SHARD_KEY = "shard"  # the key of meta/pvae.json that makes a dataset a shard
 RENUMBERED = ("episode_index", "index", "task_index")  # the columns a merge rewrites
 
 
-class ShardError(ValueError):
+class ShardError(PipelineError):
     """Shards that do not make one dataset (one missing, of other settings, not a shard); one line."""
 
 
@@ -92,7 +94,7 @@ def shard_record(shard: Shard, first_episode: int, episodes: int, config: Conver
 class _ShardFolder:
     root: Path
     info: dict[str, Any]
-    pvae: dict[str, Any]  # without the shard record
+    pvae: dict[str, Any]  # without the shard record and the shard's own checksums (WRITTEN_KEYS)
     record: dict[str, Any]
 
 
@@ -104,9 +106,13 @@ def read_shard(root: str | Path) -> _ShardFolder:
         pvae = read_pvae_info(root)
     except (OSError, json.JSONDecodeError) as err:
         raise ShardError(f"{root}: not a finished shard ({err.strerror if isinstance(err, OSError) else err})") from None
+    except DatasetReadError as err:
+        raise ShardError(f"{root}: not a finished shard ({err.path.name}: {err.reason})") from None
     if SHARD_KEY not in pvae:
         raise ShardError(f"{root}: a dataset, not a shard ({PVAE_INFO_PATH} has no {SHARD_KEY!r})")
     record = pvae.pop(SHARD_KEY)
+    for key in WRITTEN_KEYS:  # of the shard's own files: the merged dataset's are its own
+        pvae.pop(key, None)
     return _ShardFolder(root, info, pvae, record)
 
 
@@ -153,7 +159,7 @@ def merge_shards(folders: list[str | Path], out_dir: str | Path,
                        vocabulary=first.pvae["vocabulary"], fps=first.info["fps"],
                        image_shape=tuple(image["shape"]) if image else None,
                        extra={k: v for k, v in first.pvae.items()
-                              if k not in ("dataset", "named_by", "objects", "vocabulary", "data_files")})
+                              if k not in ("dataset", "named_by", "objects", "vocabulary", "data_files", *WRITTEN_KEYS)})
     output: DatasetOutput | None = None
     with atomic_folder(Path(out_dir)) as tmp, closed_on_failure(lambda: output):
         output = DatasetOutput(tmp, first.info["features"], config)

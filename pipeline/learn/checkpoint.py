@@ -20,12 +20,13 @@ from safetensors import SafetensorError
 from safetensors.torch import load_file, save_file
 
 from pipeline.config import BertConfig, validation_message
+from pipeline.errors import PipelineError
 from pipeline.files import atomic_path, atomic_text
 from pipeline.learn.data import Normaliser
 from pipeline.nets.pvae import PairedAutoencoders, PVAEConfig
 
 
-class CheckpointError(ValueError):
+class CheckpointError(PipelineError):
     """A model or checkpoint file that is missing or does not fit; the message names the file."""
 
 

@@ -16,13 +16,14 @@ from pathlib import Path
 import numpy as np
 import pyarrow.parquet as pq
 
+from pipeline.errors import PipelineError
 from pipeline.formats.features import read_features
 from pipeline.formats.lerobot import data_files, read_episodes
 
 STATE_KEY = "observation.state"
 
 
-class DataError(ValueError):
+class DataError(PipelineError):
     """A dataset or feature file that cannot be used for training; the message names the file."""
 
 

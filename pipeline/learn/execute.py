@@ -15,6 +15,7 @@ from __future__ import annotations
 import multiprocessing as mp
 from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 
@@ -144,7 +145,7 @@ class ExecutionPlan:
     recorded: list[int]  # episode indices of the test items
 
 
-def execution_plan(params: Params, experiment: str, episodes: EpisodeSet) -> ExecutionPlan:
+def execution_plan(params: Params, experiment: str, episodes: EpisodeSet, models: Path) -> ExecutionPlan:
     """Generate every trained run's test trajectories (each readable description kind) and the recorded ones."""
     from pipeline.learn.checkpoint import load_member, normaliser_of
     from pipeline.learn.evaluate import description_kinds, episode_descriptions, translate
@@ -153,7 +154,7 @@ def execution_plan(params: Params, experiment: str, episodes: EpisodeSet) -> Exe
     plan = ExecutionPlan([], [], [])
     seen: set[int] = set()
     for run in plan_runs(params, experiment, episodes):
-        model, sidecar = load_member(run.weights_path())
+        model, sidecar = load_member(run.weights_path(models))
         normaliser = normaliser_of(sidecar)
         test = episodes.subset(np.array(sidecar["test_episodes"], np.int64))
         for kind in description_kinds(model):

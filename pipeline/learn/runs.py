@@ -52,11 +52,11 @@ class Run:
     def uses_bert(self) -> bool:
         return self.config.model == "pvae-bert"
 
-    def weights_path(self, models: Path | None = None) -> Path:
+    def weights_path(self, models: Path) -> Path:
         return paths.run_weights(self.experiment, self.method, self.fold, models)
 
 
-def load_experiment_data(params: Params, experiment: str, data: Path | None = None) -> EpisodeSet:
+def load_experiment_data(params: Params, experiment: str, data: Path) -> EpisodeSet:
     """The episodes of an experiment (its dataset, restricted to its objects) with every feature kind it uses."""
     config = params.experiment(experiment)
     kinds = sorted({params.methods[m].features for m in config.methods})

@@ -31,10 +31,11 @@ from typing import Any
 
 import numpy as np
 
-from pipeline.config import ConfigError, Params, fingerprint, load_params
+from pipeline.config import ConfigError, Params, fingerprint
 from pipeline.learn.data import EpisodeSet
 from pipeline.learn.evaluate import description_kinds, episode_descriptions, read_sentences, sentence_correct
 from pipeline.learn.runs import Run, plan_runs
+from pipeline.workspace import Workspace
 
 SCORE = ("action_to_language", "language_to_language_kinds")  # the accuracies averaged into the score
 
@@ -47,8 +48,9 @@ class Candidate:
     overrides: dict[str, Any]
 
 
-def candidates(params_path: Path, params: Params, names: list[str] | None = None) -> list[tuple[Candidate, Params]]:
-    """The candidates of ``select.candidates`` (or only ``names``), each with its params."""
+def candidates(ws: Workspace, params: Params, names: list[str] | None = None) -> list[tuple[Candidate, Params]]:
+    """The candidates of ``select.candidates`` (or only ``names``), each with its params (the workspace's, the
+    candidate's overrides applied)."""
     chosen = names or list(params.select.candidates)
     unknown = [n for n in chosen if n not in params.select.candidates]
     if unknown:
@@ -57,7 +59,7 @@ def candidates(params_path: Path, params: Params, names: list[str] | None = None
     out = []
     for name in chosen:
         overrides = params.select.candidates[name]
-        out.append((Candidate(name, overrides), load_params(params_path, overrides)))
+        out.append((Candidate(name, overrides), ws.params(overrides)))
     return out
 
 

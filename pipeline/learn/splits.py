@@ -22,11 +22,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from pipeline.errors import PipelineError
 from pipeline.formats.corpus import load_patterns
 from pipeline.learn.data import EpisodeSet
 
 
-class SplitError(ValueError):
+class SplitError(PipelineError):
     """A split that cannot be made, or one that would leak test patterns into training."""
 
 

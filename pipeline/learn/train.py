@@ -28,7 +28,7 @@ import numpy as np
 import torch
 
 from pipeline import paths
-from pipeline.config import MethodConfig, Params, fingerprint
+from pipeline.config import ConfigError, MethodConfig, Params, fingerprint
 from pipeline.learn.checkpoint import build_model, load_checkpoint, save_checkpoint, save_member, sidecar_for
 from pipeline.learn.data import EpisodeSet
 from pipeline.learn.runs import Run, run_arrays
@@ -76,7 +76,7 @@ def group_runs(runs: list[Run], ensemble: bool) -> list[list[Run]]:
 def pick_device(choice: str) -> torch.device:
     if choice == "cuda" or (choice == "auto" and torch.cuda.is_available()):
         if not torch.cuda.is_available():
-            raise ValueError("train.device: cuda asked for, but torch sees no CUDA device")
+            raise ConfigError("train.device: cuda asked for, but torch sees no CUDA device")
         return torch.device("cuda")
     return torch.device("cpu")
 
@@ -242,7 +242,7 @@ def warn_emulated_bfloat16(precision: str, fused: bool, device: torch.device) ->
                       stacklevel=2)
 
 
-def train_group(runs: list[Run], episodes: EpisodeSet, params: Params, models: Path | None = None,
+def train_group(runs: list[Run], episodes: EpisodeSet, params: Params, models: Path,
                 progress: Progress | None = None, stop_after: int | None = None,
                 snapshots: dict[int, Path] | None = None) -> TrainResult:
     """Train one group of runs to the end (or, for tests of resuming, until ``stop_after`` steps).

@@ -12,6 +12,13 @@ LSTM encoder can read only the kinds made of vocabulary words (:func:`readable`)
 
 from __future__ import annotations
 
+from pipeline.errors import PipelineError
+
+
+class VariantError(PipelineError):
+    """An unknown description kind, or a description it cannot be applied to."""
+
+
 KINDS: dict[str, str] = {
     "standard": "{verb} {object} {speed}",
     "changed_word_order": "{speed} {verb} {object}",
@@ -57,10 +64,10 @@ def phrase(kind: str, description: str, shape: str | None = None) -> str:
     try:
         template = KINDS[kind]
     except KeyError:
-        raise ValueError(f"unknown description kind {kind!r}; known: {', '.join(KINDS)}") from None
+        raise VariantError(f"unknown description kind {kind!r}; known: {', '.join(KINDS)}") from None
     words = description.split()
     if len(words) != 3:
-        raise ValueError(f"description {description!r}: needs 3 words (verb, object, speed)")
+        raise VariantError(f"description {description!r}: needs 3 words (verb, object, speed)")
     verb, obj, speed = words
     noun = f"{obj} {shape}" if shape else obj
     return template.format(verb=verb, object=obj, speed=speed, noun=noun)

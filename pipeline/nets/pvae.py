@@ -24,6 +24,7 @@ from torch import nn
 from torch.nn import functional as F
 
 from pipeline.config import ModelConfig
+from pipeline.errors import PipelineError
 from pipeline.nets import fused
 from pipeline.nets.fused import FusedDecoder
 from pipeline.nets.losses import binding_loss, cross_entropy, kl_divergence, masked_mse
@@ -300,7 +301,7 @@ class PairedAutoencoders(nn.Module):
         return terms
 
 
-class KernelOutOfDate(RuntimeError):
+class KernelOutOfDate(PipelineError):
     """The eager maths changed since the fused kernels were checked against them."""
 
 

@@ -15,9 +15,10 @@ from pipeline.files import atomic_text
 from pipeline.report import figures, tables
 from pipeline.report.paper import METHOD_TITLES
 from pipeline.report.study import ReportError, Study
+from pipeline.workspace import Workspace
 
 
-def figure4_traces(experiment: str, episodes, models: Path | None = None) -> dict:
+def figure4_traces(experiment: str, episodes, models: Path) -> dict:
     """Recorded and generated joints for Figure 4, from fold 0 of the experiment's PVAE and PVAE-BERT."""
     from pipeline.learn.checkpoint import load_member, normaliser_of
     from pipeline.learn.evaluate import episode_descriptions, translate
@@ -170,13 +171,13 @@ def _pooled_section(study: Study) -> str:
             "then differ from params.yaml's.\n\n" + table)
 
 
-def present_data(params: Params, experiments: Iterable[str]) -> dict[str, str]:
+def present_data(params: Params, experiments: Iterable[str], data: Path) -> dict[str, str]:
     """The digest of each experiment's data as this checkout has it, to hold against what ``pvae select``
     recorded it chose on."""
     from pipeline.learn.runs import load_experiment_data
     from pipeline.learn.select import data_digest
 
-    return {name: data_digest(load_experiment_data(params, name)) for name in experiments if name in params.experiments}
+    return {name: data_digest(load_experiment_data(params, name, data)) for name in experiments if name in params.experiments}
 
 
 def present_settings(params: Params, selection: dict[str, dict]) -> dict[str, dict[str, dict]]:
@@ -280,10 +281,9 @@ def render_html(markdown_text: str, base: Path) -> str:
             f"<style>{style}</style></head><body>\n{body}\n</body></html>\n")
 
 
-def write_report(study: Study, images: dict[str, str], reports: Path | None = None) -> tuple[Path, Path]:
+def write_report(study: Study, images: dict[str, str], reports: Path) -> tuple[Path, Path]:
     """Write report.md and report.html (atomically)."""
     text = render_markdown(study, images)
-    reports = reports or paths.REPORTS
     md = reports / paths.REPORT
     html = md.with_suffix(".html")
     atomic_text(md, text)
@@ -291,17 +291,17 @@ def write_report(study: Study, images: dict[str, str], reports: Path | None = No
     return md, html
 
 
-def make_figures(params, reports: Path | None = None) -> dict[str, str]:
+def make_figures(params, ws: Workspace) -> dict[str, str]:
     """Draw every figure the outputs allow; returns figure key -> path relative to reports/."""
     from pipeline.learn.runs import load_experiment_data
 
     images: dict[str, str] = {}
-    reports = reports or paths.REPORTS
+    reports = ws.reports
     folder = reports / paths.FIGURES
     experiment = "exp2"
     if experiment in params.experiments and {"pvae-cs", "pvae-bert-cs"} <= set(params.experiments[experiment].methods):
-        episodes = load_experiment_data(params, experiment)
-        path = figures.figure4(figure4_traces(experiment, episodes), episodes.joint_names, folder / "figure4.png")
+        episodes = load_experiment_data(params, experiment, ws.data)
+        path = figures.figure4(figure4_traces(experiment, episodes, ws.models), episodes.joint_names, folder / "figure4.png")
         images["figure4"] = str(path.relative_to(reports))
         for method in params.experiments[experiment].methods:
             latents = paths.latents(experiment, reports) / f"{method}-fold-0.npz"

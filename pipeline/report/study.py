@@ -10,13 +10,14 @@ from pathlib import Path
 
 from pipeline import paths
 from pipeline.config import Params, parse_params
+from pipeline.errors import PipelineError
 from pipeline.profiles import apply_profile, load_profile
 from pipeline.timing import read_timings
 
 EXPERIMENTS_1 = ("exp1a", "exp1b", "exp1c")
 
 
-class ReportError(ValueError):
+class ReportError(PipelineError):
     """A pipeline output the report needs is missing or unreadable; the message names it."""
 
 
@@ -44,9 +45,10 @@ class Study:
     corpus_left_out: dict[str, str] = field(default_factory=dict)  # corpus experiment -> why it is left out
 
 
-def load_study(params: dict, params_text: str, root: Path = Path(".")) -> Study:
-    """Read every output the report uses; a missing one is a :class:`ReportError` naming the stage to run."""
-    reports = root / "reports"
+def load_study(params: dict, params_text: str, root: Path = Path("."), reports: Path | None = None) -> Study:
+    """Read every output the report uses (``reports``: the report's own folder, default ``<root>/reports``);
+    a missing one is a :class:`ReportError` naming the stage to run."""
+    reports = reports if reports is not None else root / "reports"
     experiments = params.get("experiments", {})
     metrics = {name: _json(paths.metrics(name, reports), f"pvae evaluate {name}") for name in experiments}
     execution = {name: _json(paths.execution(name, reports), f"pvae execute {name}") for name in experiments}

@@ -10,13 +10,13 @@ from typing import Annotated
 import typer
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 
-from pipeline import language, paths
-from pipeline.config import ConfigError, load_params
-from pipeline.files import OutputLocked, output_lock
-from pipeline.ui import ParamsOption, console, fail
+from pipeline import language
+from pipeline.outputs import RAW, claimed
+from pipeline.ui import ParamsOption, console, nonempty, workspace
 
 
 def simulate(
+    ctx: typer.Context,
     dataset: Annotated[str, typer.Argument(help="dataset name: one of params.yaml's datasets, or a new one with --objects")],
     objects: Annotated[list[str] | None, typer.Option("--objects", help="a group of objects, comma-separated (repeat for more groups), e.g. --objects red,green,blue")] = None,
     named_by: Annotated[str | None, typer.Option(help="name objects by 'colour' or 'shape' (inferred from --objects)")] = None,
@@ -26,54 +26,52 @@ def simulate(
     speeds: Annotated[str | None, typer.Option(help="speeds to record, e.g. 'fast' or 'slow,fast'")] = None,
     verbs: Annotated[str | None, typer.Option(help="action types, e.g. 'push,pull'")] = None,
     sides: Annotated[str | None, typer.Option(help="target sides, e.g. 'left'")] = None,
-    workers: Annotated[int, typer.Option(help="parallel processes (0 = one per CPU core; ray: a new local "
-                                              "instance's CPUs)")] = 0,
+    workers: Annotated[int, typer.Option(min=0, help="parallel processes (0 = one per CPU core; ray: a new local "
+                                                     "instance's CPUs)")] = 0,
     engine: Annotated[str | None, typer.Option(help="'local' processes or 'ray' (default simulate.engine)")] = None,
     address: Annotated[str | None, typer.Option(help="ray: the cluster to join, 'auto' or 'host:port' (default "
                                                      "simulate.address; none: a new local instance)")] = None,
     out: Annotated[Path | None, typer.Option(help="output folder (default data/raw/<dataset>)")] = None,
+    overwrite: Annotated[bool, typer.Option("--overwrite", help="record over a recording with other settings in "
+                                                                "the output folder (its episodes are deleted)")] = False,
     params: ParamsOption = Path("params.yaml"),
 ) -> None:
     """Record a dataset of MCAP episodes (resumes an interrupted run)."""
-    from pipeline.engines import EngineError
-    from pipeline.sim.dataset import SimulationError, simulate_dataset
+    from pipeline.config import fingerprint
+    from pipeline.sim.dataset import check_settings, plan, simulate_dataset
 
+    for option, value in (("--speeds", speeds), ("--verbs", verbs), ("--sides", sides), ("--named-by", named_by),
+                          ("--engine", engine), ("--address", address), *(("--objects", o) for o in objects or []),
+                          *(("--arrangement", a) for a in arrangement or [])):
+        nonempty(option, value)
+    ws = workspace(ctx, params)
     overrides = _dataset_overrides(dataset, objects, named_by, arrangement, repetitions, seed, speeds, verbs, sides)
     overrides |= {f"simulate.{key}": value for key, value in (("engine", engine), ("address", address)) if value}
-    try:
-        if not objects:
-            load_params(params).dataset(dataset)  # a clear error for an unknown dataset name
-        config = load_params(params, overrides)
-        ds = config.dataset(dataset)
-    except ConfigError as err:
-        raise fail(str(err)) from None
-    out = out or paths.raw(dataset)
+    if not objects:
+        ws.params().dataset(dataset)  # a clear error for an unknown dataset name
+    config = ws.params(overrides)
+    ds = config.dataset(dataset)
     workers = workers or os.cpu_count() or 1
     start = time.perf_counter()
-    with Progress(TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(),
-                  TextColumn("{task.fields[status]}"), TimeElapsedColumn(), TimeRemainingColumn(),
-                  console=console) as bar:
-        task = bar.add_task(f"simulate {dataset}", total=None, status="")
-        counts = {"frames": 0, "redraws": 0, "skipped": 0}
+    with claimed(out or ws.raw(dataset), RAW) as real:
+        check_settings(real, fingerprint(config.simulate, ds), overwrite)  # refused before any progress is drawn
+        with Progress(TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(),
+                      TextColumn("{task.fields[status]}"), TimeElapsedColumn(), TimeRemainingColumn(),
+                      console=console) as bar:
+            task = bar.add_task(f"simulate {dataset}", total=len(plan(dataset, ds)), status="")
+            counts = {"frames": 0, "redraws": 0, "skipped": 0}
 
-        def on_episode(summary: dict) -> None:
-            counts["redraws"] += summary["redraws"]
-            counts["skipped"] += summary["skipped"]
-            counts["frames"] += 0 if summary["skipped"] else summary["num_frames"]
-            rate = counts["frames"] / max(time.perf_counter() - start, 1e-9)
-            bar.update(task, advance=1, status=f"{counts['redraws']} re-draws, {counts['skipped']} kept, {rate:.0f} recorded frames/s")
+            def on_episode(summary: dict) -> None:
+                counts["redraws"] += summary["redraws"]
+                counts["skipped"] += summary["skipped"]
+                counts["frames"] += 0 if summary["skipped"] else summary["num_frames"]
+                rate = counts["frames"] / max(time.perf_counter() - start, 1e-9)
+                bar.update(task, advance=1, status=f"{counts['redraws']} re-draws, {counts['skipped']} kept, "
+                                                   f"{rate:.0f} recorded frames/s")
 
-        from pipeline.sim.dataset import plan
-
-        bar.update(task, total=len(plan(dataset, ds)))
-        try:
-            with output_lock(out):
-                summary = simulate_dataset(dataset, ds, config.simulate, out, workers=workers, progress=on_episode,
-                                           engine=config.simulate.engine, address=config.simulate.address)
-        except SimulationError as err:
-            raise fail(str(err), code=1) from None
-        except (EngineError, OutputLocked) as err:
-            raise fail(str(err)) from None
+            summary = simulate_dataset(dataset, ds, config.simulate, real, workers=workers, progress=on_episode,
+                                       engine=config.simulate.engine, address=config.simulate.address,
+                                       overwrite=overwrite)
     elapsed = time.perf_counter() - start
     console.print(
         f"{dataset}: {summary.recorded} episodes recorded, {summary.skipped} kept from an earlier run, "
@@ -83,6 +81,7 @@ def simulate(
 
 
 def preview(
+    ctx: typer.Context,
     dataset: Annotated[str, typer.Argument(help="a dataset of params.yaml")],
     episode: Annotated[int, typer.Option(help="episode index to show")] = 0,
     frames: Annotated[int, typer.Option(help="frames in the strip")] = 6,
@@ -92,13 +91,8 @@ def preview(
     """Render one episode's first frame and a strip of its frames as PNG (no files recorded)."""
     from pipeline.sim.preview import write_preview
 
-    try:
-        config = load_params(params)
-        ds = config.dataset(dataset)
-        paths = write_preview(dataset, ds, config.simulate, episode, frames, out)
-    except (ConfigError, IndexError) as err:
-        raise fail(str(err)) from None
-    for path in paths:
+    config = workspace(ctx, params).params()
+    for path in write_preview(dataset, config.dataset(dataset), config.simulate, episode, frames, out):
         console.print(f"wrote {path}", highlight=False)
 
 

@@ -20,8 +20,10 @@ import numpy as np
 from pipeline import language
 from pipeline.config import DatasetConfig, SimulateConfig, fingerprint
 from pipeline.engines import Engine, run_tasks
+from pipeline.errors import PipelineError
 from pipeline.files import atomic_text
-from pipeline.formats.mcap_episode import EpisodeFileError, verify_episode, write_episode
+from pipeline.formats.mcap_episode import EpisodeFileError, read_record, verify_episode, write_episode
+from pipeline.outputs import OutputRefused
 from pipeline.schema import ActionSpec, all_actions
 from pipeline.sim.objects import ObjectSpec
 from pipeline.sim.recorder import EpisodeRecorder, EpisodeSpec
@@ -30,7 +32,7 @@ from pipeline.sim.scene import Arrangement
 MANIFEST = "manifest.json"
 
 
-class SimulationError(RuntimeError):
+class SimulationError(PipelineError):
     """An episode that could not be recorded (e.g. it kept failing its outcome check)."""
 
 
@@ -109,16 +111,18 @@ ProgressFn = Callable[[dict[str, Any]], None]
 
 def simulate_dataset(name: str, dataset: DatasetConfig, sim: SimulateConfig, out_dir: str | Path,
                      workers: int = 1, progress: ProgressFn | None = None, engine: Engine = "local",
-                     address: str | None = None) -> SimulationSummary:
+                     address: str | None = None, overwrite: bool = False) -> SimulationSummary:
     """Record every episode of ``dataset`` into ``out_dir`` and write its ``manifest.json``.
 
-    Finished episodes of an earlier run with the same config are kept (resume); stale or foreign
-    episode files and leftover temporary files are removed. ``engine`` / ``address``: where the
-    episodes are recorded (``pipeline.engines``); the files are the same whatever runs them.
+    Finished episodes of an earlier run with the same config are kept (resume); a recording with
+    other settings is refused unless ``overwrite`` (then its episodes are recorded over), and
+    leftover temporary files are removed. ``engine`` / ``address``: where the episodes are recorded
+    (``pipeline.engines``); the files are the same whatever runs them.
     """
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     config_hash = fingerprint(sim, dataset)
+    check_settings(out, config_hash, overwrite)
     specs = plan(name, dataset)
     done = _reusable(out, specs, config_hash)
     todo = [s for s in specs if s.episode_index not in done]
@@ -138,9 +142,39 @@ def simulate_dataset(name: str, dataset: DatasetConfig, sim: SimulateConfig, out
     )
 
 
+def check_settings(out: Path, config_hash: str, overwrite: bool = False) -> None:
+    """Refuse to record into a folder that holds a recording with other settings, unless ``overwrite``.
+
+    The line says what would go: the recording's episodes, its seed and config hash."""
+    if overwrite or not out.is_dir():
+        return
+    manifest = out / MANIFEST
+    if manifest.is_file():
+        try:
+            found = json.loads(manifest.read_text())
+            hash_, count, seed = found["config_hash"], found["num_episodes"], found["dataset_config"]["seed"]
+        except (OSError, ValueError, KeyError, TypeError):
+            hash_, count, seed = "unknown", "its", "unknown"
+        if hash_ != config_hash:
+            raise OutputRefused(f"{out}: holds a finished recording with other settings ({count} episodes, seed "
+                                f"{seed}, config hash {hash_}; these settings' is {config_hash}); give --overwrite to "
+                                "delete it and record again, or another --out")
+        return
+    other = []
+    for path in sorted(out.glob("episode_*.mcap")):
+        try:
+            if read_record(path).config_hash != config_hash:
+                other.append(path.name)
+        except EpisodeFileError:
+            continue  # damaged: recorded again, as on any resume
+    if other:
+        raise OutputRefused(f"{out}: holds {len(other)} episode(s) of an unfinished recording with other settings "
+                            f"(first {other[0]}); give --overwrite to delete them and record again, or another --out")
+
+
 def _reusable(out: Path, specs: list[EpisodeSpec], config_hash: str) -> dict[int, dict[str, Any]]:
     """Summaries of finished episodes that match the plan; everything else of ours is removed."""
-    for tmp in out.glob("*.tmp"):
+    for tmp in [*out.glob("episode_*.mcap.tmp"), *out.glob(f"{MANIFEST}.tmp")]:  # only what a killed run left
         tmp.unlink()
     planned = {episode_filename(s.episode_index): s for s in specs}
     done = {}

@@ -9,7 +9,7 @@ from PIL import Image
 
 from pipeline.config import DatasetConfig, SimulateConfig
 from pipeline.files import atomic_path
-from pipeline.sim.dataset import episode_seed, plan
+from pipeline.sim.dataset import SimulationError, episode_seed, plan
 from pipeline.sim.recorder import EpisodeRecorder
 
 
@@ -18,7 +18,7 @@ def write_preview(name: str, dataset: DatasetConfig, sim: SimulateConfig, episod
     """Simulate one episode (first draw) and write ``<name>_scene.png`` and ``<name>_strip.png``."""
     specs = plan(name, dataset)
     if not 0 <= episode_index < len(specs):
-        raise IndexError(f"episode {episode_index} is out of range: {name} has {len(specs)} episodes")
+        raise SimulationError(f"episode {episode_index} is out of range: {name} has {len(specs)} episodes")
     spec = specs[episode_index]
     with EpisodeRecorder(sim) as recorder:
         episode, _ = recorder.record(spec, episode_seed(dataset.seed, episode_index, 0))

@@ -7,76 +7,71 @@ from typing import Annotated
 
 import typer
 
-from pipeline import paths
-from pipeline.config import ConfigError, load_params
-from pipeline.files import OutputLocked, output_lock
-from pipeline.ui import ParamsOption, console, fail, progress
+from pipeline.files import output_lock
+from pipeline.ui import ParamsOption, console, fail, progress, workspace
+from pipeline.workspace import Workspace
 
 cae_app = typer.Typer(no_args_is_help=True, help="Convolutional autoencoders: train, extract features.")
 KindOption = Annotated[str, typer.Option(help="'regular' or 'channel-separated'")]
 
 
-def _cae_paths(dataset: str, kind: str) -> dict[str, Path]:
+def _cae_paths(ws: Workspace, dataset: str, kind: str) -> dict[str, Path]:
     from pipeline.vision.cae import normalise_kind
 
     kind = normalise_kind(kind)
-    report = paths.cae_reports(dataset, kind)
-    return {"weights": paths.cae_weights(dataset, kind), "curve": report / "loss.csv",
+    report = ws.cae_reports(dataset, kind)
+    return {"weights": ws.cae_weights(dataset, kind), "curve": report / "loss.csv",
             "reconstructions": report / "reconstructions.png", "probe": report / "probe.json",
-            "features": paths.features(dataset, kind), "dataset": paths.dataset(dataset)}
+            "features": ws.features(dataset, kind), "dataset": ws.dataset(dataset)}
 
 
 def cae_train(
+    ctx: typer.Context,
     dataset: Annotated[str, typer.Argument(help="converted dataset name (data/lerobot/<dataset>)")],
     kind: KindOption = "channel-separated",
     iterations: Annotated[int | None, typer.Option(min=1, help="override cae.iterations")] = None,
     params: ParamsOption = Path("params.yaml"),
 ) -> None:
     """Train a CAE on a dataset's frames (weights in models/cae/<dataset>/<kind>.safetensors)."""
-    from pipeline.vision.frames import FramesError
     from pipeline.vision.train import train_cae
 
-    try:
-        paths = _cae_paths(dataset, kind)
-        config = load_params(params, {"cae.iterations": iterations} if iterations else None).cae
-        if not (paths["dataset"] / "meta" / "info.json").exists():
-            raise fail(f"{paths['dataset']}: no converted dataset; run `pvae convert {dataset}` first")
-        with output_lock(paths["weights"].with_suffix("")), progress("steps", "loss") as bar:
-            task = bar.add_task(f"cae {kind} on {dataset}", total=config.iterations, loss="-")
-            result = train_cae(paths["dataset"], kind, config, paths["weights"], paths["curve"], paths["reconstructions"],
-                               progress=lambda step, loss: bar.update(task, completed=step, loss=f"{loss:.4f}"))
-    except (ConfigError, FramesError, ValueError, OutputLocked) as err:
-        raise fail(str(err)) from None
+    ws = workspace(ctx, params)
+    paths = _cae_paths(ws, dataset, kind)
+    config = ws.params({"cae.iterations": iterations} if iterations else None).cae
+    if not (paths["dataset"] / "meta" / "info.json").exists():
+        raise fail(f"{paths['dataset']}: no converted dataset; run `pvae convert {dataset}` first")
+    with output_lock(paths["weights"].with_suffix("")), progress("steps", "loss") as bar:
+        task = bar.add_task(f"cae {kind} on {dataset}", total=config.iterations, loss="-")
+        result = train_cae(paths["dataset"], kind, config, paths["weights"], paths["curve"], paths["reconstructions"],
+                           progress=lambda step, loss: bar.update(task, completed=step, loss=f"{loss:.4f}"))
     console.print(f"{kind} CAE on {dataset}: loss {result.final_loss:.4f} after {config.iterations} steps on "
                   f"{result.frames} frames in {result.seconds:.0f} s -> {result.weights}", highlight=False)
 
 
 def cae_extract(
+    ctx: typer.Context,
     dataset: Annotated[str, typer.Argument(help="converted dataset name (data/lerobot/<dataset>)")],
     kind: KindOption = "channel-separated",
     params: ParamsOption = Path("params.yaml"),
 ) -> None:
     """Encode every frame into data/features/<dataset>/<kind>.parquet and run the object probe."""
     from pipeline.vision.extract import extract_features
-    from pipeline.vision.frames import FramesError
     from pipeline.vision.probe import object_probe, write_probe
 
-    try:
-        paths = _cae_paths(dataset, kind)
-        config = load_params(params).cae
-        if not (paths["dataset"] / "meta" / "info.json").exists():
-            raise fail(f"{paths['dataset']}: no converted dataset; run `pvae convert {dataset}` first")
-        import json
+    ws = workspace(ctx, params)
+    paths = _cae_paths(ws, dataset, kind)
+    config = ws.params().cae
+    if not (paths["dataset"] / "meta" / "info.json").exists():
+        raise fail(f"{paths['dataset']}: no converted dataset; run `pvae convert {dataset}` first")
+    import json
 
-        total = json.loads((paths["dataset"] / "meta" / "info.json").read_text())["total_frames"]
-        with output_lock(paths["features"].with_suffix("")), progress() as bar:
-            task = bar.add_task(f"extract {kind} features of {dataset}", total=total)
-            table = extract_features(paths["dataset"], paths["weights"], paths["features"], config.extract_batch_size,
-                                     config.threads, progress=lambda n: bar.update(task, advance=n))
-        probe = object_probe(table, paths["dataset"])
-        write_probe(probe, paths["probe"])
-    except (ConfigError, FramesError, ValueError, FileNotFoundError, OutputLocked) as err:
-        raise fail(str(err)) from None
+    total = json.loads((paths["dataset"] / "meta" / "info.json").read_text())["total_frames"]
+    with output_lock(paths["features"].with_suffix("")), progress() as bar:
+        task = bar.add_task(f"extract {kind} features of {dataset}", total=total)
+        table = extract_features(paths["dataset"], paths["weights"], paths["features"], config.extract_batch_size,
+                                 config.threads, progress=lambda n: bar.update(task, advance=n))
+    probe = object_probe(table, paths["dataset"])
+    write_probe(probe, paths["probe"])
     console.print(f"{paths['features']}: {len(table.frame_index)} frames x {table.features.shape[1]} features; "
                   f"object probe left {probe['left_accuracy']:.3f}, right {probe['right_accuracy']:.3f} "
                   f"(chance {probe['left_chance']:.3f})", highlight=False)

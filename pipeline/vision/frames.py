@@ -9,10 +9,11 @@ import numpy as np
 import pyarrow.parquet as pq
 import torch
 
+from pipeline.errors import PipelineError
 from pipeline.formats.lerobot import IMAGE_KEY, data_files, decode_png
 
 
-class FramesError(ValueError):
+class FramesError(PipelineError):
     """A dataset without camera frames, or not a dataset."""
 
 

@@ -23,6 +23,7 @@ import numpy as np
 from pipeline.files import atomic_text
 from pipeline.formats.features import FeatureTable
 from pipeline.formats.lerobot import read_episodes
+from pipeline.vision.cae import CaeError
 
 
 def object_probe(features: FeatureTable, dataset_root: str | Path, folds: int = 5, seed: int = 0) -> dict:
@@ -36,7 +37,7 @@ def object_probe(features: FeatureTable, dataset_root: str | Path, folds: int = 
         labels = np.array([e[f"{side}_object"] for e in episodes])
         smallest = min(np.unique(labels, return_counts=True)[1])
         if smallest < 2:
-            raise ValueError(f"the object probe needs at least 2 episodes of every {side} object; "
+            raise CaeError(f"the object probe needs at least 2 episodes of every {side} object; "
                              f"{features.dataset} has {smallest} of one")
         result["folds"] = folds = min(folds, int(smallest))  # every fold keeps every object in training
         result[f"{side}_accuracy"] = round(_cross_validate(x, labels, folds, seed), 4)

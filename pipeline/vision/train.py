@@ -18,7 +18,7 @@ from safetensors.torch import load_file, save_file
 from pipeline.config import CAETrainConfig
 from pipeline.files import atomic_path
 from pipeline.threads import set_threads
-from pipeline.vision.cae import CAE, CAEConfig, normalise_kind
+from pipeline.vision.cae import CAE, CAEConfig, CaeError, normalise_kind
 from pipeline.vision.frames import sample_frames
 
 
@@ -88,17 +88,17 @@ def load_cae(path: str | Path) -> CAE:
     path = Path(path)
     sidecar = path.with_suffix(".json")
     if not path.exists() or not sidecar.exists():
-        raise FileNotFoundError(f"{path}: CAE weights or their .json sidecar not found; run `pvae cae train` first")
+        raise CaeError(f"{path}: CAE weights or their .json sidecar not found; run `pvae cae train` first")
     try:
         config = CAEConfig(**json.loads(sidecar.read_text())["model"])
         with safe_open(str(path), "pt") as weights:
             stored = (weights.metadata() or {}).get("config")
         if stored is not None and CAEConfig(**json.loads(stored)) != config:
-            raise ValueError(f"{sidecar} describes {config}, but {path} holds a {stored} model")
+            raise CaeError(f"{sidecar} describes {config}, but {path} holds a {stored} model")
         model = CAE(config)
         model.load_state_dict(load_file(str(path)))
     except (OSError, KeyError, TypeError, RuntimeError, json.JSONDecodeError, SafetensorError) as err:
-        raise ValueError(f"{path}: not loadable CAE weights ({type(err).__name__}: {err})") from None
+        raise CaeError(f"{path}: not loadable CAE weights ({type(err).__name__}: {err})") from None
     return model.eval()
 
 

@@ -7,11 +7,11 @@ from typing import Annotated
 
 import typer
 
-from pipeline import paths
-from pipeline.ui import console, fail
+from pipeline.ui import console, fail, workspace
 
 
 def view(
+    ctx: typer.Context,
     dataset: Annotated[str, typer.Argument(help="dataset name, a converted dataset folder, or an .mcap episode file")],
     episode: Annotated[int, typer.Option(help="episode index")] = 0,
     source: Annotated[str, typer.Option(help="for a name: 'dataset' (data/lerobot) or 'raw' (data/raw MCAP)")] = "dataset",
@@ -33,9 +33,9 @@ def view(
         elif source == "raw":
             from pipeline.sim.dataset import episode_filename
 
-            shown = from_mcap(paths.raw(dataset) / episode_filename(episode))
-        elif (paths.dataset(dataset) / "meta" / "info.json").exists():
-            shown = from_dataset(paths.dataset(dataset), episode)
+            shown = from_mcap(workspace(ctx).raw(dataset) / episode_filename(episode))
+        elif (workspace(ctx).dataset(dataset) / "meta" / "info.json").exists():
+            shown = from_dataset(workspace(ctx).dataset(dataset), episode)
         else:
             raise fail(f"{dataset}: not an .mcap file, a dataset folder, or a converted dataset in data/lerobot/")
         record_episode(shown, save=save, spawn=save is None)

@@ -13,6 +13,7 @@ from typing import Any
 import numpy as np
 import pyarrow.parquet as pq
 
+from pipeline.errors import PipelineError
 from pipeline.schema import ARM_JOINTS, urdf_path
 from pipeline.sim.objects import COLOUR_RGBA, SHAPES
 
@@ -22,6 +23,10 @@ ROBOT = "robot"
 OBJECTS = "world/objects"
 JOINTS = "joints"
 DESCRIPTION = "description"
+
+
+class RecordingSaveError(PipelineError):
+    """The ``--save`` path cannot take the recording (its folder is a file, or is missing); the message names it."""
 
 
 @dataclass
@@ -53,34 +58,53 @@ def from_mcap(path: str | Path) -> ViewEpisode:
 
 def from_dataset(root: str | Path, episode_index: int) -> ViewEpisode:
     """Episode ``episode_index`` of a converted LeRobot dataset folder."""
-    import json
+    import pyarrow as pa
 
     from pipeline.formats.lerobot import (
         ACTION_KEY,
-        DATA_PATH,
         ENV_KEY,
         IMAGE_KEY,
         STATE_KEY,
+        DatasetReadError,
         decode_png,
         read_episodes,
         read_pvae_info,
     )
+    from pipeline.formats.metadata import INFO_PATH, load_info
 
     root = Path(root)
-    info = json.loads((root / "meta" / "info.json").read_text())
-    if IMAGE_KEY not in info["features"]:
+    info, problem = load_info(root)  # one line naming the file and the field, never a traceback
+    if problem:
+        raise DatasetReadError(root / INFO_PATH, problem.removeprefix(f"{INFO_PATH}: "))
+    if IMAGE_KEY not in info.features:
         raise IndexError(f"{root}: has no camera frames to show (an imported corpus)")
+    dataset = read_pvae_info(root).get("dataset")
     episodes = read_episodes(root)
     rows = [e for e in episodes if e["episode_index"] == episode_index]
     if not rows:
         raise IndexError(f"{root}: has no episode {episode_index} (it has {len(episodes)})")
     meta = rows[0]
-    data_file = root / DATA_PATH.format(chunk_index=meta["data/chunk_index"], file_index=meta["data/file_index"])
-    table = pq.read_table(data_file, filters=[("episode_index", "=", episode_index)])
-    images = np.stack([decode_png(cell["bytes"]) for cell in table[IMAGE_KEY].to_pylist()])
+    data_file = root / info.data_path.format(chunk_index=meta["data/chunk_index"], file_index=meta["data/file_index"])
+    if not data_file.is_file():
+        raise DatasetReadError(data_file, f"missing (meta/episodes puts episode {episode_index} in it)")
+    try:
+        table = pq.read_table(data_file, filters=[("episode_index", "=", episode_index)])
+        cells = table[IMAGE_KEY].to_pylist()
+    except (OSError, KeyError, pa.ArrowException) as err:
+        raise DatasetReadError(data_file, f"cannot be read ({err})") from None
+    images = []
+    for frame, cell in enumerate(cells):
+        try:
+            images.append(decode_png(cell["bytes"]))
+        except Exception as err:  # any decoder failure: the frame and its file are named
+            raise DatasetReadError(data_file, f"image of episode {episode_index} frame {frame} does not decode "
+                                              f"({err})") from None
+    if not images or len({image.shape for image in images}) != 1:
+        raise DatasetReadError(data_file, f"episode {episode_index} has no frames, or images of different shapes")
+    images = np.stack(images)
     record = {
         "description": meta["description"], "alternatives": meta["alternatives"], "action": meta["action"],
-        "arrangement": meta["arrangement"], "dataset": read_pvae_info(root)["dataset"], "episode_index": episode_index,
+        "arrangement": meta["arrangement"], "dataset": dataset, "episode_index": episode_index,
         "objects": {"left": {"word": meta["left_object"], "shape": meta["left_shape"], "colour": meta["left_colour"]},
                     "right": {"word": meta["right_object"], "shape": meta["right_shape"], "colour": meta["right_colour"]}},
     }
@@ -89,7 +113,7 @@ def from_dataset(root: str | Path, episode_index: int) -> ViewEpisode:
         joint_positions=np.array(table[STATE_KEY].to_pylist(), np.float64),
         joint_commands=np.array(table[ACTION_KEY].to_pylist(), np.float64),
         object_poses=np.array(table[ENV_KEY].to_pylist(), np.float64).reshape(-1, 2, 7),
-        record=record, fps=int(info["fps"]),
+        record=record, fps=info.fps,
     )
 
 
@@ -174,7 +198,7 @@ def record_comparison(executed: ViewEpisode, recorded: ViewEpisode, save: str | 
     rec = rr.RecordingStream("pvae", recording_id=f"executed-{recorded.record.get('episode_index', 0)}",
                              send_properties=False)
     if save is not None:
-        rec.save(str(save), default_blueprint=comparison_blueprint())
+        _save_to(rec, save, comparison_blueprint())
     if spawn:
         rec.spawn(default_blueprint=comparison_blueprint())
     log_episode(rec, executed)
@@ -207,9 +231,32 @@ def record_episode(episode: ViewEpisode, save: str | Path | None = None, spawn: 
     rid = recording_id or f"{episode.record.get('dataset', 'episode')}-{episode.record.get('episode_index', 0)}"
     rec = rr.RecordingStream("pvae", recording_id=rid, send_properties=False)
     if save is not None:
-        rec.save(str(save), default_blueprint=blueprint())
+        _save_to(rec, save, blueprint())
     if spawn:
         rec.spawn(default_blueprint=blueprint())
     log_episode(rec, episode)
     rec.flush()
     return rec
+
+
+def check_save_path(save: str | Path) -> None:
+    """Refuse, in one line naming it, a ``--save`` path whose folder is a file or does not exist, or that is a folder."""
+    path = Path(save)
+    if path.is_dir():
+        raise RecordingSaveError(f"--save {path}: is a folder; give a file in it, e.g. {path / 'episode.rrd'}")
+    for folder in path.parents:
+        if folder.exists():
+            if not folder.is_dir():
+                raise RecordingSaveError(f"--save {path}: {folder} is a file, not a folder; give a path in a folder")
+            break
+    if not path.parent.is_dir():
+        raise RecordingSaveError(f"--save {path}: the folder {path.parent} does not exist; create it first")
+
+
+def _save_to(rec, save: str | Path, default_blueprint) -> None:
+    """Stream the recording ``rec`` to the file ``save``; a path that cannot take it is one line naming it."""
+    check_save_path(save)
+    try:
+        rec.save(str(save), default_blueprint=default_blueprint)
+    except RuntimeError as err:  # rerun's own refusal (permissions, ...): not the viewer's
+        raise RecordingSaveError(f"--save {save}: cannot be written ({err})") from None

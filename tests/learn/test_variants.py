@@ -8,6 +8,7 @@ from pipeline.learn.variants import (
     FILLER_PREFIXES,
     FILLER_SUFFIXES,
     KINDS,
+    VariantError,
     phrase,
     readable,
     template_words,
@@ -37,9 +38,9 @@ def test_only_vocabulary_kinds_are_readable_by_the_word_encoder():
 
 
 def test_bad_input_names_the_problem():
-    with pytest.raises(ValueError, match="unknown description kind 'shouted'; known: standard"):
+    with pytest.raises(VariantError, match="unknown description kind 'shouted'; known: standard"):
         phrase("shouted", "push red fast")
-    with pytest.raises(ValueError, match="'push red': needs 3 words"):
+    with pytest.raises(VariantError, match="'push red': needs 3 words"):
         phrase("standard", "push red")
 
 

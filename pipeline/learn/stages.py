@@ -1,0 +1,261 @@
+"""The learning stages as plain functions: ``train``, ``evaluate``, ``execute`` and ``select`` of an experiment.
+
+Each takes an explicit :class:`~pipeline.workspace.Workspace` (where to read and write, the params with
+a study's profile applied) and returns a typed result; the command line (``pipeline/learn/cli.py``),
+``dvc.yaml``, Ray tasks and tests are callers of the same functions. Progress is reported through
+callbacks, so a caller decides how (or whether) to show it. Each stage holds its output's lock for
+its whole run (``pipeline.files.output_lock``).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import re
+from collections.abc import Callable
+from dataclasses import dataclass, replace
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from pipeline.config import ConfigError, Params
+from pipeline.files import atomic_path, atomic_text, output_lock
+from pipeline.tracking import Tracker, silent
+from pipeline.workspace import Workspace
+
+if TYPE_CHECKING:
+    from pipeline.learn.data import EpisodeSet
+    from pipeline.learn.runs import Run
+
+# Training progress: (label, steps) -> the callback each step calls with (step, steps, loss terms).
+StepCallback = Callable[[int, int, dict], None]
+GroupTracker = Callable[[str, int], StepCallback]
+
+
+def quiet_groups(label: str, steps: int) -> StepCallback:
+    """A :data:`GroupTracker` that shows nothing."""
+    return lambda step, total, terms: None
+
+
+def load(ws: Workspace, experiment: str, methods: list[str] | None = None) -> tuple[Params, EpisodeSet]:
+    """The params and the experiment's episodes; methods named by the caller are checked first."""
+    from pipeline.learn.runs import load_experiment_data
+    from pipeline.threads import set_threads
+
+    params = ws.params()
+    known = params.experiment(experiment).methods
+    for method in methods or []:
+        if method not in known:
+            raise ConfigError(f"--method {method!r}: not a method of experiment {experiment} "
+                              f"(its methods: {', '.join(known)})")
+    set_threads(params.train.threads)
+    return params, load_experiment_data(params, experiment, ws.data)
+
+
+def group_label(prefix: str, group: list[Run]) -> str:
+    """A training group's label: its first method and how many runs train with it."""
+    return f"{prefix} {group[0].method}" + (f" +{len(group) - 1} runs" if len(group) > 1 else "")
+
+
+@dataclass(frozen=True)
+class GroupTrained:
+    """One group of runs trained together: how many, and how long it took."""
+
+    runs: int
+    seconds: float
+    seconds_per_step: float
+
+
+@dataclass(frozen=True)
+class Trained:
+    """What ``train`` did: each run's final loss terms (by its key) and each group's time."""
+
+    final: list[tuple[str, dict]]
+    groups: list[GroupTrained]
+
+
+def train(ws: Workspace, experiment: str, methods: list[str] | None = None, folds: list[int] | None = None,
+          iterations: int | None = None, on_group: GroupTracker = quiet_groups) -> Trained:
+    """Train an experiment's runs (``models/<experiment>/<method>/fold-<k>``), resuming after a kill, and
+    write its loss curves (``reports/train/<experiment>.csv``)."""
+    from pipeline.learn.runs import plan_runs
+    from pipeline.learn.train import group_runs, train_group
+
+    params, episodes = load(ws, experiment, methods)
+    runs = plan_runs(params, experiment, episodes, methods, folds)
+    if iterations:
+        runs = [replace(run, iterations=iterations) for run in runs]
+    final, groups = [], []
+    with output_lock(ws.experiment_models(experiment)):
+        for group in group_runs(runs, params.train.ensemble):
+            result = train_group(group, episodes, params, ws.models,
+                                 progress=on_group(group_label(f"{experiment}:", group), group[0].iterations))
+            final.extend(result.final.items())
+            groups.append(GroupTrained(len(group), result.seconds, result.seconds_per_step))
+        write_curves(ws, experiment)
+    return Trained(final, groups)
+
+
+def write_curves(ws: Workspace, experiment: str) -> None:
+    """``reports/train/<experiment>.csv``: the loss curve of every run (a DVC plot)."""
+    rows = []
+    for sidecar in sorted(ws.experiment_models(experiment).glob("*/fold-*.json")):
+        rows.extend(json.loads(sidecar.read_text())["training"]["curve"])
+    if not rows:
+        return
+    keys = ["step", "method", "fold", *(k for k in rows[0] if k not in {"step", "method", "fold"})]
+    text = ",".join(keys) + "\n" + "".join(",".join(str(r[k]) for k in keys) + "\n" for r in rows)
+    atomic_text(ws.train_curves(experiment), text)
+
+
+@dataclass(frozen=True)
+class Evaluated:
+    """What ``evaluate`` wrote: every direction of every run (``metrics``) and where."""
+
+    metrics: dict[str, Any]
+    path: Path
+
+
+def evaluate(ws: Workspace, experiment: str, track: Tracker = silent) -> Evaluated:
+    """Every direction on train and test for every run -> ``reports/metrics/<experiment>.json``, the headline
+    numbers -> ``reports/results/<experiment>.json``, test latents -> ``reports/latents/<experiment>/``."""
+    from pipeline.learn.evaluate import evaluate_run, headline, summarise
+    from pipeline.learn.runs import plan_runs
+
+    params, episodes = load(ws, experiment)
+    runs = plan_runs(params, experiment, episodes)
+    result: dict = {"experiment": experiment, "dataset": params.experiment(experiment).dataset,
+                    "split": params.experiment(experiment).split, "methods": {}}
+    latents = ws.latents(experiment)
+    with output_lock(latents):
+        latents.mkdir(parents=True, exist_ok=True)
+        advance = track(f"evaluate {experiment}", len(runs))
+        for run in runs:
+            metrics, run_latents = evaluate_run(run.weights_path(ws.models), episodes)
+            entry = result["methods"].setdefault(run.method, {"folds": {}})
+            entry["folds"][f"fold-{run.fold}"] = metrics
+            _record_settings(entry, run, ws.models)
+            with atomic_path(latents / f"{run.method}-fold-{run.fold}.npz") as tmp, open(tmp, "wb") as f:
+                np.savez(f, **run_latents)
+            advance(1)
+        for entry in result["methods"].values():
+            entry["summary"] = summarise(entry["folds"])
+        path = ws.metrics(experiment)
+        atomic_text(path, json.dumps(result, indent=1, sort_keys=True))
+        atomic_text(ws.results(experiment), json.dumps(headline(result), indent=1, sort_keys=True) + "\n")
+    return Evaluated(result, path)
+
+
+def _record_settings(entry: dict, run: Run, models: Path) -> None:
+    """Store what ``run``'s model was trained with in its method's ``trained_with``; every fold of a method
+    must agree (a method retrained in part holds models of two settings)."""
+    from pipeline.learn.checkpoint import sidecar_path
+    from pipeline.learn.runs import recorded_settings, settings_differences
+
+    weights = run.weights_path(models)
+    settings = recorded_settings(json.loads(sidecar_path(weights).read_text()))
+    held = entry.setdefault("trained_with", settings)
+    differences = settings_differences(settings, held)
+    if differences:
+        raise ConfigError(f"{weights.parent}: fold {run.fold} was trained with other settings than the "
+                          f"folds before it ({'; '.join(differences)}); run `pvae train {run.experiment}` again")
+
+
+@dataclass(frozen=True)
+class Executed:
+    """What ``execute`` wrote: the success of every method, fold and kind (``result``), how many recorded
+    test episodes there were, and where."""
+
+    result: dict[str, Any]
+    recorded: int
+    path: Path
+
+
+def execute(ws: Workspace, experiment: str, workers: int | None = None, engine: str | None = None,
+            address: str | None = None, track: Tracker = silent) -> Executed:
+    """Every test item's generated motion run in its recorded scene -> ``reports/execution/<experiment>.json``
+    (and the headline ``reports/results/<experiment>-execution.json``)."""
+    from pipeline.learn.execute import execute_all, execution_headline, execution_plan, summarise_execution
+
+    params, episodes = load(ws, experiment)
+    path = ws.execution(experiment)
+    with output_lock(path.with_suffix("")):
+        plan = execution_plan(params, experiment, episodes, ws.models)
+        advance = track(f"execute {experiment}", len(plan.tasks))
+        outcomes = execute_all(plan.tasks, params.simulate, worker_count(workers, params.execute.workers),
+                               on_done=lambda: advance(1), engine=engine or params.execute.engine,
+                               address=address or params.execute.address)
+        result = summarise_execution(experiment, plan, outcomes)
+        atomic_text(path, json.dumps(result, indent=1, sort_keys=True))
+        atomic_text(ws.execution_results(experiment),
+                    json.dumps(execution_headline(result), indent=1, sort_keys=True) + "\n")
+    return Executed(result, len(plan.recorded), path)
+
+
+def worker_count(option: int | None, default: int) -> int:
+    """The option, else the params' default; 0 means one per core."""
+    chosen = default if option is None else option
+    return chosen or os.cpu_count() or 1
+
+
+@dataclass(frozen=True)
+class Selected:
+    """What ``select`` wrote: the whole record (``result``: every candidate's scores and what was chosen) and where."""
+
+    result: dict[str, Any]
+    path: Path
+
+
+RULE = ("mean over folds and seeds of (action->language + language->language accuracy) / 2 on validation, "
+        "language->language averaged over the description kinds the model reads; ties: fewer steps, then the "
+        "earlier candidate")
+
+
+def select(ws: Workspace, experiment: str, candidates: list[str] | None = None, folds: list[int] | None = None,
+           seeds: list[int] | None = None, record: str | None = None,
+           on_group: GroupTracker = quiet_groups) -> Selected:
+    """Choose each method's setting and steps on validation patterns of the training folds ->
+    ``reports/selection/<experiment>[-<record>].json`` (models in ``models/selection/<experiment>/``)."""
+    from pipeline.learn import select as chosen_on
+    from pipeline.timing import cpu_kind, cpu_name
+
+    if record is not None and not re.fullmatch(r"[a-z0-9][a-z0-9-]*", record):
+        raise ConfigError(f"--record {record!r}: use lower-case letters, digits and '-' (it names a file)")
+    params, episodes = load(ws, experiment)
+    tried = chosen_on.candidates(ws, params, candidates)
+    seeds = sorted(set(seeds)) if seeds else params.select.seeds
+    table: dict = {}
+    reused: dict = {}
+    with output_lock(ws.selection_models(experiment)):
+        for index, (entry, settings) in enumerate(tried):
+            reused[entry.name] = chosen_on.same_as_earlier(tried, index, experiment)
+            per_seed = []
+            for seed in seeds:
+                seeded = chosen_on.with_seed(settings, seed)
+                runs = [r for r in chosen_on.validation_runs(seeded, experiment, episodes, folds)
+                        if r.method not in reused[entry.name]]
+                models = chosen_on.snapshot_models(ws.selection_models(experiment), entry.name, seeded.select.steps,
+                                                   seed)
+                label = f"{experiment} {entry.name} seed {seed}:"
+                chosen_on.train_candidate(runs, episodes, seeded, models,
+                                          progress=lambda group, label=label: on_group(group_label(label, group),
+                                                                                       group[0].iterations))
+                per_seed.append(chosen_on.validation_scores(runs, episodes, models, seed))
+            table[entry.name] = chosen_on.pooled(per_seed)
+            table[entry.name].update({m: table[e][m] for m, e in reused[entry.name].items()})
+    runs = chosen_on.validation_runs(params, experiment, episodes, folds)
+    result = {"experiment": experiment, "steps": params.select.steps, "folds": sorted({r.fold for r in runs}),
+              "seeds": seeds,
+              "validation": {f"fold-{r.fold}": {"train_episodes": len(r.split.train),
+                                                "validation_episodes": len(r.split.test)} for r in runs},
+              "rule": RULE,
+              "candidates": {e.name: {"overrides": e.overrides, "methods": table[e.name],
+                                      "same_as": reused[e.name],
+                                      "settings": {m: chosen_on.method_settings(p, m) for m in table[e.name]}}
+                             for e, p in tried},
+              "chosen": chosen_on.choose(table, [entry.name for entry, _ in tried]),
+              "measured_on": {"data": chosen_on.data_digest(episodes), "cpu": cpu_name(), "cpu_kind": cpu_kind()}}
+    path = ws.selection(experiment, record)
+    atomic_text(path, json.dumps(result, indent=1, sort_keys=True) + "\n")
+    return Selected(result, path)
