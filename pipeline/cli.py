@@ -13,6 +13,7 @@ from pathlib import Path
 from typing import Annotated
 
 import typer
+from typer.core import TyperGroup
 
 from pipeline.errors import PipelineError
 from pipeline.formats import cli as formats_cli
@@ -24,7 +25,40 @@ from pipeline.ui import ParamsOption, console, fail
 from pipeline.vision import cli as vision_cli
 from pipeline.viz import cli as viz_cli
 
-app = typer.Typer(add_completion=False, no_args_is_help=True, help="PVAE pipeline: simulate, convert, learn, report.")
+# click's UsageError (an option's value, a missing argument, an unknown command), found through typer's public
+# BadParameter: typer may bring its own copy of click.
+_USAGE_ERROR = next(c for c in typer.BadParameter.__mro__ if c.__name__ == "UsageError")
+
+
+class _Boundary(TyperGroup):
+    """The command line's one error boundary, inside the app itself: ``pvae``, ``python -m pipeline`` and a
+    test's ``CliRunner`` all meet it. Every error a stage raises for its user (a :class:`PipelineError`),
+    what the operating system refuses (a full disk, a read-only or foreign folder) and a worker process
+    that died end here as one line naming the path and the cause, exit 2 (or the error's own code).
+    Every writer has by then removed its temporary files (``pipeline.files``); finished outputs are never
+    touched. Anything else is a bug, and keeps its traceback."""
+
+    def invoke(self, ctx: typer.Context):
+        try:
+            return super().invoke(ctx)
+        except PipelineError as err:  # a user's mistake, named by the stage that met it
+            fail(str(err))
+            ctx.exit(err.exit_code)
+        except _USAGE_ERROR as err:  # a command's options, as click parsed them: one line, not a panel
+            where = err.ctx.command_path if err.ctx else ctx.command_path
+            fail(f"{err.format_message().rstrip('.')} (see `{where} --help`)")
+            ctx.exit(err.exit_code)
+        except OSError as err:
+            fail(os_error_line(err))
+            ctx.exit(2)
+        except BrokenProcessPool as err:  # a RuntimeError: a worker was killed, or ran out of memory
+            fail(f"a worker process died (killed, or out of memory): {err}; finished outputs are kept, run the "
+                 "command again to go on")
+            ctx.exit(2)
+
+
+app = typer.Typer(cls=_Boundary, add_completion=False, no_args_is_help=True,
+                  help="PVAE pipeline: simulate, convert, learn, report.")
 
 @app.callback()
 def _options(
@@ -76,13 +110,8 @@ app.command(rich_help_panel="Report")(profile)
 
 
 def run(args: list[str] | None = None) -> None:
-    """Run one ``pvae`` command inside the command line's one error boundary.
-
-    Every error a stage raises for its user (a :class:`PipelineError`), what the operating system
-    refuses (a full disk, a read-only or foreign folder), a worker process that died, Ctrl-C and
-    SIGTERM end here: one line naming the path and the cause, exit 2 (130 for Ctrl-C, 143 for SIGTERM). Every writer has by then removed its
-    temporary files (``pipeline.files``); finished outputs are never touched.
-    """
+    """Run one ``pvae`` command: the app's own error boundary (:class:`_Boundary`), and Ctrl-C and SIGTERM as
+    one line each, exit 130 and 143, once every clean-up has run."""
     try:
         app(args=args)
     except SystemExit as done:
@@ -91,16 +120,6 @@ def run(args: list[str] | None = None) -> None:
         raise
     except KeyboardInterrupt:
         _interrupted()
-    except PipelineError as err:  # a user's mistake, named by the stage that met it
-        fail(str(err))
-        sys.exit(err.exit_code)
-    except OSError as err:
-        fail(os_error_line(err))
-        sys.exit(2)
-    except BrokenProcessPool as err:  # a RuntimeError: a worker was killed, or ran out of memory
-        fail(f"a worker process died (killed, or out of memory): {err}; finished outputs are kept, run the "
-              "command again to go on")
-        sys.exit(2)
 
 
 def _interrupted() -> None:

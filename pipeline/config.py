@@ -48,8 +48,16 @@ class _UniqueKeyLoader(yaml.SafeLoader):
 
 
 def read_yaml(path: Path) -> Any:
-    """The YAML document of ``path``, refusing a key given twice in one mapping."""
-    return yaml.load(path.read_text(), Loader=_UniqueKeyLoader)  # noqa: S506 (a safe loader)
+    """The YAML document of ``path``, refusing a key given twice in one mapping; a :class:`ConfigError` of one
+    line (the file, the line and column, the problem) if it is not valid YAML."""
+    try:
+        return yaml.load(path.read_text(), Loader=_UniqueKeyLoader)  # noqa: S506 (a safe loader)
+    except yaml.MarkedYAMLError as err:
+        mark = err.problem_mark or err.context_mark
+        where = f" (line {mark.line + 1}, column {mark.column + 1})" if mark else ""
+        raise ConfigError(f"{path}: not valid YAML{where}: {err.problem or err.context}") from None
+    except yaml.YAMLError as err:
+        raise ConfigError(f"{path}: not valid YAML: {' '.join(str(err).split())}") from None
 
 
 class CameraConfig(_Strict):
@@ -460,8 +468,6 @@ def load_params(path: str | Path = "params.yaml", overrides: dict[str, Any] | No
                           "no stage runs on built-in defaults") from None
     except (OSError, UnicodeDecodeError) as err:
         raise ConfigError(f"--params {path}: cannot be read ({err})") from None
-    except yaml.YAMLError as err:
-        raise ConfigError(f"{path}: not valid YAML: {err}") from None
     if raw is None:
         raw = {}
     if not isinstance(raw, dict):

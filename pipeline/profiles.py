@@ -12,8 +12,6 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
-import yaml
-
 from pipeline.config import ConfigError, merged, parse_params, read_yaml
 
 PROFILES = Path("profiles")
@@ -25,10 +23,7 @@ def load_profile(name: str, folder: Path = PROFILES) -> dict[str, Any]:
     if not path.exists():
         known = ", ".join(sorted(p.stem for p in folder.glob("*.yaml"))) or "none"
         raise ConfigError(f"profile {name!r}: no {path} (profiles: {known})")
-    try:
-        overrides = read_yaml(path) or {}
-    except yaml.YAMLError as err:
-        raise ConfigError(f"{path}: not valid YAML: {err}") from None
+    overrides = read_yaml(path) or {}
     if not isinstance(overrides, dict):
         raise ConfigError(f"{path}: the top level must be a mapping of params sections")
     return overrides

@@ -54,7 +54,8 @@ def tracker(bar: Progress) -> Tracker:
 
 
 def nonempty(option: str, value: T) -> T:
-    """``value`` of a command-line option, refused when it is an empty text (``--speeds ""``)."""
-    if isinstance(value, str) and not value.strip():
+    """``value`` of a command-line option, refused when it is an empty text or an empty list (``--speeds ""``,
+    ``--speeds ,``): left out, an option means its default; given empty, it would mean every value."""
+    if isinstance(value, str) and not value.replace(",", "").strip():
         raise UsageError(f"{option}: the value is empty; give one, or leave the option out for the default")
     return value

@@ -72,8 +72,9 @@ class _Problems(list):
         return len(self) >= self.limit
 
     def names(self, name: str) -> bool:
-        """Whether a problem already names the file ``name``."""
-        return any(p.startswith(f"{name}:") for p in self)
+        """Whether a problem already names the file ``name``, or the folder it lies in (``meta/episodes: ...``)."""
+        named = {p.split(":", 1)[0].rstrip("/") for p in self}
+        return name in named or any(name.startswith(f"{n}/") for n in named)
 
 
 @dataclass
@@ -119,10 +120,6 @@ def _validate(root: Path, raw_dir: str | Path | None, problems: _Problems) -> No
     altered = record is not None and record.record_sha256 != record_digest(raw_record)
     if record is not None and not altered:  # checksums of an altered record are not evidence against the files
         content = _check_content(root, record.checksums)
-    unreadable = {INFO_PATH: info_problem, STATS_PATH: stats_problem}
-    for name in content.changed:
-        if not unreadable.get(name):  # the schema's line names the file and the field instead
-            problems.append(f"{name}: {CHANGED}")
     for name in content.unrecorded:
         problems.append(f"{name}: not in the checksums of {PVAE_INFO_PATH} (not written with this dataset)")
     problems.extend(p for p in (info_problem, stats_problem) if p)
@@ -132,6 +129,9 @@ def _validate(root: Path, raw_dir: str | Path | None, problems: _Problems) -> No
     if altered and not problems.names(PVAE_INFO_PATH):  # a field that no other check names changed
         problems.append(f"{PVAE_INFO_PATH}: changed since it was written (its fields do not match its record_sha256, "
                         "so the checksums it records are not checked either)")
+    for name in content.changed:  # a file no check above names: only its checksum knows (a flipped bit)
+        if not problems.names(name):
+            problems.append(f"{name}: {CHANGED}")
     for name in content.missing:
         if not problems.names(name):  # named already, with what meta/episodes says of it
             problems.append(f"{name}: missing ({PVAE_INFO_PATH} records its checksum)")
@@ -198,9 +198,6 @@ def _check_dataset(root: Path, raw_dir: str | Path | None, info: dict, stats: di
 
 def _check_provenance(record: ConvertedRecord, manifest: dict, path: Path, problems: _Problems) -> None:
     """meta/pvae.json against the manifest of the MCAP folder it says it was converted from."""
-    if manifest["num_episodes"] != len(manifest["episodes"]):
-        problems.append(f"{path}: num_episodes is {manifest['num_episodes']}, but it lists "
-                        f"{len(manifest['episodes'])} episodes")
     if record.source_config_hash != manifest["config_hash"]:
         problems.append(f"{PVAE_INFO_PATH}: source_config_hash {record.source_config_hash} is not the config_hash "
                         f"{manifest['config_hash']} of {path}: converted from another recording or other settings")

@@ -154,7 +154,9 @@ def check_settings(out: Path, config_hash: str, overwrite: bool = False) -> None
             found = json.loads(manifest.read_text())
             hash_, count, seed = found["config_hash"], found["num_episodes"], found["dataset_config"]["seed"]
         except (OSError, ValueError, KeyError, TypeError):
-            hash_, count, seed = "unknown", "its", "unknown"
+            raise OutputRefused(f"{out}: its manifest.json is not one of `pvae simulate` (damaged or another "
+                                "program's); give --overwrite to delete the folder's episodes and record again, or "
+                                "another --out") from None
         if hash_ != config_hash:
             raise OutputRefused(f"{out}: holds a finished recording with other settings ({count} episodes, seed "
                                 f"{seed}, config hash {hash_}; these settings' is {config_hash}); give --overwrite to "

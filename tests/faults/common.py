@@ -88,6 +88,10 @@ fs = spec["folder"]
 subprocess.run(["mount", "-t", "tmpfs", "-o", "size=" + spec["size"], "tmpfs", fs], check=True)
 for name, source in spec["seed"].items():
     shutil.copytree(source, os.path.join(fs, name), symlinks=True)
+for name in spec["bind_read_only"]:
+    inner = os.path.join(fs, name)
+    subprocess.run(["mount", "--bind", inner, inner], check=True)
+    subprocess.run(["mount", "-o", "remount,bind,ro", inner], check=True)
 if spec["read_only"]:
     subprocess.run(["mount", "-o", "remount,ro", fs], check=True)
 result = subprocess.run(spec["command"], cwd=spec["cwd"], env=spec["env"], capture_output=True, text=True)
@@ -101,14 +105,16 @@ print(json.dumps({"rc": result.returncode, "stdout": result.stdout, "stderr": re
 
 
 def run_on_small_filesystem(folder: Path, size: str, args: list[str], seed: dict[str, Path] | None = None,
-                            read_only: bool = False, cwd: Path = REPO) -> tuple[subprocess.CompletedProcess, dict]:
+                            read_only: bool = False, bind_read_only: tuple[str, ...] = (),
+                            cwd: Path = REPO) -> tuple[subprocess.CompletedProcess, dict]:
     """``pvae ARGS`` with a real tmpfs of ``size`` mounted on ``folder`` (first filled with ``seed``, then made
-    read-only if asked): the operating system's own ENOSPC and EROFS. The mount lives in a private mount
+    read-only if asked, or only its entries ``bind_read_only``, each bound read-only onto itself): the operating
+    system's own ENOSPC, EROFS and EBUSY. The mount lives in a private mount
     namespace (``unshare``, no privileges needed) that ends with the command; what the command left on the
     file system comes back as {relative path: sha256}."""
     folder.mkdir(parents=True, exist_ok=True)
     spec = {"folder": str(folder), "size": size, "seed": {k: str(v) for k, v in (seed or {}).items()},
-            "read_only": read_only, "command": pvae_command(*args), "cwd": str(cwd), "env": ENV}
+            "read_only": read_only, "bind_read_only": list(bind_read_only), "command": pvae_command(*args), "cwd": str(cwd), "env": ENV}
     driver = subprocess.run(["unshare", "--mount", "--map-root-user", sys.executable, "-c", DRIVER, json.dumps(spec)],
                             capture_output=True, text=True, timeout=600)
     assert driver.returncode == 0, driver.stderr

@@ -23,9 +23,12 @@ SIMULATE = ["simulate", "small", "--objects", "red,green,blue", "--arrangement",
 
 
 def _check_interrupted(result: subprocess.CompletedProcess, sig: int) -> None:
-    """Ctrl-C: one line and exit 130 (or a finished run, if the signal came after its end)."""
+    """Ctrl-C: one line and exit 130; SIGTERM: one line and exit 143 (or a finished run, if the signal came after
+    its end, or ended it while Python itself started)."""
     if sig == signal.SIGINT and result.returncode != 0:
         assert_one_line_error(result, 130, "interrupted")
+    elif sig == signal.SIGTERM and result.returncode not in (0, -sig):
+        assert_one_line_error(result, 143, "terminated (SIGTERM)")
     elif sig != signal.SIGINT:
         assert result.returncode in (-sig, 0), result.stderr[-2000:]
 
@@ -44,8 +47,8 @@ def test_simulate_interrupted_twice_then_resumed_is_byte_identical(small_dataset
         _check_interrupted(result, sig)
         if result.returncode != 0:
             assert not (out / "manifest.json").exists()  # an interrupted run never looks complete
-            if sig == signal.SIGINT:
-                assert not list(out.glob("*.tmp"))
+            if sig != signal.SIGKILL:
+                assert not list(out.glob("*.tmp")) and not out.with_name("raw.lock.owner").exists()
         for path in out.glob("episode_*.mcap"):  # whatever is there is whole
             verify_episode(path)
     final = run_pvae(*args)

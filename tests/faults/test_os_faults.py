@@ -30,6 +30,16 @@ def test_convert_over_a_dataset_on_a_read_only_file_system_leaves_it_whole(small
     assert left == {f"out/{k}": v for k, v in tree_hashes(small_lerobot).items()}
 
 
+def test_a_failed_swap_over_a_read_only_bind_mount_removes_its_new_copy(small_dataset, small_lerobot, tmp_path):
+    """The new dataset is complete in ``<out>.tmp`` but the old one, a read-only mount of its own, cannot be moved
+    aside: one line, the old dataset whole, and no ``.tmp`` copy left behind on any rerun."""
+    fs = tmp_path / "fs"
+    args = ["convert", "small", "--raw", str(small_dataset), "--out", str(fs / "out"), "--params", "params.yaml"]
+    result, left = run_on_small_filesystem(fs, "20m", args, seed={"out": small_lerobot}, bind_read_only=("out",))
+    assert_one_line_error(result, 2, f"{fs / 'out'}: ", "finished outputs are kept and no temporary file is left")
+    assert left == {**{f"out/{k}": v for k, v in tree_hashes(small_lerobot).items()}, "out.lock": left["out.lock"]}
+
+
 def test_simulate_onto_a_full_disk_keeps_the_episodes_it_finished(small_dataset, tmp_path):
     fs = tmp_path / "fs"
     (tmp_path / "none.yaml").write_text("# every field at its code default, as the fixture\n")

@@ -173,7 +173,8 @@ def test_a_manifest_whose_count_is_not_its_episodes_is_named(small_lerobot, smal
     raw = _copy(small_dataset, tmp_path, "raw")
     _edit_json(raw / "manifest.json", _set("num_episodes", 5))
     assert _one_problem(small_lerobot, "--raw", str(raw)) == \
-        f"{raw / 'manifest.json'}: num_episodes is 5, but it lists 6 episodes"
+        f"manifest: {raw / 'manifest.json'}: num_episodes is 5 but 6 episodes are listed; run `pvae simulate` for " \
+        "this folder again"
 
 
 # -- 3. content checksums ------------------------------------------------------------------------------------

@@ -13,7 +13,16 @@ import pytest
 
 from pipeline.config import ConvertConfig
 from pipeline.formats.convert import ConversionError, convert_dataset
-from pipeline.formats.lerobot import data_files, decode_png, episode_files, read_episodes
+from pipeline.formats.lerobot import (
+    CHECKSUMS_KEY,
+    DIGEST_KEY,
+    data_files,
+    dataset_checksums,
+    decode_png,
+    episode_files,
+    read_episodes,
+    record_digest,
+)
 from pipeline.formats.mcap_episode import read_episode
 from pipeline.formats.validate import validate_dataset
 
@@ -88,7 +97,7 @@ def test_validate_catches_a_deleted_frame(small_lerobot, tmp_path):
     pq.write_table(pa.concat_tables([table.slice(0, 10), table.slice(11)]), path)
     problems = validate_dataset(broken)
     assert any("index is not continuous" in p for p in problems), problems
-    assert any("frames" in p for p in problems)
+    assert all(p.startswith("data/") for p in problems), problems  # the data file is to blame, not the statistics
 
 
 def test_validate_catches_a_corrupt_file(small_lerobot, tmp_path):
@@ -162,7 +171,7 @@ def test_validate_reports_missing_metadata_keys(small_lerobot, tmp_path):
     info = json.loads((broken / "meta" / "info.json").read_text())
     del info["total_frames"]
     (broken / "meta" / "info.json").write_text(json.dumps(info))
-    assert validate_dataset(broken) == ["a required key is missing from the metadata: 'total_frames'"]
+    assert validate_dataset(broken) == ["meta/info.json: total_frames: missing"]
 
 
 def test_tasks_are_the_pandas_index_lerobot_reads(small_lerobot):
@@ -254,6 +263,15 @@ def test_validate_catches_an_episode_fact_that_changes_within_the_episode(small_
     assert "data/chunk-000/file-000.parquet: episode 0 pvae.action is not one value throughout" in validate_dataset(broken)
 
 
+def _reseal(root):
+    """Record the checksums of the files as they are now in meta/pvae.json."""
+    record = json.loads((root / "meta" / "pvae.json").read_text())
+    record[CHECKSUMS_KEY] = dataset_checksums(root)
+    record["data_files"] = len(data_files(root))
+    record[DIGEST_KEY] = record_digest(record)
+    (root / "meta" / "pvae.json").write_text(json.dumps(record))
+
+
 def test_validate_reads_row_groups_of_several_episodes(small_lerobot, tmp_path):
     """LeRobot's edit tools write a whole data file as one row group: the validator walks it episode by episode."""
     broken = _broken(small_lerobot, tmp_path)
@@ -263,6 +281,14 @@ def test_validate_reads_row_groups_of_several_episodes(small_lerobot, tmp_path):
     pq.write_table(whole, broken / "data" / "chunk-000" / "file-000.parquet", row_group_size=whole.num_rows)
     assert pq.ParquetFile(data_files(broken)[0]).num_row_groups == 1
     _rewrite(episode_files(broken)[0], lambda t: _set_column(t, "data/file_index", [0] * t.num_rows))
+    assert validate_dataset(broken) == [
+        "data/chunk-000/file-000.parquet: content differs from the checksum recorded when it was written (a byte "
+        "changed since)", "meta/episodes/chunk-000/file-000.parquet: content differs from the checksum recorded when "
+        "it was written (a byte changed since)",
+        *(f"{p}: missing (meta/pvae.json records its checksum)" for p in sorted(
+            set(json.loads((small_lerobot / "meta" / "pvae.json").read_text())["checksums"]) - set(
+                dataset_checksums(broken))))]
+    _reseal(broken)  # as a writer of the layout would, recording what it wrote
     assert validate_dataset(broken) == []
 
 

@@ -5,6 +5,7 @@ import pytest
 import yaml
 
 from pipeline.formats.hub import PublishError, build_publish_folder, upload_folder
+from pipeline.outputs import OutputRefused
 
 
 def _card(folder):
@@ -56,10 +57,10 @@ def test_publish_never_deletes_a_folder_it_did_not_make(small_lerobot, tmp_path)
     precious = tmp_path / "precious"
     precious.mkdir()
     (precious / "thesis.tex").write_text("years of work")
-    with pytest.raises(PublishError, match="not an earlier publish folder"):
+    with pytest.raises(OutputRefused, match="holds files that are not a folder of `pvae publish` \\(thesis.tex\\)"):
         build_publish_folder(small_lerobot, precious, "someone/pvae-small")
-    assert (precious / "thesis.tex").exists()
-    with pytest.raises(PublishError, match="must not hold or lie inside the dataset"):
+    assert (precious / "thesis.tex").read_text() == "years of work"
+    with pytest.raises(OutputRefused, match="holds the stage's input"):
         build_publish_folder(small_lerobot, small_lerobot.parent, "someone/pvae-small")
     with pytest.raises(PublishError, match="repo-id"):
         build_publish_folder(small_lerobot, tmp_path / "x", "someone/bad name")

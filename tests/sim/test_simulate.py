@@ -20,6 +20,7 @@ from pipeline.formats.mcap_episode import (
     JOINT_STATES_TOPIC,
     read_episode,
 )
+from pipeline.outputs import OutputRefused
 from pipeline.schema import ActionSpec
 from pipeline.sim.dataset import SimulationError, simulate_dataset
 from tests.conftest import small_dataset_config
@@ -134,8 +135,10 @@ def test_stale_episodes_are_regenerated_when_params_change(small_dataset, tmp_pa
     first = _episodes(small_dataset)[0]
     (out / first.name).write_bytes(first.read_bytes())
     (out / "episode_000099.mcap").write_bytes(b"not an mcap file")
-    summary = simulate_dataset("small", small_dataset_config(seed=8, sides=["left"], verbs=["push"]),
-                               SimulateConfig(), out, workers=1)
+    config = small_dataset_config(seed=8, sides=["left"], verbs=["push"])
+    with pytest.raises(OutputRefused, match="holds 1 episode\\(s\\) of an unfinished recording with other settings"):
+        simulate_dataset("small", config, SimulateConfig(), out, workers=1)  # the user did not say --overwrite
+    summary = simulate_dataset("small", config, SimulateConfig(), out, workers=1, overwrite=True)
     assert summary.recorded == 1 and summary.skipped == 0
     assert [p.name for p in _episodes(out)] == ["episode_000000.mcap"]
     assert read_episode(out / "episode_000000.mcap").record.seed != read_episode(first).record.seed
@@ -144,8 +147,11 @@ def test_stale_episodes_are_regenerated_when_params_change(small_dataset, tmp_pa
 def test_an_episode_that_keeps_failing_its_check_is_a_clear_error(tmp_path):
     sim = SimulateConfig(check=CheckConfig(min_displacement=1.0, max_redraws=1))
     (tmp_path / "manifest.json").write_text("{}")  # from an earlier, complete run
+    config = small_dataset_config(sides=["left"], verbs=["push"])
+    with pytest.raises(OutputRefused, match="manifest.json is not one of `pvae simulate`"):
+        simulate_dataset("small", config, sim, tmp_path, workers=1)
     with pytest.raises(SimulationError, match=r"PUSH-LEFT-FAST on red\+blue\) failed its check 2 times"):
-        simulate_dataset("small", small_dataset_config(sides=["left"], verbs=["push"]), sim, tmp_path, workers=1)
+        simulate_dataset("small", config, sim, tmp_path, workers=1, overwrite=True)
     assert not _episodes(tmp_path)
     assert not (tmp_path / "manifest.json").exists()  # an unfinished re-run never looks complete
 
