@@ -55,6 +55,8 @@ lerobot-setup: $(LEROBOT_BIN)/python
 lerobot-check: lerobot-setup
 	PATH="$(abspath $(LEROBOT_BIN)):$$PATH" $(LEROBOT_BIN)/python conformance/lerobot_check.py .lerobot-check
 
-# The test suite on Python 3.12, in the same environment as LeRobot.
+# On Python 3.12, in the same environment as LeRobot, the tests of what can differ between versions
+# (marker `versions`: signals, the CLI, pydantic, the formats' readers and writers, torch kernels,
+# pybullet, rerun); the rest runs once, on 3.11, in `make test`.
 test-py312: lerobot-setup
-	$(LEROBOT_BIN)/python -m pytest -q
+	$(LEROBOT_BIN)/python -m pytest -q -m versions

@@ -16,4 +16,5 @@ class PipelineError(Exception):
 
 
 class UsageError(PipelineError):
-    """A command-line option that cannot be used as given (an empty value, a choice not offered)."""
+    """A command-line option or argument that cannot be used as given: an empty value, a choice not offered, an
+    input that is not there."""

@@ -1,8 +1,9 @@
 """A stage replaces only what it wrote itself: the output folders of the pipeline and how each is known.
 
-Every folder a stage writes carries a marker of what wrote it: a raw recording its ``manifest.json``
+Every output a stage writes carries a marker of what wrote it: a raw recording its ``manifest.json``
 (or, while a recording is unfinished, its episode files), a dataset its ``meta/info.json`` and
-``meta/pvae.json``, a publish folder its ``.pvae-publish``. Before a stage writes, :func:`claimed`
+``meta/pvae.json``, a publish folder its ``.pvae-publish``, a model's weights their ``.json`` sidecar
+(:func:`check_models`). Before a stage writes a folder, :func:`claimed`
 
 - resolves the path once (a symlink is written through to its target, whose real path is also the
   lock's name, so two spellings of one folder share one lock);
@@ -87,6 +88,19 @@ def check_owned(out: Path, kind: OutputKind, option: str = "--out") -> None:
     if foreign:
         raise OutputRefused(f"{option} {out}: is {kind.name} but also holds {_some(foreign)}, which it would delete; "
                             "nothing was touched, move them away or give another folder")
+
+
+def check_models(weights: Iterable[Path]) -> None:
+    """Refuse to write model weights over a file that no stage of ours wrote: one without its ``.json``
+    sidecar beside it, or a folder where the weights or the sidecar would go."""
+    for path in weights:
+        sidecar = path.with_suffix(".json")
+        for target in (path, sidecar):
+            if target.is_dir():
+                raise OutputRefused(f"{target}: is a folder where a model's file goes; nothing was written, move it")
+        if path.exists() and not sidecar.is_file():
+            raise OutputRefused(f"{path}: has no {sidecar.name} beside it, so no stage of ours wrote it; nothing was "
+                                "written, move it away to train here")
 
 
 @contextmanager

@@ -6,6 +6,8 @@ import pytest
 
 from pipeline.config import ConfigError, load_params, parse_params
 
+pytestmark = pytest.mark.versions  # run again on Python 3.12 beside LeRobot (.ci/run)
+
 REPO = Path(__file__).resolve().parents[1]
 
 

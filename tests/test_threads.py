@@ -19,6 +19,8 @@ FIRST_EXP = """
 import pytest
 import torch
 from pipeline.threads import set_threads
+
+pytestmark = pytest.mark.versions  # run again on Python 3.12 beside LeRobot (.ci/run)
 set_threads(2)
 x = torch.randn(3, 100, 50, generator=torch.Generator().manual_seed(0)) * 0.035
 first = torch.exp(x)

@@ -9,9 +9,10 @@ from typing import Annotated
 
 import typer
 
+from pipeline.errors import UsageError
 from pipeline.files import output_lock
 from pipeline.outputs import DATASET, PUBLISH, claimed, resolved
-from pipeline.ui import ParamsOption, console, fail, nonempty, progress, tracker, workspace
+from pipeline.ui import ParamsOption, console, nonempty, progress, tracker, workspace
 
 
 def convert(
@@ -69,7 +70,7 @@ def merge_shards_command(
     out = out or workspace(ctx).dataset(dataset)
     folders = shards or sorted(p for p in shards_folder(out).glob("shard-*-of-*") if p.is_dir())  # not the locks
     if not folders:
-        raise fail(f"{shards_folder(out)}: no shard folders; run `pvae convert {dataset} --shard K/N` first")
+        raise UsageError(f"{shards_folder(out)}: no shard folders; run `pvae convert {dataset} --shard K/N` first")
     start = time.perf_counter()
     total = sum(shard.info["total_frames"] for shard in check_shards([read_shard(f) for f in folders]))
     with claimed(out, DATASET, inputs=folders) as real, progress() as bar:
@@ -89,7 +90,7 @@ def validate(
     from pipeline.formats.validate import validate_dataset
 
     if not path.is_dir():
-        raise fail(f"{path}: no such dataset folder")
+        raise UsageError(f"{path}: no such dataset folder")
     problems = validate_dataset(path, raw, limit=limit)
     if problems:
         console.print(f"[bold red]{path}: {len(problems)} problem(s)[/]", highlight=False)
@@ -117,7 +118,7 @@ def publish(
     ws = workspace(ctx)
     root = Path(dataset) if Path(dataset).is_dir() else ws.dataset(dataset)
     if fmt not in ("parquet", "arrow"):
-        raise fail(f"--format {fmt!r}: choose 'parquet' or 'arrow'")
+        raise UsageError(f"--format {fmt!r}: choose 'parquet' or 'arrow'")
     with claimed(out or ws.publish(root.name), PUBLISH, inputs=[root]) as folder:
         files = build_publish_folder(root, folder, repo_id, fmt)
     size = sum(f.stat().st_size for f in files) / 1e6
@@ -146,7 +147,7 @@ def import_corpus_command(
     from pipeline.formats.corpus import import_corpus
 
     if named_by not in ("colour", "shape"):
-        raise fail(f"--named-by {named_by!r}: choose 'colour' or 'shape'")
+        raise UsageError(f"--named-by {named_by!r}: choose 'colour' or 'shape'")
     ws = workspace(ctx, params)
     features = resolved(features or ws.features(name, "original"))
     config = ws.params()

@@ -152,10 +152,7 @@ def _read_info(root: Path) -> tuple[dict, dict]:
 
 
 def _read_episode_table(root: Path) -> list[dict]:
-    try:
-        rows = read_episodes(root)
-    except (OSError, ValueError) as err:  # DatasetReadError names the file
-        raise DataError(str(err)) from None
+    rows = read_episodes(root)  # a DatasetReadError names the file
     if not rows:
         raise DataError(f"{root}: meta/episodes lists no episodes")
     missing = [key for key in ("pattern_index", "alternatives", "arrangement", "action") if key not in rows[0]]

@@ -21,6 +21,7 @@ import numpy as np
 
 from pipeline.config import ConfigError, Params
 from pipeline.files import atomic_path, atomic_text, output_lock
+from pipeline.outputs import check_models
 from pipeline.tracking import Tracker, silent
 from pipeline.workspace import Workspace
 
@@ -88,6 +89,7 @@ def train(ws: Workspace, experiment: str, methods: list[str] | None = None, fold
         runs = [replace(run, iterations=iterations) for run in runs]
     final, groups = [], []
     with output_lock(ws.experiment_models(experiment)):
+        check_models(run.weights_path(ws.models) for run in runs)
         for group in group_runs(runs, params.train.ensemble):
             result = train_group(group, episodes, params, ws.models,
                                  progress=on_group(group_label(f"{experiment}:", group), group[0].iterations))

@@ -7,8 +7,10 @@ from typing import Annotated
 
 import typer
 
+from pipeline.errors import UsageError
 from pipeline.files import output_lock
-from pipeline.ui import ParamsOption, console, fail, progress, workspace
+from pipeline.outputs import check_models
+from pipeline.ui import ParamsOption, console, progress, workspace
 from pipeline.workspace import Workspace
 
 cae_app = typer.Typer(no_args_is_help=True, help="Convolutional autoencoders: train, extract features.")
@@ -39,11 +41,14 @@ def cae_train(
     paths = _cae_paths(ws, dataset, kind)
     config = ws.params({"cae.iterations": iterations} if iterations else None).cae
     if not (paths["dataset"] / "meta" / "info.json").exists():
-        raise fail(f"{paths['dataset']}: no converted dataset; run `pvae convert {dataset}` first")
-    with output_lock(paths["weights"].with_suffix("")), progress("steps", "loss") as bar:
-        task = bar.add_task(f"cae {kind} on {dataset}", total=config.iterations, loss="-")
-        result = train_cae(paths["dataset"], kind, config, paths["weights"], paths["curve"], paths["reconstructions"],
-                           progress=lambda step, loss: bar.update(task, completed=step, loss=f"{loss:.4f}"))
+        raise UsageError(f"{paths['dataset']}: no converted dataset; run `pvae convert {dataset}` first")
+    with output_lock(paths["weights"].with_suffix("")):
+        check_models([paths["weights"]])  # refused before the progress bar is drawn
+        with progress("steps", "loss") as bar:
+            task = bar.add_task(f"cae {kind} on {dataset}", total=config.iterations, loss="-")
+            result = train_cae(paths["dataset"], kind, config, paths["weights"], paths["curve"],
+                               paths["reconstructions"],
+                               progress=lambda step, loss: bar.update(task, completed=step, loss=f"{loss:.4f}"))
     console.print(f"{kind} CAE on {dataset}: loss {result.final_loss:.4f} after {config.iterations} steps on "
                   f"{result.frames} frames in {result.seconds:.0f} s -> {result.weights}", highlight=False)
 
@@ -62,7 +67,7 @@ def cae_extract(
     paths = _cae_paths(ws, dataset, kind)
     config = ws.params().cae
     if not (paths["dataset"] / "meta" / "info.json").exists():
-        raise fail(f"{paths['dataset']}: no converted dataset; run `pvae convert {dataset}` first")
+        raise UsageError(f"{paths['dataset']}: no converted dataset; run `pvae convert {dataset}` first")
     import json
 
     total = json.loads((paths["dataset"] / "meta" / "info.json").read_text())["total_frames"]

@@ -7,7 +7,8 @@ from typing import Annotated
 
 import typer
 
-from pipeline.ui import console, fail, workspace
+from pipeline.errors import UsageError
+from pipeline.ui import console, workspace
 
 
 def view(
@@ -18,35 +19,24 @@ def view(
     save: Annotated[Path | None, typer.Option(help="write an .rrd file instead of opening the viewer")] = None,
 ) -> None:
     """Show an episode in Rerun: camera, joint angles, the robot in 3D, objects, description."""
-    from pipeline.formats.lerobot import DatasetReadError
-    from pipeline.formats.mcap_episode import EpisodeFileError
     from pipeline.viz.rerun_view import from_dataset, from_mcap, record_episode
 
     if source not in ("dataset", "raw"):
-        raise fail(f"--source {source!r}: expected 'dataset' (data/lerobot) or 'raw' (data/raw MCAP)")
+        raise UsageError(f"--source {source!r}: expected 'dataset' (data/lerobot) or 'raw' (data/raw MCAP)")
     path = Path(dataset)
-    try:
-        if path.suffix == ".mcap":
-            shown = from_mcap(path)
-        elif (path / "meta" / "info.json").exists():
-            shown = from_dataset(path, episode)
-        elif source == "raw":
-            from pipeline.sim.dataset import episode_filename
+    if path.suffix == ".mcap":
+        shown = from_mcap(path)
+    elif (path / "meta" / "info.json").exists():
+        shown = from_dataset(path, episode)
+    elif source == "raw":
+        from pipeline.sim.dataset import episode_filename
 
-            shown = from_mcap(workspace(ctx).raw(dataset) / episode_filename(episode))
-        elif (workspace(ctx).dataset(dataset) / "meta" / "info.json").exists():
-            shown = from_dataset(workspace(ctx).dataset(dataset), episode)
-        else:
-            raise fail(f"{dataset}: not an .mcap file, a dataset folder, or a converted dataset in data/lerobot/")
-        record_episode(shown, save=save, spawn=save is None)
-    except typer.Exit:
-        raise
-    except (EpisodeFileError, DatasetReadError, IndexError) as err:
-        raise fail(str(err)) from None
-    except FileNotFoundError as err:  # pyarrow's has no filename, only its message
-        raise fail(f"{err.filename}: not found" if err.filename else f"a file is missing: {err}") from None
-    except RuntimeError as err:  # rerun could not start a viewer (no display)
-        raise fail(f"cannot open the Rerun viewer ({err}); use --save episode.rrd") from None
+        shown = from_mcap(workspace(ctx).raw(dataset) / episode_filename(episode))
+    elif (workspace(ctx).dataset(dataset) / "meta" / "info.json").exists():
+        shown = from_dataset(workspace(ctx).dataset(dataset), episode)
+    else:
+        raise UsageError(f"{dataset}: not an .mcap file, a dataset folder, or a converted dataset in data/lerobot/")
+    record_episode(shown, save=save, spawn=save is None)
     if save:
         console.print(f"wrote {save} ({shown.num_frames} frames; open it with `rerun {save}`)", highlight=False)
 

@@ -25,7 +25,11 @@ JOINTS = "joints"
 DESCRIPTION = "description"
 
 
-class RecordingSaveError(PipelineError):
+class ViewError(PipelineError):
+    """What was asked for cannot be shown: no such episode, no camera frames, no viewer to open."""
+
+
+class RecordingSaveError(ViewError):
     """The ``--save`` path cannot take the recording (its folder is a file, or is missing); the message names it."""
 
 
@@ -77,12 +81,12 @@ def from_dataset(root: str | Path, episode_index: int) -> ViewEpisode:
     if problem:
         raise DatasetReadError(root / INFO_PATH, problem.removeprefix(f"{INFO_PATH}: "))
     if IMAGE_KEY not in info.features:
-        raise IndexError(f"{root}: has no camera frames to show (an imported corpus)")
+        raise ViewError(f"{root}: has no camera frames to show (an imported corpus)")
     dataset = read_pvae_info(root).get("dataset")
     episodes = read_episodes(root)
     rows = [e for e in episodes if e["episode_index"] == episode_index]
     if not rows:
-        raise IndexError(f"{root}: has no episode {episode_index} (it has {len(episodes)})")
+        raise ViewError(f"{root}: has no episode {episode_index} (it has {len(episodes)})")
     meta = rows[0]
     data_file = root / info.data_path.format(chunk_index=meta["data/chunk_index"], file_index=meta["data/file_index"])
     if not data_file.is_file():
@@ -200,7 +204,7 @@ def record_comparison(executed: ViewEpisode, recorded: ViewEpisode, save: str | 
     if save is not None:
         _save_to(rec, save, comparison_blueprint())
     if spawn:
-        rec.spawn(default_blueprint=comparison_blueprint())
+        _spawn(rec, comparison_blueprint())
     log_episode(rec, executed)
     for name in ARM_JOINTS:
         rec.log(f"{JOINTS}/{name}/recorded", rr.SeriesLines(names=f"{name} recorded", widths=1.0), static=True)
@@ -233,7 +237,7 @@ def record_episode(episode: ViewEpisode, save: str | Path | None = None, spawn: 
     if save is not None:
         _save_to(rec, save, blueprint())
     if spawn:
-        rec.spawn(default_blueprint=blueprint())
+        _spawn(rec, blueprint())
     log_episode(rec, episode)
     rec.flush()
     return rec
@@ -251,6 +255,14 @@ def check_save_path(save: str | Path) -> None:
             break
     if not path.parent.is_dir():
         raise RecordingSaveError(f"--save {path}: the folder {path.parent} does not exist; create it first")
+
+
+def _spawn(rec, default_blueprint) -> None:
+    """Open a Rerun viewer for ``rec``; one line if none can start (no display, no viewer installed)."""
+    try:
+        rec.spawn(default_blueprint=default_blueprint)
+    except RuntimeError as err:  # rerun's refusal to start its viewer
+        raise ViewError(f"cannot open the Rerun viewer ({err}); use --save episode.rrd") from None
 
 
 def _save_to(rec, save: str | Path, default_blueprint) -> None:

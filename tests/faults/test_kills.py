@@ -16,7 +16,8 @@ from pipeline.formats.mcap_episode import verify_episode
 from tests.faults.common import ENV, REPO, assert_one_line_error, interrupt_when, pvae_command, run_pvae, tree_hashes
 from tests.learn.common import EXPERIMENT, write_params
 
-pytestmark = pytest.mark.slow  # each test starts, interrupts and resumes real runs several times
+# each test starts, interrupts and resumes real runs several times; signals are CPython's own: run again on 3.12
+pytestmark = [pytest.mark.slow, pytest.mark.versions]
 
 SIMULATE = ["simulate", "small", "--objects", "red,green,blue", "--arrangement", "red+blue", "--speeds", "fast",
             "--repetitions", "1", "--seed", "7", "--workers", "2"]  # the conftest's small dataset, by the CLI
@@ -63,7 +64,7 @@ def test_ctrl_c_while_the_command_loads_is_one_line_at_every_moment(tmp_path):
     args = ["convert", "small", "--raw", str(tmp_path / "raw"), "--out", str(tmp_path / "out"), "--params",
             "params.yaml"]
     interrupted = 0
-    for delay in np.arange(0.0, 3.0, 0.05):
+    for delay in np.arange(0.0, 3.0, 0.02):
         result = interrupt_when(args, lambda: True, float(delay), signal.SIGINT)
         if "manifest.json: not found" in result.stderr:  # it had loaded and reached its first check
             break

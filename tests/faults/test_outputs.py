@@ -15,6 +15,8 @@ from pipeline.outputs import DATASET, RAW, OutputRefused, check_owned
 from pipeline.sim.dataset import check_settings
 from tests.faults.common import assert_one_line_error, interrupt_when, run_pvae, tree_hashes
 
+pytestmark = pytest.mark.versions  # run again on Python 3.12 beside LeRobot (.ci/run)
+
 CONVERT = ["convert", "small", "--params", "params.yaml"]
 SIMULATE = ["simulate", "small", "--objects", "red,green,blue", "--arrangement", "red+blue", "--speeds", "fast",
             "--repetitions", "1", "--seed", "7", "--workers", "1"]  # the conftest's small dataset, by the CLI

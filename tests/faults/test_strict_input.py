@@ -11,6 +11,8 @@ import pytest
 
 from tests.faults.common import REPO, assert_one_line_error, run_pvae
 
+pytestmark = pytest.mark.versions  # run again on Python 3.12 beside LeRobot (.ci/run)
+
 SIMULATE = ["simulate", "small", "--objects", "red,green,blue", "--arrangement", "red+blue", "--repetitions", "1"]
 
 

@@ -30,6 +30,8 @@ from pipeline.sim.dataset import simulate_dataset
 from tests.conftest import small_dataset_config
 from tests.faults.common import run_pvae
 
+pytestmark = pytest.mark.versions  # run again on Python 3.12 beside LeRobot (.ci/run)
+
 SMALL_FILES = ConvertConfig(data_file_size_mb=0.2)  # the small_lerobot fixture's: several data files
 DATA_0 = "data/chunk-000/file-000.parquet"
 
@@ -301,7 +303,7 @@ def tiny_lerobot(tmp_path_factory) -> Path:
     raw = tmp_path_factory.mktemp("tiny") / "raw"
     simulate_dataset("tiny", small_dataset_config(verbs=["push"]), SimulateConfig(), raw)
     out = raw.parent / "lerobot"
-    convert_dataset(raw, out, SMALL_FILES)
+    convert_dataset(raw, out, ConvertConfig(data_file_size_mb=0.1))  # one episode a file
     assert len(data_files(out)) == 2 and validate_dataset(out) == []
     return out
 
@@ -338,18 +340,11 @@ def _nodes(node, prefix=()):
 
 
 def _replace(node, path, value):
-    """``node`` with the value at ``path`` replaced by ``value`` (None: deleted)."""
+    """``node`` with the value at ``path`` replaced by ``value`` (``_DELETE``: deleted)."""
     if not path:
         return value
     head, rest = path[0], path[1:]
-    if isinstance(node, dict):
-        out = dict(node)
-        if value is _DELETE and not rest:
-            del out[head]
-        else:
-            out[head] = _replace(node[head], rest, value)
-        return out
-    out = list(node)
+    out = dict(node) if isinstance(node, dict) else list(node)
     if value is _DELETE and not rest:
         del out[head]
     else:

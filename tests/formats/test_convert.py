@@ -26,6 +26,8 @@ from pipeline.formats.lerobot import (
 from pipeline.formats.mcap_episode import read_episode
 from pipeline.formats.validate import validate_dataset
 
+pytestmark = pytest.mark.versions  # run again on Python 3.12 beside LeRobot (.ci/run)
+
 REPO = Path(__file__).resolve().parents[2]
 
 

@@ -10,6 +10,8 @@ from pipeline.formats.corpus import COLOUR_TO_SHAPE, CorpusError, import_corpus,
 from pipeline.formats.features import FeatureFileError, read_features
 from pipeline.formats.validate import validate_dataset
 
+pytestmark = pytest.mark.versions  # run again on Python 3.12 beside LeRobot (.ci/run)
+
 VOCAB = list(language.PAPER_COLOUR_VOCABULARY)
 
 

@@ -7,6 +7,8 @@ import yaml
 from pipeline.formats.hub import PublishError, build_publish_folder, upload_folder
 from pipeline.outputs import OutputRefused
 
+pytestmark = pytest.mark.versions  # run again on Python 3.12 beside LeRobot (.ci/run)
+
 
 def _card(folder):
     text = (folder / "README.md").read_text()

@@ -3,6 +3,8 @@ import pytest
 
 from pipeline.formats.mcap_episode import EpisodeFileError, read_episode, read_record, write_episode
 
+pytestmark = pytest.mark.versions  # run again on Python 3.12 beside LeRobot (.ci/run)
+
 
 def test_round_trip_is_exact(small_dataset, tmp_path):
     source = sorted(small_dataset.glob("episode_*.mcap"))[0]

@@ -17,6 +17,8 @@ from pipeline.formats.shards import Shard, ShardError, merge_shards, read_shard
 from pipeline.formats.validate import validate_dataset
 from tests.ray_tasks import parent_pid, running_task_pids
 
+pytestmark = pytest.mark.versions  # run again on Python 3.12 beside LeRobot (.ci/run)
+
 REPO = Path(__file__).resolve().parents[2]
 SMALL_FILES = ConvertConfig(data_file_size_mb=0.2)  # the small_lerobot fixture's: data files roll over mid-shard
 

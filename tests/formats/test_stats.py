@@ -1,6 +1,7 @@
 """LeRobot-style statistics: exact per-episode quantiles and the streamed aggregate."""
 
 import numpy as np
+import pytest
 
 from pipeline.formats.stats import (
     QUANTILE_KEYS,
@@ -10,6 +11,8 @@ from pipeline.formats.stats import (
     sample_indices,
     vector_stats,
 )
+
+pytestmark = pytest.mark.versions  # run again on Python 3.12 beside LeRobot (.ci/run)
 
 
 def test_vector_stats_are_numpys():

@@ -10,6 +10,8 @@ import torch
 from pipeline.nets import bert
 from pipeline.nets.bert import BertLanguageEncoder, PretrainedModelError
 
+pytestmark = pytest.mark.versions  # run again on Python 3.12 beside LeRobot (.ci/run)
+
 LATENT = 16
 SENTENCES = ["push red slowly", "could you please shove the scarlet cube to the back, quickly?"]
 

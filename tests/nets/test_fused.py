@@ -11,6 +11,8 @@ from pipeline.nets import fused
 from pipeline.nets.peephole import PeepholeLSTM, row_segments
 from pipeline.nets.pvae import KernelOutOfDate, PairedAutoencoders, PVAEConfig, eager_maths_digest, use_fused
 
+pytestmark = pytest.mark.versions  # run again on Python 3.12 beside LeRobot (.ci/run)
+
 # A forward-reading encoder from its last layer, language weight 1: what these tests were written for.
 PLAIN = {"reverse_input": False, "encoder_state": "last_output", "alpha": 1.0}
 

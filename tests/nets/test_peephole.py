@@ -1,8 +1,11 @@
 import numpy as np
+import pytest
 import torch
 
 from pipeline.nets.losses import binding_loss, kl_divergence, masked_mse
 from pipeline.nets.peephole import PeepholeLSTM, PeepholeLSTMCell, reverse_steps, row_segments
+
+pytestmark = pytest.mark.versions  # run again on Python 3.12 beside LeRobot (.ci/run)
 
 
 def _sigmoid(x):

@@ -2,6 +2,7 @@ import xml.etree.ElementTree as ET
 
 import numpy as np
 import pybullet as p
+import pytest
 
 from pipeline.config import SimulateConfig
 from pipeline.schema import ARM_JOINTS, all_actions, urdf_text
@@ -9,6 +10,8 @@ from pipeline.sim.objects import ObjectSpec
 from pipeline.sim.recorder import EpisodeRecorder, EpisodeSpec
 from pipeline.sim.robot import Robot
 from pipeline.sim.scene import Arrangement, build_scene
+
+pytestmark = pytest.mark.versions  # run again on Python 3.12 beside LeRobot (.ci/run)
 
 
 def test_urdf_has_nicos_five_left_arm_joints_with_limits():

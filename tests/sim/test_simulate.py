@@ -25,6 +25,8 @@ from pipeline.schema import ActionSpec
 from pipeline.sim.dataset import SimulationError, simulate_dataset
 from tests.conftest import small_dataset_config
 
+pytestmark = pytest.mark.versions  # run again on Python 3.12 beside LeRobot (.ci/run)
+
 REPO = Path(__file__).resolve().parents[2]
 
 

@@ -5,7 +5,10 @@ import sys
 from collections import Counter
 from pathlib import Path
 
+import pytest
 import rerun.chunk as rrc
+
+pytestmark = pytest.mark.versions  # run again on Python 3.12 beside LeRobot (.ci/run)
 
 ARM = ["l_shoulder_z", "l_shoulder_y", "l_arm_x", "l_elbow_y", "l_wrist_z"]
 
