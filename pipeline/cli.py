@@ -17,7 +17,7 @@ from typer.core import TyperGroup
 
 from pipeline.errors import PipelineError
 from pipeline.formats import cli as formats_cli
-from pipeline.interrupts import INTERRUPTED, TERMINATED, terminated
+from pipeline.interrupts import INTERRUPTED, TERMINATED, Terminated, terminated
 from pipeline.learn import cli as learn_cli
 from pipeline.report import cli as report_cli
 from pipeline.sim import cli as sim_cli
@@ -52,6 +52,8 @@ class _Boundary(TyperGroup):
             fail(os_error_line(err))
             ctx.exit(2)
         except BrokenProcessPool as err:  # a RuntimeError: a worker was killed, or ran out of memory
+            if terminated():  # SIGTERM reached the workers with the command: a termination, not a fault
+                raise Terminated from None
             fail(f"a worker process died (killed, or out of memory): {err}; finished outputs are kept, run the "
                  "command again to go on")
             ctx.exit(2)

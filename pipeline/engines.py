@@ -22,7 +22,7 @@ from typing import Any, get_args
 
 from pipeline.config import Engine
 from pipeline.errors import PipelineError
-from pipeline.interrupts import starting_workers
+from pipeline.interrupts import ignoring_ctrl_c
 
 ENGINES: tuple[str, ...] = get_args(Engine)
 RAY_RETRIES = 3  # attempts after a worker or node died mid-task
@@ -55,7 +55,7 @@ def run_tasks(fn: Callable[..., Any], tasks: Iterable[tuple], *, engine: Engine 
 
 def _local(fn, tasks: list[tuple], workers: int, init, initargs: tuple) -> Iterator[Any]:
     context = multiprocessing.get_context("spawn")  # fresh interpreters: no simulator state is inherited
-    with starting_workers():  # the processes start on the first submits (pipeline/interrupts.py)
+    with ignoring_ctrl_c():  # the processes start on the first submits (pipeline/interrupts.py)
         pool = ProcessPoolExecutor(workers, mp_context=context, initializer=init, initargs=initargs)
         pending = {pool.submit(fn, *task) for task in tasks[:workers]}
     with pool:

@@ -12,9 +12,10 @@ A second Ctrl-C while a failed write removes its temporary files would leave hal
 clean-up therefore runs with Ctrl-C ignored as well.
 
 SIGTERM (``kill PID``, a batch system's time limit, which signals the whole job) is taken like
-Ctrl-C: the same clean-up, one line, exit 143 (128 + SIGTERM). Workers are started with it ignored
-as well (:func:`starting_workers`), so the command alone decides how the run ends; a worker process
-that inherited the handler (``fork``) dies of it as it would have without.
+Ctrl-C: the same clean-up, one line, exit 143 (128 + SIGTERM). Workers keep SIGTERM's default and
+die of it (a pool terminates its workers with SIGTERM, so a worker must never ignore it); the
+command, which took the same signal, reports the end as terminated, not as a dead worker. A worker
+process that inherited the handler (``fork``) dies of it as it would have without.
 """
 
 from __future__ import annotations
@@ -85,18 +86,3 @@ def ignoring_ctrl_c() -> Iterator[None]:
             if terminated() and not already:
                 raise Terminated
 
-
-@contextmanager
-def starting_workers() -> Iterator[None]:
-    """Ctrl-C and SIGTERM ignored while worker processes start: an ignored signal stays ignored across ``fork``
-    and ``exec``, so the workers never take either; the command's handlers are back after the block. A signal in
-    these milliseconds is lost (the command's only blind moment)."""
-    if threading.current_thread() is not threading.main_thread():
-        yield
-        return
-    previous = signal.signal(signal.SIGINT, signal.SIG_IGN), signal.signal(signal.SIGTERM, signal.SIG_IGN)
-    try:
-        yield
-    finally:
-        signal.signal(signal.SIGINT, previous[0])
-        signal.signal(signal.SIGTERM, previous[1])

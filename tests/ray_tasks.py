@@ -23,3 +23,13 @@ def parent_pid(pid: int) -> int | None:
         return int(Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[1])
     except (OSError, IndexError, ValueError):
         return None
+
+
+def signal_dispositions(_: int) -> tuple[str, str]:
+    """How the process that runs this task takes SIGINT and SIGTERM: 'ignored', 'default' or 'handled'."""
+    import signal
+
+    def name(handler) -> str:
+        return "ignored" if handler == signal.SIG_IGN else "default" if handler == signal.SIG_DFL else "handled"
+
+    return name(signal.getsignal(signal.SIGINT)), name(signal.getsignal(signal.SIGTERM))

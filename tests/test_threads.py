@@ -11,6 +11,8 @@ import torch
 
 from pipeline.threads import set_threads
 
+pytestmark = pytest.mark.versions  # run again on Python 3.12 beside LeRobot (.ci/run)
+
 # A fresh process's first VML call (exp) split over two threads, against the same exp on one thread.
 # Without set_threads' set-up on one thread, 2-8 of 30 such processes printed False on the 2-core
 # development machine (docs/models.md, *Determinism*): a guard that catches the race's return most of
@@ -19,8 +21,6 @@ FIRST_EXP = """
 import pytest
 import torch
 from pipeline.threads import set_threads
-
-pytestmark = pytest.mark.versions  # run again on Python 3.12 beside LeRobot (.ci/run)
 set_threads(2)
 x = torch.randn(3, 100, 50, generator=torch.Generator().manual_seed(0)) * 0.035
 first = torch.exp(x)

@@ -27,7 +27,7 @@ from pipeline.formats.lerobot import DatasetSpec, EpisodeRows, WriteSummary, enc
 from pipeline.formats.mcap_episode import EpisodeFileError, read_episode
 from pipeline.formats.shards import SHARD_KEY, Shard, ShardError, merge_shards, read_shard, shard_record, shards_folder
 from pipeline.formats.stats import sample_indices
-from pipeline.interrupts import starting_workers
+from pipeline.interrupts import ignoring_ctrl_c
 from pipeline.tracking import Tracker, silent
 
 
@@ -209,7 +209,7 @@ def _read_ahead(paths: list[Path], config: ConvertConfig, workers: int, config_h
             yield episode_rows(path, config, config_hash, first + i)
         return
     window = 2 * workers
-    with starting_workers():  # the processes start on the first submits
+    with ignoring_ctrl_c():  # the processes start on the first submits
         # spawned, not forked: forking a process that runs threads (the progress bar's) can deadlock the child
         pool = ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("spawn"))
         pending = [pool.submit(episode_rows, path, config, config_hash, first + i)

@@ -21,7 +21,7 @@ import numpy as np
 
 from pipeline.config import Engine, Params, SimulateConfig
 from pipeline.engines import run_tasks
-from pipeline.interrupts import starting_workers
+from pipeline.interrupts import ignoring_ctrl_c
 from pipeline.learn.data import DataError, EpisodeSet, Normaliser
 
 
@@ -63,7 +63,7 @@ def _run(tasks: list[tuple], config: SimulateConfig, workers: int) -> Iterator[O
         _init(config)
         yield from map(_execute, tasks)
         return
-    with starting_workers():
+    with ignoring_ctrl_c():
         pool = mp.get_context("spawn").Pool(workers, initializer=_init, initargs=(config,))
     with pool:
         yield from pool.imap(_execute, tasks, chunksize=8)

@@ -23,6 +23,7 @@ from pipeline.engines import Engine, run_tasks
 from pipeline.errors import PipelineError
 from pipeline.files import atomic_text
 from pipeline.formats.mcap_episode import EpisodeFileError, read_record, verify_episode, write_episode
+from pipeline.interrupts import ignoring_ctrl_c
 from pipeline.outputs import OutputRefused
 from pipeline.schema import ActionSpec, all_actions
 from pipeline.sim.objects import ObjectSpec
@@ -132,9 +133,14 @@ def simulate_dataset(name: str, dataset: DatasetConfig, sim: SimulateConfig, out
     for summary in done.values():
         progress and progress({**summary, "skipped": True})
     tasks = [(spec, dataset.seed, sim, config_hash, str(out / episode_filename(spec.episode_index))) for spec in todo]
-    for summary in _run(tasks, workers, engine, address):
-        results[summary["episode_index"]] = summary
-        progress and progress({**summary, "skipped": False})
+    try:
+        for summary in _run(tasks, workers, engine, address):
+            results[summary["episode_index"]] = summary
+            progress and progress({**summary, "skipped": False})
+    except BaseException:  # the pool is shut down by now: a worker that died mid-episode (SIGTERM) left its .tmp
+        with ignoring_ctrl_c():
+            _remove_temporary(out)
+        raise
     manifest = _write_manifest(out, name, dataset, config_hash, [results[s.episode_index] for s in specs])
     return SimulationSummary(
         recorded=len(todo), skipped=len(done), redraws=sum(r["redraws"] for r in results.values()),
@@ -176,8 +182,7 @@ def check_settings(out: Path, config_hash: str, overwrite: bool = False) -> None
 
 def _reusable(out: Path, specs: list[EpisodeSpec], config_hash: str) -> dict[int, dict[str, Any]]:
     """Summaries of finished episodes that match the plan; everything else of ours is removed."""
-    for tmp in [*out.glob("episode_*.mcap.tmp"), *out.glob(f"{MANIFEST}.tmp")]:  # only what a killed run left
-        tmp.unlink()
+    _remove_temporary(out)
     planned = {episode_filename(s.episode_index): s for s in specs}
     done = {}
     for path in sorted(out.glob("episode_*.mcap")):
@@ -191,6 +196,12 @@ def _reusable(out: Path, specs: list[EpisodeSpec], config_hash: str) -> dict[int
         else:
             path.unlink()
     return done
+
+
+def _remove_temporary(out: Path) -> None:
+    """The temporary files of episodes and of the manifest that an ended run left: only ours."""
+    for tmp in [*out.glob("episode_*.mcap.tmp"), *out.glob(f"{MANIFEST}.tmp")]:
+        tmp.unlink(missing_ok=True)
 
 
 def _run(tasks: list[tuple], workers: int, engine: Engine, address: str | None):

@@ -16,7 +16,7 @@ import pytest
 from pipeline.config import SimulateConfig
 from pipeline.sim.dataset import simulate_dataset
 from tests.conftest import small_dataset_config
-from tests.ray_tasks import running_task_pids
+from tests.ray_tasks import running_task_pids, signal_dispositions
 
 REPO = Path(__file__).resolve().parents[2]
 
@@ -71,3 +71,17 @@ def test_an_unreachable_cluster_is_one_line(tmp_path):
                             timeout=120)
     assert result.returncode == 2 and "Traceback" not in result.stderr, result.stderr
     assert "error: cannot reach the Ray cluster at '127.0.0.1:1': Connection refused" in result.stderr
+
+
+def test_local_workers_ignore_ctrl_c_but_not_sigterm():
+    """Ctrl-C is the command's alone; SIGTERM must still end a worker, or a pool that stops its workers with it
+    (multiprocessing.Pool.terminate) would wait for them forever."""
+    from pipeline.engines import run_tasks
+    from pipeline.interrupts import take_sigterm
+
+    take_sigterm()  # as the command does: its own SIGTERM handler must not reach the workers
+    try:
+        seen = set(run_tasks(signal_dispositions, [(i,) for i in range(4)], engine="local", workers=2))
+    finally:
+        signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    assert seen == {("ignored", "default")}
