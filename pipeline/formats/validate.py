@@ -67,6 +67,14 @@ class _Problems(list):
         self.limit = limit
         self.where = "meta/episodes"
 
+    def append(self, problem: str) -> None:
+        """One line, however many the message of a library it quotes has (pyarrow's thrift errors have three)."""
+        super().append(" ".join(problem.split()))
+
+    def extend(self, problems) -> None:
+        for problem in problems:
+            self.append(problem)
+
     @property
     def full(self) -> bool:
         return len(self) >= self.limit

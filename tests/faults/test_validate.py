@@ -220,6 +220,17 @@ def test_a_one_bit_flip_in_one_float32_names_the_data_file(small_lerobot, tmp_pa
                                   "(a byte changed since)")
 
 
+def test_a_flipped_bit_in_a_page_header_is_one_line_naming_the_data_file(small_lerobot, tmp_path):
+    """pyarrow's message for a damaged page header spans three lines; the problem is still one."""
+    root = _copy(small_lerobot, tmp_path)
+    content = bytearray((root / DATA_0).read_bytes())
+    content[4] ^= 1  # the first byte after the magic "PAR1": the first page's header
+    (root / DATA_0).write_bytes(bytes(content))
+    problems = validate_dataset(root)
+    assert problems and all("\n" not in p for p in problems), problems
+    assert any(p.startswith(f"{DATA_0}: row group 0 cannot be read") for p in problems), problems
+
+
 def test_a_changed_byte_is_blamed_on_the_data_file_not_on_the_statistics(small_lerobot, tmp_path):
     root = _copy(small_lerobot, tmp_path)
 
@@ -447,7 +458,9 @@ def test_random_metadata_mutations_are_reported_exactly_when_they_change_what_is
     before = _read_all(tiny_lerobot)
     counts: Counter = Counter()
 
-    @settings(max_examples=100, deadline=None, database=None, suppress_health_check=[HealthCheck.too_slow])
+    # derandomize: the same mutations on every run and machine, so a failure is reproduced by rerunning
+    @settings(max_examples=200, deadline=None, database=None, derandomize=True,
+              suppress_health_check=[HealthCheck.too_slow])
     @given(data=st.data())
     def mutate_and_validate(data):
         with tempfile.TemporaryDirectory(dir=tmp_path) as folder:
