@@ -21,14 +21,12 @@ Images are stored inside the frame rows as PNG (the Hugging Face ``Image`` featu
 everything is written to a temporary folder that replaces the old one only once complete, and
 the bytes depend only on the input.
 
-``meta/pvae.json`` is written last: it records the sha256 of every other file of the dataset
-(``checksums``, by relative path, in path order) and of its own other fields (``record_sha256``,
-of their canonical JSON), so ``pvae validate`` finds any byte changed since.
+``meta/pvae.json`` is written last, sealed with the sha256 of every other file of the dataset and
+of its own fields (pipeline/formats/checksums.py), so ``pvae validate`` finds any byte changed since.
 """
 
 from __future__ import annotations
 
-import hashlib
 import io
 import json
 import struct
@@ -47,6 +45,7 @@ from PIL import Image
 from pipeline.config import ConvertConfig
 from pipeline.errors import PipelineError
 from pipeline.files import atomic_folder
+from pipeline.formats.checksums import checksums_of, sealed
 from pipeline.formats.stats import ImageHistogram, Stats, StatsAggregate, stats_json, vector_stats
 from pipeline.schema import ARM_JOINTS
 
@@ -55,9 +54,6 @@ ROBOT_TYPE = "nico_like_left_arm_sim"
 DATA_PATH = "data/chunk-{chunk_index:03d}/file-{file_index:03d}.parquet"
 EPISODES_PATH = "meta/episodes/chunk-{chunk_index:03d}/file-{file_index:03d}.parquet"
 PVAE_INFO_PATH = "meta/pvae.json"
-CHECKSUMS_KEY = "checksums"  # of meta/pvae.json: {relative path: sha256} of every other file of the dataset
-DIGEST_KEY = "record_sha256"  # of meta/pvae.json: the sha256 of its other fields (record_digest)
-WRITTEN_KEYS = (CHECKSUMS_KEY, DIGEST_KEY)  # what the writer adds to meta/pvae.json of itself, for this folder
 IMAGE_KEY = "observation.images.head"
 STATE_KEY = "observation.state"
 ACTION_KEY = "action"
@@ -462,10 +458,8 @@ def _write_meta(root: Path, spec: DatasetSpec, features: dict, episodes: int, ta
     }
     _write_json(meta / "info.json", info)
     record = {"dataset": spec.name, "named_by": spec.named_by, "objects": spec.objects, "vocabulary": spec.vocabulary,
-              "data_files": writer.files, **{k: v for k, v in spec.extra.items() if k not in WRITTEN_KEYS},
-              CHECKSUMS_KEY: dataset_checksums(root)}
-    record[DIGEST_KEY] = record_digest(record)
-    _write_json(root / PVAE_INFO_PATH, record)
+              "data_files": writer.files, **spec.extra}
+    _write_json(root / PVAE_INFO_PATH, sealed(record, dataset_checksums(root)))
 
 
 def _write_json(path: Path, data: Any) -> None:
@@ -479,23 +473,9 @@ def checksummed_files(root: str | Path) -> list[Path]:
     return [*data_files(root), *episode_files(root), *(p for p in meta if p.is_file())]
 
 
-def file_sha256(path: Path) -> str:
-    """The sha256 (hex) of a file's bytes, read in blocks."""
-    with open(path, "rb") as f:
-        return hashlib.file_digest(f, "sha256").hexdigest()
-
-
-def dataset_checksums(root: Path) -> dict[str, str]:
-    """{relative posix path: sha256} of :func:`checksummed_files`, sorted by path (the bytes are deterministic)."""
-    return {p.relative_to(root).as_posix(): file_sha256(p)
-            for p in sorted(checksummed_files(root), key=lambda p: p.relative_to(root).as_posix())}
-
-
-def record_digest(record: dict[str, Any]) -> str:
-    """The sha256 of ``meta/pvae.json``'s fields but :data:`DIGEST_KEY`, as canonical JSON (sorted keys, no
-    spaces): the key order and the layout of the file are not part of it, every value is."""
-    fields = {k: v for k, v in record.items() if k != DIGEST_KEY}
-    return hashlib.sha256(json.dumps(fields, sort_keys=True, separators=(",", ":")).encode()).hexdigest()
+def dataset_checksums(root: str | Path) -> dict[str, str]:
+    """{relative path: sha256} of the dataset's :func:`checksummed_files`, in path order."""
+    return checksums_of(Path(root), checksummed_files(root))
 
 
 def read_pvae_info(root: str | Path) -> dict[str, Any]:

@@ -182,7 +182,7 @@ class _Record(_Schema):
     data_files: PositiveInt
     source: Name
     checksums: dict[RelativePath, Sha256]  # CHECKSUMS_KEY: of every other file, by relative path
-    record_sha256: Sha256  # DIGEST_KEY: of this record's other fields (lerobot.record_digest)
+    record_sha256: Sha256  # DIGEST_KEY: of this record's other fields (checksums.record_digest)
 
 
 class ConvertedRecord(_Record):
@@ -252,19 +252,16 @@ def load_info(root: Path) -> tuple[Info | None, str | None]:
     return load(root, INFO_PATH, Info)
 
 
-def load_stats(root: Path) -> tuple[Stats | None, str | None]:
-    """``meta/stats.json``."""
-    return load(root, STATS_PATH, Stats)
-
-
-def load_record(root: Path) -> tuple[ConvertedRecord | ImportedRecord | None, str | None]:
-    """``meta/pvae.json``, as the record of a conversion or of an imported corpus."""
+def read_record(root: Path) -> tuple[Any, ConvertedRecord | ImportedRecord | None, str | None]:
+    """``meta/pvae.json``: its parsed JSON (None if unreadable), its record (a conversion's or an imported
+    corpus's; None if wrong), and the problem line, if any."""
     value, problem = read_json(root, PVAE_INFO_PATH)
     if problem:
         if problem.endswith(": missing"):
             problem += " (written by `pvae convert` and `pvae import-corpus`; LeRobot's own tools do not write it)"
-        return None, problem
-    return check(PVAE_INFO_PATH, value, ConvertedRecord)
+        return None, None, problem
+    record, problem = check(PVAE_INFO_PATH, value, ConvertedRecord)
+    return value, record, problem
 
 
 def _json_type(value: Any) -> str:

@@ -26,9 +26,9 @@ import pyarrow.parquet as pq
 from pipeline.config import RUNTIME_FIELDS, ConvertConfig
 from pipeline.errors import PipelineError
 from pipeline.files import atomic_folder
+from pipeline.formats.checksums import WRITTEN_KEYS
 from pipeline.formats.lerobot import (
     PVAE_INFO_PATH,
-    WRITTEN_KEYS,
     DatasetOutput,
     DatasetReadError,
     DatasetSpec,

@@ -23,6 +23,7 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 
 from pipeline.errors import PipelineError
+from pipeline.formats.checksums import file_sha256, record_digest
 from pipeline.formats.convert import load_manifest
 from pipeline.formats.lerobot import (
     CODEBASE_VERSION,
@@ -34,10 +35,8 @@ from pipeline.formats.lerobot import (
     data_files,
     decode_png,
     episode_files,
-    file_sha256,
     frame_schema,
     read_episodes,
-    record_digest,
 )
 from pipeline.formats.mcap_episode import EpisodeFileError, verify_episode
 from pipeline.formats.metadata import (
@@ -48,6 +47,7 @@ from pipeline.formats.metadata import (
     Info,
     check,
     read_json,
+    read_record,
 )
 from pipeline.formats.metadata import Stats as StatsSchema
 from pipeline.formats.stats import STAT_KEYS, ImageHistogram, Stats, StatsAggregate, sample_indices, vector_stats
@@ -110,12 +110,7 @@ def validate_dataset(root: str | Path, raw_dir: str | Path | None = None, limit:
 
 
 def _validate(root: Path, raw_dir: str | Path | None, problems: _Problems) -> None:
-    raw_record, record_problem = read_json(root, PVAE_INFO_PATH)
-    record = None
-    if record_problem is None:
-        record, record_problem = check(PVAE_INFO_PATH, raw_record, ConvertedRecord)
-    elif record_problem.endswith(": missing"):
-        record_problem += " (written by `pvae convert` and `pvae import-corpus`; LeRobot's own tools do not write it)"
+    raw_record, record, record_problem = read_record(root)
     raw_info, info_problem = read_json(root, INFO_PATH)
     if info_problem is None:
         info_problem = check(INFO_PATH, raw_info, Info)[1]

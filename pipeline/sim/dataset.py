@@ -36,6 +36,8 @@ MANIFEST = "manifest.json"
 class SimulationError(PipelineError):
     """An episode that could not be recorded (e.g. it kept failing its outcome check)."""
 
+    exit_code = 1  # the recording failed, not the user's input
+
 
 def episode_filename(index: int) -> str:
     """``episode_000042.mcap``."""

@@ -12,16 +12,14 @@ import pyarrow.parquet as pq
 import pytest
 
 from pipeline.config import ConvertConfig
+from pipeline.formats.checksums import sealed
 from pipeline.formats.convert import ConversionError, convert_dataset
 from pipeline.formats.lerobot import (
-    CHECKSUMS_KEY,
-    DIGEST_KEY,
     data_files,
     dataset_checksums,
     decode_png,
     episode_files,
     read_episodes,
-    record_digest,
 )
 from pipeline.formats.mcap_episode import read_episode
 from pipeline.formats.validate import validate_dataset
@@ -268,10 +266,8 @@ def test_validate_catches_an_episode_fact_that_changes_within_the_episode(small_
 def _reseal(root):
     """Record the checksums of the files as they are now in meta/pvae.json."""
     record = json.loads((root / "meta" / "pvae.json").read_text())
-    record[CHECKSUMS_KEY] = dataset_checksums(root)
     record["data_files"] = len(data_files(root))
-    record[DIGEST_KEY] = record_digest(record)
-    (root / "meta" / "pvae.json").write_text(json.dumps(record))
+    (root / "meta" / "pvae.json").write_text(json.dumps(sealed(record, dataset_checksums(root))))
 
 
 def test_validate_reads_row_groups_of_several_episodes(small_lerobot, tmp_path):
