@@ -8,7 +8,13 @@ PY312 ?= $(shell for p in python3.12 $$(pyenv root 2>/dev/null)/versions/3.12*/b
 LEROBOT_VENV ?= .venv-lerobot
 LEROBOT_BIN := $(LEROBOT_VENV)/bin
 
-.PHONY: setup repro quick test test-fast lint bench lerobot-setup lerobot-check test-py312
+# The same torch on Python 3.12, for the portable-numerics test across Pythons (tests/test_numerics.py):
+# PyPI's build of torch 2.13.0 (CUDA libraries included, about 4.7 GB, run on the CPU here).
+PY312_VENV ?= .venv-py312
+PY312_BIN := $(PY312_VENV)/bin
+SUDO := $(shell [ "$$(id -u)" = 0 ] || echo sudo)
+
+.PHONY: setup repro quick test test-fast lint bench lerobot-setup lerobot-check test-py312 compilers py312-setup
 
 $(BIN)/python:
 	$(PY) -m venv $(VENV)
@@ -26,8 +32,23 @@ repro: setup
 quick: setup
 	PATH="$(abspath $(BIN)):$$PATH"; eval "$$($(BIN)/pvae profile quick)"
 
-test: setup
+test: setup compilers py312-setup
 	$(BIN)/python -m pytest -q
+
+# A second C++ compiler for the fused kernels (clang, with its OpenMP), from Debian's packages: the
+# portable-numerics test builds the kernels with both and compares the bytes they train.
+compilers:
+	@dpkg -s clang libomp-dev >/dev/null 2>&1 || $(SUDO) apt-get install -y -q clang libomp-dev >/dev/null \
+		|| { $(SUDO) apt-get update -q >/dev/null && $(SUDO) apt-get install -y -q clang libomp-dev >/dev/null; }
+
+$(PY312_BIN)/python:
+	@test -n "$(PY312)" || { echo "Python 3.12 is required for the numerics test across Pythons (set PY312=...)" >&2; exit 1; }
+	$(PY312) -m venv $(PY312_VENV)
+	$(PY312_BIN)/pip install --quiet --upgrade pip
+
+py312-setup: $(PY312_BIN)/python
+	$(PY312_BIN)/pip install --quiet torch==2.13.0
+	$(PY312_BIN)/pip install --quiet -e .
 
 # The edit-test loop: everything but the tests marked slow (the tiny dvc repro, seeded kills, many processes).
 test-fast: setup

@@ -50,7 +50,9 @@ stages:
       - pipeline/vision/frames.py
       - pipeline/vision/train.py
       - pipeline/threads.py
+      - pipeline/numerics.py
     params:
+      - numerics
       - cae
     outs:
       - models/cae/${item.dataset}/${item.kind}.safetensors
@@ -78,7 +80,9 @@ stages:
       - pipeline/vision
       - pipeline/formats/features.py
       - pipeline/threads.py
+      - pipeline/numerics.py
     params:
+      - numerics
       - cae.extract_batch_size
     outs:
       - data/features/${item.dataset}/${item.kind}.parquet
@@ -103,7 +107,9 @@ stages:
         - pipeline/learn/variants.py
         - pipeline/nets
         - pipeline/threads.py
+        - pipeline/numerics.py
       params:
+        - numerics
         - model
         - bert
         - train
@@ -137,6 +143,9 @@ stages:
         - pipeline/learn/checkpoint.py
         - pipeline/nets
         - pipeline/threads.py
+        - pipeline/numerics.py
+      params:
+        - numerics
       outs:
         - reports/latents/${key}
         - reports/metrics/${key}.json:  # every fold, split and description kind: what the report reads
@@ -161,7 +170,9 @@ stages:
         - pipeline/nets
         - pipeline/sim
         - pipeline/threads.py
+        - pipeline/numerics.py
       params:
+        - numerics
         - simulate
         - execute
       outs:

@@ -1,5 +1,10 @@
 # Every knob of the pipeline, validated on load by pipeline/config.py (unknown keys are errors).
 
+# portable: the CAEs and models come out the same bytes on every x86-64 machine with AVX2 + FMA,
+# whatever its CPU and core count; native: each library's fastest kernels for this CPU, its own bytes
+# (docs/models.md, "Determinism").
+numerics: portable
+
 simulate:
   engine: local            # where episodes are recorded: local processes, or ray (docs/scale.md)
   address: null            # ray: the cluster to join ("auto", "host:port", "ray://host:port"); null starts one here
@@ -74,7 +79,7 @@ cae:
   bottleneck_per_channel: 10
   seed: 0
   log_every: 25
-  threads: 0               # torch CPU threads, 0 = one per core
+  threads: 2               # torch CPU threads per CAE: fixed, so the bytes do not depend on the core count
   extract_batch_size: 256
 
 model:                     # PRAE / PVAE / PVAE-BERT (the study's sizes, docs/models.md)
@@ -115,7 +120,7 @@ train:
   ensemble: true           # an experiment's LSTM runs (methods x folds) with the same schedule and alpha train as one batched model
   fused: true              # fused C++ LSTM cell (built on first use; same maths as the eager cell)
   matmul_precision: float32  # bfloat16: bfloat16 inputs, float32 sums (AMX CPUs; 1.15-1.5x faster a step; docs/models.md, "Speed")
-  threads: 0
+  threads: 2               # per training group (an ensemble); more cores run more groups, not more threads
   device: auto
 
 methods:                   # each may set its own iterations, lr, alpha and reverse_input (overriding train.* and model.*)

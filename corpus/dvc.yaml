@@ -48,8 +48,10 @@ stages:
         - ../pipeline/learn/variants.py
         - ../pipeline/nets
         - ../pipeline/threads.py
+        - ../pipeline/numerics.py
       params:
         - ../params.yaml:
+            - numerics
             - model
             - bert
             - train

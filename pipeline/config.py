@@ -236,7 +236,7 @@ class CAETrainConfig(_Strict):
     bottleneck_per_channel: int = Field(10, ge=1, description="features per colour channel of the channel-separated CAE")
     seed: int = Field(0, ge=0, description="seed of initialisation and batch sampling")
     log_every: int = Field(25, ge=1, description="steps between loss-curve points")
-    threads: int = Field(0, ge=0, description="torch CPU threads (0: one per core)")
+    threads: int = Field(2, ge=0, description="torch CPU threads per CAE (0: one per core, numerics: native only)")
     extract_batch_size: int = Field(256, ge=1, description="frames per batch when extracting features")
 
 
@@ -300,7 +300,8 @@ class TrainConfig(_Strict):
     matmul_precision: Literal["float32", "bfloat16"] = Field(
         "float32", description="precision of training's matrix products: float32, or bfloat16 inputs with float32 "
         "sums (oneDNN on AMX CPUs; faster per step, docs/models.md); weights, states and the optimiser stay float32")
-    threads: int = Field(0, ge=0, description="torch CPU threads (0: one per core)")
+    threads: int = Field(2, ge=0, description="torch CPU threads per training group (0: one per core, numerics: "
+                         "native only)")
     device: Literal["auto", "cpu", "cuda"] = Field("auto", description="auto: CUDA when present, else CPU")
 
 
@@ -398,6 +399,9 @@ class CorpusConfig(_Strict):
 class Params(_Strict):
     """The whole ``params.yaml``."""
 
+    numerics: Literal["portable", "native"] = Field(
+        "portable", description="portable: the same bytes on every x86-64-v3 machine, whatever its CPU and core "
+        "count (pipeline/numerics.py); native: each library's fastest path for this CPU")
     simulate: SimulateConfig = SimulateConfig()
     convert: ConvertConfig = ConvertConfig()
     cae: CAETrainConfig = CAETrainConfig()
@@ -412,6 +416,14 @@ class Params(_Strict):
     corpus: CorpusConfig = CorpusConfig()
     studies: list[str] = Field(default_factory=list, description="profiles run as variants of the study "
                                                                  "(studies/dvc.yaml: studies/<name>/)")
+
+    @model_validator(mode="after")
+    def _fixed_threads(self) -> Params:
+        for section, config in (("cae", self.cae), ("train", self.train)):
+            if self.numerics == "portable" and config.threads == 0:
+                raise ValueError(f"{section}.threads: 0 (one per core) makes the bytes depend on the machine; "
+                                 "numerics: portable needs a fixed count (e.g. 2), or set numerics: native")
+        return self
 
     @model_validator(mode="after")
     def _experiment_methods(self) -> Params:

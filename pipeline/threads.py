@@ -5,8 +5,16 @@ from __future__ import annotations
 import os
 
 
+def available_cores() -> int:
+    """The cores this process may run on (its affinity: a taskset, a cgroup's cpuset, a SLURM job's cores)."""
+    try:
+        return len(os.sched_getaffinity(0)) or 1
+    except (AttributeError, OSError):  # no affinity on this OS
+        return os.cpu_count() or 1
+
+
 def set_threads(threads: int = 0) -> int:
-    """Run torch on ``threads`` CPU threads (0: one per core); returns the number set.
+    """Run torch on ``threads`` CPU threads (0: one per core this process may use); returns the number set.
 
     Before that, one ``exp`` on this thread alone. PyTorch computes exp, log, tanh and their kin
     with MKL's vector maths (VML), split over its threads, and MKL sets that library up lazily, on
@@ -19,6 +27,6 @@ def set_threads(threads: int = 0) -> int:
     import torch
 
     torch.exp(torch.zeros(1))  # one element: computed on this thread only
-    count = threads or os.cpu_count() or 1
+    count = threads or available_cores()
     torch.set_num_threads(count)
     return count

@@ -16,7 +16,7 @@ from pathlib import Path
 
 import click
 
-from pipeline import paths
+from pipeline import numerics, paths
 from pipeline.files import atomic_text
 
 
@@ -36,6 +36,8 @@ class StepTimer:
         seconds = time.perf_counter() - self._start
         record = {"step": self.name, "seconds": round(seconds, 2), "started": self.started.isoformat(timespec="seconds"),
                   "cpu": cpu_name(), "cpu_kind": cpu_kind(), "cores": os.cpu_count()}
+        if "torch" in sys.modules:  # a stage that ran torch: the numerics it ran under (pipeline/numerics.py)
+            record["numerics"] = numerics.in_force()
         atomic_text(self.path, json.dumps(record, indent=1) + "\n")
 
 

@@ -28,7 +28,9 @@ stages:
       - pipeline/learn/variants.py
       - pipeline/nets
       - pipeline/threads.py
+      - pipeline/numerics.py
     params:
+      - numerics
       - model
       - bert
       - train

@@ -7,8 +7,12 @@ from pathlib import Path
 
 import pytest
 
-from pipeline.config import DatasetConfig, SimulateConfig
-from pipeline.sim.dataset import simulate_dataset
+from pipeline import numerics
+
+numerics.apply("portable")  # before torch loads: the tests run under the study's default numerics
+
+from pipeline.config import DatasetConfig, SimulateConfig  # noqa: E402
+from pipeline.sim.dataset import simulate_dataset  # noqa: E402
 
 # Nothing in the tests may reach a hub.
 os.environ.setdefault("HF_HUB_OFFLINE", "1")

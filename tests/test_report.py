@@ -27,9 +27,11 @@ def test_the_steps_line_names_every_method_and_unequal_counts_across_experiments
     line = _steps_line(study, ("exp1a", "exp1b", "exp1c"))
     assert line == ("Optimiser steps per model (the loss curves' last step): PRAE + regular CAE 500, "
                     "PVAE + channel-separated CAE 750/1,000. Training's matrix products: bfloat16 inputs, float32 "
-                    "sums (`train.matmul_precision: bfloat16`).")
+                    "sums (`train.matmul_precision: bfloat16`). Numerics: portable, the same bytes on every x86-64 "
+                    "machine with AVX2 and FMA whatever its CPU and core count (`numerics: portable`).")
     assert _steps_line(Study({}, {}, {}, {}, [], "", "abc", {}, steps), ("exp1a",)).endswith(
-        "products: float32 (`train.matmul_precision: float32`).")
+        "products: float32 (`train.matmul_precision: float32`). Numerics: portable, the same bytes on every x86-64 "
+        "machine with AVX2 and FMA whatever its CPU and core count (`numerics: portable`).")
     assert _steps_line(Study({}, {}, {}, {}, [], "", "abc"), ("exp1a",)) == ""
 
 

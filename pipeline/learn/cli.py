@@ -90,10 +90,10 @@ def describe(
     params: ParamsOption = Path("params.yaml"),
 ) -> None:
     """Action→language: what a trained model says about a recorded episode."""
-    from pipeline.learn.translate import describe_episode
-
     ws = workspace(ctx, params)
     config, episodes = stages.load(ws, experiment, methods=[method] if method else None)
+    from pipeline.learn.translate import describe_episode  # loads torch: after the params set its numerics
+
     generated, truth = describe_episode(_weights(ws, config, experiment, method, fold), episodes, episode)
     verdict = "correct" if generated in truth else "wrong"
     typer.echo(generated)
@@ -115,10 +115,11 @@ def translate(
 ) -> None:
     """Language→action: a typed command to a joint trajectory in a scene (--execute: run it; --view: see it)."""
     from pipeline.files import atomic_text
-    from pipeline.learn.translate import translate_text
 
     ws = workspace(ctx, params)
     config, episodes = stages.load(ws, experiment)
+    from pipeline.learn.translate import translate_text  # loads torch: after the params set its numerics
+
     generated = translate_text(_weights(ws, config, experiment, method, fold), text, episodes, scene)
     console.print(f"'{text}' understood as '{generated.understood}' in {scene}; {len(generated.joints)} steps, "
                   f"vision from {generated.vision_from}", highlight=False)

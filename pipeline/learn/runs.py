@@ -99,19 +99,22 @@ def plan_runs(params: Params, experiment: str, episodes: EpisodeSet, methods: li
 
 def training_settings(params: Params, method: str) -> dict[str, Any]:
     """What ``method``'s runs train with as ``params`` set it: the model settings (its own alpha and reading
-    order in place of the shared ones), lr, steps and, for PVAE-BERT, the BERT settings. ``pvae evaluate``
+    order in place of the shared ones), lr, steps, the numerics and, for PVAE-BERT, the BERT settings. ``pvae evaluate``
     stores what the models were trained with in the same form (:func:`recorded_settings`), so whoever reads
     the metrics can tell models trained with other settings than the params give now."""
     config = params.methods[method]
     return {"model": config.model_settings(params.model).model_dump(mode="json"),
             "lr": config.lr or params.train.lr, "iterations": config.iterations or params.train.iterations,
-            "bert": params.bert.model_dump(mode="json") if config.model == "pvae-bert" else None}
+            "bert": params.bert.model_dump(mode="json") if config.model == "pvae-bert" else None,
+            "numerics": params.numerics}
 
 
 def recorded_settings(sidecar: dict[str, Any]) -> dict[str, Any]:
     """:func:`training_settings` as a trained run's sidecar records them."""
     return {"model": {k: sidecar["model"][k] for k in ModelConfig.model_fields},
-            "lr": sidecar["training"]["lr"], "iterations": sidecar["training"]["iterations"], "bert": sidecar["bert"]}
+            "lr": sidecar["training"]["lr"], "iterations": sidecar["training"]["iterations"], "bert": sidecar["bert"],
+            # models from before the setting existed were trained with each library's own kernels
+            "numerics": sidecar["training"].get("numerics", "native")}
 
 
 def settings_differences(recorded: dict[str, Any], expected: dict[str, Any]) -> list[str]:

@@ -19,6 +19,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from pipeline import numerics
 from pipeline.config import ConfigError, Params
 from pipeline.files import atomic_path, atomic_text, output_lock
 from pipeline.outputs import check_models
@@ -41,10 +42,12 @@ def quiet_groups(label: str, steps: int) -> StepCallback:
 
 def load(ws: Workspace, experiment: str, methods: list[str] | None = None) -> tuple[Params, EpisodeSet]:
     """The params and the experiment's episodes; methods named by the caller are checked first."""
+    params = ws.params()
+    numerics.apply(params.numerics)  # before torch loads (the imports below load it)
+
     from pipeline.learn.runs import load_experiment_data
     from pipeline.threads import set_threads
 
-    params = ws.params()
     known = params.experiment(experiment).methods
     for method in methods or []:
         if method not in known:
@@ -80,10 +83,11 @@ def train(ws: Workspace, experiment: str, methods: list[str] | None = None, fold
           iterations: int | None = None, on_group: GroupTracker = quiet_groups) -> Trained:
     """Train an experiment's runs (``models/<experiment>/<method>/fold-<k>``), resuming after a kill, and
     write its loss curves (``reports/train/<experiment>.csv``)."""
+    params, episodes = load(ws, experiment, methods)  # first: it sets up the numerics before torch loads
+
     from pipeline.learn.runs import plan_runs
     from pipeline.learn.train import group_runs, train_group
 
-    params, episodes = load(ws, experiment, methods)
     runs = plan_runs(params, experiment, episodes, methods, folds)
     if iterations:
         runs = [replace(run, iterations=iterations) for run in runs]
@@ -122,10 +126,11 @@ class Evaluated:
 def evaluate(ws: Workspace, experiment: str, track: Tracker = silent) -> Evaluated:
     """Every direction on train and test for every run -> ``reports/metrics/<experiment>.json``, the headline
     numbers -> ``reports/results/<experiment>.json``, test latents -> ``reports/latents/<experiment>/``."""
+    params, episodes = load(ws, experiment)  # first: it sets up the numerics before torch loads
+
     from pipeline.learn.evaluate import evaluate_run, headline, summarise
     from pipeline.learn.runs import plan_runs
 
-    params, episodes = load(ws, experiment)
     runs = plan_runs(params, experiment, episodes)
     result: dict = {"experiment": experiment, "dataset": params.experiment(experiment).dataset,
                     "split": params.experiment(experiment).split, "methods": {}}
@@ -178,9 +183,10 @@ def execute(ws: Workspace, experiment: str, workers: int | None = None, engine: 
             address: str | None = None, track: Tracker = silent) -> Executed:
     """Every test item's generated motion run in its recorded scene -> ``reports/execution/<experiment>.json``
     (and the headline ``reports/results/<experiment>-execution.json``)."""
+    params, episodes = load(ws, experiment)  # first: it sets up the numerics before torch loads
+
     from pipeline.learn.execute import execute_all, execution_headline, execution_plan, summarise_execution
 
-    params, episodes = load(ws, experiment)
     path = ws.execution(experiment)
     with output_lock(path.with_suffix("")):
         plan = execution_plan(params, experiment, episodes, ws.models)
@@ -219,12 +225,13 @@ def select(ws: Workspace, experiment: str, candidates: list[str] | None = None, 
            on_group: GroupTracker = quiet_groups) -> Selected:
     """Choose each method's setting and steps on validation patterns of the training folds ->
     ``reports/selection/<experiment>[-<record>].json`` (models in ``models/selection/<experiment>/``)."""
-    from pipeline.learn import select as chosen_on
-    from pipeline.timing import cpu_kind, cpu_name
-
     if record is not None and not re.fullmatch(r"[a-z0-9][a-z0-9-]*", record):
         raise ConfigError(f"--record {record!r}: use lower-case letters, digits and '-' (it names a file)")
     params, episodes = load(ws, experiment)
+
+    from pipeline.learn import select as chosen_on
+    from pipeline.timing import cpu_kind, cpu_name
+
     tried = chosen_on.candidates(ws, params, candidates)
     seeds = sorted(set(seeds)) if seeds else params.select.seeds
     table: dict = {}
@@ -257,7 +264,8 @@ def select(ws: Workspace, experiment: str, candidates: list[str] | None = None, 
                                       "settings": {m: chosen_on.method_settings(p, m) for m in table[e.name]}}
                              for e, p in tried},
               "chosen": chosen_on.choose(table, [entry.name for entry, _ in tried]),
-              "measured_on": {"data": chosen_on.data_digest(episodes), "cpu": cpu_name(), "cpu_kind": cpu_kind()}}
+              "measured_on": {"data": chosen_on.data_digest(episodes), "cpu": cpu_name(), "cpu_kind": cpu_kind(),
+                             "numerics": numerics.in_force()}}
     path = ws.selection(experiment, record)
     atomic_text(path, json.dumps(result, indent=1, sort_keys=True) + "\n")
     return Selected(result, path)

@@ -27,12 +27,13 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from pipeline import paths
+from pipeline import numerics, paths
 from pipeline.config import ConfigError, MethodConfig, Params, fingerprint
 from pipeline.learn.checkpoint import build_model, load_checkpoint, save_checkpoint, save_member, sidecar_for
 from pipeline.learn.data import EpisodeSet
 from pipeline.learn.runs import Run, run_arrays
 from pipeline.learn.variants import FILLER_PREFIXES, FILLER_SUFFIXES, with_fillers
+from pipeline.nets import fused
 from pipeline.nets.fused import available as fused_available
 from pipeline.nets.fused import bfloat16_kernel, matmul_precision
 from pipeline.nets.pvae import PairedAutoencoders, PVAEConfig, use_fused
@@ -93,6 +94,12 @@ class EnsembleTrainer:
         self.bert = params.bert if runs[0].uses_bert else None
         self.model = self._initial_model().to(device)
         self.fused = device.type == "cpu" and params.train.fused and use_fused(self.model)
+        if device.type == "cpu" and params.train.fused and not self.fused and numerics.in_force() == "portable":
+            # the eager cell computes the same function, not the same bytes: portable must not switch silently
+            raise numerics.NumericsError(f"train.fused: the fused kernels cannot be built here "
+                                         f"({fused.unavailable_reason()}); set train.fused: false for the eager "
+                                         "cell's bytes (the same on every machine, slower), or install a C++ "
+                                         "compiler with OpenMP")
         # fused: one kernel per parameter for the whole update (the same Adam; about 3x faster than
         # the per-tensor loop, which cost 1.6-1.9 ms a step per model on 2 cores)
         self.optimizer = torch.optim.Adam(self._param_groups(), lr=runs[0].lr, fused=True)
@@ -302,6 +309,7 @@ def _save_runs(trainer: EnsembleTrainer, models: Path, curve: list[dict], iterat
         # no wall time here: the same params give the same bytes (it is in reports/timings/)
         training = {"iterations": iterations, "lr": run.lr, "seed": run.seed,
                     "ensemble_members": len(trainer.runs), "threads": torch.get_num_threads(), "fused": trainer.fused,
+                    "numerics": numerics.in_force(),
                     "schedule": trainer.params.train.lr_schedule,
                     "schedule_steps": trainer.schedule_length(),
                     "batch_size": trainer.params.train.batch_size,
@@ -318,8 +326,10 @@ def _save_runs(trainer: EnsembleTrainer, models: Path, curve: list[dict], iterat
 
 def _group_id(runs: list[Run], params: Params) -> str:
     """Changes whenever anything that shapes this group's training changes, so stale checkpoints are ignored."""
-    # threads, device and checkpoint spacing do not change the result; the normalisers stand for the data
-    train = params.train.model_dump(exclude={"threads", "device", "checkpoint_every"})
+    # device and checkpoint spacing do not change the result; the thread count and the numerics change its
+    # bytes (pipeline/numerics.py), so a checkpoint is resumed only under the same; the normalisers stand for the data
+    train = {**params.train.model_dump(exclude={"threads", "device", "checkpoint_every"}),
+             "threads": torch.get_num_threads(), "numerics": numerics.in_force()}
     blob = json.dumps({"runs": [r.key for r in runs], "seeds": [r.seed for r in runs], "lr": runs[0].lr,
                        "iterations": runs[0].iterations, "train_episodes": [r.split.train.tolist() for r in runs],
                        "data": [r.normaliser.to_dict() for r in runs], "features": [r.config.features for r in runs],

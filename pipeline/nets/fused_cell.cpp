@@ -29,7 +29,7 @@ namespace {
 // exp as the Cephes polynomial (about 1 ulp), plain arithmetic so that gcc vectorises the loops;
 // sigmoid and tanh are built on it.
 inline float exp_(float x) {
-  x = std::fmin(std::fmax(x, -87.3f), 88.3f);
+  x = x < -87.3f ? -87.3f : (x > 88.3f ? 88.3f : x);  // compares, not fmin/fmax: they vectorise without fast-math
   const float n = std::floor(x * 1.44269504088896341f + 0.5f);
   const float r = x - n * 0.693359375f + n * 2.12194440e-4f;
   float p = 1.9875691500e-4f;
@@ -44,6 +44,18 @@ inline float exp_(float x) {
 }
 inline float sigmoid(float x) { return 1.f / (1.f + exp_(-x)); }
 inline float tanh_(float x) { return 1.f - 2.f / (exp_(2.f * x) + 1.f); }
+
+// a . b over n floats in an order written here, not chosen by the compiler: 8 partial sums, element k
+// into sum k % 8, added pairwise at the end. A plain loop (or an OpenMP simd reduction) leaves the order
+// to the compiler's vectoriser, and gcc and clang pick different ones. The 8 sums vectorise as they are.
+inline float dot(const float* a, const float* b, int64_t n) {
+  float part[8] = {0.f, 0.f, 0.f, 0.f, 0.f, 0.f, 0.f, 0.f};
+  int64_t k = 0;
+  for (; k + 8 <= n; k += 8)
+    for (int l = 0; l < 8; ++l) part[l] += a[k + l] * b[k + l];
+  for (int l = 0; k < n; ++k, ++l) part[l] += a[k] * b[k];
+  return ((part[0] + part[4]) + (part[2] + part[6])) + ((part[1] + part[5]) + (part[3] + part[7]));
+}
 
 // An (E, n, K) float view whose rows are contiguous: members and rows may have any stride, so
 // the steps of a time-major (E, S, n, K) tensor are used in place.
@@ -598,10 +610,7 @@ Tensors decoder_forward(at::Tensor vision, at::Tensor joints0, at::Tensor w_out,
         float* out = JO + (row + b) * J;
         for (int64_t j = 0; j < J; ++j) {
           const float* w = WOt + (e * J + j) * H;
-          float sum = 0.f;
-#pragma omp simd reduction(+ : sum)
-          for (int64_t k = 0; k < H; ++k) sum += top[b * H + k] * w[k];
-          out[j] = std::tanh(sum + BO[e * J + j]);
+          out[j] = tanh_(dot(top + b * H, w, H) + BO[e * J + j]);
         }
       }
     }

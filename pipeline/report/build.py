@@ -228,6 +228,8 @@ def _left_out_line(left_out: dict[str, str]) -> str:
 
 
 PRECISIONS = {"float32": "float32", "bfloat16": "bfloat16 inputs, float32 sums"}
+NUMERICS = {"portable": "portable, the same bytes on every x86-64 machine with AVX2 and FMA whatever its CPU "
+                        "and core count", "native": "native, each library's fastest kernels: this CPU kind's own bytes"}
 
 
 def _steps_line(study: Study, experiments: tuple[str, ...]) -> str:
@@ -243,7 +245,8 @@ def _steps_line(study: Study, experiments: tuple[str, ...]) -> str:
     parts = [f"{METHOD_TITLES.get(m, m)} {'/'.join(f'{n:,}' for n in sorted(by_method[m]))}" for m in order]
     precision = PRECISIONS.get(study.matmul_precision, study.matmul_precision)
     return ("Optimiser steps per model (the loss curves' last step): " + ", ".join(parts) + ". Training's matrix "
-            f"products: {precision} (`train.matmul_precision: {study.matmul_precision}`).")
+            f"products: {precision} (`train.matmul_precision: {study.matmul_precision}`). "
+            f"Numerics: {NUMERICS.get(study.numerics, study.numerics)} (`numerics: {study.numerics}`).")
 
 
 def _folds(study: Study) -> str:

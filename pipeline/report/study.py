@@ -35,6 +35,7 @@ class Study:
     experiments: dict[str, dict] = field(default_factory=dict)  # experiment -> its params entry
     steps: dict[str, dict[str, int]] = field(default_factory=dict)  # experiment -> method -> steps trained
     matmul_precision: str = "float32"  # train.matmul_precision of the run
+    numerics: str = "portable"  # the params' numerics (the models' sidecars must agree: check_settings)
     corpus: dict[str, dict] = field(default_factory=dict)  # corpus experiment -> corpus/reports/metrics/<exp>.json
     selection: dict[str, dict] = field(default_factory=dict)  # record -> reports/selection/<record>.json
     variants: dict[str, dict[str, dict]] = field(default_factory=dict)  # study -> experiment -> its metrics
@@ -62,8 +63,8 @@ def load_study(params: dict, params_text: str, root: Path = Path("."), reports: 
     steps = {name: training_steps(paths.train_curves(name, reports)) for name in experiments}
     precision = params.get("train", {}).get("matmul_precision", "float32")
     return Study(metrics, execution, probes, datasets, read_timings(paths.timings(reports)), params_text,
-                 code_version(root), experiments, steps, precision, corpus_metrics(params, root),
-                 selection_records(experiments, reports),
+                 code_version(root), experiments, steps, precision, params.get("numerics", "portable"),
+                 corpus_metrics(params, root), selection_records(experiments, reports),
                  *variant_metrics(params, root))
 
 

@@ -28,19 +28,12 @@ import torch
 from torch import nn
 from torch.nn import functional as F
 
-from pipeline.errors import PipelineError
+from pipeline.vision.kinds import KINDS, CaeError, normalise_kind  # noqa: F401 - re-exported
 
 IMAGE_SHAPE = (120, 160)
 CONV_WIDTHS = (8, 16, 32, 64)
 FC_WIDTHS = (768, 384, 192)
 DECODER_SEED_SHAPE = (32, 3, 4)  # the FC output (384) reshaped before the deconvolutions
-KINDS = ("regular", "channel_separated")
-
-
-class CaeError(PipelineError):
-    """A CAE that cannot be built, loaded or probed as asked; the message names the kind or file."""
-
-
 @dataclass(frozen=True)
 class CAEConfig:
     """The architecture of one CAE kind."""
@@ -179,9 +172,3 @@ def RegularCAE(bottleneck: int = 30) -> CAE:  # noqa: N802
     return CAE(CAEConfig("regular", bottleneck))
 
 
-def normalise_kind(kind: str) -> str:
-    """'channel-separated' (the CLI's spelling) or 'channel_separated' (file names) -> the latter."""
-    kind = kind.replace("-", "_")
-    if kind not in KINDS:
-        raise CaeError(f"unknown CAE kind {kind!r}; choose 'regular' or 'channel-separated'")
-    return kind

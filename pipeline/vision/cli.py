@@ -7,10 +7,13 @@ from typing import Annotated
 
 import typer
 
+from pipeline import numerics
+from pipeline.config import CAETrainConfig
 from pipeline.errors import UsageError
 from pipeline.files import output_lock
 from pipeline.outputs import check_models
 from pipeline.ui import ParamsOption, console, progress, workspace
+from pipeline.vision.kinds import normalise_kind
 from pipeline.workspace import Workspace
 
 cae_app = typer.Typer(no_args_is_help=True, help="Convolutional autoencoders: train, extract features.")
@@ -18,13 +21,18 @@ KindOption = Annotated[str, typer.Option(help="'regular' or 'channel-separated'"
 
 
 def _cae_paths(ws: Workspace, dataset: str, kind: str) -> dict[str, Path]:
-    from pipeline.vision.cae import normalise_kind
-
     kind = normalise_kind(kind)
     report = ws.cae_reports(dataset, kind)
     return {"weights": ws.cae_weights(dataset, kind), "curve": report / "loss.csv",
             "reconstructions": report / "reconstructions.png", "probe": report / "probe.json",
             "features": ws.features(dataset, kind), "dataset": ws.dataset(dataset)}
+
+
+def _cae_config(ws: Workspace, overrides: dict | None = None) -> CAETrainConfig:
+    """The params' ``cae`` section, their numerics set up first (before torch loads)."""
+    params = ws.params(overrides)
+    numerics.apply(params.numerics)
+    return params.cae
 
 
 def cae_train(
@@ -35,11 +43,11 @@ def cae_train(
     params: ParamsOption = Path("params.yaml"),
 ) -> None:
     """Train a CAE on a dataset's frames (weights in models/cae/<dataset>/<kind>.safetensors)."""
-    from pipeline.vision.train import train_cae
-
     ws = workspace(ctx, params)
+    kind = normalise_kind(kind)
+    config = _cae_config(ws, {"cae.iterations": iterations} if iterations else None)
     paths = _cae_paths(ws, dataset, kind)
-    config = ws.params({"cae.iterations": iterations} if iterations else None).cae
+    from pipeline.vision.train import train_cae
     if not (paths["dataset"] / "meta" / "info.json").exists():
         raise UsageError(f"{paths['dataset']}: no converted dataset; run `pvae convert {dataset}` first")
     with output_lock(paths["weights"].with_suffix("")):
@@ -60,12 +68,12 @@ def cae_extract(
     params: ParamsOption = Path("params.yaml"),
 ) -> None:
     """Encode every frame into data/features/<dataset>/<kind>.parquet and run the object probe."""
+    ws = workspace(ctx, params)
+    kind = normalise_kind(kind)
+    config = _cae_config(ws)
+    paths = _cae_paths(ws, dataset, kind)
     from pipeline.vision.extract import extract_features
     from pipeline.vision.probe import object_probe, write_probe
-
-    ws = workspace(ctx, params)
-    paths = _cae_paths(ws, dataset, kind)
-    config = ws.params().cae
     if not (paths["dataset"] / "meta" / "info.json").exists():
         raise UsageError(f"{paths['dataset']}: no converted dataset; run `pvae convert {dataset}` first")
     import json

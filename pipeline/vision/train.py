@@ -15,6 +15,7 @@ from PIL import Image
 from safetensors import SafetensorError, safe_open
 from safetensors.torch import load_file, save_file
 
+from pipeline import numerics
 from pipeline.config import CAETrainConfig
 from pipeline.files import atomic_path
 from pipeline.threads import set_threads
@@ -62,8 +63,8 @@ def train_cae(dataset_root: str | Path, kind: str, config: CAETrainConfig, weigh
     save_cae(model, weights, {"dataset": str(dataset_root), "iterations": config.iterations,
                               "batch_size": config.batch_size, "lr": config.lr, "frames": len(images),
                               "final_loss": rows[-1][1], "seed": config.seed,
-                              # CPU sums depend on the thread count: same seed + threads = same bytes
-                              "threads": torch.get_num_threads()})
+                              # CPU sums depend on the thread count and the numerics: same seed + both = same bytes
+                              "threads": torch.get_num_threads(), "numerics": numerics.in_force()})
     _write_curve(curve, rows)
     save_reconstructions(model, images[_showcase(len(images))], reconstructions)
     return TrainResult(Path(weights), rows[-1][1], seconds, len(images))

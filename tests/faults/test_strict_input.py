@@ -25,12 +25,14 @@ def _params(tmp_path: Path, old: str, new: str) -> Path:
 
 
 @pytest.mark.parametrize(("old", "new", "line"), [
-    ("    width: 160\n", "    width: 160\n    width: 320\n", "(line 8, column 5): the key 'width' is given twice"),
+    ("    width: 160\n", "    width: 160\n    width: 320\n", "(line {line}, column 5): the key 'width' is given twice"),
     ("    width: 160\n", '    width: "160"\n', "simulate.camera.width: input should be a valid integer (got '160')"),
     ("    shadows: true\n", '    shadows: "no"\n', "simulate.camera.shadows: input should be a valid boolean (got 'no')"),
 ])
 def test_params_that_could_mean_two_things_are_refused_in_one_line(tmp_path, old, new, line):
     params = _params(tmp_path, old, new)
+    text = params.read_text()
+    line = line.format(line=text[:text.index(new)].count("\n") + 2)  # the line of the second key, where given
     result = run_pvae(*SIMULATE, "--out", str(tmp_path / "raw"), "--params", str(params))
     assert_one_line_error(result, 2, line)
     assert result.stderr.startswith("error: ") and not (tmp_path / "raw").exists()

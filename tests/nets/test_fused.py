@@ -220,9 +220,9 @@ def test_a_build_killed_halfway_does_not_hold_up_the_next(tmp_path):
     import subprocess
     import sys
 
-    from pipeline.nets.fused import build_folder
+    from pipeline.nets.fused import build_folder, module_name
 
-    folder = build_folder("pvae_fused_cell")
+    folder = build_folder(module_name())
     folder.mkdir(parents=True, exist_ok=True)
     (folder / "lock").touch()  # as a build killed between creating the marker and removing it leaves it
     done = subprocess.run([sys.executable, "-c", "from pipeline.nets.fused import build; build()"],
