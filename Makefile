@@ -62,6 +62,7 @@ bench: setup
 	$(BIN)/python bench/convert.py
 	$(BIN)/python bench/cae.py
 	$(BIN)/python bench/train.py
+	$(BIN)/python bench/numerics.py
 
 # One Python 3.12 environment with this package and LeRobot 0.6.1 side by side.
 $(LEROBOT_BIN)/python:

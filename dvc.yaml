@@ -51,6 +51,7 @@ stages:
       - pipeline/vision/train.py
       - pipeline/threads.py
       - pipeline/numerics.py
+      - pipeline/kernels.py
     params:
       - numerics
       - cae
@@ -81,6 +82,7 @@ stages:
       - pipeline/formats/features.py
       - pipeline/threads.py
       - pipeline/numerics.py
+      - pipeline/kernels.py
     params:
       - numerics
       - cae.extract_batch_size
@@ -108,6 +110,7 @@ stages:
         - pipeline/nets
         - pipeline/threads.py
         - pipeline/numerics.py
+        - pipeline/kernels.py
       params:
         - numerics
         - model
@@ -144,6 +147,7 @@ stages:
         - pipeline/nets
         - pipeline/threads.py
         - pipeline/numerics.py
+        - pipeline/kernels.py
       params:
         - numerics
       outs:
@@ -171,6 +175,7 @@ stages:
         - pipeline/sim
         - pipeline/threads.py
         - pipeline/numerics.py
+        - pipeline/kernels.py
       params:
         - numerics
         - simulate

@@ -80,6 +80,8 @@ cae:
   seed: 0
   log_every: 25
   threads: 2               # torch CPU threads per CAE: fixed, so the bytes do not depend on the core count
+  engine: local            # where each CAE trains: this process, or a task on a Ray cluster (docs/scale.md)
+  address: null            # ray: the cluster to join; null starts one here
   extract_batch_size: 256
 
 model:                     # PRAE / PVAE / PVAE-BERT (the study's sizes, docs/models.md)
@@ -122,6 +124,8 @@ train:
   matmul_precision: float32  # bfloat16: bfloat16 inputs, float32 sums (AMX CPUs; 1.15-1.5x faster a step; docs/models.md, "Speed")
   threads: 2               # per training group (an ensemble); more cores run more groups, not more threads
   device: auto
+  engine: local            # where the groups train: one after another here, or each a task on a Ray cluster (docs/scale.md)
+  address: null            # ray: the cluster to join; null starts one here
 
 methods:                   # each may set its own iterations, lr, alpha and reverse_input (overriding train.* and model.*)
   prae-regular: {model: prae, features: regular, alpha: 1.0, reverse_input: true}  # the paper's alpha, read backwards: both chosen on validation

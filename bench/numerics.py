@@ -49,12 +49,14 @@ def worker(mode: str, steps: int) -> dict[str, float]:
     sys.path.insert(0, str(HERE))
     from train import B, ours_step, seconds_per_step  # bench/train.py: the PVAE bench batch and step
 
+    from pipeline import kernels
     from pipeline.config import load_params
     from pipeline.nets.bert import BertLanguageEncoder
     from pipeline.nets.pvae import PVAEConfig
     from pipeline.threads import set_threads
 
     set_threads(THREADS)
+    kernels.install_products()  # as every stage does (portable: the products in a fixed order; native: nothing)
     config = PVAEConfig(**load_params(HERE.parent / "params.yaml").model.model_dump())
     bert = BertLanguageEncoder()
     bert_input = bert.tokenize(["push red slowly", "move-up scarlet unhurriedly"] * (B // 2))

@@ -49,6 +49,7 @@ stages:
         - ../pipeline/nets
         - ../pipeline/threads.py
         - ../pipeline/numerics.py
+        - ../pipeline/kernels.py
       params:
         - ../params.yaml:
             - numerics

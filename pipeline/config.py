@@ -238,6 +238,8 @@ class CAETrainConfig(_Strict):
     log_every: int = Field(25, ge=1, description="steps between loss-curve points")
     threads: int = Field(2, ge=0, description="torch CPU threads per CAE (0: one per core, numerics: native only)")
     extract_batch_size: int = Field(256, ge=1, description="frames per batch when extracting features")
+    engine: Engine = Field("local", description="train each CAE in this process or as a task on a Ray cluster")
+    address: str | None = Field(None, description="ray: the cluster to join; null starts one here")
 
 
 class ModelConfig(_Strict):
@@ -303,6 +305,9 @@ class TrainConfig(_Strict):
     threads: int = Field(2, ge=0, description="torch CPU threads per training group (0: one per core, numerics: "
                          "native only)")
     device: Literal["auto", "cpu", "cuda"] = Field("auto", description="auto: CUDA when present, else CPU")
+    engine: Engine = Field("local", description="train the groups (ensembles) one after another in this process, "
+                           "or each as a task on a Ray cluster (same bytes: numerics: portable)")
+    address: str | None = Field(None, description="ray: the cluster to join; null starts one here")
 
 
 class MethodConfig(_Strict):

@@ -14,12 +14,14 @@ from __future__ import annotations
 
 import hashlib
 import multiprocessing
+import os
 import pickle
 import socket
 from collections.abc import Callable, Iterable, Iterator
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from typing import Any, get_args
 
+from pipeline import numerics
 from pipeline.config import Engine
 from pipeline.errors import PipelineError
 from pipeline.interrupts import ignoring_ctrl_c
@@ -35,12 +37,16 @@ class EngineError(PipelineError):
 
 def run_tasks(fn: Callable[..., Any], tasks: Iterable[tuple], *, engine: Engine = "local", workers: int = 1,
               address: str | None = None, init: Callable[..., None] | None = None, initargs: tuple = (),
-              describe: Callable[[tuple], str] = repr) -> Iterator[Any]:
+              describe: Callable[[tuple], str] = repr, cpus: int = 1) -> Iterator[Any]:
     """``fn(*task)`` for every task, yielded as they finish; ``init(*initargs)`` once per worker process.
 
     ``engine="local"``: ``workers`` spawned processes on this machine. ``engine="ray"``: Ray tasks,
     on a new local Ray instance of ``workers`` CPUs when ``address`` is None, else on the cluster at
-    ``address`` ("auto", "host:port", "ray://host:port"). ``describe(task)`` names a task in errors.
+    ``address`` ("auto", "host:port", "ray://host:port"), each holding ``cpus`` of a node's CPUs.
+    ``describe(task)`` names a task in errors. Tasks run in this process's folder (on a cluster, the
+    shared file system holds it at the same path on every node). Workers start with this process's numerics
+    (pipeline/numerics.py): a local pool's inherit its environment, and Ray's, which a cluster's
+    nodes start, are given them (``runtime_env``) before a task's module can load torch.
     """
     tasks = list(tasks)
     if not tasks:
@@ -48,7 +54,7 @@ def run_tasks(fn: Callable[..., Any], tasks: Iterable[tuple], *, engine: Engine 
     if engine == "local":
         yield from _local(fn, tasks, max(workers, 1), init, initargs)
     elif engine == "ray":
-        yield from _ray(fn, tasks, workers, address, init, initargs, describe)
+        yield from _ray(fn, tasks, workers, address, init, initargs, describe, cpus)
     else:
         raise EngineError(f"engine {engine!r}: choose one of {', '.join(ENGINES)}")
 
@@ -72,7 +78,7 @@ def _local(fn, tasks: list[tuple], workers: int, init, initargs: tuple) -> Itera
 
 
 def _ray(fn, tasks: list[tuple], workers: int, address: str | None, init, initargs: tuple,
-         describe: Callable[[tuple], str]) -> Iterator[Any]:
+         describe: Callable[[tuple], str], cpus: int = 1) -> Iterator[Any]:
     try:
         import ray
     except ImportError:
@@ -80,9 +86,11 @@ def _ray(fn, tasks: list[tuple], workers: int, address: str | None, init, initar
 
     _connect(ray, address, workers)
     try:
-        setup = ray.put((init, initargs))
-        call = ray.remote(max_retries=RAY_RETRIES, retry_exceptions=False)(_ray_call)
-        window = WINDOW_PER_WORKER * max(int(ray.cluster_resources().get("CPU", 1)), 1)
+        setup = ray.put((init, initargs, os.getcwd()))  # tasks run in this folder: the shared file system
+        env = {key: os.environ[key] for key in numerics.PORTABLE_ENV if key in os.environ}
+        call = ray.remote(max_retries=RAY_RETRIES, retry_exceptions=False, num_cpus=cpus,
+                          runtime_env={"env_vars": env} if env else None)(_ray_call)
+        window = WINDOW_PER_WORKER * max(int(ray.cluster_resources().get("CPU", 1)) // cpus, 1)
         queue, in_flight = iter(tasks), {}
         for task in queue:  # a bounded window of tasks in flight, topped up as they finish
             in_flight[call.remote(setup, fn, task)] = task
@@ -144,8 +152,10 @@ _READY: set[str] = set()  # the setups this Ray worker process has run
 
 
 def _ray_call(setup: tuple, fn: Callable[..., Any], task: tuple) -> Any:
-    """One task in a Ray worker: the worker's set-up once (as a local pool's initializer), then the task."""
-    init, initargs = setup
+    """One task in a Ray worker, in the driver's folder (relative paths then mean what they mean there, as in
+    a local pool's processes): the worker's set-up once (as a local pool's initializer), then the task."""
+    init, initargs, folder = setup
+    os.chdir(folder)
     if init is not None:
         key = hashlib.sha256(pickle.dumps((init, initargs))).hexdigest()
         if key not in _READY:

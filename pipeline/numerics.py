@@ -7,8 +7,9 @@ are compiled with. ``portable`` fixes each of these before torch loads:
 
 - ATen's vectorised kernels and oneDNN's (convolutions, the fused kernels' brgemm products) are capped
   at AVX2, the x86-64-v3 level nearly every x86-64 CPU of the last decade has;
-- MKL's GEMM runs its COMPATIBLE branch, the one MKL documents as the same on Intel's CPUs and others
-  (its AVX2 branch is taken on Intel CPUs only; others fall back to whatever MKL picks for them);
+- torch's float32 matrix products run the pipeline's own (pipeline/kernels.py), in an order fixed by
+  their shapes, and what still reaches MKL runs its COMPATIBLE branch, the one MKL documents as the same
+  on Intel's CPUs and others (its AVX2 branch is taken on Intel CPUs only);
 - MKL and OpenMP use exactly the threads they are given (no dynamic adjustment), and every stage runs
   a fixed thread count from the params, never "one per core";
 - the fused kernels are compiled for x86-64-v3 without fast-math or floating-point contraction, and

@@ -29,6 +29,7 @@ stages:
       - pipeline/nets
       - pipeline/threads.py
       - pipeline/numerics.py
+      - pipeline/kernels.py
     params:
       - numerics
       - model

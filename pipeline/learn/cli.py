@@ -39,11 +39,18 @@ def train(
     fold: Annotated[list[int] | None, typer.Option("--fold", help="only these folds (repeatable)")] = None,
     iterations: Annotated[int | None, typer.Option(
         min=1, help="override every run's iterations (train.iterations and a method's own)")] = None,
+    engine: Annotated[str | None, typer.Option(help="'local' (this process) or 'ray': each group a task "
+                                               "(default train.engine)")] = None,
+    address: Annotated[str | None, typer.Option(help="ray: the cluster to join (default train.address)")] = None,
+    workers: Annotated[int | None, typer.Option(min=1, help="ray without --address: CPUs of the local instance "
+                                                "(default: the cores available)")] = None,
     params: ParamsOption = Path("params.yaml"),
 ) -> None:
     """Train an experiment's runs (models/<experiment>/<method>/fold-<k>.safetensors); resumes after a kill."""
     with progress("steps", "loss") as bar:
-        trained = stages.train(workspace(ctx, params), experiment, method, fold, iterations, on_group=_groups(bar))
+        trained = stages.train(workspace(ctx, params), experiment, method, fold, iterations, on_group=_groups(bar),
+                               engine=nonempty("--engine", engine), address=nonempty("--address", address),
+                               workers=workers)
     for group in trained.groups:
         console.print(f"{group.runs} run(s) in {group.seconds:.0f} s ({group.seconds_per_step:.3f} s/step)",
                       highlight=False)

@@ -45,6 +45,7 @@ def load(ws: Workspace, experiment: str, methods: list[str] | None = None) -> tu
     params = ws.params()
     numerics.apply(params.numerics)  # before torch loads (the imports below load it)
 
+    from pipeline import kernels
     from pipeline.learn.runs import load_experiment_data
     from pipeline.threads import set_threads
 
@@ -54,6 +55,7 @@ def load(ws: Workspace, experiment: str, methods: list[str] | None = None) -> tu
             raise ConfigError(f"--method {method!r}: not a method of experiment {experiment} "
                               f"(its methods: {', '.join(known)})")
     set_threads(params.train.threads)
+    kernels.install_products()  # portable numerics: the products in an order fixed by their shapes
     return params, load_experiment_data(params, experiment, ws.data)
 
 
@@ -80,9 +82,14 @@ class Trained:
 
 
 def train(ws: Workspace, experiment: str, methods: list[str] | None = None, folds: list[int] | None = None,
-          iterations: int | None = None, on_group: GroupTracker = quiet_groups) -> Trained:
+          iterations: int | None = None, on_group: GroupTracker = quiet_groups, engine: str | None = None,
+          address: str | None = None, workers: int | None = None) -> Trained:
     """Train an experiment's runs (``models/<experiment>/<method>/fold-<k>``), resuming after a kill, and
-    write its loss curves (``reports/train/<experiment>.csv``)."""
+    write its loss curves (``reports/train/<experiment>.csv``).
+
+    ``engine`` (default ``train.engine``): ``local`` trains the groups one after another in this process;
+    ``ray`` makes each group one task on a Ray cluster (``address``, default ``train.address``; None: a
+    new local instance of ``workers`` CPUs), holding ``train.threads`` CPUs. Both write the same bytes."""
     params, episodes = load(ws, experiment, methods)  # first: it sets up the numerics before torch loads
 
     from pipeline.learn.runs import plan_runs
@@ -91,16 +98,61 @@ def train(ws: Workspace, experiment: str, methods: list[str] | None = None, fold
     runs = plan_runs(params, experiment, episodes, methods, folds)
     if iterations:
         runs = [replace(run, iterations=iterations) for run in runs]
+    engine = engine or params.train.engine
     final, groups = [], []
     with output_lock(ws.experiment_models(experiment)):
         check_models(run.weights_path(ws.models) for run in runs)
-        for group in group_runs(runs, params.train.ensemble):
-            result = train_group(group, episodes, params, ws.models,
-                                 progress=on_group(group_label(f"{experiment}:", group), group[0].iterations))
-            final.extend(result.final.items())
-            groups.append(GroupTrained(len(group), result.seconds, result.seconds_per_step))
+        plan = group_runs(runs, params.train.ensemble)
+        if engine == "local":
+            for group in plan:
+                result = train_group(group, episodes, params, ws.models,
+                                     progress=on_group(group_label(f"{experiment}:", group), group[0].iterations))
+                final.extend(result.final.items())
+                groups.append(GroupTrained(len(group), result.seconds, result.seconds_per_step))
+        else:
+            for trained_final, trained in _train_remotely(ws, experiment, plan, iterations, params, engine,
+                                                          address or params.train.address, workers, on_group):
+                final.extend(trained_final.items())
+                groups.append(trained)
         write_curves(ws, experiment)
     return Trained(final, groups)
+
+
+def _train_remotely(ws: Workspace, experiment: str, plan: list[list[Run]], iterations: int | None, params: Params,
+                    engine: str, address: str | None, workers: int | None, on_group: GroupTracker):
+    """Each group of ``plan`` as one engine task (:func:`train_group_task`), yielded as the tasks finish."""
+    from pipeline.engines import run_tasks
+    from pipeline.threads import available_cores
+
+    labels = {tuple(r.key for r in group): group_label(f"{experiment}:", group) for group in plan}
+    tasks = [(ws, experiment, keys, iterations) for keys in labels]
+    cpus = params.train.threads or 1
+    for keys, trained_final, trained in run_tasks(
+            train_group_task, tasks, engine=engine, address=address, cpus=cpus,
+            workers=workers or available_cores(), describe=lambda task: labels[task[2]]):
+        steps = iterations or plan[list(labels).index(keys)][0].iterations
+        terms = {term: float(np.mean([run[term] for run in trained_final.values()]))
+                 for term in next(iter(trained_final.values()), {})}  # the group's mean, as the local rows show
+        on_group(labels[keys], steps)(steps, steps, terms)
+        yield trained_final, trained
+
+
+def train_group_task(ws: Workspace, experiment: str, keys: tuple[str, ...],
+                     iterations: int | None) -> tuple[tuple[str, ...], dict, GroupTrained]:
+    """One training group as an engine task, in a worker process: the params loaded (their numerics set up
+    before torch loads), the group's runs planned from them as :func:`train` plans them, and trained as
+    :func:`train` trains a group here (resuming from the group's checkpoint where a retry finds one)."""
+    params, episodes = load(ws, experiment)
+
+    from pipeline.learn.runs import plan_runs
+    from pipeline.learn.train import train_group
+
+    runs = [run for run in plan_runs(params, experiment, episodes) if run.key in keys]
+    runs.sort(key=lambda run: keys.index(run.key))
+    if iterations:
+        runs = [replace(run, iterations=iterations) for run in runs]
+    result = train_group(runs, episodes, params, ws.models)
+    return keys, dict(result.final), GroupTrained(len(runs), result.seconds, result.seconds_per_step)
 
 
 def write_curves(ws: Workspace, experiment: str) -> None:

@@ -27,7 +27,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from pipeline import numerics, paths
+from pipeline import kernels, numerics, paths
 from pipeline.config import ConfigError, MethodConfig, Params, fingerprint
 from pipeline.learn.checkpoint import build_model, load_checkpoint, save_checkpoint, save_member, sidecar_for
 from pipeline.learn.data import EpisodeSet
@@ -92,6 +92,7 @@ class EnsembleTrainer:
         self.configs = [model_config(params, len(episodes.vocabulary), vision, r.config) for r in runs]
         self.config = self.configs[0]
         self.bert = params.bert if runs[0].uses_bert else None
+        kernels.install_products()  # portable numerics: the products in an order fixed by their shapes
         self.model = self._initial_model().to(device)
         self.fused = device.type == "cpu" and params.train.fused and use_fused(self.model)
         if device.type == "cpu" and params.train.fused and not self.fused and numerics.in_force() == "portable":
@@ -328,7 +329,7 @@ def _group_id(runs: list[Run], params: Params) -> str:
     """Changes whenever anything that shapes this group's training changes, so stale checkpoints are ignored."""
     # device and checkpoint spacing do not change the result; the thread count and the numerics change its
     # bytes (pipeline/numerics.py), so a checkpoint is resumed only under the same; the normalisers stand for the data
-    train = {**params.train.model_dump(exclude={"threads", "device", "checkpoint_every"}),
+    train = {**params.train.model_dump(exclude={"threads", "device", "checkpoint_every", "engine", "address"}),
              "threads": torch.get_num_threads(), "numerics": numerics.in_force()}
     blob = json.dumps({"runs": [r.key for r in runs], "seeds": [r.seed for r in runs], "lr": runs[0].lr,
                        "iterations": runs[0].iterations, "train_episodes": [r.split.train.tolist() for r in runs],

@@ -8,29 +8,20 @@ or is one product over all steps (bfloat16), instead of one product and one sum 
 Inside :func:`matmul_precision` ("bfloat16") their per-step products take bfloat16 inputs and sum
 in float32, as PyTorch's own products then do.
 
-Compiled on first use with ``torch.utils.cpp_extension`` (gcc and ninja; about a minute, cached
-in ``~/.cache/torch_extensions``, one build per numerics and compiler: ``pipeline.numerics.kernel_flags``). Where it cannot be built, :func:`available` is False and the
-cells keep the eager PyTorch maths, which compute the same function (tests/nets/test_fused.py).
+Compiled on first use (``pipeline.kernels``: one build per numerics and compiler). Where it cannot be
+built, :func:`available` is False and the cells keep the eager PyTorch maths, which compute the same
+function (tests/nets/test_fused.py).
 """
 
 from __future__ import annotations
 
-import os
-import re
-import shutil
-import sys
-import warnings
 from collections.abc import Iterator
 from contextlib import contextmanager
-from functools import cache
-from pathlib import Path
-from types import ModuleType
 
 import torch
 
-from pipeline import numerics
+from pipeline.kernels import SOURCE, available, build, build_folder, extension, module_name, unavailable_reason  # noqa: F401
 
-SOURCE = Path(__file__).with_name("fused_cell.cpp")
 _EMPTY = torch.empty(0)
 
 # The digest of the eager maths these kernels compute (``pipeline.nets.pvae.eager_maths_digest``) when
@@ -38,85 +29,6 @@ _EMPTY = torch.empty(0)
 # changes the digest, and the model then refuses the kernels (``use_fused``) until they compute the
 # same again and this is updated: the readable path stays the specification.
 CHECKED_AGAINST = "78ed053ad013d70f"
-
-
-def build(name: str = "pvae_fused_cell", source: Path = SOURCE) -> ModuleType:
-    """Compile ``source`` (fused_cell.cpp; a benchmark may pass a variant of it) as the module ``name``.
-
-    torch marks a build in progress with a plain ``lock`` file in the build folder, which a killed build
-    leaves behind and on which every later build then waits forever. The build runs under an OS file
-    lock of our own instead (released when its process dies): whoever holds it may remove that file.
-    """
-    from filelock import FileLock
-    from torch.utils.cpp_extension import load
-
-    scripts = Path(sys.executable).parent  # pip's ninja lives beside the interpreter, maybe not on PATH
-    if shutil.which("ninja") is None and (scripts / "ninja").exists():
-        os.environ["PATH"] = f"{scripts}{os.pathsep}{os.environ.get('PATH', '')}"
-    mode = numerics.in_force()
-    name = module_name(name)
-    folder = build_folder(name)
-    folder.mkdir(parents=True, exist_ok=True)
-    with FileLock(str(folder.with_name(f"{name}.building"))):
-        (folder / "lock").unlink(missing_ok=True)  # a killed build's: no build of ours runs now
-        return load(name=name, sources=[str(source)], verbose=False, extra_cflags=numerics.kernel_flags(mode),
-                    extra_ldflags=["-lmvec", "-fopenmp"], build_directory=str(folder))
-
-
-def module_name(name: str = "pvae_fused_cell") -> str:
-    """The module ``name`` as built here: one per numerics and C++ compiler (``$CXX``, else ``c++``, as torch
-    builds with), each with its own flags and cache folder; one process cannot load two modules of one name."""
-    compiler = re.sub(r"[^A-Za-z0-9]+", "_", Path(os.environ.get("CXX", "c++")).name)
-    return f"{name}_{numerics.in_force()}_{compiler}"
-
-
-def build_folder(name: str) -> Path:
-    """Where the module ``name`` is built and cached: torch's extension root, one folder per torch and Python
-    version (a module is built against both)."""
-    from torch.utils.cpp_extension import get_default_build_root
-
-    python = f"py{sys.version_info.major}{sys.version_info.minor}"
-    return Path(get_default_build_root()) / f"pvae-torch-{torch.__version__}-{python}" / name
-
-
-_UNAVAILABLE: list[str] = []  # why extension() found no kernels, once it has looked
-
-
-@cache
-def extension():
-    """The compiled kernel module, or None where it cannot be built (the reason: :func:`unavailable_reason`)."""
-    try:
-        module = build()
-    except Exception as err:  # noqa: BLE001 - any build failure falls back to the eager cell
-        return _unavailable(f"the build failed: {_first_error(str(err))}")
-    if not module.products_work():
-        return _unavailable("this PyTorch build's brgemm kernel does not run here")
-    # process-wide, for the recurrences' large per-iteration buffers: freed memory is kept for reuse
-    # instead of being returned to the OS and faulted in again (fused_cell.cpp, keep_freed_memory)
-    module.keep_freed_memory()
-    return module
-
-
-def _unavailable(reason: str) -> None:
-    _UNAVAILABLE.append(reason)
-    warnings.warn(f"fused LSTM cell unavailable, using the eager cell ({reason})", stacklevel=3)
-    return None
-
-
-def _first_error(message: str) -> str:
-    """The compiler's first error line of a failed build (torch's message opens with the whole command)."""
-    lines = [line.strip() for line in message.splitlines()[1:] if line.strip()]
-    return next((line for line in lines if "error" in line.lower() or "not found" in line),
-                lines[-1] if lines else message.strip() or "unknown error")
-
-
-def available() -> bool:
-    return extension() is not None
-
-
-def unavailable_reason() -> str:
-    """Why the kernels are unavailable ("" where they are available or were never looked for)."""
-    return _UNAVAILABLE[-1] if extension() is None and _UNAVAILABLE else ""
 
 
 # train.matmul_precision -> PyTorch's float32 matmul precision ("medium": bfloat16 inputs, float32 sums)

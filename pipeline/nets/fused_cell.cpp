@@ -740,6 +740,32 @@ bool keep_freed_memory() {
 #endif
 }
 
+// The matrix products of portable numerics (pipeline/nets/gemm.py): C[e] = A[e] B[e] for float32 (E, M, K) and
+// (E, K, N), in an order fixed by the shapes alone. Each block of kGemmRows x kGemmCols outputs is one task on one
+// thread, its K summed by product() (even chunks of at most 64, one after another), so neither the thread count,
+// nor how the threads share the blocks, nor the CPU's caches change any output's sum (MKL's blocking reads them).
+constexpr int64_t kGemmRows = 64, kGemmCols = 64;
+at::Tensor gemm(at::Tensor A, at::Tensor B) {
+  TORCH_CHECK(A.dim() == 3 && B.dim() == 3 && A.size(0) == B.size(0) && A.size(2) == B.size(1),
+              "gemm: (E, M, K) x (E, K, N)");
+  TORCH_CHECK(A.scalar_type() == at::kFloat && B.scalar_type() == at::kFloat, "gemm: float32 only");
+  A = A.contiguous(); B = B.contiguous();
+  const int64_t E = A.size(0), M = A.size(1), K = A.size(2), N = B.size(2);
+  auto C = at::empty({E, M, N}, A.options());
+  if (K == 0) return C.zero_();
+  const int64_t mb = (M + kGemmRows - 1) / kGemmRows, nb = (N + kGemmCols - 1) / kGemmCols;
+  const float *a = A.data_ptr<float>(), *b = B.data_ptr<float>();
+  float* c = C.data_ptr<float>();
+  at::parallel_for(0, E * mb * nb, 1, [&](int64_t begin, int64_t end) {
+    for (int64_t task = begin; task < end; ++task) {
+      const int64_t e = task / (mb * nb), i0 = (task / nb % mb) * kGemmRows, j0 = task % nb * kGemmCols;
+      product(std::min(kGemmRows, M - i0), std::min(kGemmCols, N - j0), K, a + (e * M + i0) * K, K,
+              b + e * K * N + j0, N, c + (e * M + i0) * N + j0, N, false);
+    }
+  });
+  return C;
+}
+
 // Whether this build's brgemm micro-kernel runs here (it needs oneDNN's ukernel API).
 bool products_work() {
   try {
@@ -753,6 +779,7 @@ bool products_work() {
 }
 
 PYBIND11_MODULE(TORCH_EXTENSION_NAME, m) {
+  m.def("gemm", &gemm, "batched float32 matrix products in an order fixed by the shapes (portable numerics)");
   m.def("products_work", &products_work, "whether the per-block matrix products (brgemm) run on this machine");
   m.def("bf16_kernel", &bf16_kernel, "whether oneDNN's bfloat16 brgemm (AMX) runs on this machine");
   m.def("keep_freed_memory", &keep_freed_memory, "glibc: serve large blocks from the heap and keep them when freed");

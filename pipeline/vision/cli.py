@@ -2,8 +2,9 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from pathlib import Path
-from typing import Annotated
+from typing import TYPE_CHECKING, Annotated
 
 import typer
 
@@ -12,9 +13,12 @@ from pipeline.config import CAETrainConfig
 from pipeline.errors import UsageError
 from pipeline.files import output_lock
 from pipeline.outputs import check_models
-from pipeline.ui import ParamsOption, console, progress, workspace
+from pipeline.ui import ParamsOption, console, nonempty, progress, workspace
 from pipeline.vision.kinds import normalise_kind
 from pipeline.workspace import Workspace
+
+if TYPE_CHECKING:
+    from pipeline.vision.train import TrainResult
 
 cae_app = typer.Typer(no_args_is_help=True, help="Convolutional autoencoders: train, extract features.")
 KindOption = Annotated[str, typer.Option(help="'regular' or 'channel-separated'")]
@@ -35,28 +39,61 @@ def _cae_config(ws: Workspace, overrides: dict | None = None) -> CAETrainConfig:
     return params.cae
 
 
+def train_task(ws: Workspace, dataset: str, kind: str, overrides: dict | None,
+               progress: Callable[[int, float], None] | None = None) -> TrainResult:
+    """Train the CAE ``kind`` of ``dataset`` as the params (with ``overrides``) set it: here, or as an engine
+    task in a worker process (its numerics set up from the params before torch loads)."""
+    config = _cae_config(ws, overrides)
+    from pipeline.vision.train import train_cae
+
+    paths = _cae_paths(ws, dataset, kind)
+    return train_cae(paths["dataset"], kind, config, paths["weights"], paths["curve"], paths["reconstructions"],
+                     progress=progress)
+
+
+def _train_remotely(ws: Workspace, dataset: str, kind: str, overrides: dict | None, engine: str,
+                    address: str | None, threads: int) -> TrainResult:
+    """:func:`train_task` as one engine task holding ``threads`` CPUs."""
+    from pipeline.engines import run_tasks
+    from pipeline.threads import available_cores
+
+    (result,) = run_tasks(train_task, [(ws, dataset, kind, overrides)], engine=engine, address=address,
+                          cpus=threads or 1, workers=max(threads, available_cores()),
+                          describe=lambda task: f"cae {kind} on {dataset}")
+    return result
+
+
 def cae_train(
     ctx: typer.Context,
     dataset: Annotated[str, typer.Argument(help="converted dataset name (data/lerobot/<dataset>)")],
     kind: KindOption = "channel-separated",
     iterations: Annotated[int | None, typer.Option(min=1, help="override cae.iterations")] = None,
+    engine: Annotated[str | None, typer.Option(help="'local' (this process) or 'ray': one task on a cluster "
+                                               "(default cae.engine)")] = None,
+    address: Annotated[str | None, typer.Option(help="ray: the cluster to join (default cae.address)")] = None,
     params: ParamsOption = Path("params.yaml"),
 ) -> None:
     """Train a CAE on a dataset's frames (weights in models/cae/<dataset>/<kind>.safetensors)."""
     ws = workspace(ctx, params)
     kind = normalise_kind(kind)
-    config = _cae_config(ws, {"cae.iterations": iterations} if iterations else None)
+    overrides = {"cae.iterations": iterations} if iterations else None
+    config = _cae_config(ws, overrides)
+    engine = nonempty("--engine", engine) or config.engine
     paths = _cae_paths(ws, dataset, kind)
-    from pipeline.vision.train import train_cae
     if not (paths["dataset"] / "meta" / "info.json").exists():
         raise UsageError(f"{paths['dataset']}: no converted dataset; run `pvae convert {dataset}` first")
     with output_lock(paths["weights"].with_suffix("")):
         check_models([paths["weights"]])  # refused before the progress bar is drawn
         with progress("steps", "loss") as bar:
-            task = bar.add_task(f"cae {kind} on {dataset}", total=config.iterations, loss="-")
-            result = train_cae(paths["dataset"], kind, config, paths["weights"], paths["curve"],
-                               paths["reconstructions"],
-                               progress=lambda step, loss: bar.update(task, completed=step, loss=f"{loss:.4f}"))
+            task = bar.add_task(f"cae {kind} on {dataset}" + (" (a Ray task)" if engine != "local" else ""),
+                                total=config.iterations, loss="-")
+            if engine == "local":
+                result = train_task(ws, dataset, kind, overrides,
+                                    lambda step, loss: bar.update(task, completed=step, loss=f"{loss:.4f}"))
+            else:
+                result = _train_remotely(ws, dataset, kind, overrides, engine, nonempty("--address", address)
+                                         or config.address, config.threads)
+                bar.update(task, completed=config.iterations, loss=f"{result.final_loss:.4f}")
     console.print(f"{kind} CAE on {dataset}: loss {result.final_loss:.4f} after {config.iterations} steps on "
                   f"{result.frames} frames in {result.seconds:.0f} s -> {result.weights}", highlight=False)
 

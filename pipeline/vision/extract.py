@@ -8,6 +8,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from pipeline import kernels
 from pipeline.formats.features import FeatureTable, write_features
 from pipeline.formats.lerobot import read_pvae_info
 from pipeline.threads import set_threads
@@ -19,6 +20,7 @@ def extract_features(dataset_root: str | Path, weights: str | Path, out: str | P
                      threads: int = 0, progress: Callable[[int], None] | None = None) -> FeatureTable:
     """Encode every frame of ``dataset_root`` with the CAE at ``weights``; writes and returns the table."""
     set_threads(threads)
+    kernels.install_products()  # portable numerics: the products in an order fixed by their shapes
     model = load_cae(weights)
     episodes, frames, features = [], [], []
     with torch.no_grad():

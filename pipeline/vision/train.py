@@ -15,7 +15,7 @@ from PIL import Image
 from safetensors import SafetensorError, safe_open
 from safetensors.torch import load_file, save_file
 
-from pipeline import numerics
+from pipeline import kernels, numerics
 from pipeline.config import CAETrainConfig
 from pipeline.files import atomic_path
 from pipeline.threads import set_threads
@@ -46,6 +46,7 @@ def train_cae(dataset_root: str | Path, kind: str, config: CAETrainConfig, weigh
     """Train ``kind`` on ``dataset_root``; writes the weights, the loss curve CSV and a reconstruction PNG."""
     torch.manual_seed(config.seed)
     set_threads(config.threads)
+    kernels.install_products()  # portable numerics: the products in an order fixed by their shapes
     images = sample_frames(dataset_root, config.frames_per_episode)
     model = CAE(model_config(kind, config))
     optimiser = torch.optim.Adam(model.parameters(), lr=config.lr)
