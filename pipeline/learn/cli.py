@@ -21,6 +21,14 @@ MethodOption = Annotated[str | None, typer.Option("--method", help="a method of 
 FoldOption = Annotated[int, typer.Option("--fold", min=0, help="which fold's model")]
 
 
+# where training runs (pvae train, pvae select): train.engine / train.address are the defaults
+EngineOption = Annotated[str | None, typer.Option(help="'local' (this process) or 'ray': each training group a "
+                                                  "task on a cluster (default train.engine)")]
+AddressOption = Annotated[str | None, typer.Option(help="ray: the cluster to join (default train.address)")]
+WorkersOption = Annotated[int | None, typer.Option(min=1, help="ray without --address: CPUs of the local "
+                                                   "instance (default: the cores available)")]
+
+
 def _groups(bar: Progress) -> GroupTracker:
     """Training progress as one row of ``bar`` per group of runs, with the loss terms."""
 
@@ -39,11 +47,9 @@ def train(
     fold: Annotated[list[int] | None, typer.Option("--fold", help="only these folds (repeatable)")] = None,
     iterations: Annotated[int | None, typer.Option(
         min=1, help="override every run's iterations (train.iterations and a method's own)")] = None,
-    engine: Annotated[str | None, typer.Option(help="'local' (this process) or 'ray': each group a task "
-                                               "(default train.engine)")] = None,
-    address: Annotated[str | None, typer.Option(help="ray: the cluster to join (default train.address)")] = None,
-    workers: Annotated[int | None, typer.Option(min=1, help="ray without --address: CPUs of the local instance "
-                                                "(default: the cores available)")] = None,
+    engine: EngineOption = None,
+    address: AddressOption = None,
+    workers: WorkersOption = None,
     params: ParamsOption = Path("params.yaml"),
 ) -> None:
     """Train an experiment's runs (models/<experiment>/<method>/fold-<k>.safetensors); resumes after a kill."""
@@ -199,11 +205,16 @@ def select(
                                                                 "select.seeds (repeatable)")] = None,
     record: Annotated[str | None, typer.Option("--record", metavar="NAME", help="write reports/selection/"
                                                "<experiment>-NAME.json, beside the experiment's own record")] = None,
+    engine: EngineOption = None,
+    address: AddressOption = None,
+    workers: WorkersOption = None,
     params: ParamsOption = Path("params.yaml"),
 ) -> None:
     """Choose each method's setting and steps on validation patterns of the training folds -> reports/selection/."""
     with progress("steps", "loss") as bar:
-        selected = stages.select(workspace(ctx, params), experiment, candidate, fold, seed, record, on_group=_groups(bar))
+        selected = stages.select(workspace(ctx, params), experiment, candidate, fold, seed, record, on_group=_groups(bar),
+                                 engine=nonempty("--engine", engine), address=nonempty("--address", address),
+                                 workers=workers)
     for method, pick in selected.result["chosen"].items():
         console.print(f"{method}: {pick['candidate']} at {pick['steps']} steps (validation score "
                       f"{100 * pick['score']:.2f} %)", highlight=False)

@@ -259,6 +259,30 @@ def worker_count(option: int | None, default: int) -> int:
     return chosen or os.cpu_count() or 1
 
 
+def score_candidate(ws: Workspace, experiment: str, candidate: str, seed: int, folds: list[int] | None,
+                    skip: tuple[str, ...], loaded: tuple[Params, EpisodeSet] | None = None,
+                    on_group: GroupTracker = quiet_groups) -> dict[str, dict]:
+    """Train ``candidate``'s validation runs under ``seed`` (its methods but ``skip``, which an earlier candidate
+    trains alike) and score them on validation: one (candidate, seed) of :func:`select`, here or as an engine
+    task in a worker process (``loaded``: the params and episodes, where they are already loaded)."""
+    params, episodes = loaded or load(ws, experiment)
+
+    from pipeline.learn import select as chosen_on
+
+    ((entry, settings),) = chosen_on.candidates(ws, params, [candidate])
+    seeded = chosen_on.with_seed(settings, seed)
+    runs = [r for r in chosen_on.validation_runs(seeded, experiment, episodes, folds) if r.method not in skip]
+    models = chosen_on.snapshot_models(ws.selection_models(experiment), entry.name, seeded.select.steps, seed)
+    label = f"{experiment} {entry.name} seed {seed}:"
+    chosen_on.train_candidate(runs, episodes, seeded, models,
+                              progress=lambda group: on_group(group_label(label, group), group[0].iterations))
+    return chosen_on.validation_scores(runs, episodes, models, seed)
+
+
+def _numbered_score(number: int, task: tuple) -> tuple[int, dict[str, dict]]:
+    return number, score_candidate(*task)
+
+
 @dataclass(frozen=True)
 class Selected:
     """What ``select`` wrote: the whole record (``result``: every candidate's scores and what was chosen) and where."""
@@ -274,9 +298,13 @@ RULE = ("mean over folds and seeds of (action->language + language->language acc
 
 def select(ws: Workspace, experiment: str, candidates: list[str] | None = None, folds: list[int] | None = None,
            seeds: list[int] | None = None, record: str | None = None,
-           on_group: GroupTracker = quiet_groups) -> Selected:
+           on_group: GroupTracker = quiet_groups, engine: str | None = None, address: str | None = None,
+           workers: int | None = None) -> Selected:
     """Choose each method's setting and steps on validation patterns of the training folds ->
-    ``reports/selection/<experiment>[-<record>].json`` (models in ``models/selection/<experiment>/``)."""
+    ``reports/selection/<experiment>[-<record>].json`` (models in ``models/selection/<experiment>/``).
+
+    ``engine`` (default ``train.engine``): ``local`` trains and scores every candidate and seed here, one
+    after another; ``ray`` makes each (candidate, seed) one task on a Ray cluster (as :func:`train`)."""
     if record is not None and not re.fullmatch(r"[a-z0-9][a-z0-9-]*", record):
         raise ConfigError(f"--record {record!r}: use lower-case letters, digits and '-' (it names a file)")
     params, episodes = load(ws, experiment)
@@ -288,22 +316,25 @@ def select(ws: Workspace, experiment: str, candidates: list[str] | None = None, 
     seeds = sorted(set(seeds)) if seeds else params.select.seeds
     table: dict = {}
     reused: dict = {}
+    engine = engine or params.train.engine
     with output_lock(ws.selection_models(experiment)):
-        for index, (entry, settings) in enumerate(tried):
+        for index, (entry, _) in enumerate(tried):
             reused[entry.name] = chosen_on.same_as_earlier(tried, index, experiment)
-            per_seed = []
-            for seed in seeds:
-                seeded = chosen_on.with_seed(settings, seed)
-                runs = [r for r in chosen_on.validation_runs(seeded, experiment, episodes, folds)
-                        if r.method not in reused[entry.name]]
-                models = chosen_on.snapshot_models(ws.selection_models(experiment), entry.name, seeded.select.steps,
-                                                   seed)
-                label = f"{experiment} {entry.name} seed {seed}:"
-                chosen_on.train_candidate(runs, episodes, seeded, models,
-                                          progress=lambda group, label=label: on_group(group_label(label, group),
-                                                                                       group[0].iterations))
-                per_seed.append(chosen_on.validation_scores(runs, episodes, models, seed))
-            table[entry.name] = chosen_on.pooled(per_seed)
+        tasks = [(ws, experiment, entry.name, seed, folds, tuple(reused[entry.name])) for entry, _ in tried
+                 for seed in seeds]
+        if engine == "local":
+            scores = [score_candidate(*task, loaded=(params, episodes), on_group=on_group) for task in tasks]
+        else:
+            from pipeline.engines import run_tasks
+            from pipeline.threads import available_cores
+
+            done = dict(run_tasks(_numbered_score, list(enumerate(tasks)), engine=engine, cpus=params.train.threads or 1,
+                                  address=address or params.train.address, workers=workers or available_cores(),
+                                  describe=lambda task: f"{experiment} {task[1][2]} seed {task[1][3]}"))
+            scores = [done[number] for number in range(len(tasks))]  # in task order, however they finished
+        for entry, _ in tried:
+            table[entry.name] = chosen_on.pooled([s for task, s in zip(tasks, scores, strict=True)
+                                                  if task[2] == entry.name])
             table[entry.name].update({m: table[e][m] for m, e in reused[entry.name].items()})
     runs = chosen_on.validation_runs(params, experiment, episodes, folds)
     result = {"experiment": experiment, "steps": params.select.steps, "folds": sorted({r.fold for r in runs}),

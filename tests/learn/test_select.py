@@ -351,3 +351,21 @@ def test_a_question_on_several_experiments_is_answered_by_the_settings_mean_not_
     answer = choose_over_experiments(records)
     chosen = answer["pvae"]["options"][answer["pvae"]["chosen"]]
     assert chosen["settings"] == back and chosen["steps"] == 500  # 0.935 at 500 beats both at 1,000 (0.72, 0.89)
+
+
+@pytest.mark.slow
+def test_select_on_ray_writes_the_record_and_models_of_selecting_here(three, tmp_path):
+    """Each (candidate, seed) one Ray task on a local instance: the same record and the same model bytes."""
+    import shutil
+
+    records = {}
+    for engine in ("local", "ray"):
+        root = tmp_path / engine
+        shutil.copytree(three, root, ignore=shutil.ignore_patterns("models", "reports"))
+        (root / "params.yaml").write_text(yaml.safe_dump(_raw(seeds=[0, 1]), sort_keys=False))
+        done = subprocess.run([sys.executable, "-m", "pipeline", "select", EXPERIMENT, "--engine", engine,
+                               "--workers", "2"], cwd=root, capture_output=True, text=True, timeout=900)
+        assert done.returncode == 0, done.stderr
+        records[engine] = paths.selection(EXPERIMENT, root / "reports").read_text()
+    assert records["ray"] == records["local"]
+    assert _files(tmp_path / "ray" / "models") == _files(tmp_path / "local" / "models")
