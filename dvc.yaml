@@ -52,6 +52,7 @@ stages:
       - pipeline/threads.py
       - pipeline/numerics.py
       - pipeline/kernels.py
+      - pipeline/nets/fused_cell.cpp  # the portable products (kernels.py builds it)
     params:
       - numerics
       - cae
@@ -83,6 +84,7 @@ stages:
       - pipeline/threads.py
       - pipeline/numerics.py
       - pipeline/kernels.py
+      - pipeline/nets/fused_cell.cpp  # the portable products (kernels.py builds it)
     params:
       - numerics
       - cae.extract_batch_size

@@ -85,6 +85,12 @@ stages:
         - ../pipeline/learn/data.py
         - ../pipeline/learn/checkpoint.py
         - ../pipeline/nets
+        - ../pipeline/threads.py
+        - ../pipeline/numerics.py
+        - ../pipeline/kernels.py
+      params:
+        - ../params.yaml:
+            - numerics
       outs:
         - reports/latents/${key}
         - reports/metrics/${key}.json:

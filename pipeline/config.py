@@ -423,6 +423,13 @@ class Params(_Strict):
                                                                  "(studies/dvc.yaml: studies/<name>/)")
 
     @model_validator(mode="after")
+    def _portable_products(self) -> Params:
+        if self.numerics == "portable" and self.train.matmul_precision == "bfloat16":
+            raise ValueError("train.matmul_precision: bfloat16 runs on oneDNN's AMX / AVX-512 BF16 kernels, which "
+                             "numerics: portable holds at AVX2; set numerics: native with it")
+        return self
+
+    @model_validator(mode="after")
     def _fixed_threads(self) -> Params:
         for section, config in (("cae", self.cae), ("train", self.train)):
             if self.numerics == "portable" and config.threads == 0:

@@ -35,6 +35,14 @@ class EngineError(PipelineError):
     """The engine could not run the tasks (an unreachable cluster, a task lost for good); one line."""
 
 
+def task_cpus(threads: int, option: str) -> int:
+    """The CPUs a training task holds on Ray: its thread count, which must be a number (``option``: the params
+    key, named in the error), since "one per core" cannot be reserved on a node not yet chosen."""
+    if threads < 1:
+        raise EngineError(f"{option}: 0 (one per core) cannot be reserved on a Ray node; give a thread count")
+    return threads
+
+
 def run_tasks(fn: Callable[..., Any], tasks: Iterable[tuple], *, engine: Engine = "local", workers: int = 1,
               address: str | None = None, init: Callable[..., None] | None = None, initargs: tuple = (),
               describe: Callable[[tuple], str] = repr, cpus: int = 1) -> Iterator[Any]:
@@ -84,8 +92,9 @@ def _ray(fn, tasks: list[tuple], workers: int, address: str | None, init, initar
     except ImportError:
         raise EngineError("engine 'ray' needs Ray: pip install 'pvae-pipeline[ray]'") from None
 
-    _connect(ray, address, workers)
+    _connect(ray, address, max(workers, cpus))
     try:
+        _check_cpus(ray, cpus, address)
         setup = ray.put((init, initargs, os.getcwd()))  # tasks run in this folder: the shared file system
         env = {key: os.environ[key] for key in numerics.PORTABLE_ENV if key in os.environ}
         call = ray.remote(max_retries=RAY_RETRIES, retry_exceptions=False, num_cpus=cpus,
@@ -105,6 +114,15 @@ def _ray(fn, tasks: list[tuple], workers: int, address: str | None, init, initar
                 break
     finally:
         ray.shutdown()
+
+
+def _check_cpus(ray, cpus: int, address: str | None) -> None:
+    """A task that needs more CPUs than any node has would wait forever, in silence: one line instead."""
+    largest = max((node.get("Resources", {}).get("CPU", 0) for node in ray.nodes() if node.get("Alive")), default=0)
+    if largest < cpus:
+        where = "the local Ray instance" if address is None else f"the Ray cluster at {address!r}"
+        raise EngineError(f"each task needs {cpus} CPUs (the thread count), but no node of {where} has more than "
+                          f"{largest:g}")
 
 
 def _connect(ray, address: str | None, workers: int) -> None:

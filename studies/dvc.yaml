@@ -62,6 +62,11 @@ stages:
       - pipeline/learn/data.py
       - pipeline/learn/checkpoint.py
       - pipeline/nets
+      - pipeline/threads.py
+      - pipeline/numerics.py
+      - pipeline/kernels.py
+    params:
+      - numerics
     outs:
       - studies/${item.study}/reports/latents/${item.experiment}
       - studies/${item.study}/reports/metrics/${item.experiment}.json:

@@ -168,3 +168,32 @@ def test_portable_bytes_do_not_depend_on_the_python_version(portable):
     assert version[:2] == ["(3,", "12)"] and version[2].split("+")[0] == torch.__version__.split("+")[0]
     assert sys.version_info[:2] != (3, 12)
     assert probe(dataset, work, "portable", python=str(PY312)) == base
+
+
+def test_bfloat16_products_need_native_numerics():
+    with pytest.raises(ConfigError, match="train.matmul_precision: bfloat16 .* holds at AVX2; set numerics: native"):
+        make_params({"train.matmul_precision": "bfloat16"})
+    assert make_params({"numerics": "native", "train.matmul_precision": "bfloat16"}).train.matmul_precision == "bfloat16"
+
+
+def test_a_selection_model_of_other_numerics_is_not_this_one():
+    from pipeline.learn.select import training_key
+
+    native = make_params({"numerics": "native"})
+    assert training_key(make_params(), "learn", "pvae") == training_key(native, "learn", "pvae") + "-portable"
+
+
+def test_a_ray_task_must_hold_a_thread_count_some_node_has():
+    from types import SimpleNamespace
+
+    from pipeline.engines import EngineError, _check_cpus, task_cpus
+
+    with pytest.raises(EngineError, match=r"train.threads: 0 \(one per core\) cannot be reserved on a Ray node"):
+        task_cpus(0, "train.threads")
+    assert task_cpus(2, "train.threads") == 2
+    cluster = SimpleNamespace(nodes=lambda: [{"Alive": True, "Resources": {"CPU": 1.0}},
+                                             {"Alive": False, "Resources": {"CPU": 8.0}}])
+    with pytest.raises(EngineError, match="each task needs 2 CPUs .* no node of the Ray cluster at 'h:1' has more "
+                                          "than 1"):
+        _check_cpus(cluster, 2, "h:1")
+    _check_cpus(cluster, 1, "h:1")

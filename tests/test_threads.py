@@ -2,14 +2,13 @@
 
 from __future__ import annotations
 
-import os
 import subprocess
 import sys
 
 import pytest
 import torch
 
-from pipeline.threads import set_threads
+from pipeline.threads import available_cores, set_threads
 
 pytestmark = pytest.mark.versions  # run again on Python 3.12 beside LeRobot (.ci/run)
 
@@ -33,7 +32,7 @@ def test_set_threads_sets_the_count_and_zero_means_one_per_core():
     before = torch.get_num_threads()
     try:
         assert set_threads(1) == 1 and torch.get_num_threads() == 1
-        assert set_threads(0) == (os.cpu_count() or 1) == torch.get_num_threads()
+        assert set_threads(0) == available_cores() == torch.get_num_threads()
     finally:
         torch.set_num_threads(before)
 

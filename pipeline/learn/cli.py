@@ -35,7 +35,7 @@ def _groups(bar: Progress) -> GroupTracker:
     def open_group(label: str, steps: int) -> StepCallback:
         task = bar.add_task(label, total=steps, loss="-")
         return lambda step, n, t: bar.update(task, completed=step, loss=f"{t['total']:.3f} (lang {t['language']:.3f}, "
-                                                                         f"act {t['action']:.4f})")
+                                                                         f"act {t['action']:.4f})" if t else "done")
 
     return open_group
 

@@ -74,7 +74,10 @@ def training_key(params: Params, experiment: str, method: str) -> str:
                 own, params.experiment(experiment)]
     if params.methods[method].model == "pvae-bert":
         settings.append(params.bert)
-    return fingerprint(*settings)
+    key = fingerprint(*settings)
+    # the numerics change the bytes of what trains: a model of the other numerics is not this one (a key
+    # of native numerics stays as it was before the setting existed)
+    return key if params.numerics == "native" else f"{key}-{params.numerics}"
 
 
 def method_settings(params: Params, method: str) -> dict[str, Any]:

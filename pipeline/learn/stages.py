@@ -10,7 +10,6 @@ its whole run (``pipeline.files.output_lock``).
 from __future__ import annotations
 
 import json
-import os
 import re
 from collections.abc import Callable
 from dataclasses import dataclass, replace
@@ -55,7 +54,10 @@ def load(ws: Workspace, experiment: str, methods: list[str] | None = None) -> tu
             raise ConfigError(f"--method {method!r}: not a method of experiment {experiment} "
                               f"(its methods: {', '.join(known)})")
     set_threads(params.train.threads)
-    kernels.install_products()  # portable numerics: the products in an order fixed by their shapes
+    if not kernels.install_products() and params.numerics == "portable":  # the products in a fixed order
+        raise numerics.NumericsError(f"numerics: portable needs the pipeline's kernels, which cannot be built here "
+                                     f"({kernels.unavailable_reason()}): install a C++ compiler with OpenMP, or "
+                                     "set numerics: native")
     return params, load_experiment_data(params, experiment, ws.data)
 
 
@@ -126,7 +128,9 @@ def _train_remotely(ws: Workspace, experiment: str, plan: list[list[Run]], itera
 
     labels = {tuple(r.key for r in group): group_label(f"{experiment}:", group) for group in plan}
     tasks = [(ws, experiment, keys, iterations) for keys in labels]
-    cpus = params.train.threads or 1
+    from pipeline.engines import task_cpus
+
+    cpus = task_cpus(params.train.threads, "train.threads")
     for keys, trained_final, trained in run_tasks(
             train_group_task, tasks, engine=engine, address=address, cpus=cpus,
             workers=workers or available_cores(), describe=lambda task: labels[task[2]]):
@@ -254,9 +258,11 @@ def execute(ws: Workspace, experiment: str, workers: int | None = None, engine: 
 
 
 def worker_count(option: int | None, default: int) -> int:
-    """The option, else the params' default; 0 means one per core."""
+    """The option, else the params' default; 0 means one per core this process may use."""
+    from pipeline.threads import available_cores
+
     chosen = default if option is None else option
-    return chosen or os.cpu_count() or 1
+    return chosen or available_cores()
 
 
 def score_candidate(ws: Workspace, experiment: str, candidate: str, seed: int, folds: list[int] | None,
@@ -325,12 +331,18 @@ def select(ws: Workspace, experiment: str, candidates: list[str] | None = None, 
         if engine == "local":
             scores = [score_candidate(*task, loaded=(params, episodes), on_group=on_group) for task in tasks]
         else:
-            from pipeline.engines import run_tasks
+            from pipeline.engines import run_tasks, task_cpus
             from pipeline.threads import available_cores
 
-            done = dict(run_tasks(_numbered_score, list(enumerate(tasks)), engine=engine, cpus=params.train.threads or 1,
-                                  address=address or params.train.address, workers=workers or available_cores(),
-                                  describe=lambda task: f"{experiment} {task[1][2]} seed {task[1][3]}"))
+            done = {}
+            for number, score in run_tasks(_numbered_score, list(enumerate(tasks)), engine=engine,
+                                           cpus=task_cpus(params.train.threads, "train.threads"),
+                                           address=address or params.train.address,
+                                           workers=workers or available_cores(),
+                                           describe=lambda task: f"{experiment} {task[1][2]} seed {task[1][3]}"):
+                done[number] = score
+                label = f"{experiment} {tasks[number][2]} seed {tasks[number][3]} (a Ray task)"
+                on_group(label, 1)(1, 1, {})  # a row per task, full when it returns (no loss comes back)
             scores = [done[number] for number in range(len(tasks))]  # in task order, however they finished
         for entry, _ in tried:
             table[entry.name] = chosen_on.pooled([s for task, s in zip(tasks, scores, strict=True)

@@ -6,6 +6,7 @@ from pathlib import Path
 
 import typer
 
+from pipeline import numerics
 from pipeline.files import output_lock
 from pipeline.ui import ParamsOption, console, workspace
 
@@ -14,11 +15,17 @@ def report(ctx: typer.Context, params: ParamsOption = Path("params.yaml")) -> No
     """Render reports/report.md and the self-contained reports/report.html: our tables and figures beside the paper's."""
     import yaml
 
-    from pipeline.report.build import make_figures, present_data, present_settings, write_report
-    from pipeline.report.study import check_settings, load_study
-
     ws = workspace(ctx, params)
     config = ws.params()
+    numerics.apply(config.numerics)  # before torch loads: Figure 4 runs a model (the imports below load torch)
+
+    from pipeline import kernels
+    from pipeline.report.build import make_figures, present_data, present_settings, write_report
+    from pipeline.report.study import check_settings, load_study
+    from pipeline.threads import set_threads
+
+    set_threads(config.train.threads)
+    kernels.install_products()
     with output_lock(ws.reports / "report"):
         text = params.read_text()
         study = load_study(yaml.safe_load(text), text, reports=ws.reports)

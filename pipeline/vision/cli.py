@@ -39,11 +39,23 @@ def _cae_config(ws: Workspace, overrides: dict | None = None) -> CAETrainConfig:
     return params.cae
 
 
+def _require_products(ws: Workspace) -> None:
+    """Portable numerics run the CAEs' linear layers on the kernels' products: refused where those cannot be built
+    (torch's would give other bytes under the same name)."""
+    from pipeline import kernels
+
+    if not kernels.install_products() and ws.params().numerics == "portable":
+        raise numerics.NumericsError(f"numerics: portable needs the pipeline's kernels, which cannot be built here "
+                                     f"({kernels.unavailable_reason()}): install a C++ compiler with OpenMP, or "
+                                     "set numerics: native")
+
+
 def train_task(ws: Workspace, dataset: str, kind: str, overrides: dict | None,
                progress: Callable[[int, float], None] | None = None) -> TrainResult:
     """Train the CAE ``kind`` of ``dataset`` as the params (with ``overrides``) set it: here, or as an engine
     task in a worker process (its numerics set up from the params before torch loads)."""
     config = _cae_config(ws, overrides)
+    _require_products(ws)
     from pipeline.vision.train import train_cae
 
     paths = _cae_paths(ws, dataset, kind)
@@ -54,11 +66,11 @@ def train_task(ws: Workspace, dataset: str, kind: str, overrides: dict | None,
 def _train_remotely(ws: Workspace, dataset: str, kind: str, overrides: dict | None, engine: str,
                     address: str | None, threads: int) -> TrainResult:
     """:func:`train_task` as one engine task holding ``threads`` CPUs."""
-    from pipeline.engines import run_tasks
+    from pipeline.engines import run_tasks, task_cpus
     from pipeline.threads import available_cores
 
     (result,) = run_tasks(train_task, [(ws, dataset, kind, overrides)], engine=engine, address=address,
-                          cpus=threads or 1, workers=max(threads, available_cores()),
+                          cpus=task_cpus(threads, "cae.threads"), workers=max(threads, available_cores()),
                           describe=lambda task: f"cae {kind} on {dataset}")
     return result
 
@@ -116,6 +128,7 @@ def cae_extract(
     import json
 
     total = json.loads((paths["dataset"] / "meta" / "info.json").read_text())["total_frames"]
+    _require_products(ws)
     with output_lock(paths["features"].with_suffix("")), progress() as bar:
         task = bar.add_task(f"extract {kind} features of {dataset}", total=total)
         table = extract_features(paths["dataset"], paths["weights"], paths["features"], config.extract_batch_size,
