@@ -31,7 +31,6 @@ def main() -> None:
     except SystemExit as done:
         if done.code in (INTERRUPTED, TERMINATED):
             _interrupt_handled()
-            _leave(done.code)
         raise
     finally:  # the command has ended: a late Ctrl-C or SIGTERM must not turn its exit into a traceback
         signal.signal(signal.SIGINT, signal.SIG_IGN)
@@ -44,21 +43,6 @@ def _interrupted_while_starting(signum: int, frame: object) -> None:
 
     os.write(2, _STARTING)
     os._exit(130)
-
-
-def _leave(code: int) -> None:
-    """End an interrupted command now: its clean-ups have run and its line is written.
-
-    The interpreter's own exit would join the threads of a process pool first; a signal to the whole
-    group while the pool's workers were starting can leave one of them dead before its hand-over, and
-    that join then waits forever (seen: a SIGTERM'd ``pvae convert`` asleep 18 minutes after its line,
-    its two workers defunct). Nothing is left for those joins to finish: every worker got the signal.
-    """
-    import os
-
-    sys.stdout.flush()
-    sys.stderr.flush()
-    os._exit(code)
 
 
 def _interrupt_handled() -> None:
