@@ -121,7 +121,7 @@ train:
   checkpoint_every: 250
   ensemble: true           # an experiment's LSTM runs (methods x folds) with the same schedule and alpha train as one batched model
   fused: true              # fused C++ LSTM cell (built on first use; same maths as the eager cell)
-  matmul_precision: float32  # bfloat16: bfloat16 inputs, float32 sums (AMX CPUs; 1.15-1.5x faster a step; docs/models.md, "Speed")
+  matmul_precision: float32  # bfloat16: bfloat16 inputs, float32 sums (AMX CPUs, numerics: native; 1.15-1.5x faster a step; docs/models.md, "Speed")
   threads: 2               # per training group (an ensemble); on Ray more cores run more groups at once, not more threads
   device: auto
   engine: local            # where the groups train: one after another here, or each a task on a Ray cluster (docs/scale.md)

@@ -321,8 +321,9 @@ def test_a_checkpoint_is_keyed_by_every_members_settings(learn_data):
 
 def test_pvae_learns_with_bfloat16_products_too(learn_data, tmp_path):
     # train.matmul_precision: bfloat16 rounds the inputs of every product; the fixture's 100 steps
-    # still learn the 3 training episodes of both folds, and the sidecar says how it was trained
-    params = make_params({"train.matmul_precision": "bfloat16"})
+    # still learn the 3 training episodes of both folds, and the sidecar says how it was trained (the params
+    # ask for native numerics, as bfloat16 needs; this process runs the portable ones: the float32 emulation)
+    params = make_params({"train.matmul_precision": "bfloat16", "numerics": "native"})
     episodes = load_experiment_data(params, EXPERIMENT, learn_data)
     (group,) = group_runs(plan_runs(params, EXPERIMENT, episodes, ["pvae"], folds=[0, 1]), True)
     train_group(group, episodes, params, tmp_path / "models")
