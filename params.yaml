@@ -94,7 +94,7 @@ model:                     # PRAE / PVAE / PVAE-BERT (the study's sizes, docs/mo
   peepholes: true
   reverse_input: true      # the encoders read each sequence backwards, as the reference code: chosen on every experiment's validation (pvae select --record reading-order); the regular-CAE PVAE reads forwards (below)
   encoder_state: all_layers  # the latent from every layer's final (h, c), as the reference; last_output: the last layer's h
-  alpha: 5.0               # language reconstruction; the paper: 1 (at 500 steps 1 lets the binding merge the language latents, docs/models.md)
+  alpha: 5.0               # language reconstruction; the paper: 1 (chosen on validation: at 1 the binding merges the language latents within the budget, docs/models.md)
   beta: 1.0                # action reconstruction
   gamma: 2.0               # binding
   kl_weight: 1.0
@@ -129,7 +129,7 @@ train:
 
 methods:                   # each may set its own iterations, lr, alpha and reverse_input (overriding train.* and model.*)
   prae-regular: {model: prae, features: regular, alpha: 1.0, reverse_input: true}  # the paper's alpha, read backwards: both chosen on validation
-  pvae-regular: {model: pvae, features: regular, reverse_input: false}  # forwards: chosen on validation (57.1 against 42.1 %)
+  pvae-regular: {model: pvae, features: regular, reverse_input: false}  # forwards: chosen on validation (the report's selection tables)
   pvae-cs: {model: pvae, features: channel_separated}
   pvae-bert-cs: {model: pvae-bert, features: channel_separated}
   prae-original: {model: prae, features: original, alpha: 1.0, reverse_input: true}  # on the authors' corpus: their 30 visual features
@@ -184,7 +184,7 @@ corpus:                    # the study on the authors' released corpus: dvc repr
   datasets:                # imported into corpus/data/ by pvae import-corpus
     original-colours: {folder: target, named_by: colour}
     original-shapes: {folder: target_obj, named_by: shape}
-  experiments:             # as exp1b, exp1c and exp2, on the real NICO's joints and the authors' CAE features
+  experiments:             # as exp1b, exp1c and exp2, on the NICO joints of the authors' Blender simulation and their CAE features
     original-exp1b: {dataset: original-colours, methods: [prae-original, pvae-original], split: folds, folds: 4}
     original-exp1c: {dataset: original-shapes, methods: [prae-original, pvae-original], split: folds, folds: 4}
     original-exp2: {dataset: original-colours, methods: [pvae-original, pvae-bert-original], split: paper}

@@ -12,7 +12,7 @@ import numpy as np
 from pipeline import paths
 from pipeline.config import Params
 from pipeline.files import atomic_text
-from pipeline.report import figures, tables
+from pipeline.report import figures, summary, tables
 from pipeline.report.paper import METHOD_TITLES
 from pipeline.report.study import ReportError, Study
 from pipeline.workspace import Workspace
@@ -67,10 +67,8 @@ def render_markdown(study: Study, images: dict[str, str]) -> str:
         f"The stages took **{total / 60:.1f} minutes** of wall time in all (the sum of every stage's own time, "
         f"measured by the stage; {_machine(study)}). Percentages are sentence-level accuracies; "
         "differences are ours minus the paper's, in percentage points.",
-        "## Targets",
-        tables.targets_table(study, total),
-        "## Choices made on validation data",
-        _selection_section(study),
+        "## Results",
+        summary.render(study),
         f"## Table 3: action→language, Experiments 1a–1c ({_folds(study)}-fold cross-validation, mean ± std)",
         _runs_line(study),
         tables.table3(study),
@@ -95,8 +93,11 @@ def render_markdown(study: Study, images: dict[str, str]) -> str:
         "## Language→action, executed in the simulator",
         "Every test item's motion generated from its description (standard kind) is executed open-loop in the "
         "recorded scene (same arrangement and object poses) and judged by the recorder's check: the named "
-        "object moved at least 2 cm the named way and the other by under 5 mm. The recorded joint angles, "
-        "executed the same way, give the ceiling of this protocol.",
+        "object moved at least 2 cm the named way and the other by under 5 mm. Two protocols: the action "
+        "decoder fed only the scene before the motion (the first frame's features, held) for the steps of the "
+        "speed the model decodes itself, which tells what the model understood; and fed the recorded episode's "
+        "frames at every step, as in training, a replay that shows the decoder the arm moving as it should, so a "
+        "ceiling rather than a measure. The recorded joint angles, executed the same way, are the check's ceiling.",
         tables.execution_table(study),
         "## The authors' corpus",
         _corpus_section(study),
@@ -104,6 +105,10 @@ def render_markdown(study: Study, images: dict[str, str]) -> str:
         _image(images, "figure4"),
         "## Figure 5: latent space (joint PCA of the language and action latents of the test items)",
         *[_image(images, key) for key in images if key.startswith("figure5")],
+        "## Targets",
+        tables.targets_table(study, total),
+        "## Choices made on validation data",
+        _selection_section(study),
         "## Training curves",
         _image(images, "loss"),
         "## Visual features: CAE reconstructions and the object probe",
@@ -212,11 +217,11 @@ def _corpus_section(study: Study) -> str:
     """Our models on the recordings the paper's numbers were measured on, or how to get them."""
     stale = _left_out_line(study.corpus_left_out)
     if not study.corpus:
-        return stale or ("Not run in this checkout: it needs a clone of the authors' public repository (their real NICO "
-                "recordings, not ours to redistribute), then `dvc repro corpus/dvc.yaml` and `pvae report` "
+        return stale or ("Not run in this checkout: it needs a clone of the authors' public repository (their recordings "
+                "of NICO in a Blender simulation, not ours to redistribute), then `dvc repro corpus/dvc.yaml` and `pvae report` "
                 "(docs/experiments.md, \"The authors' corpus\").")
-    return ("The same models and training on the authors' released recordings: the real NICO's joints, the "
-            "visual features of their channel-separated CAE and their descriptions, imported by "
+    return ("The same models and training on the authors' released recordings: the joints of NICO in their Blender "
+            "simulation, the visual features of their channel-separated CAE and their descriptions, imported by "
             "`pvae import-corpus` and run by `dvc repro corpus/dvc.yaml` (docs/experiments.md). Test accuracy, mean "
             "± std over folds; the paper's column is its number for the same model on the same data (PRAE: the "
             "paper gives none on these features)." + (f" {stale}" if stale else "") + "\n\n" + tables.corpus_table(study))

@@ -3,11 +3,12 @@
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Annotated
 
 import typer
 
 from pipeline import numerics
-from pipeline.files import output_lock
+from pipeline.files import atomic_text, output_lock
 from pipeline.ui import ParamsOption, console, workspace
 
 
@@ -38,6 +39,35 @@ def report(ctx: typer.Context, params: ParamsOption = Path("params.yaml")) -> No
     console.print(f"wrote {md} and {html}", highlight=False)
 
 
+def summary(ctx: typer.Context, params: ParamsOption = Path("params.yaml"),
+            check: Annotated[bool, typer.Option("--check", help="change nothing; exit 1 where a document's "
+                                                "results differ from the results in reports/")] = False) -> None:
+    """Write the study's headline results, rendered from reports/ (no data needed), into the README and the docs
+    that carry the results markers, so their figures are never typed by hand."""
+    import yaml
+
+    from pipeline.report import summary as results
+    from pipeline.report.study import check_settings, load_study
+
+    ws = workspace(ctx, params)
+    text = params.read_text()
+    study = load_study(yaml.safe_load(text), text, reports=ws.reports, data=False)
+    check_settings(study, ws.params(), params)
+    block, stale = results.render(study), []
+    for document in results.documents(Path(".")):
+        if results.written(document.read_text()) == block:
+            continue
+        stale.append(document)
+        if not check:
+            atomic_text(document, results.splice(document.read_text(), block, str(document)))
+            console.print(f"wrote the results into {document}", highlight=False)
+    if check and stale:
+        console.print(f"[red]error[/]: {', '.join(map(str, stale))}: the results differ from reports/; run "
+                      "`pvae summary`", highlight=False)
+        raise typer.Exit(1)
+
+
 def register(app: typer.Typer) -> None:
-    """Add the report command to the ``pvae`` app."""
+    """Add the report commands to the ``pvae`` app."""
     app.command(rich_help_panel="Report")(report)
+    app.command(rich_help_panel="Report")(summary)

@@ -46,9 +46,11 @@ class Study:
     corpus_left_out: dict[str, str] = field(default_factory=dict)  # corpus experiment -> why it is left out
 
 
-def load_study(params: dict, params_text: str, root: Path = Path("."), reports: Path | None = None) -> Study:
+def load_study(params: dict, params_text: str, root: Path = Path("."), reports: Path | None = None,
+               data: bool = True) -> Study:
     """Read every output the report uses (``reports``: the report's own folder, default ``<root>/reports``);
-    a missing one is a :class:`ReportError` naming the stage to run."""
+    a missing one is a :class:`ReportError` naming the stage to run. ``data=False`` leaves out what only
+    data/ tells (the datasets' statistics), for what renders from the results alone."""
     reports = reports if reports is not None else root / "reports"
     experiments = params.get("experiments", {})
     metrics = {name: _json(paths.metrics(name, reports), f"pvae evaluate {name}") for name in experiments}
@@ -59,7 +61,7 @@ def load_study(params: dict, params_text: str, root: Path = Path("."), reports: 
             path = paths.cae_reports(dataset, kind, reports) / "probe.json"
             if path.exists():
                 probes[(dataset, kind)] = _json(path, f"pvae cae extract {dataset} --kind {kind}")
-    datasets = {name: dataset_statistics(root, name) for name in params.get("datasets", {})}
+    datasets = {name: dataset_statistics(root, name) for name in params.get("datasets", {})} if data else {}
     steps = {name: training_steps(paths.train_curves(name, reports)) for name in experiments}
     precision = params.get("train", {}).get("matmul_precision", "float32")
     return Study(metrics, execution, probes, datasets, read_timings(paths.timings(reports)), params_text,

@@ -29,14 +29,6 @@ def diff(ours: float | None, theirs: float | None) -> str:
     return f"{ours - theirs:+.2f}"
 
 
-def _a2l(study: Study, experiment: str, method: str, side: str) -> tuple[float, float] | None:
-    entry = study.metrics.get(experiment, {}).get("methods", {}).get(method)
-    if entry is None:
-        return None
-    a2l = entry["summary"][side]["action_to_language"]
-    return 100 * a2l["accuracy_mean"], 100 * a2l["accuracy_std"]
-
-
 def fold_accuracies(metrics: dict, method: str, side: str, direction: str = "action_to_language",
                     kind: str | None = None) -> dict[int, float]:
     """Fold -> accuracy (%) of ``method`` in one experiment's metrics (none if it did not run there); with
@@ -320,22 +312,33 @@ def example(kind: str) -> str:
 
 
 def execution_table(study: Study) -> str:
-    """Language→action executed in the simulator (standard descriptions), beside the joint error."""
+    """Language→action executed in the simulator (standard descriptions) under both protocols, beside the joint
+    errors: the decoder fed the scene's first frame alone (what the model understood), and fed the recorded
+    frames (a replay, a ceiling)."""
     rows = []
     for experiment, result in study.execution.items():
         recorded = result["recorded"]
-        rows.append([paper.EXPERIMENT_TITLES.get(experiment, experiment), "recorded motion (ceiling)",
+        rows.append([paper.EXPERIMENT_TITLES.get(experiment, experiment), "recorded motion (ceiling)", "–", "–",
                      f"{100 * recorded['success']:.1f} % ({recorded['true']} – {recorded['false']})", "–"])
         order = study.experiments.get(experiment, {}).get("methods", list(result["methods"]))
         for method in [m for m in order if m in result["methods"]]:
-            entry = result["methods"][method]
-            standard = entry["summary"].get("standard")
-            test = study.metrics.get(experiment, {}).get("methods", {}).get(method, {}).get("summary", {}).get("test")
-            nrmse = f"{test['language_to_action']['nrmse_mean']:.4f}" if test else "–"
-            cell = (f"{100 * standard['success_mean']:.1f} ± {100 * standard['success_std']:.1f} % "
-                    f"({standard['true']} – {standard['false']})") if standard else "–"
-            rows.append(["", paper.METHOD_TITLES.get(method, method), cell, nrmse])
-    return markdown_table(["experiment", "motion", "executed successfully (T – F)", "language→action nRMSE"], rows)
+            summary = result["methods"][method]["summary"]
+            test = study.metrics.get(experiment, {}).get("methods", {}).get(method, {}).get("summary", {}).get("test", {})
+            rows.append(["", paper.METHOD_TITLES.get(method, method), _success(summary.get("first_frame")),
+                         _nrmse(test.get("language_to_action_first_frame")), _success(summary.get("standard")),
+                         _nrmse(test.get("language_to_action"))])
+    return markdown_table(["experiment", "motion", "first frame only: executed (T – F)", "nRMSE",
+                           "replay with the recorded frames: executed (T – F)", "nRMSE"], rows)
+
+
+def _success(cell: dict | None) -> str:
+    if not cell:
+        return "–"
+    return f"{100 * cell['success_mean']:.1f} ± {100 * cell['success_std']:.1f} % ({cell['true']} – {cell['false']})"
+
+
+def _nrmse(cell: dict | None) -> str:
+    return f"{cell['nrmse_mean']:.4f}" if cell else "–"
 
 
 def probe_table(study: Study) -> str:
@@ -375,10 +378,11 @@ def targets_table(study: Study, total_seconds: float) -> str:
     """The project's targets for a default run, each with our number and whether it is met."""
     rows = []
     for experiment in EXPERIMENTS_1:
-        ours = _a2l(study, experiment, "pvae-cs", "test")
+        runs = list(our_runs(study, experiment, "pvae-cs").values())
+        ours = float(np.mean(runs)) if runs else None
         theirs = paper.TABLE3["pvae-cs"][experiment]["test"][0]
-        rows.append([f"PVAE + channel-separated CAE, {experiment} test action→language ≥ the paper's",
-                     pct(ours[0]) if ours else "–", pct(theirs), _met(ours is not None and ours[0] >= theirs)])
+        rows.append([f"PVAE + channel-separated CAE, {experiment} test action→language ≥ the paper's (mean over "
+                     f"{len(runs)} runs, as Table 3)", pct(ours), pct(theirs), _met(ours is not None and ours >= theirs)])
     kinds = (study.metrics.get("exp2", {}).get("methods", {}).get("pvae-bert-cs", {}).get("summary", {})
              .get("test", {}).get("description_kinds", {}))
     worst = min((100 * k["language_to_language"]["accuracy_mean"] for k in kinds.values()), default=None)
