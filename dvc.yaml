@@ -46,9 +46,14 @@ stages:
     cmd: pvae --timing cae_train-${item.dataset}-${item.kind} cae train ${item.dataset} --kind ${item.kind}
     deps:
       - data/lerobot/${item.dataset}
+      - data/raw/${item.dataset}  # the held-out frames' object masks are rendered from the recorded state
       - pipeline/vision/cae.py
       - pipeline/vision/frames.py
       - pipeline/vision/train.py
+      - pipeline/vision/held_out.py
+      - pipeline/vision/probe.py
+      - pipeline/sim/masks.py
+      - pipeline/sim/scene.py
       - pipeline/threads.py
       - pipeline/numerics.py
       - pipeline/kernels.py
@@ -56,6 +61,7 @@ stages:
     params:
       - numerics
       - cae
+      - simulate.camera
     outs:
       - models/cae/${item.dataset}/${item.kind}.safetensors
       - models/cae/${item.dataset}/${item.kind}.json

@@ -228,7 +228,16 @@ class ConvertConfig(_Strict):
 class CAETrainConfig(_Strict):
     """Training of the convolutional autoencoders (both kinds, every dataset)."""
 
-    iterations: int = Field(600, ge=1, description="Adam steps")
+    iterations: int = Field(600, ge=1, description="Adam steps: the largest step count (held-out frames: the rule "
+                            "keeps the best measured step up to it)")
+    validate_every: int = Field(250, ge=1, description="steps between the held-out measures (and the steps the rule "
+                                "can keep)")
+    held_out_repetitions: int = Field(1, ge=0, description="the last repetitions of every pattern held out of CAE "
+                                      "training and measured on (0: none, the last step kept)")
+    patience: int = Field(2, ge=0, description="held-out measures in a row without a better object error (by "
+                          "min_improvement) before training stops (0: train every iteration)")
+    min_improvement: float = Field(0.02, ge=0, lt=1, description="the share by which the object error must fall "
+                                   "below the best so far to count as better for the patience")
     batch_size: int = Field(100, ge=1, description="frames per step")
     lr: float = Field(1e-3, gt=0, description="Adam learning rate")
     frames_per_episode: int = Field(8, ge=0, description="evenly spaced training frames per episode (0: all)")

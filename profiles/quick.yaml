@@ -4,7 +4,7 @@
 datasets:
   colours: {repetitions: 1}
   shapes: {repetitions: 1}
-cae: {iterations: 100}
+cae: {iterations: 100, held_out_repetitions: 0}  # one repetition: none to hold out
 train: {iterations: 100, schedule_steps: 200, warmup: 20, checkpoint_every: 1000}
 experiments:
   exp1a: {folds: 2}

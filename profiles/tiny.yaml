@@ -3,7 +3,7 @@
 datasets:
   colours: {groups: [[red, green, blue]], repetitions: 1, speeds: [fast]}
   shapes: {groups: [[house, cup, car]], repetitions: 1, speeds: [fast]}
-cae: {iterations: 4, batch_size: 8, frames_per_episode: 2, log_every: 2}
+cae: {iterations: 4, batch_size: 8, frames_per_episode: 2, log_every: 2, held_out_repetitions: 0}  # one repetition: none to hold out
 train: {iterations: 4, schedule_steps: 8, warmup: 1, batch_size: 8, log_every: 2, checkpoint_every: 1000}
 experiments:
   exp1a: {folds: 2}

@@ -8,6 +8,12 @@
 - language→action and action→action: the action decoder fed the recorded vision and its own
   joints from the true first pose; mean squared error in the model's [-1, 1] joint space and
   normalised RMSE (RMSE / the joint's training range), overall, per joint and per time step.
+  Fed the recorded episode's frames, the decoder sees the arm move as it should (the regular CAE's
+  features are mostly the arm), so this is a replay, a ceiling of the protocol.
+- language→action from the first frame (``language_to_action_first_frame``): the same decoder fed
+  only the scene before the motion (the first frame's features, held) for as many steps as the speed
+  the model itself decodes from the description takes; after them the arm holds its last pose. A
+  model that did not understand the command cannot read the motion off the frames here.
 
 The latent means of the test episodes are returned for the report's PCA.
 """
@@ -33,10 +39,35 @@ class Translations:
 
     from_action: np.ndarray  # (N, 4) greedy words (verb, object, speed, EOS) from the action latent
     from_language: np.ndarray  # (N, 4) from the language latent
-    joints_from_language: np.ndarray  # (N, T, J) in [-1, 1]
+    joints_from_language: np.ndarray  # (N, T, J) in [-1, 1], fed the recorded frames
     joints_from_action: np.ndarray
+    joints_first_frame: np.ndarray  # (N, T, J) in [-1, 1] from the language latent, fed the first frame only
+    lengths_first_frame: np.ndarray  # (N,) the steps of the speed decoded from the language latent
     language_latent: np.ndarray  # (N, Z)
     action_latent: np.ndarray
+
+
+def speed_lengths(episodes: EpisodeSet) -> dict[int, int]:
+    """Speed word (token id) -> the steps its episodes last, from ``episodes`` (the training episodes)."""
+    found: dict[int, int] = {}
+    for tokens, length in zip(episodes.tokens, episodes.lengths, strict=True):
+        for word in np.unique(tokens[:, 3]):
+            found[int(word)] = max(found.get(int(word), 0), int(length))
+    return found
+
+
+def decoded_lengths(words: np.ndarray, lengths: dict[int, int], steps: int) -> np.ndarray:
+    """(N,) the steps each generated sentence's speed word takes (its third word); a sentence whose third
+    word is no speed gets the longest motion. At most ``steps``."""
+    longest = max(lengths.values(), default=steps)
+    return np.array([min(lengths.get(int(w), longest), steps) for w in words[:, 2]], np.int64)
+
+
+def held_after(joints: np.ndarray, lengths: np.ndarray) -> np.ndarray:
+    """(N, T, J) with every step from ``lengths[i]`` on holding the pose of step ``lengths[i] - 1``."""
+    steps = np.arange(joints.shape[1])
+    last = np.minimum(steps[None], np.maximum(lengths, 1)[:, None] - 1)  # (N, T): the step each one shows
+    return np.take_along_axis(joints, last[..., None], axis=1)
 
 
 def description_choice(episodes: EpisodeSet) -> np.ndarray:
@@ -70,12 +101,14 @@ def episode_descriptions(episodes: EpisodeSet, kind: str = "standard") -> list[s
 
 @torch.no_grad()
 def translate(model: PairedAutoencoders, episodes: EpisodeSet, normaliser: Normaliser, kind: str,
-              texts: list[str] | None = None) -> Translations:
+              texts: list[str] | None = None, lengths: dict[int, int] | None = None) -> Translations:
     """Run every direction on every episode (in batches); ``kind`` is the feature kind the model sees.
 
     The language side reads each episode's evaluation alternative, or ``texts`` (one per episode).
+    ``lengths``: :func:`speed_lengths` of the training episodes (default: of ``episodes``).
     """
     model.eval()
+    lengths = speed_lengths(episodes) if lengths is None else lengths
     choice = description_choice(episodes)
     parts: dict[str, list[np.ndarray]] = {k: [] for k in Translations.__dataclass_fields__}
     mask_all = episodes.mask
@@ -87,16 +120,22 @@ def translate(model: PairedAutoencoders, episodes: EpisodeSet, normaliser: Norma
         language_mean, _ = model.language_encoder(language_input(model, episodes, rows, choice[rows], texts))
         action_mean, _ = model.encode_action(vision, joints, mask)
         first = joints[:, :, 0]
+        from_language = model.language_decoder(language_mean).argmax(-1)
+        steps = decoded_lengths(from_language[0].numpy(), lengths, vision.shape[2])
+        scene = vision[:, :, :1].expand_as(vision).contiguous()  # the first frame, held: no frame of the motion
         outputs = {
-            "from_action": model.language_decoder(action_mean).argmax(-1),
-            "from_language": model.language_decoder(language_mean).argmax(-1),
+            "from_action": model.language_decoder(action_mean).argmax(-1), "from_language": from_language,
             "joints_from_language": model.action_decoder(language_mean, vision, first),
             "joints_from_action": model.action_decoder(action_mean, vision, first),
+            "joints_first_frame": model.action_decoder(language_mean, scene, first),
             "language_latent": language_mean, "action_latent": action_mean,
         }
         for key, value in outputs.items():
             parts[key].append(value[0].numpy())
-    return Translations(**{k: np.concatenate(v) for k, v in parts.items()})
+        parts["lengths_first_frame"].append(steps)
+    out = {k: np.concatenate(v) for k, v in parts.items()}
+    out["joints_first_frame"] = held_after(out["joints_first_frame"], out["lengths_first_frame"])
+    return Translations(**out)
 
 
 @torch.no_grad()
@@ -167,6 +206,9 @@ def evaluate_side(translations: Translations, episodes: EpisodeSet, normaliser: 
         result[name] = {"accuracy": float(correct.mean()), "true": int(correct.sum()), "false": int((~correct).sum()),
                         "wrong_words": wrong_words(generated, episodes)}
     result["language_to_action"] = joint_errors(translations.joints_from_language, episodes, normaliser)
+    result["language_to_action_first_frame"] = {
+        **joint_errors(translations.joints_first_frame, episodes, normaliser),
+        "length_correct": float((translations.lengths_first_frame == episodes.lengths).mean())}
     result["action_to_action"] = joint_errors(translations.joints_from_action, episodes, normaliser)
     return result
 
@@ -177,14 +219,16 @@ def evaluate_run(weights, episodes: EpisodeSet) -> tuple[dict, dict[str, np.ndar
 
     model, sidecar = load_member(weights)
     normaliser = normaliser_of(sidecar)
+    lengths = speed_lengths(episodes.subset(np.array(sidecar["train_episodes"], np.int64)))
     metrics, latents = {}, {}
     for side in ("train", "test"):
         rows = np.array(sidecar[f"{side}_episodes"], np.int64)
         subset = episodes.subset(rows)
-        translations = translate(model, subset, normaliser, sidecar["features"])
+        translations = translate(model, subset, normaliser, sidecar["features"], lengths=lengths)
         metrics[side] = evaluate_side(translations, subset, normaliser)
         if side == "test":
-            metrics[side]["description_kinds"] = evaluate_kinds(model, subset, normaliser, sidecar["features"])
+            metrics[side]["description_kinds"] = evaluate_kinds(model, subset, normaliser, sidecar["features"],
+                                                                lengths)
             latents = {"language": translations.language_latent, "action": translations.action_latent,
                        "episode_index": subset.episode_index,
                        **{key: np.array([m[key] for m in subset.meta]) for key in ("verb", "side", "speed")},
@@ -199,16 +243,20 @@ def description_kinds(model: PairedAutoencoders) -> list[str]:
     return [k for k in KINDS if hasattr(model.language_encoder, "tokenize") or readable(k)]
 
 
-def evaluate_kinds(model: PairedAutoencoders, episodes: EpisodeSet, normaliser: Normaliser, features: str) -> dict:
-    """language→language and language→action with the episodes described in each kind of Table 5."""
+def evaluate_kinds(model: PairedAutoencoders, episodes: EpisodeSet, normaliser: Normaliser, features: str,
+                   lengths: dict[int, int] | None = None) -> dict:
+    """language→language and language→action (replayed and from the first frame) with the episodes
+    described in each kind of Table 5."""
     result = {}
     for kind in description_kinds(model):
-        translations = translate(model, episodes, normaliser, features, episode_descriptions(episodes, kind))
+        translations = translate(model, episodes, normaliser, features, episode_descriptions(episodes, kind), lengths)
         correct = sentence_correct(translations.from_language, episodes)
         errors = joint_errors(translations.joints_from_language, episodes, normaliser)
+        first = joint_errors(translations.joints_first_frame, episodes, normaliser)
         result[kind] = {"language_to_language": {"accuracy": float(correct.mean()), "true": int(correct.sum()),
                                                  "false": int((~correct).sum())},
-                        "language_to_action": {k: errors[k] for k in ("mse", "nrmse")}}
+                        "language_to_action": {k: errors[k] for k in ("mse", "nrmse")},
+                        "language_to_action_first_frame": {k: first[k] for k in ("mse", "nrmse")}}
     return result
 
 
@@ -218,7 +266,9 @@ def summarise(folds: dict[str, dict]) -> dict:
     for side in ("train", "test"):
         summary[side] = {}
         for direction, keys in (("action_to_language", ("accuracy",)), ("language_to_language", ("accuracy",)),
-                                ("language_to_action", ("mse", "nrmse")), ("action_to_action", ("mse", "nrmse"))):
+                                ("language_to_action", ("mse", "nrmse")),
+                                ("language_to_action_first_frame", ("mse", "nrmse", "length_correct")),
+                                ("action_to_action", ("mse", "nrmse"))):
             entry = {}
             for key in keys:
                 values = np.array([f[side][direction][key] for f in folds.values()])
@@ -233,7 +283,8 @@ def summarise(folds: dict[str, dict]) -> dict:
     return summary
 
 
-HEADLINE = {"action_to_language": "accuracy", "language_to_language": "accuracy", "language_to_action": "nrmse"}
+HEADLINE = {"action_to_language": "accuracy", "language_to_language": "accuracy", "language_to_action": "nrmse",
+            "language_to_action_first_frame": "nrmse"}
 
 
 def headline(result: dict) -> dict:
@@ -251,9 +302,10 @@ def _summarise_kinds(folds: list[dict]) -> dict:
     out = {}
     for kind in kinds:
         accuracy = np.array([f[kind]["language_to_language"]["accuracy"] for f in folds])
-        nrmse = np.array([f[kind]["language_to_action"]["nrmse"] for f in folds])
         out[kind] = {"language_to_language": {"accuracy_mean": float(accuracy.mean()), "accuracy_std": float(accuracy.std()),
                                               "true": sum(f[kind]["language_to_language"]["true"] for f in folds),
-                                              "false": sum(f[kind]["language_to_language"]["false"] for f in folds)},
-                     "language_to_action": {"nrmse_mean": float(nrmse.mean()), "nrmse_std": float(nrmse.std())}}
+                                              "false": sum(f[kind]["language_to_language"]["false"] for f in folds)}}
+        for direction in ("language_to_action", "language_to_action_first_frame"):
+            nrmse = np.array([f[kind][direction]["nrmse"] for f in folds])
+            out[kind][direction] = {"nrmse_mean": float(nrmse.mean()), "nrmse_std": float(nrmse.std())}
     return out

@@ -1,13 +1,18 @@
 """Language→action, executed: each test item's generated trajectory run open-loop in its recorded scene.
 
-The paper judged language→action by joint error only. Here, for every trained run and every
-description kind it can read (:mod:`pipeline.learn.variants`), the joints the action decoder
-generates from the description (fed the recorded vision, as in evaluation) are mapped back to
-radians and executed as joint targets in the episode's scene, rebuilt from the episode's seed so the
-objects stand where they stood. The recorder's outcome check judges the result: the named object
-moved the named way by at least ``simulate.check.min_displacement``, the other stayed put.
+The paper judged language→action by joint error only. Here, for every trained run, the joints the
+action decoder generates from the description are mapped back to radians and executed as joint
+targets in the episode's scene, rebuilt from the episode's seed so the objects stand where they
+stood. The recorder's outcome check judges the result: the named object moved the named way by at
+least ``simulate.check.min_displacement``, the other stayed put. Two protocols:
 
-The recorded joint states executed the same way give the ceiling of the protocol ("recorded").
+- ``first_frame`` (the standard description): the decoder fed only the scene before the motion (the
+  first frame's features) for the steps of the speed it decodes itself: what the model understood.
+- every description kind it can read (:mod:`pipeline.learn.variants`), the decoder fed the recorded
+  episode's frames, as in training: a replay, which every method passes when the frames show the arm
+  moving, so a ceiling of the protocol rather than a measure of understanding.
+
+The recorded joint states executed the same way give the ceiling of the check ("recorded").
 """
 
 from __future__ import annotations
@@ -23,6 +28,8 @@ from pipeline.config import Engine, Params, SimulateConfig
 from pipeline.engines import run_tasks
 from pipeline.interrupts import ignoring_ctrl_c
 from pipeline.learn.data import DataError, EpisodeSet, Normaliser
+
+FIRST_FRAME = "first_frame"  # the label of the first-frame protocol beside the description kinds
 
 
 @dataclass(frozen=True)
@@ -117,10 +124,11 @@ def execute_one(config: SimulateConfig, meta: dict, joints: np.ndarray, render: 
         return _replay(recorder, scene_task(meta, joints), render)
 
 
-def generated_joints(scaled: np.ndarray, episodes: EpisodeSet, normaliser: Normaliser) -> list[np.ndarray]:
-    """Decoder outputs (N, T, J) in [-1, 1] -> each episode's trajectory in radians, cut to its length."""
+def generated_joints(scaled: np.ndarray, lengths: np.ndarray, normaliser: Normaliser) -> list[np.ndarray]:
+    """Decoder outputs (N, T, J) in [-1, 1] -> each trajectory in radians, cut to its length (``lengths``: the
+    recorded ones, or the ones the model decoded)."""
     joints = normaliser.joints_back(scaled)
-    return [joints[i, :length] for i, length in enumerate(episodes.lengths)]
+    return [joints[i, :length] for i, length in enumerate(lengths)]
 
 
 def recorded_joints(episodes: EpisodeSet) -> list[np.ndarray]:
@@ -148,7 +156,7 @@ class ExecutionPlan:
 def execution_plan(params: Params, experiment: str, episodes: EpisodeSet, models: Path) -> ExecutionPlan:
     """Generate every trained run's test trajectories (each readable description kind) and the recorded ones."""
     from pipeline.learn.checkpoint import load_member, normaliser_of
-    from pipeline.learn.evaluate import description_kinds, episode_descriptions, translate
+    from pipeline.learn.evaluate import description_kinds, episode_descriptions, speed_lengths, translate
     from pipeline.learn.runs import plan_runs
 
     plan = ExecutionPlan([], [], [])
@@ -157,12 +165,17 @@ def execution_plan(params: Params, experiment: str, episodes: EpisodeSet, models
         model, sidecar = load_member(run.weights_path(models))
         normaliser = normaliser_of(sidecar)
         test = episodes.subset(np.array(sidecar["test_episodes"], np.int64))
+        lengths = speed_lengths(episodes.subset(np.array(sidecar["train_episodes"], np.int64)))
         for kind in description_kinds(model):
-            scaled = translate(model, test, normaliser, sidecar["features"], episode_descriptions(test, kind))
-            for meta, joints in zip(test.meta, generated_joints(scaled.joints_from_language, test, normaliser),
-                                    strict=True):
-                plan.tasks.append(scene_task(meta, joints))
-                plan.labels.append((run.method, run.fold, kind))
+            scaled = translate(model, test, normaliser, sidecar["features"], episode_descriptions(test, kind), lengths)
+            trajectories = {kind: generated_joints(scaled.joints_from_language, test.lengths, normaliser)}
+            if kind == "standard":
+                trajectories[FIRST_FRAME] = generated_joints(scaled.joints_first_frame, scaled.lengths_first_frame,
+                                                             normaliser)
+            for label, generated in trajectories.items():
+                for meta, joints in zip(test.meta, generated, strict=True):
+                    plan.tasks.append(scene_task(meta, joints))
+                    plan.labels.append((run.method, run.fold, label))
         for meta, joints in zip(test.meta, recorded_joints(test), strict=True):
             if meta["episode_index"] not in seen:  # each test episode once, whichever run holds it out
                 seen.add(meta["episode_index"])

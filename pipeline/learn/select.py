@@ -9,8 +9,9 @@ the same rule, so a baseline has the budget of the method it is compared with:
 
     score = mean over folds and seeds (``select.seeds``: each run trained once per ``train.seed``)
             of (action→language + language→language accuracy) / 2 on validation,
-            language→language averaged over every description kind the model reads (the test's
-            Table 5 kinds: all 7 for PVAE-BERT, the two made of its vocabulary for an LSTM encoder);
+            language→language averaged over all 8 alternatives of each validation description (its
+            synonyms, as the training data say them; never the test's Table 5 kinds of description,
+            tested: those replaced by noise give the same scores);
     the highest score wins, ties going to fewer steps, then to the earlier candidate.
 
 Several seeds keep a setting whose training is unstable (one seed learns, another does not) from
@@ -33,11 +34,11 @@ import numpy as np
 
 from pipeline.config import ConfigError, Params, fingerprint
 from pipeline.learn.data import EpisodeSet
-from pipeline.learn.evaluate import description_kinds, episode_descriptions, read_sentences, sentence_correct
+from pipeline.learn.evaluate import read_sentences, sentence_correct
 from pipeline.learn.runs import Run, plan_runs
 from pipeline.workspace import Workspace
 
-SCORE = ("action_to_language", "language_to_language_kinds")  # the accuracies averaged into the score
+SCORE = ("action_to_language", "language_to_language_alternatives")  # the accuracies averaged into the score
 
 
 @dataclass(frozen=True)
@@ -198,16 +199,16 @@ def validation_scores(runs: list[Run], episodes: EpisodeSet, models: dict[int, P
             validation = episodes.subset(run.split.test)
             features = run.config.features
             from_action, from_language = read_sentences(model, validation, run.normaliser, features)
-            kinds = {kind: read_sentences(model, validation, run.normaliser, features,
-                                          episode_descriptions(validation, kind))[1] for kind in description_kinds(model)}
+            alternatives = [read_sentences(model, validation, run.normaliser, features,
+                                           [texts[a] for texts in validation.texts])[1]
+                            for a in range(validation.tokens.shape[1])]
             entry = scores.setdefault(run.method, {}).setdefault(str(steps), {"folds": []})
             entry["folds"].append({
                 "fold": run.fold, "seed": seed,
                 "action_to_language": float(sentence_correct(from_action, validation).mean()),
                 "language_to_language": float(sentence_correct(from_language, validation).mean()),
-                "language_to_language_kinds": float(np.mean([sentence_correct(s, validation).mean()
-                                                             for s in kinds.values()])),
-                "kinds": sorted(kinds)})
+                "language_to_language_alternatives": float(np.mean([sentence_correct(s, validation).mean()
+                                                                    for s in alternatives]))})
     return _scored(scores)
 
 

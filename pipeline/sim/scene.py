@@ -80,12 +80,21 @@ class HeadCamera:
 
     def render(self) -> np.ndarray:
         """One RGB frame, uint8 of shape (height, width, 3)."""
-        _, _, rgba, _, _ = p.getCameraImage(
+        return self._image(p.ER_NO_SEGMENTATION_MASK)[0]
+
+    def render_segmented(self) -> tuple[np.ndarray, np.ndarray]:
+        """One RGB frame and which body each pixel shows: (height, width) int32 body ids, -1 for none."""
+        rgb, segmentation = self._image(0)
+        body = np.asarray(segmentation, dtype=np.int64).reshape(self.config.height, self.config.width)
+        return rgb, np.where(body < 0, -1, body & ((1 << 24) - 1)).astype(np.int32)  # the low 24 bits: the body
+
+    def _image(self, flags: int) -> tuple[np.ndarray, object]:
+        _, _, rgba, _, segmentation = p.getCameraImage(
             self.config.width, self.config.height, self.view, self.projection,
             shadow=int(self.config.shadows), lightDirection=(0.4, 0.6, 1.0),
-            renderer=p.ER_TINY_RENDERER, flags=p.ER_NO_SEGMENTATION_MASK, physicsClientId=self.client,
+            renderer=p.ER_TINY_RENDERER, flags=flags, physicsClientId=self.client,
         )
-        return np.asarray(rgba, dtype=np.uint8).reshape(self.config.height, self.config.width, 4)[..., :3]
+        return np.asarray(rgba, dtype=np.uint8).reshape(self.config.height, self.config.width, 4)[..., :3], segmentation
 
 
 def _static_box(client: int, position, half_extents, rgba) -> int:

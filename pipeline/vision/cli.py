@@ -59,8 +59,14 @@ def train_task(ws: Workspace, dataset: str, kind: str, overrides: dict | None,
     from pipeline.vision.train import train_cae
 
     paths = _cae_paths(ws, dataset, kind)
+    held_out = None
+    if config.held_out_repetitions:
+        from pipeline.vision.held_out import load_held_out
+
+        held_out = load_held_out(paths["dataset"], ws.raw(dataset), ws.params(overrides).simulate,
+                                 config.frames_per_episode, config.held_out_repetitions)
     return train_cae(paths["dataset"], kind, config, paths["weights"], paths["curve"], paths["reconstructions"],
-                     progress=progress)
+                     progress=progress, held_out=held_out)
 
 
 def _train_remotely(ws: Workspace, dataset: str, kind: str, overrides: dict | None, engine: str,
@@ -108,6 +114,9 @@ def cae_train(
                 bar.update(task, completed=config.iterations, loss=f"{result.final_loss:.4f}")
     console.print(f"{kind} CAE on {dataset}: loss {result.final_loss:.4f} after {config.iterations} steps on "
                   f"{result.frames} frames in {result.seconds:.0f} s -> {result.weights}", highlight=False)
+    if result.held_out:
+        console.print(f"kept step {result.step} (the lowest held-out object error): " + ", ".join(
+            f"{k.replace('_', ' ')} {v}" for k, v in result.held_out.items()), highlight=False)
 
 
 def cae_extract(

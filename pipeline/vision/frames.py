@@ -36,17 +36,32 @@ def iter_frames(root: str | Path, batch: int = 256) -> Iterator[tuple[np.ndarray
                        torch.from_numpy(images).permute(0, 3, 1, 2))
 
 
-def sample_frames(root: str | Path, per_episode: int) -> torch.Tensor:
-    """``per_episode`` evenly spaced frames of every episode (0: all frames), uint8 (N, 3, 120, 160)."""
-    picked = []
+def sample_frames(root: str | Path, per_episode: int, episodes: set[int] | None = None) -> torch.Tensor:
+    """``per_episode`` evenly spaced frames of every episode (0: all frames), uint8 (N, 3, 120, 160); with
+    ``episodes``, of those episodes only."""
+    return sampled_frames(root, per_episode, episodes)[0]
+
+
+def sampled_frames(root: str | Path, per_episode: int, episodes: set[int] | None = None
+                   ) -> tuple[torch.Tensor, np.ndarray, np.ndarray]:
+    """:func:`sample_frames` and where each frame comes from: (images, episode_index, frame_index)."""
+    picked, where = [], []
     for path in _files(Path(root)):
         table = pq.read_table(path, columns=["episode_index", "frame_index"])
         episode, frame = table["episode_index"].to_numpy(), table["frame_index"].to_numpy()
         keep = np.ones(len(frame), bool) if per_episode == 0 else _evenly_spaced(episode, frame, per_episode)
+        if episodes is not None:
+            keep &= np.isin(episode, sorted(episodes))
         rows = np.flatnonzero(keep)
+        if not len(rows):
+            continue
         images = pq.read_table(path, columns=[IMAGE_KEY])[IMAGE_KEY].take(rows).to_pylist()
         picked.append(np.stack([decode_png(cell["bytes"]) for cell in images]))
-    return torch.from_numpy(np.concatenate(picked)).permute(0, 3, 1, 2).contiguous()
+        where.append((episode[rows], frame[rows]))
+    if not picked:
+        raise FramesError(f"{root}: none of the episodes asked for")
+    images = torch.from_numpy(np.concatenate(picked)).permute(0, 3, 1, 2).contiguous()
+    return images, np.concatenate([e for e, _ in where]), np.concatenate([f for _, f in where])
 
 
 def _evenly_spaced(episode: np.ndarray, frame: np.ndarray, count: int) -> np.ndarray:

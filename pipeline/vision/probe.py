@@ -77,10 +77,14 @@ def _cross_validate(x: np.ndarray, labels: np.ndarray, folds: int, seed: int) ->
     correct = 0
     for k in range(folds):
         train, test = fold_of != k, fold_of == k
-        mean, std = x[train].mean(0), x[train].std(0) + 1e-8
-        z_train, z_test = (x[train] - mean) / std, (x[test] - mean) / std
-        classes = np.unique(labels[train])
-        centroids = np.stack([z_train[labels[train] == c].mean(0) for c in classes])
-        distances = ((z_test[:, None, :] - centroids[None]) ** 2).sum(-1)
-        correct += int((classes[distances.argmin(1)] == labels[test]).sum())
+        correct += int((nearest_centroid(x[train], labels[train], x[test]) == labels[test]).sum())
     return correct / len(labels)
+
+
+def nearest_centroid(x_train: np.ndarray, labels: np.ndarray, x_test: np.ndarray) -> np.ndarray:
+    """The label of the nearest class mean for each row of ``x_test``, every feature standardised on ``x_train``."""
+    mean, std = x_train.mean(0), x_train.std(0) + 1e-8
+    z_train, z_test = (x_train - mean) / std, (x_test - mean) / std
+    classes = np.unique(labels)
+    centroids = np.stack([z_train[labels == c].mean(0) for c in classes])
+    return classes[((z_test[:, None, :] - centroids[None]) ** 2).sum(-1).argmin(1)]

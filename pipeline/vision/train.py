@@ -1,7 +1,12 @@
-"""Train a CAE on a dataset's frames; save weights (safetensors + JSON sidecar), loss curve, reconstructions."""
+"""Train a CAE on a dataset's frames; save weights (safetensors + JSON sidecar), loss curve, reconstructions.
+
+With held-out frames (:mod:`pipeline.vision.held_out`) the CAE trains on the other episodes' frames
+only, is measured on the held-out ones every ``cae.validate_every`` steps, and keeps the weights of
+the step the rule picks; the measures are columns of the loss curve (empty where not measured)."""
 
 from __future__ import annotations
 
+import copy
 import csv
 import json
 import time
@@ -21,6 +26,7 @@ from pipeline.files import atomic_path
 from pipeline.threads import set_threads
 from pipeline.vision.cae import CAE, CAEConfig, CaeError, normalise_kind
 from pipeline.vision.frames import sample_frames
+from pipeline.vision.held_out import MEASURES, HeldOut, chosen, exhausted, measure
 
 
 @dataclass(frozen=True)
@@ -31,6 +37,8 @@ class TrainResult:
     final_loss: float
     seconds: float
     frames: int
+    step: int = 0  # the step whose weights were kept
+    held_out: dict | None = None  # the held-out measures at that step
 
 
 def model_config(kind: str, config: CAETrainConfig) -> CAEConfig:
@@ -42,33 +50,50 @@ def model_config(kind: str, config: CAETrainConfig) -> CAEConfig:
 
 def train_cae(dataset_root: str | Path, kind: str, config: CAETrainConfig, weights: str | Path,
               curve: str | Path, reconstructions: str | Path,
-              progress: Callable[[int, float], None] | None = None) -> TrainResult:
-    """Train ``kind`` on ``dataset_root``; writes the weights, the loss curve CSV and a reconstruction PNG."""
+              progress: Callable[[int, float], None] | None = None, held_out: HeldOut | None = None) -> TrainResult:
+    """Train ``kind`` on ``dataset_root``; writes the weights, the loss curve CSV (with ``held_out``, the
+    held-out measures beside the loss) and a reconstruction PNG."""
     torch.manual_seed(config.seed)
     set_threads(config.threads)
     kernels.install_products()  # portable numerics: the products in an order fixed by their shapes
-    images = sample_frames(dataset_root, config.frames_per_episode)
+    training = None if held_out is None else set(np.flatnonzero(~held_out.held_out).tolist())
+    images = sample_frames(dataset_root, config.frames_per_episode, training)
     model = CAE(model_config(kind, config))
     optimiser = torch.optim.Adam(model.parameters(), lr=config.lr)
     generator = torch.Generator().manual_seed(config.seed)
-    rows, start = [], time.perf_counter()
+    rows, measured, kept, start = [], [], None, time.perf_counter()
     for step in range(1, config.iterations + 1):
         batch = images[torch.randint(len(images), (config.batch_size,), generator=generator)].float().div_(255)
         optimiser.zero_grad(set_to_none=True)
         loss = model.backward(batch)
         optimiser.step()
-        if step % config.log_every == 0 or step == config.iterations:
-            rows.append((step, loss))
-            progress and progress(step, rows[-1][1])
+        validate = held_out is not None and (step % config.validate_every == 0 or step == config.iterations)
+        if validate:
+            measured.append({"step": step, **measure(model, held_out)})
+            if chosen(measured) is measured[-1]:
+                kept = copy.deepcopy(model.state_dict())
+        if validate or step % config.log_every == 0 or step == config.iterations:
+            rows.append({"step": step, "loss": f"{loss:.6f}", **(measured[-1] if validate else {})})
+            progress and progress(step, loss)
+        if validate and exhausted(measured, config.patience, config.min_improvement):
+            break
     seconds = time.perf_counter() - start
-    save_cae(model, weights, {"dataset": str(dataset_root), "iterations": config.iterations,
-                              "batch_size": config.batch_size, "lr": config.lr, "frames": len(images),
-                              "final_loss": rows[-1][1], "seed": config.seed,
-                              # CPU sums depend on the thread count and the numerics: same seed + both = same bytes
-                              "threads": torch.get_num_threads(), "numerics": numerics.in_force()})
+    best = chosen(measured) if measured else None
+    if kept is not None:
+        model.load_state_dict(kept)
+    training_facts = {"dataset": str(dataset_root), "iterations": config.iterations, "batch_size": config.batch_size,
+                      "lr": config.lr, "frames": len(images), "final_loss": float(rows[-1]["loss"]), "seed": config.seed,
+                      # CPU sums depend on the thread count and the numerics: same seed + both = same bytes
+                      "threads": torch.get_num_threads(), "numerics": numerics.in_force()}
+    if best is not None:
+        training_facts |= {"step": best["step"], "stopped_at": measured[-1]["step"], "held_out": {k: best[k] for k in MEASURES},
+                           "held_out_episodes": int(held_out.held_out.sum())}
+    save_cae(model, weights, training_facts)
     _write_curve(curve, rows)
-    save_reconstructions(model, images[_showcase(len(images))], reconstructions)
-    return TrainResult(Path(weights), rows[-1][1], seconds, len(images))
+    showcase = held_out.images if held_out is not None else images
+    save_reconstructions(model, showcase[_showcase(len(showcase))], reconstructions)
+    return TrainResult(Path(weights), float(rows[-1]["loss"]), seconds, len(images),
+                       best["step"] if best else config.iterations, {k: best[k] for k in MEASURES} if best else None)
 
 
 def save_cae(model: CAE, path: str | Path, training: dict) -> None:
@@ -126,10 +151,11 @@ def _showcase(count: int, shown: int = 4) -> torch.Tensor:
     return torch.linspace(0, count - 1, shown).round().long()
 
 
-def _write_curve(path: str | Path, rows: list[tuple[int, float]]) -> None:
+def _write_curve(path: str | Path, rows: list[dict]) -> None:
+    """step, loss and the held-out measures (empty where a step was not measured)."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     with open(path, "w", newline="") as stream:
-        writer = csv.writer(stream)
-        writer.writerow(["step", "loss"])
-        writer.writerows((step, f"{loss:.6f}") for step, loss in rows)
+        writer = csv.DictWriter(stream, ["step", "loss", *MEASURES], restval="")
+        writer.writeheader()
+        writer.writerows(rows)

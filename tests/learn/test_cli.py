@@ -96,8 +96,9 @@ def test_evaluate_writes_the_metrics_of_every_run(trained):
                     numbers = fold[side][direction]
                     assert numbers["true"] + numbers["false"] == 3 and 0 <= numbers["accuracy"] <= 1
                     assert numbers["accuracy"] == numbers["true"] / 3
-                for direction in ("language_to_action", "action_to_action"):
+                for direction in ("language_to_action", "language_to_action_first_frame", "action_to_action"):
                     assert fold[side][direction]["nrmse"] >= 0 and len(fold[side][direction]["nrmse_per_joint"]) == 5
+                assert 0 <= fold[side]["language_to_action_first_frame"]["length_correct"] <= 1
             assert fold["train"]["action_to_language"]["accuracy"] == 1.0, method
         summary = entry["summary"]
         assert summary["train"]["action_to_language"] == {"accuracy_mean": 1.0, "accuracy_std": 0.0, "true": 6,
@@ -111,7 +112,7 @@ def test_evaluate_writes_the_metrics_of_every_run(trained):
         "mean": round(test["action_to_language"]["accuracy_mean"], 6),
         "std": round(test["action_to_language"]["accuracy_std"], 6)}
     assert set(headline["prae"]) == {"action_to_language_accuracy", "language_to_language_accuracy",
-                                     "language_to_action_nrmse"}
+                                     "language_to_action_nrmse", "language_to_action_first_frame_nrmse"}
 
 
 def test_evaluate_refuses_a_method_whose_folds_trained_with_other_settings(trained, tmp_path):
@@ -149,7 +150,7 @@ def test_execute_runs_every_test_trajectory_in_its_scene(trained):
     assert report["recorded"] == {**report["recorded"], "success": 1.0, "true": 6, "false": 0}
     for method in ("pvae", "prae"):
         summary = report["methods"][method]["summary"]
-        assert set(summary) == {"standard", "changed_word_order"}
+        assert set(summary) == {"standard", "changed_word_order", "first_frame"}
         for kind in summary.values():
             assert kind["true"] + kind["false"] == 6 and 0 <= kind["success_mean"] <= 1
     assert "recorded motion: 100.0 % of 6 test episodes pass the check" in result.stderr

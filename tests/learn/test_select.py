@@ -156,6 +156,28 @@ def test_selection_reads_no_test_episode(three, tmp_path):
     assert all(np.isfinite(e["score"]) for method in scores["clean"].values() for e in method.values())
 
 
+def test_the_test_kinds_of_description_play_no_part_in_the_scores(three, tmp_path, monkeypatch):
+    """The Table 5 kinds of description are what the test reads: replaced by noise, the validation scores stay
+    as they were, so no choice rests on them. The score reads every alternative of the validation episodes."""
+    from pipeline.learn import evaluate, variants
+
+    params = parse_params(_raw())
+    episodes = load_experiment_data(params, EXPERIMENT, three / "data")
+    runs = validation_runs(params, EXPERIMENT, episodes, folds=[0])
+    models = snapshot_models(tmp_path, "ours", params.select.steps, 0)
+    train_candidate(runs, episodes, params, models)
+    clean = validation_scores(runs, episodes, models, 0)
+    noise = {kind: "zq xv {object} wk" for kind in variants.KINDS}
+    monkeypatch.setattr(variants, "KINDS", noise)
+    monkeypatch.setattr(evaluate, "KINDS", noise)
+    assert validation_scores(runs, episodes, models, 0) == clean
+    for per_steps in clean.values():
+        for entry in per_steps.values():
+            fold = entry["folds"][0]
+            assert entry["score"] == pytest.approx((fold["action_to_language"]
+                                                    + fold["language_to_language_alternatives"]) / 2)
+
+
 def test_pvae_select_writes_what_it_read_and_what_it_chose(three):
     result = subprocess.run([sys.executable, "-m", "pipeline", "select", EXPERIMENT], cwd=three, capture_output=True,
                             text=True, timeout=600)
@@ -304,7 +326,7 @@ def test_every_seed_is_scored_and_the_score_is_their_mean(three, tmp_path):
     for per_steps in both["candidates"]["ours"]["methods"].values():
         for entry in per_steps.values():
             assert sorted((f["seed"], f["fold"]) for f in entry["folds"]) == [(0, 0), (0, 1), (1, 0), (1, 1)]
-            assert entry["score"] == pytest.approx(np.mean([(f["action_to_language"] + f["language_to_language_kinds"])
+            assert entry["score"] == pytest.approx(np.mean([(f["action_to_language"] + f["language_to_language_alternatives"])
                                                             / 2 for f in entry["folds"]]))
     stored = paths.selection_models(EXPERIMENT, root / "models") / "ours"
     seed0, seed1 = _files(stored / "seed-0"), _files(stored / "seed-1")

@@ -65,7 +65,7 @@ def test_short_training_lowers_the_loss_and_round_trips(small_lerobot, tmp_path,
     config = CAETrainConfig(iterations=40, batch_size=16, frames_per_episode=10, log_every=10)
     weights = tmp_path / "cae.safetensors"
     result = train_cae(small_lerobot, kind, config, weights, tmp_path / "loss.csv", tmp_path / "recon.png")
-    curve = np.loadtxt(tmp_path / "loss.csv", delimiter=",", skiprows=1)
+    curve = np.loadtxt(tmp_path / "loss.csv", delimiter=",", skiprows=1, usecols=(0, 1))  # no held-out columns
     assert curve.shape == (4, 2) and curve[-1, 1] < curve[0, 1]
     assert result.frames == 60 and (tmp_path / "recon.png").stat().st_size > 1000
     model = load_cae(weights)
