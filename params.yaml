@@ -71,10 +71,14 @@ convert:
   png_compress_level: 1    # zlib deflate level of the PNG frames, 0-9 (1: fast, files already small)
 
 cae:
-  iterations: 600          # Adam steps per CAE: from step 600 to 1,000 the loss falls by 0.07 % (channel-separated) / 0.4 % (regular) (docs/vision.md)
+  iterations: 4000         # Adam steps per CAE, the largest budget of both kinds: the regular CAE's held-out object error still falls there (docs/vision.md)
   batch_size: 100
   lr: 0.001
   frames_per_episode: 8    # evenly spaced training frames per episode; 0 = every frame
+  held_out_repetitions: 1  # each pattern's last repetition held out of CAE training and measured on (docs/vision.md)
+  validate_every: 250      # steps between the held-out measures: the steps the rule can keep
+  patience: 0              # stop after this many measures in a row without a better held-out object error (0: never)...
+  min_improvement: 0.02    # ... better by this share of the best so far (the same rule for both kinds)
   bottleneck_regular: 30   # the paper does not state the regular CAE's bottleneck
   bottleneck_per_channel: 10
   seed: 0
@@ -130,6 +134,7 @@ train:
 methods:                   # each may set its own iterations, lr, alpha and reverse_input (overriding train.* and model.*)
   prae-regular: {model: prae, features: regular, alpha: 1.0, reverse_input: true}  # the paper's alpha, read backwards: both chosen on validation
   pvae-regular: {model: pvae, features: regular, reverse_input: false}  # forwards: chosen on validation (the report's selection tables)
+  prae-cs: {model: prae, features: channel_separated, alpha: 1.0, reverse_input: true}  # not in the paper: PRAE on the features PVAE reads, so the VAE's share is told from the CAE's
   pvae-cs: {model: pvae, features: channel_separated}
   pvae-bert-cs: {model: pvae-bert, features: channel_separated}
   prae-original: {model: prae, features: original, alpha: 1.0, reverse_input: true}  # on the authors' corpus: their 30 visual features
@@ -140,17 +145,17 @@ experiments:
   exp1a:                   # 3 colours (primary group)
     dataset: colours
     objects: [red, green, blue]
-    methods: [prae-regular, pvae-regular, pvae-cs]
+    methods: [prae-regular, pvae-regular, prae-cs, pvae-cs]
     split: folds
     folds: 4
   exp1b:                   # 6 colours
     dataset: colours
-    methods: [prae-regular, pvae-regular, pvae-cs]
+    methods: [prae-regular, pvae-regular, prae-cs, pvae-cs]
     split: folds
     folds: 4
   exp1c:                   # 6 shapes
     dataset: shapes
-    methods: [prae-regular, pvae-regular, pvae-cs]
+    methods: [prae-regular, pvae-regular, prae-cs, pvae-cs]
     split: folds
     folds: 4
   exp2:                    # PVAE vs PVAE-BERT, the paper's split
@@ -173,7 +178,8 @@ select:                    # choices made on validation patterns carved from eac
     paper-alpha: {model.alpha: 1.0}
     forward-input: {model.reverse_input: false}
     regular-backward-input: {methods.pvae-regular.reverse_input: true}
-    prae-forward-input: {methods.prae-regular.reverse_input: false}
+    prae-forward-input: {methods.prae-regular.reverse_input: false, methods.prae-cs.reverse_input: false}
+    prae-alpha-5: {methods.prae-regular.alpha: 5.0, methods.prae-cs.alpha: 5.0}  # PRAE at PVAE's alpha
     last-output: {model.encoder_state: last_output}
     lr-1e-3: {train.lr: 0.001}
     bert-finetuned: {bert.freeze_layers: 0}

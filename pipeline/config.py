@@ -228,13 +228,13 @@ class ConvertConfig(_Strict):
 class CAETrainConfig(_Strict):
     """Training of the convolutional autoencoders (both kinds, every dataset)."""
 
-    iterations: int = Field(600, ge=1, description="Adam steps: the largest step count (held-out frames: the rule "
+    iterations: int = Field(4000, ge=1, description="Adam steps: the largest step count (held-out frames: the rule "
                             "keeps the best measured step up to it)")
     validate_every: int = Field(250, ge=1, description="steps between the held-out measures (and the steps the rule "
                                 "can keep)")
     held_out_repetitions: int = Field(1, ge=0, description="the last repetitions of every pattern held out of CAE "
                                       "training and measured on (0: none, the last step kept)")
-    patience: int = Field(2, ge=0, description="held-out measures in a row without a better object error (by "
+    patience: int = Field(0, ge=0, description="held-out measures in a row without a better object error (by "
                           "min_improvement) before training stops (0: train every iteration)")
     min_improvement: float = Field(0.02, ge=0, lt=1, description="the share by which the object error must fall "
                                    "below the best so far to count as better for the patience")
@@ -375,7 +375,8 @@ class SelectConfig(_Strict):
     candidates: dict[str, dict[str, Any]] = Field(
         {"ours": {}, "paper-alpha": {"model.alpha": 1.0}, "forward-input": {"model.reverse_input": False},
          "regular-backward-input": {"methods.pvae-regular.reverse_input": True},
-         "prae-forward-input": {"methods.prae-regular.reverse_input": False},
+         "prae-forward-input": {"methods.prae-regular.reverse_input": False, "methods.prae-cs.reverse_input": False},
+         "prae-alpha-5": {"methods.prae-regular.alpha": 5.0, "methods.prae-cs.alpha": 5.0},
          "last-output": {"model.encoder_state": "last_output"}, "lr-1e-3": {"train.lr": 0.001},
          "bert-finetuned": {"bert.freeze_layers": 0}, "no-fillers": {"bert.fillers": False}}, min_length=1,
         description="named settings tried, each a mapping of dotted params keys to values")

@@ -118,6 +118,13 @@ def render_markdown(study: Study, images: dict[str, str]) -> str:
         "frames' variance across episodes (the arm starts in one pose, so this is the scene) as a share "
         "of all the variance, and the share of it that the arrangement explains.",
         tables.probe_table(study),
+        "Each CAE trains on the frames of every pattern's repetitions but the last, and is measured on the last "
+        "every `cae.validate_every` steps: the held-out loss, the error on the objects' pixels alone (masks "
+        "rendered from the recorded state) and the object probe fitted on the training episodes. The step of the "
+        "lowest object error is kept, and training stops after `cae.patience` measures without a better one "
+        "(by `cae.min_improvement`): one rule and one largest budget for both kinds.",
+        tables.cae_table(study),
+        _image(images, "cae-held-out"),
         *[_image(images, key) for key in images if key.startswith("cae/")],
         "## Datasets",
         tables.dataset_table(study),
@@ -156,7 +163,8 @@ def _selection_section(study: Study) -> str:
             "minus validation patterns carved from them, and reads the validation patterns only; the test folds are "
             "read once, by the tables below (docs/experiments.md, \"Choices made on validation data\"). Score: mean "
             "over folds and seeds (each run trained once per seed of `select.seeds`) of (action→language + "
-            "language→language accuracy) / 2, language→language averaged over the description kinds the model reads (all 7 of Table 5 for PVAE-BERT, 2 for an LSTM encoder); ties "
+            "language→language accuracy) / 2, language→language averaged over the 8 alternatives of each validation description (never the Table 5 kinds, "
+            "which the test reads; records made before this rule averaged the kinds a model reads); ties "
             "go to fewer steps, then to the earlier candidate. " + _measured_on(study) + "\n\n" +
             tables.selection_table(study) + _pooled_section(study) +
             "\n\nAblation on the same validation patterns: each candidate's score at the largest step count minus "
@@ -322,6 +330,11 @@ def make_figures(params, ws: Workspace) -> dict[str, str]:
               if paths.train_curves(name, reports).exists()}
     if curves:
         images["loss"] = str(figures.loss_curves(curves, folder / "loss.png").relative_to(reports))
+    cae = {(d, k): paths.cae_reports(d, k, reports) / "loss.csv" for d in params.datasets
+           for k in ("regular", "channel_separated") if (paths.cae_reports(d, k, reports) / "loss.csv").exists()}
+    drawn = figures.cae_curves(cae, folder / "cae-held-out.png")
+    if drawn is not None:
+        images["cae-held-out"] = str(drawn.relative_to(reports))
     for png in sorted(reports.glob(paths.CAE_REPORTS.format(dataset="*", kind="*") + "/reconstructions.png")):
         images[f"cae/{png.parent.parent.name}/{png.parent.name}"] = str(png.relative_to(reports))
     return images

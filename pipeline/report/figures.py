@@ -110,3 +110,29 @@ def loss_curves(curves: dict[str, Path], path: Path) -> Path:
     axes[0, 0].set_ylabel("total loss")
     fig.tight_layout()
     return save(fig, path)
+
+
+CAE_MEASURES = (("object_error", "held-out error on the objects' pixels (MSE)"),
+                ("probe", "held-out object probe (accuracy)"), ("held_out_loss", "held-out loss (BCE)"))
+
+
+def cae_curves(curves: dict[tuple[str, str], Path], path: Path) -> Path | None:
+    """The CAEs' held-out measures against the step (the columns of their loss curves), one panel per
+    measure, a line per (dataset, kind); None when no curve holds them."""
+    lines = {}
+    for (dataset, kind), csv_path in curves.items():
+        with csv_path.open() as handle:
+            rows = [r for r in csv.DictReader(handle) if r.get("object_error")]
+        if rows:
+            lines[f"{dataset}, {kind.replace('_', '-')}"] = rows
+    if not lines:
+        return None
+    fig, axes = plt.subplots(1, len(CAE_MEASURES), figsize=(4.2 * len(CAE_MEASURES), 3.2), squeeze=False)
+    for ax, (key, title) in zip(axes[0], CAE_MEASURES, strict=True):
+        for label, rows in lines.items():
+            ax.plot([int(r["step"]) for r in rows], [float(r[key]) for r in rows], marker=".", label=label)
+        ax.set_title(title, fontsize=9)
+        ax.set_xlabel("step")
+    axes[0, 0].legend(fontsize=7)
+    fig.tight_layout()
+    return save(fig, path)

@@ -19,7 +19,12 @@ TABLE3: dict[str, dict[str, dict[str, tuple[float, float]]]] = {
 }
 """Table 3: action→language translation accuracy at sentence level."""
 
+EXPERIMENT1_METHODS = ("prae-regular", "pvae-regular", "prae-cs", "pvae-cs")
+"""The methods of Experiments 1a–1c, in the tables' order: the paper's three and PRAE + channel-separated CAE,
+which it does not run (it tells the VAE's share from the CAE's)."""
+
 METHOD_TITLES = {"prae-regular": "PRAE + regular CAE", "pvae-regular": "PVAE + regular CAE",
+                 "prae-cs": "PRAE + channel-separated CAE",
                  "pvae-cs": "PVAE + channel-separated CAE", "pvae-bert-cs": "PVAE-BERT + channel-separated CAE",
                  "prae-original": "PRAE, the authors' features", "pvae-original": "PVAE, the authors' features",
                  "pvae-bert-original": "PVAE-BERT, the authors' features"}

@@ -19,7 +19,7 @@ from pipeline.report.tables import markdown_table, our_runs, pct, spread
 BEGIN = "<!-- results: written by `pvae summary` from reports/; do not edit by hand -->"
 END = "<!-- end of results -->"
 BLOCK = re.compile(re.escape(BEGIN) + r"\n.*?" + re.escape(END), re.DOTALL)
-BASELINES = ("pvae-regular", "prae-regular")
+BASELINES = ("pvae-regular", "prae-regular", "prae-cs")
 
 
 def render(study: Study) -> str:
@@ -44,11 +44,14 @@ def _scope(study: Study) -> str:
 
 def _table3(study: Study) -> str:
     rows = []
-    for method in paper.TABLE3:
+    for method in paper.EXPERIMENT1_METHODS:
+        runs = {e: list(our_runs(study, e, method).values()) for e in EXPERIMENTS_1}
+        published = paper.TABLE3.get(method)
+        if published is None and not any(runs.values()):
+            continue
         row = [paper.METHOD_TITLES[method]]
         for experiment in EXPERIMENTS_1:
-            row += [spread(list(our_runs(study, experiment, method).values())),
-                    pct(*paper.TABLE3[method][experiment]["test"])]
+            row += [spread(runs[experiment]), pct(*published[experiment]["test"]) if published else "–"]
         rows.append(row)
     headers = ["action→language"] + [h for e in EXPERIMENTS_1 for h in (f"{e} ours", f"{e} paper")]
     return markdown_table(headers, rows)
@@ -57,7 +60,7 @@ def _table3(study: Study) -> str:
 def _language(study: Study) -> str:
     """Language→language on Experiments 1a–1c (the paper gives none): where a model's language side collapsed."""
     cells = []
-    for method in paper.TABLE3:
+    for method in paper.EXPERIMENT1_METHODS:
         runs = [np.mean(list(our_runs(study, e, method, "test", "language_to_language").values()) or [np.nan])
                 for e in EXPERIMENTS_1]
         if not np.isnan(runs).all():

@@ -72,11 +72,14 @@ def table3(study: Study) -> str:
     configuration trained here (the studies that are not seed replicates), and the paper's published numbers."""
     configs = _configs(study)
     rows = []
-    for method, published in paper.TABLE3.items():
+    for method in paper.EXPERIMENT1_METHODS:
+        published = paper.TABLE3.get(method)
+        if published is None and not any(our_runs(study, e, method) for e in EXPERIMENTS_1):
+            continue  # a method the paper does not run, not run here either
         for experiment in EXPERIMENTS_1:
             for side in ("train", "test"):
                 ours = list(our_runs(study, experiment, method, side).values())
-                mean, std = published[experiment][side]
+                mean, std = published[experiment][side] if published else (None, None)
                 rows.append([paper.METHOD_TITLES[method], paper.EXPERIMENT_TITLES[experiment], side, spread(ours),
                              *map(spread, config_runs(study, experiment, method, side).values()),
                              pct(mean, std), diff(float(np.mean(ours)) if ours else None, mean)])
@@ -93,7 +96,7 @@ def paired_table(study: Study, reference: str = "pvae-cs") -> str:
     rows = []
     for experiment in EXPERIMENTS_1:
         mine = our_runs(study, experiment, reference)
-        for method in paper.TABLE3:
+        for method in paper.EXPERIMENT1_METHODS:
             theirs = our_runs(study, experiment, method)
             keys = sorted(set(mine) & set(theirs))
             if method == reference or not keys:
@@ -349,6 +352,20 @@ def probe_table(study: Study) -> str:
                                                        for k in _probe_keys(probe))])
     keys = _probe_keys(next(iter(study.probes.values()))) if study.probes else []
     return markdown_table(["dataset", "CAE", *(k.replace("_", " ") for k in keys)], rows)
+
+
+def cae_table(study: Study) -> str:
+    """What each CAE trained and which step the held-out rule kept, with its held-out measures."""
+    rows = []
+    for (dataset, kind), probe in sorted(study.probes.items()):
+        trained = probe.get("training", {})
+        held = trained.get("held_out")
+        rows.append([dataset, kind.replace("_", "-"), f"{trained.get('step', trained.get('iterations', '–')):,}"
+                     if trained else "–", f"{trained['stopped_at']:,}" if "stopped_at" in trained else "–",
+                     f"{trained.get('iterations', 0):,}" if trained else "–",
+                     *(f"{held[k]:.4g}" if held else "–" for k in ("object_error", "probe", "held_out_loss"))])
+    return markdown_table(["dataset", "CAE", "step kept", "stopped at", "largest budget", "held-out object error",
+                           "held-out probe", "held-out loss"], rows)
 
 
 def _probe_keys(probe: dict) -> list[str]:

@@ -22,6 +22,7 @@ if TYPE_CHECKING:
 
 cae_app = typer.Typer(no_args_is_help=True, help="Convolutional autoencoders: train, extract features.")
 KindOption = Annotated[str, typer.Option(help="'regular' or 'channel-separated'")]
+TRAINING_FACTS = ("iterations", "frames", "step", "stopped_at", "held_out", "held_out_episodes")
 
 
 def _cae_paths(ws: Workspace, dataset: str, kind: str) -> dict[str, Path]:
@@ -143,6 +144,8 @@ def cae_extract(
         table = extract_features(paths["dataset"], paths["weights"], paths["features"], config.extract_batch_size,
                                  config.threads, progress=lambda n: bar.update(task, advance=n))
     probe = object_probe(table, paths["dataset"])
+    trained = json.loads(paths["weights"].with_suffix(".json").read_text()).get("training", {})
+    probe["training"] = {k: trained[k] for k in TRAINING_FACTS if k in trained}  # what the report tells of the CAE
     write_probe(probe, paths["probe"])
     console.print(f"{paths['features']}: {len(table.frame_index)} frames x {table.features.shape[1]} features; "
                   f"object probe left {probe['left_accuracy']:.3f}, right {probe['right_accuracy']:.3f} "
