@@ -79,7 +79,7 @@ def test_dvc_repro_on_the_tiny_profile_makes_every_output_and_the_report(tmp_pat
     assert "reports/metrics/exp2.json" not in shown and "fold-0" not in shown
     results = json.loads((repo / "reports" / "results" / "exp1b.json").read_text())
     assert set(results["pvae-cs"]) == {"action_to_language_accuracy", "language_to_language_accuracy",
-                                       "language_to_action_nrmse"}
+                                       "language_to_action_nrmse", "language_to_action_first_frame_nrmse"}
     # the variants of the study (seed replicates, the paper's configuration) on the main study's data
     studies = _run(["dvc", "repro", "studies/dvc.yaml"], repo)
     assert studies.returncode == 0, studies.stdout[-4000:] + studies.stderr[-4000:]
@@ -110,5 +110,5 @@ def test_dvc_repro_on_the_tiny_profile_makes_every_output_and_the_report(tmp_pat
     execution = json.loads((repo / "reports" / "execution" / "exp2.json").read_text())
     assert set(execution["methods"]["pvae-bert-cs"]["summary"]) == {
         "standard", "changed_word_order", "full_command", "please_full_command", "full_command_please",
-        "changed_order_full_command_please", "polite_request"}
+        "changed_order_full_command_please", "polite_request", "first_frame"}
     assert execution["recorded"]["success"] == 1.0  # the recorded motion, replayed, always does its job

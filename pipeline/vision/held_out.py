@@ -59,7 +59,7 @@ def held_out_episodes(episodes: list[dict], repetitions: int) -> np.ndarray:
     held = np.array([e["repetition"] > last - repetitions for e in episodes])
     if repetitions and held.all():
         raise HeldOutError(f"cae.held_out_repetitions {repetitions}: the dataset has {last + 1} repetitions, "
-                           "so no episode would be left to train on")
+                           "so no episode would be left to train on (set it lower; 0 holds none out)")
     return held
 
 

@@ -77,7 +77,7 @@ def test_ray_trains_the_same_bytes_when_the_node_training_a_group_is_removed(tra
 def test_a_cae_trained_as_a_ray_task_is_the_same_bytes_as_one_trained_here(learn_data, tmp_path):
     from pipeline.vision.cli import _train_remotely, train_task
 
-    overrides = {"cae.iterations": 3, "cae.batch_size": 20}
+    overrides = {"cae.iterations": 3, "cae.batch_size": 20, "cae.held_out_repetitions": 0}  # one repetition
     ws = _workspace(tmp_path / "project", learn_data)
     local = train_task(ws, "small", "regular", overrides)
     files = [local.weights, local.weights.with_suffix(".json")]
