@@ -98,6 +98,7 @@ model:                     # PRAE / PVAE / PVAE-BERT (the study's sizes, docs/mo
   peepholes: true
   reverse_input: true      # the encoders read each sequence backwards, as the reference code: chosen on every experiment's validation (pvae select --record reading-order); the regular-CAE PVAE reads forwards (below)
   encoder_state: all_layers  # the latent from every layer's final (h, c), as the reference; last_output: the last layer's h
+  decoder_vision: recorded # the action decoder reads the recorded frames in training (the paper); first_frame: the scene alone
   alpha: 5.0               # language reconstruction; the paper: 1 (chosen on validation: at 1 the binding merges the language latents within the budget, docs/models.md)
   beta: 1.0                # action reconstruction
   gamma: 2.0               # binding
@@ -181,6 +182,7 @@ select:                    # choices made on validation patterns carved from eac
     prae-forward-input: {methods.prae-regular.reverse_input: false, methods.prae-cs.reverse_input: false}
     prae-alpha-5: {methods.prae-regular.alpha: 5.0, methods.prae-cs.alpha: 5.0}  # PRAE at PVAE's alpha
     last-output: {model.encoder_state: last_output}
+    decoder-first-frame: {model.decoder_vision: first_frame}  # the action decoder trained on the scene alone
     lr-1e-3: {train.lr: 0.001}
     bert-finetuned: {bert.freeze_layers: 0}
     no-fillers: {bert.fillers: false}

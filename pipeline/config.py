@@ -266,6 +266,10 @@ class ModelConfig(_Strict):
     encoder_state: Literal["last_output", "all_layers"] = Field(
         "all_layers", description="the latent from the last encoder layer's output h, or from the final (h, c) "
                                    "of every layer (the reference)")
+    decoder_vision: Literal["recorded", "first_frame"] = Field(
+        "recorded", description="what the action decoder reads in training: the recorded episode's visual features "
+                                "at every step (the paper), or the first frame's held (the scene alone, so the motion "
+                                "comes from the latent)")
     alpha: float = Field(5.0, ge=0, description="weight of the language reconstruction loss")
     beta: float = Field(1.0, ge=0, description="weight of the action reconstruction loss")
     gamma: float = Field(2.0, ge=0, description="weight of the binding loss")
@@ -377,7 +381,8 @@ class SelectConfig(_Strict):
          "regular-backward-input": {"methods.pvae-regular.reverse_input": True},
          "prae-forward-input": {"methods.prae-regular.reverse_input": False, "methods.prae-cs.reverse_input": False},
          "prae-alpha-5": {"methods.prae-regular.alpha": 5.0, "methods.prae-cs.alpha": 5.0},
-         "last-output": {"model.encoder_state": "last_output"}, "lr-1e-3": {"train.lr": 0.001},
+         "last-output": {"model.encoder_state": "last_output"},
+         "decoder-first-frame": {"model.decoder_vision": "first_frame"}, "lr-1e-3": {"train.lr": 0.001},
          "bert-finetuned": {"bert.freeze_layers": 0}, "no-fillers": {"bert.fillers": False}}, min_length=1,
         description="named settings tried, each a mapping of dotted params keys to values")
 

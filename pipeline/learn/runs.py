@@ -111,7 +111,7 @@ def training_settings(params: Params, method: str) -> dict[str, Any]:
 
 def recorded_settings(sidecar: dict[str, Any]) -> dict[str, Any]:
     """:func:`training_settings` as a trained run's sidecar records them."""
-    return {"model": {k: sidecar["model"][k] for k in ModelConfig.model_fields},
+    return {"model": {k: sidecar["model"].get(k, field.default) for k, field in ModelConfig.model_fields.items()},
             "lr": sidecar["training"]["lr"], "iterations": sidecar["training"]["iterations"], "bert": sidecar["bert"],
             # models from before the setting existed were trained with each library's own kernels
             "numerics": sidecar["training"].get("numerics", "native")}
@@ -123,6 +123,8 @@ def settings_differences(recorded: dict[str, Any], expected: dict[str, Any]) -> 
     for key in expected:
         got, want = recorded.get(key), expected[key]
         if isinstance(want, dict) and isinstance(got, dict):
+            # a model setting recorded before it existed was trained at its default
+            got = {**({k: f.default for k, f in ModelConfig.model_fields.items()} if key == "model" else {}), **got}
             out += [f"{key}.{k} {got.get(k)!r} -> {v!r}" for k, v in want.items() if got.get(k) != v]
         elif got != want:
             out.append(f"{key} {got!r} -> {want!r}")

@@ -287,7 +287,8 @@ class PairedAutoencoders(nn.Module):
         language_mean, language_log_variance = self.language_encoder(language)
         action_mean, action_log_variance = self.encode_action(vision, joints, mask)
         logits = self.language_decoder(self.sample(language_mean, language_log_variance, generators))
-        predicted = self.action_decoder(self.sample(action_mean, action_log_variance, generators), vision,
+        scene = vision if cfg.decoder_vision == "recorded" else vision[:, :, :1].expand_as(vision).contiguous()
+        predicted = self.action_decoder(self.sample(action_mean, action_log_variance, generators), scene,
                                         joints[:, :, 0], mask)
         terms = {
             "language": cross_entropy(logits, targets[:, :, 1:]),

@@ -47,6 +47,29 @@ def test_mixed_ensemble_samples_only_its_variational_members():
     assert first["total"][0] == second["total"][0] and first["total"][1] != second["total"][1]
 
 
+@pytest.mark.parametrize("decoder_vision", ["recorded", "first_frame"])
+def test_the_action_decoder_reads_the_recorded_frames_or_the_scene_alone(decoder_vision):
+    """``decoder_vision: first_frame`` trains the decoder on the first frame held, so it cannot follow the
+    recorded motion; the encoder still reads every frame."""
+    torch.manual_seed(0)
+    model = PairedAutoencoders(PVAEConfig(**PLAIN, decoder_vision=decoder_vision), variational=[False])
+    seen = {}
+
+    def keep(name: str, position: int):
+        def hook(module, args) -> None:  # a pre-hook that returns nothing leaves the arguments as they are
+            seen.setdefault(name, args[position])
+        return hook
+
+    model.action_decoder.register_forward_pre_hook(keep("vision", 1))
+    model.action_encoder.register_forward_pre_hook(keep("encoder", 0))
+    batch = _batch()
+    model.losses(*batch)
+    vision = batch[2]
+    held = vision[:, :, :1].expand_as(vision)
+    assert torch.equal(seen["vision"], vision if decoder_vision == "recorded" else held)
+    assert torch.equal(seen["encoder"][..., :30], vision)
+
+
 @pytest.mark.parametrize("reverse_input, encoder_state", [(True, "all_layers"), (False, "last_output")])
 def test_padding_does_not_change_a_short_sequence_encoding(reverse_input, encoder_state):
     torch.manual_seed(0)
