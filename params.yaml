@@ -172,7 +172,8 @@ execute:                   # language->action, executed in the simulator (pvae e
 
 select:                    # choices made on validation patterns carved from each fold's training patterns (pvae select, docs/experiments.md)
   validation_parts: 4      # validation: about 1/4 of a fold's training patterns, stratified as the folds are
-  steps: [250, 500, 750, 1000]   # step counts read on validation, the same for every method (one budget, one rule)
+  steps: [250, 500, 1000, 2000]  # step counts read on validation, the same for every method (one budget, one rule)
+  schedule: annealed       # each step count a run of its own, its schedule ending there (snapshots: points of one run)
   seeds: [0, 1, 2]         # train.seed of the validation runs: the score is the mean over folds and seeds (the study's seeds)
   candidates:              # named settings tried, each a mapping of dotted params keys to values; a method a candidate
     ours: {}               # leaves unchanged (a BERT setting for PRAE) is not trained again

@@ -373,6 +373,10 @@ class SelectConfig(_Strict):
     validation_parts: int = Field(4, ge=2, description="validation: about 1/parts of a fold's training patterns")
     steps: list[int] = Field([250, 500, 750, 1000], min_length=1,
                              description="step counts read on validation: one budget and one rule for every method")
+    schedule: Literal["snapshots", "annealed"] = Field(
+        "snapshots", description="snapshots: the step counts are points of one run over train.schedule_steps (cheap, "
+                                 "but only the last ends annealed); annealed: each step count a run of its own, its "
+                                 "schedule ending at its last step")
     seeds: list[int] = Field([0], min_length=1,
                              description="train.seed of the validation runs, each run trained once per seed; the "
                                          "score is the mean over folds and seeds")

@@ -109,7 +109,7 @@ def same_as_earlier(tried: list[tuple[Candidate, Params]], index: int, experimen
 def validation_runs(params: Params, experiment: str, episodes: EpisodeSet, folds: list[int] | None = None) -> list[Run]:
     """Every method x fold on its validation split, all for the largest step count."""
     longest = params.select.steps[-1]
-    if params.train.schedule_steps < longest:  # 0: each run's own length, which the snapshots would not share
+    if params.select.schedule == "snapshots" and params.train.schedule_steps < longest:  # 0: each run's own length
         raise ConfigError(f"select.steps: train.schedule_steps ({params.train.schedule_steps}) must cover the largest "
                           f"step count ({longest}), so that a run's schedule does not depend on where it stops")
     runs = plan_runs(params, experiment, episodes, folds=folds, validation=params.select.validation_parts)
@@ -144,9 +144,23 @@ TRAINED = "trained.json"  # per candidate folder: {method: training_key} of the 
 
 def train_candidate(runs: list[Run], episodes: EpisodeSet, params: Params, models: dict[int, Path],
                     progress: Callable | None = None) -> None:
-    """Train the validation runs, writing the models of every step count. Models already stored for the
-    same training key and the same data are kept; those of other settings (an edited candidate) or of
+    """Train the validation runs, writing the models of every step count: snapshots of one run
+    (``select.schedule: snapshots``), or a run of its own for each (``annealed``). Models already stored for
+    the same training key and the same data are kept; those of other settings (an edited candidate) or of
     other data (features rebuilt on another CPU kind) are trained again."""
+    if params.select.schedule == "snapshots":
+        _train_stored(runs, episodes, params, models, progress, "")
+        return
+    for steps, root in models.items():  # each budget annealed: its schedule ends at its last step
+        budget = params.model_copy(update={"train": params.train.model_copy(update={"schedule_steps": 0})})
+        _train_stored([replace(run, iterations=steps) for run in runs], episodes, budget, {steps: root}, progress,
+                      f"-annealed-{steps}")
+
+
+def _train_stored(runs: list[Run], episodes: EpisodeSet, params: Params, models: dict[int, Path],
+                  progress: Callable | None, tag: str) -> None:
+    """:func:`train_candidate` of one run per group, to the largest of ``models`` with the others its snapshots;
+    ``tag`` tells the stored keys of annealed budgets apart (they share a seed's folder)."""
     from pipeline.files import atomic_text
     from pipeline.learn.train import group_runs, train_group
 
@@ -155,7 +169,7 @@ def train_candidate(runs: list[Run], episodes: EpisodeSet, params: Params, model
     stamp = json.loads(stamp_path.read_text()) if stamp_path.exists() else {}
     data = data_digest(episodes)
     for group in group_runs(runs, params.train.ensemble):
-        keys = {run.method: f"{training_key(params, run.experiment, run.method)}-{data}" for run in group}
+        keys = {run.method + tag: f"{training_key(params, run.experiment, run.method)}-{data}{tag}" for run in group}
         done = all(stamp.get(m) == k for m, k in keys.items()) and \
             all(run.weights_path(models[s]).exists() for s in models for run in group)
         if not done:

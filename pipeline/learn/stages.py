@@ -298,8 +298,8 @@ class Selected:
 
 
 RULE = ("mean over folds and seeds of (action->language + language->language accuracy) / 2 on validation, "
-        "language->language averaged over the description kinds the model reads; ties: fewer steps, then the "
-        "earlier candidate")
+        "language->language averaged over the 8 alternatives of each validation description; ties: fewer steps, "
+        "then the earlier candidate")
 
 
 def select(ws: Workspace, experiment: str, candidates: list[str] | None = None, folds: list[int] | None = None,

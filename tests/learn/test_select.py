@@ -134,6 +134,31 @@ def test_a_snapshot_is_the_run_of_that_many_steps(three, tmp_path):
     assert _files(tmp_path / "long" / "ours" / "seed-0" / "steps-8") != snapshot
 
 
+def test_every_annealed_budget_is_a_run_of_its_own_that_ends_annealed(three, tmp_path):
+    """``select.schedule: annealed``: the model of each step count is the run whose schedule ends there, not a
+    point of the longest run's schedule; the longest is the same run either way."""
+    episodes = load_experiment_data(parse_params(_raw()), EXPERIMENT, three / "data")
+    annealed = parse_params(_raw(schedule="annealed"))
+    train_candidate(validation_runs(annealed, EXPERIMENT, episodes), episodes, annealed,
+                    snapshot_models(tmp_path / "annealed", "ours", [4, 8], 0))
+    own = _raw(steps=[4])
+    own["train"]["schedule_steps"] = 4
+    own = parse_params(own)
+    train_candidate(validation_runs(own, EXPERIMENT, episodes), episodes, own,
+                    snapshot_models(tmp_path / "own", "ours", [4], 0))
+    snapshots = parse_params(_raw())
+    train_candidate(validation_runs(snapshots, EXPERIMENT, episodes), episodes, snapshots,
+                    snapshot_models(tmp_path / "snapshots", "ours", [4, 8], 0))
+    four = _files(tmp_path / "annealed" / "ours" / "seed-0" / "steps-4")
+    assert four and four == _files(tmp_path / "own" / "ours" / "seed-0" / "steps-4")
+    assert four != _files(tmp_path / "snapshots" / "ours" / "seed-0" / "steps-4")
+    assert _files(tmp_path / "annealed" / "ours" / "seed-0" / "steps-8") == \
+        _files(tmp_path / "snapshots" / "ours" / "seed-0" / "steps-8")
+    scores = validation_scores(validation_runs(annealed, EXPERIMENT, episodes), episodes,
+                               snapshot_models(tmp_path / "annealed", "ours", [4, 8], 0), 0)
+    assert all(set(per_steps) == {"4", "8"} for per_steps in scores.values())
+
+
 def test_selection_reads_no_test_episode(three, tmp_path):
     """Fold 0's test episodes replaced by NaN features and joints: the selection runs of fold 0 end with the
     same weights and the same validation scores, so nothing of them was read."""
