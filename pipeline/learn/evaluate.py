@@ -77,7 +77,7 @@ def description_choice(episodes: EpisodeSet) -> np.ndarray:
     return table[episodes.episode_index]
 
 
-def language_input(model: PairedAutoencoders, episodes: EpisodeSet, rows: np.ndarray, choice: np.ndarray,
+def language_input(model: PairedAutoencoders, episodes: EpisodeSet, rows: np.ndarray, choice: np.ndarray | None,
                    texts: list[str] | None = None):
     """The language encoder's input for episodes ``rows`` described by alternative ``choice`` (or by ``texts``)."""
     if hasattr(model.language_encoder, "tokenize"):
@@ -157,6 +157,19 @@ def read_sentences(model: PairedAutoencoders, episodes: EpisodeSet, normaliser: 
         from_action.append(model.language_decoder(action_mean).argmax(-1)[0].numpy())
         from_language.append(model.language_decoder(language_mean).argmax(-1)[0].numpy())
     return np.concatenate(from_action), np.concatenate(from_language)
+
+
+@torch.no_grad()
+def read_descriptions(model: PairedAutoencoders, episodes: EpisodeSet, texts: list[str]) -> np.ndarray:
+    """language→language alone: the sentences decoded from ``texts`` (one per episode), without the action
+    side (tested equal to :func:`translate`'s)."""
+    model.eval()
+    out = []
+    for start in range(0, len(episodes), BATCH):
+        rows = np.arange(start, min(start + BATCH, len(episodes)))
+        mean, _ = model.language_encoder(language_input(model, episodes, rows, None, texts))
+        out.append(model.language_decoder(mean).argmax(-1)[0].numpy())
+    return np.concatenate(out)
 
 
 def sentence_correct(generated: np.ndarray, episodes: EpisodeSet) -> np.ndarray:

@@ -34,7 +34,7 @@ import numpy as np
 
 from pipeline.config import ConfigError, Params, fingerprint
 from pipeline.learn.data import EpisodeSet
-from pipeline.learn.evaluate import read_sentences, sentence_correct
+from pipeline.learn.evaluate import read_descriptions, read_sentences, sentence_correct
 from pipeline.learn.runs import Run, plan_runs
 from pipeline.workspace import Workspace
 
@@ -213,8 +213,7 @@ def validation_scores(runs: list[Run], episodes: EpisodeSet, models: dict[int, P
             validation = episodes.subset(run.split.test)
             features = run.config.features
             from_action, from_language = read_sentences(model, validation, run.normaliser, features)
-            alternatives = [read_sentences(model, validation, run.normaliser, features,
-                                           [texts[a] for texts in validation.texts])[1]
+            alternatives = [read_descriptions(model, validation, [texts[a] for texts in validation.texts])
                             for a in range(validation.tokens.shape[1])]
             entry = scores.setdefault(run.method, {}).setdefault(str(steps), {"folds": []})
             entry["folds"].append({

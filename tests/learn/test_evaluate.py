@@ -32,7 +32,7 @@ def test_the_sentences_alone_are_those_of_every_direction(trained):
     """read_sentences, what choosing on validation reads, is translate without the motion: the same sentences,
     from the evaluation alternatives and from the phrases of a description kind."""
     from pipeline.learn.checkpoint import load_member
-    from pipeline.learn.evaluate import episode_descriptions, read_sentences, translate
+    from pipeline.learn.evaluate import episode_descriptions, read_descriptions, read_sentences, translate
 
     run = trained.run("pvae", 0)
     model, _ = load_member(run.weights_path(trained.models))
@@ -41,6 +41,9 @@ def test_the_sentences_alone_are_those_of_every_direction(trained):
         full = translate(model, episodes, run.normaliser, run.config.features, texts)
         from_action, from_language = read_sentences(model, episodes, run.normaliser, run.config.features, texts)
         assert np.array_equal(from_action, full.from_action) and np.array_equal(from_language, full.from_language)
+    said = episode_descriptions(episodes, "standard")
+    assert np.array_equal(read_descriptions(model, episodes, said),
+                          translate(model, episodes, run.normaliser, run.config.features, said).from_language)
 
 
 def test_the_decoded_speed_sets_the_length_and_an_unknown_word_the_longest():
