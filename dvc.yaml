@@ -61,7 +61,7 @@ stages:
     params:
       - numerics
       - cae
-      - simulate.camera
+      - simulate  # the masks' scene is built again with it (the recordings, a dep too, hold its effects)
     outs:
       - models/cae/${item.dataset}/${item.kind}.safetensors
       - models/cae/${item.dataset}/${item.kind}.json
