@@ -12,9 +12,9 @@ import yaml
 from typer.testing import CliRunner
 
 from pipeline.cli import app
-from pipeline.report import summary
 from pipeline.config import load_params
-from pipeline.report.study import check_settings, load_study
+from pipeline.report import summary
+from pipeline.report.study import ReportError, check_settings, load_study
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -42,7 +42,7 @@ def test_splice_replaces_only_the_marked_block_and_needs_the_markers():
     assert spliced == f"before\n{summary.BEGIN}\nnew figures\n\n| a |\n{summary.END}\nafter\n"
     assert summary.written(spliced) == "new figures\n\n| a |"
     assert summary.written("no markers") is None
-    with pytest.raises(ValueError, match="README.md: no results markers"):
+    with pytest.raises(ReportError, match="README.md: no results markers"):
         summary.splice("no markers", "x", "README.md")
 
 

@@ -27,7 +27,7 @@ import torch
 
 from pipeline.learn.data import EpisodeSet, Normaliser, encode
 from pipeline.learn.variants import KINDS, phrase, readable
-from pipeline.nets.pvae import PairedAutoencoders
+from pipeline.nets.pvae import PairedAutoencoders, first_frame_held
 
 EVAL_SEED = 1234  # which alternative each episode is described with in language→* directions
 BATCH = 256
@@ -122,7 +122,7 @@ def translate(model: PairedAutoencoders, episodes: EpisodeSet, normaliser: Norma
         first = joints[:, :, 0]
         from_language = model.language_decoder(language_mean).argmax(-1)
         steps = decoded_lengths(from_language[0].numpy(), lengths, vision.shape[2])
-        scene = vision[:, :, :1].expand_as(vision).contiguous()  # the first frame, held: no frame of the motion
+        scene = first_frame_held(vision)  # no frame of the motion
         outputs = {
             "from_action": model.language_decoder(action_mean).argmax(-1), "from_language": from_language,
             "joints_from_language": model.action_decoder(language_mean, vision, first),

@@ -109,9 +109,15 @@ def training_settings(params: Params, method: str) -> dict[str, Any]:
             "numerics": params.numerics}
 
 
+def _model_defaults() -> dict[str, Any]:
+    """Each model setting's default: what a run recorded before the setting existed was trained with."""
+    return {k: field.default for k, field in ModelConfig.model_fields.items()}
+
+
 def recorded_settings(sidecar: dict[str, Any]) -> dict[str, Any]:
     """:func:`training_settings` as a trained run's sidecar records them."""
-    return {"model": {k: sidecar["model"].get(k, field.default) for k, field in ModelConfig.model_fields.items()},
+    return {"model": {**_model_defaults(), **{k: sidecar["model"][k] for k in ModelConfig.model_fields
+                                              if k in sidecar["model"]}},
             "lr": sidecar["training"]["lr"], "iterations": sidecar["training"]["iterations"], "bert": sidecar["bert"],
             # models from before the setting existed were trained with each library's own kernels
             "numerics": sidecar["training"].get("numerics", "native")}
@@ -123,8 +129,7 @@ def settings_differences(recorded: dict[str, Any], expected: dict[str, Any]) -> 
     for key in expected:
         got, want = recorded.get(key), expected[key]
         if isinstance(want, dict) and isinstance(got, dict):
-            # a model setting recorded before it existed was trained at its default
-            got = {**({k: f.default for k, f in ModelConfig.model_fields.items()} if key == "model" else {}), **got}
+            got = {**_model_defaults(), **got} if key == "model" else got
             out += [f"{key}.{k} {got.get(k)!r} -> {v!r}" for k, v in want.items() if got.get(k) != v]
         elif got != want:
             out.append(f"{key} {got!r} -> {want!r}")

@@ -151,8 +151,8 @@ def train_candidate(runs: list[Run], episodes: EpisodeSet, params: Params, model
     if params.select.schedule == "snapshots":
         _train_stored(runs, episodes, params, models, progress, "")
         return
-    for steps, root in models.items():  # each budget annealed: its schedule ends at its last step
-        budget = params.model_copy(update={"train": params.train.model_copy(update={"schedule_steps": 0})})
+    budget = params.model_copy(update={"train": params.train.model_copy(update={"schedule_steps": 0})})
+    for steps, root in models.items():  # each budget annealed: 0 lays its schedule over its own steps
         _train_stored([replace(run, iterations=steps) for run in runs], episodes, budget, {steps: root}, progress,
                       f"-annealed-{steps}")
 

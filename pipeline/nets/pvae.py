@@ -41,6 +41,11 @@ class PVAEConfig(ModelConfig):
     joints: int = Field(5, ge=1, description="arm joints per step")
 
 
+def first_frame_held(vision: torch.Tensor) -> torch.Tensor:
+    """(E, B, T, D) visual features with every step showing the first frame: the scene before the motion."""
+    return vision[:, :, :1].expand_as(vision).contiguous()
+
+
 class EnsembleLinear(nn.Module):
     """``members`` independent linear maps, (E, B, in) -> (E, B, out); initialised as ``nn.Linear``."""
 
@@ -287,7 +292,7 @@ class PairedAutoencoders(nn.Module):
         language_mean, language_log_variance = self.language_encoder(language)
         action_mean, action_log_variance = self.encode_action(vision, joints, mask)
         logits = self.language_decoder(self.sample(language_mean, language_log_variance, generators))
-        scene = vision if cfg.decoder_vision == "recorded" else vision[:, :, :1].expand_as(vision).contiguous()
+        scene = vision if cfg.decoder_vision == "recorded" else first_frame_held(vision)
         predicted = self.action_decoder(self.sample(action_mean, action_log_variance, generators), scene,
                                         joints[:, :, 0], mask)
         terms = {

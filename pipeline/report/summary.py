@@ -13,8 +13,8 @@ from pathlib import Path
 import numpy as np
 
 from pipeline.report import paper
-from pipeline.report.study import EXPERIMENTS_1, Study
-from pipeline.report.tables import markdown_table, our_runs, pct, spread
+from pipeline.report.study import EXPERIMENTS_1, ReportError, Study
+from pipeline.report.tables import markdown_table, our_runs, pct, published_accuracy, spread
 
 BEGIN = "<!-- results: written by `pvae summary` from reports/; do not edit by hand -->"
 END = "<!-- end of results -->"
@@ -33,7 +33,7 @@ def _scope(study: Study) -> str:
     runs = "folds × seeds: the main study's and those of " + ", ".join(f"`{s}`" for s in study.seed_variants) \
         if study.seed_variants else "the folds of the main study's one seed"
     names = [*study.left_out, *study.corpus_left_out]
-    left = (f"Left out, trained with other settings than the params give now (the report says which): "
+    left = ("Left out, trained with other settings than the params give now (the report says which): "
             + ", ".join(f"`{n}`" for n in names)) if names else ""
     total = sum(t["seconds"] for t in study.timings) / 60
     machine = f"{study.timings[0].get('cores')} cores, {study.timings[0].get('cpu')}" if study.timings else "?"
@@ -142,10 +142,7 @@ def _corpus(study: Study) -> str:
         for method, entry in metrics.get("methods", {}).items():
             a2l = entry["summary"]["test"]["action_to_language"]
             ours = pct(100 * a2l["accuracy_mean"], 100 * a2l["accuracy_std"])
-            published = same.get(method)
-            theirs = (paper.TABLE3[published][theirs_experiment]["test"][0] if theirs_experiment in
-                      paper.TABLE3.get(published, {}) else paper.TABLE4.get(published, {}).get(
-                          "action_to_language", (None,))[0]) if published else None
+            theirs = published_accuracy(theirs_experiment, same.get(method)).get("action_to_language")
             cells.append(f"{paper.METHOD_TITLES.get(method, method)} on {paper.EXPERIMENT_TITLES.get(experiment)} "
                          f"{ours}" + (f" (paper {theirs:.2f} %)" if theirs is not None else ""))
     if not cells:
@@ -155,10 +152,10 @@ def _corpus(study: Study) -> str:
 
 
 def splice(text: str, block: str, name: str) -> str:
-    """``text`` with the part between the markers replaced by ``block``; a :class:`ValueError` naming ``name``
+    """``text`` with the part between the markers replaced by ``block``; a :class:`ReportError` naming ``name``
     where the markers are missing."""
     if not BLOCK.search(text):
-        raise ValueError(f"{name}: no results markers ({BEGIN!r} … {END!r})")
+        raise ReportError(f"{name}: no results markers (a line {BEGIN!r}, then one {END!r})")
     return BLOCK.sub(lambda _: f"{BEGIN}\n{block}\n{END}", text, count=1)
 
 

@@ -199,7 +199,7 @@ def corpus_table(study: Study) -> str:
             test = methods[method]["summary"]["test"]
             ours = {d: (100 * test[d]["accuracy_mean"], 100 * test[d]["accuracy_std"])
                     for d in ("action_to_language", "language_to_language")}
-            theirs = _published(theirs_experiment, same.get(method))
+            theirs = published_accuracy(theirs_experiment, same.get(method))
             rows.append([paper.EXPERIMENT_TITLES.get(experiment, experiment), paper.METHOD_TITLES.get(method, method),
                          pct(*ours["action_to_language"]), pct(theirs.get("action_to_language")),
                          diff(ours["action_to_language"][0], theirs.get("action_to_language")),
@@ -208,7 +208,7 @@ def corpus_table(study: Study) -> str:
                            "ours language→language", "paper"], rows)
 
 
-def _published(experiment: str, method: str | None) -> dict[str, float]:
+def published_accuracy(experiment: str, method: str | None) -> dict[str, float]:
     """The paper's test accuracies of ``method`` in ``experiment`` (Table 3: action→language; Table 4: both)."""
     if method is None:
         return {}

@@ -9,7 +9,7 @@ from typing import TYPE_CHECKING, Annotated
 import typer
 
 from pipeline import numerics
-from pipeline.config import CAETrainConfig
+from pipeline.config import CAETrainConfig, Params
 from pipeline.errors import UsageError
 from pipeline.files import output_lock
 from pipeline.outputs import check_models
@@ -33,19 +33,24 @@ def _cae_paths(ws: Workspace, dataset: str, kind: str) -> dict[str, Path]:
             "features": ws.features(dataset, kind), "dataset": ws.dataset(dataset)}
 
 
-def _cae_config(ws: Workspace, overrides: dict | None = None) -> CAETrainConfig:
-    """The params' ``cae`` section, their numerics set up first (before torch loads)."""
+def _params(ws: Workspace, overrides: dict | None = None) -> Params:
+    """The params (with ``overrides``), their numerics set up first (before torch loads)."""
     params = ws.params(overrides)
     numerics.apply(params.numerics)
-    return params.cae
+    return params
 
 
-def _require_products(ws: Workspace) -> None:
+def _cae_config(ws: Workspace, overrides: dict | None = None) -> CAETrainConfig:
+    """The params' ``cae`` section, their numerics set up first."""
+    return _params(ws, overrides).cae
+
+
+def _require_products(mode: str) -> None:
     """Portable numerics run the CAEs' linear layers on the kernels' products: refused where those cannot be built
     (torch's would give other bytes under the same name)."""
     from pipeline import kernels
 
-    if not kernels.install_products() and ws.params().numerics == "portable":
+    if not kernels.install_products() and mode == "portable":
         raise numerics.NumericsError(f"numerics: portable needs the pipeline's kernels, which cannot be built here "
                                      f"({kernels.unavailable_reason()}): install a C++ compiler with OpenMP, or "
                                      "set numerics: native")
@@ -55,8 +60,9 @@ def train_task(ws: Workspace, dataset: str, kind: str, overrides: dict | None,
                progress: Callable[[int, float], None] | None = None) -> TrainResult:
     """Train the CAE ``kind`` of ``dataset`` as the params (with ``overrides``) set it: here, or as an engine
     task in a worker process (its numerics set up from the params before torch loads)."""
-    config = _cae_config(ws, overrides)
-    _require_products(ws)
+    params = _params(ws, overrides)
+    config = params.cae
+    _require_products(params.numerics)
     from pipeline.vision.train import train_cae
 
     paths = _cae_paths(ws, dataset, kind)
@@ -64,7 +70,7 @@ def train_task(ws: Workspace, dataset: str, kind: str, overrides: dict | None,
     if config.held_out_repetitions:
         from pipeline.vision.held_out import load_held_out
 
-        held_out = load_held_out(paths["dataset"], ws.raw(dataset), ws.params(overrides).simulate,
+        held_out = load_held_out(paths["dataset"], ws.raw(dataset), params.simulate,
                                  config.frames_per_episode, config.held_out_repetitions)
     return train_cae(paths["dataset"], kind, config, paths["weights"], paths["curve"], paths["reconstructions"],
                      progress=progress, held_out=held_out)
@@ -129,7 +135,8 @@ def cae_extract(
     """Encode every frame into data/features/<dataset>/<kind>.parquet and run the object probe."""
     ws = workspace(ctx, params)
     kind = normalise_kind(kind)
-    config = _cae_config(ws)
+    settings = _params(ws)
+    config = settings.cae
     paths = _cae_paths(ws, dataset, kind)
     from pipeline.vision.extract import extract_features
     from pipeline.vision.probe import object_probe, write_probe
@@ -138,7 +145,7 @@ def cae_extract(
     import json
 
     total = json.loads((paths["dataset"] / "meta" / "info.json").read_text())["total_frames"]
-    _require_products(ws)
+    _require_products(settings.numerics)
     with output_lock(paths["features"].with_suffix("")), progress() as bar:
         task = bar.add_task(f"extract {kind} features of {dataset}", total=total)
         table = extract_features(paths["dataset"], paths["weights"], paths["features"], config.extract_batch_size,

@@ -48,10 +48,6 @@ class HeldOut:
     labels: dict[str, np.ndarray]  # side -> (E,) the object standing there
     held_out: np.ndarray  # (E,) bool: the episodes held out of training
 
-    @property
-    def episodes(self) -> set[int]:
-        return set(np.flatnonzero(self.held_out).tolist())
-
 
 def held_out_episodes(episodes: list[dict], repetitions: int) -> np.ndarray:
     """(E,) bool: the episodes of each pattern's last ``repetitions`` repetitions."""

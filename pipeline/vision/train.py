@@ -79,6 +79,7 @@ def train_cae(dataset_root: str | Path, kind: str, config: CAETrainConfig, weigh
             break
     seconds = time.perf_counter() - start
     best = chosen(measured) if measured else None
+    kept_measures = {k: best[k] for k in MEASURES} if best else None
     if kept is not None:
         model.load_state_dict(kept)
     training_facts = {"dataset": str(dataset_root), "iterations": config.iterations, "batch_size": config.batch_size,
@@ -86,14 +87,14 @@ def train_cae(dataset_root: str | Path, kind: str, config: CAETrainConfig, weigh
                       # CPU sums depend on the thread count and the numerics: same seed + both = same bytes
                       "threads": torch.get_num_threads(), "numerics": numerics.in_force()}
     if best is not None:
-        training_facts |= {"step": best["step"], "stopped_at": measured[-1]["step"], "held_out": {k: best[k] for k in MEASURES},
+        training_facts |= {"step": best["step"], "stopped_at": measured[-1]["step"], "held_out": kept_measures,
                            "held_out_episodes": int(held_out.held_out.sum())}
     save_cae(model, weights, training_facts)
     _write_curve(curve, rows)
     showcase = held_out.images if held_out is not None else images
     save_reconstructions(model, showcase[_showcase(len(showcase))], reconstructions)
     return TrainResult(Path(weights), float(rows[-1]["loss"]), seconds, len(images),
-                       best["step"] if best else config.iterations, {k: best[k] for k in MEASURES} if best else None)
+                       best["step"] if best else config.iterations, kept_measures)
 
 
 def save_cae(model: CAE, path: str | Path, training: dict) -> None:
