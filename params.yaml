@@ -198,4 +198,6 @@ corpus:                    # the study on the authors' released corpus: dvc repr
     original-exp1c: {dataset: original-shapes, methods: [prae-original, pvae-original], split: folds, folds: 4}
     original-exp2: {dataset: original-colours, methods: [pvae-original, pvae-bert-original], split: paper}
 
-studies: [seed-1, seed-2, paper]  # the study again under these profiles, each into studies/<name>/: dvc repro studies/dvc.yaml (docs/experiments.md)
+# The study again under these profiles, each into studies/<name>/: dvc repro studies/dvc.yaml (docs/experiments.md)
+replicates: [seed-1, seed-2]  # other seeds of everything learnt: CAEs of their own (cae.seed) and models (train.seed)
+studies: [paper]              # other configurations, on the main study's CAE features

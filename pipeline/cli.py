@@ -70,7 +70,8 @@ def _options(
     study: Annotated[str | None, typer.Option("--study", metavar="NAME",
                                               help="run the variant NAME of the study: the params with "
                                                    "profiles/NAME.yaml applied, models/ and reports/ under "
-                                                   "studies/NAME/ (data/ stays the project's)")] = None,
+                                                   "studies/NAME/; data/ stays the project's, but for the CAE "
+                                                   "features of a profile that sets cae (studies/NAME/data/)")] = None,
 ) -> None:
     """PVAE pipeline: simulate, convert, learn, report."""
     from pipeline.workspace import Workspace

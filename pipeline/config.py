@@ -438,8 +438,19 @@ class Params(_Strict):
     execute: ExecuteConfig = ExecuteConfig()
     select: SelectConfig = SelectConfig()
     corpus: CorpusConfig = CorpusConfig()
-    studies: list[str] = Field(default_factory=list, description="profiles run as variants of the study "
-                                                                 "(studies/dvc.yaml: studies/<name>/)")
+    replicates: list[str] = Field(default_factory=list, description="profiles that replicate the whole study "
+                                  "under other seeds, each training CAEs (cae.seed) and models (train.seed) of its "
+                                  "own (studies/dvc.yaml: studies/<name>/); Table 3 pools them with the main study")
+    studies: list[str] = Field(default_factory=list, description="profiles run as other configurations of the "
+                               "study on the main study's CAE features (studies/dvc.yaml: studies/<name>/)")
+
+    @model_validator(mode="after")
+    def _one_kind_of_study(self) -> Params:
+        both = sorted(set(self.replicates) & set(self.studies))
+        if both:
+            raise ValueError(f"studies: {both[0]!r} is also in replicates (a study is either a replicate, with CAEs "
+                             "of its own, or a configuration on the main study's CAEs)")
+        return self
 
     @model_validator(mode="after")
     def _portable_products(self) -> Params:

@@ -2,7 +2,8 @@
 
 A :class:`Workspace` holds the three top folders (``data/``, ``models/``, ``reports/``), the params
 file and a study's profile (``pvae --study NAME``: the params with ``profiles/NAME.yaml`` applied,
-models/ and reports/ under ``studies/NAME/``). The command line builds one per command; a test or a
+models/ and reports/ under ``studies/NAME/``; a profile that sets ``cae`` settings, a replicate, has CAE
+features of its own there too, in ``studies/NAME/data/features/``). The command line builds one per command; a test or a
 notebook builds its own. Nothing about it lives in a process-wide global, so two workspaces can be
 used side by side in one process.
 """
@@ -22,6 +23,7 @@ class Workspace:
     """The output roots and the params of one run of the pipeline."""
 
     data: Path = paths.DATA
+    features_data: Path = paths.DATA  # the data/ folder holding features/: a replicate's own, under studies/NAME/
     models: Path = paths.MODELS
     reports: Path = paths.REPORTS
     params_file: Path = Path("params.yaml")
@@ -34,8 +36,11 @@ class Workspace:
         from pipeline.profiles import load_profile
 
         root = paths.study_outputs(name)
-        return cls(models=root / "models", reports=root / "reports", params_file=params_file,
-                   profile=load_profile(name), study=name)
+        profile = load_profile(name)
+        # other CAE settings are other CAEs: their features must not overwrite (or be) the main study's
+        features_data = root / "data" if "cae" in profile else paths.DATA
+        return cls(features_data=features_data, models=root / "models", reports=root / "reports",
+                   params_file=params_file, profile=profile, study=name)
 
     def with_params(self, params_file: Path) -> Workspace:
         """The same workspace reading another params file."""
@@ -53,7 +58,7 @@ class Workspace:
         return paths.dataset(name, self.data)
 
     def features(self, dataset: str, kind: str) -> Path:
-        return paths.features(dataset, kind, self.data)
+        return paths.features(dataset, kind, self.features_data)
 
     def publish(self, name: str) -> Path:
         return paths.publish(name, self.data)

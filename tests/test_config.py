@@ -31,6 +31,7 @@ def test_repository_params_are_valid():
         ({"datasets": {"x": {"groups": [["red"]]}}}, r"datasets\.x\.groups: .*at least two objects"),
         ({"datasets": {"x": {"groups": [["red", "blue"]], "arrangements": ["red+red"]}}}, r"arrangement 'red\+red'"),
         ({"datasets": {"x": {}}}, r"datasets\.x\.groups: required key is missing"),
+        ({"replicates": ["seed-1"], "studies": ["seed-1"]}, r"studies: 'seed-1' is also in replicates"),
     ],
 )
 def test_bad_params_name_the_key(raw, message):

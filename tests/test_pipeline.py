@@ -80,20 +80,25 @@ def test_dvc_repro_on_the_tiny_profile_makes_every_output_and_the_report(tmp_pat
     results = json.loads((repo / "reports" / "results" / "exp1b.json").read_text())
     assert set(results["pvae-cs"]) == {"action_to_language_accuracy", "language_to_language_accuracy",
                                        "language_to_action_nrmse", "language_to_action_first_frame_nrmse"}
-    # the variants of the study (seed replicates, the paper's configuration) on the main study's data
+    # the variants of the study: the replicates with CAEs of their own, the paper's configuration on the main CAEs
     studies = _run(["dvc", "repro", "studies/dvc.yaml"], repo)
     assert studies.returncode == 0, studies.stdout[-4000:] + studies.stderr[-4000:]
     written = yaml.safe_load((repo / "params.yaml").read_text())
-    for study in written["studies"]:
+    for study in written["replicates"] + written["studies"]:
         for experiment in written["experiments"]:
             assert (repo / "studies" / study / "reports" / "metrics" / f"{experiment}.json").exists(), (study, experiment)
     weights = "exp1b/pvae-cs/fold-0.safetensors"
     assert (repo / "studies" / "seed-1" / "models" / weights).read_bytes() != (repo / "models" / weights).read_bytes()
+    features = "features/colours/channel_separated.parquet"
+    own = repo / "studies" / "seed-1" / "data" / features
+    assert own.read_bytes() != (repo / "data" / features).read_bytes()  # another CAE draw, its own features
+    assert not (repo / "studies" / "paper" / "data").exists()  # the configuration reads the main study's
     assert "up to date" in _run(["dvc", "status", "dvc.yaml"], repo).stdout  # the main study is untouched
     assert _run(["dvc", "repro", "-f", "-s", "report"], repo).returncode == 0
     report = (repo / "reports" / "report.md").read_text()
     table3 = report.split("## Table 3", 1)[1].split("\n## ", 1)[0]
     assert "paper configuration (runs)" in table3 and "seed-1" in table3, table3[:600]
+    assert "3 CAE draws" in table3, table3[:600]
     row = next(r for r in table3.splitlines() if r.startswith("| PVAE + channel-separated CAE | Experiment 1b") and "| test |" in r)
     assert row.count("(6)") == 1 and row.count("(2)") == 1, row  # ours: 2 folds x 3 seeds; the paper's: 2 folds
     paired = report.split("### Paired comparison", 1)[1].split("\n## ", 1)[0]

@@ -45,6 +45,26 @@ def test_profile_prints_the_dvc_experiment_and_writes_valid_params(tmp_path, mon
     assert tiny.experiments["exp2"].split == "folds" and tiny.corpus.experiments["original-exp1b"].folds == 2
 
 
+def test_replicates_set_only_seeds_and_the_other_studies_keep_the_main_cae():
+    """A replicate changes every seed of what is learnt and nothing else, so Table 3 can pool it with ours; a
+    configuration (the paper's) leaves the CAEs alone, so it is trained on the main study's features, which
+    studies/dvc.yaml gives its stages (a study setting cae there would read features no stage wrote)."""
+    from pipeline.profiles import load_profile
+
+    params = load_params(REPO / "params.yaml")
+    assert params.replicates and params.studies
+    for name in params.replicates:
+        profile = load_profile(name, REPO / "profiles")
+        assert profile == {"cae": {"seed": profile["cae"]["seed"]}, "train": {"seed": profile["train"]["seed"]}}, name
+        assert profile["cae"]["seed"] != params.cae.seed and profile["train"]["seed"] != params.train.seed, name
+    for name in params.studies:
+        assert "cae" not in load_profile(name, REPO / "profiles"), name
+    stages = yaml.safe_load((REPO / "studies" / "dvc.yaml").read_text())["stages"]
+    assert stages["cae_train"]["matrix"]["study"] == stages["replicate_train"]["matrix"]["study"] == "${replicates}"
+    assert "studies/${item.study}/data/features" in stages["replicate_train"]["deps"]
+    assert stages["train"]["matrix"]["study"] == "${studies}" and "data/features" in stages["train"]["deps"]
+
+
 def test_a_bad_profile_is_a_clear_error(tmp_path, monkeypatch):
     _project(tmp_path, monkeypatch)
     (tmp_path / "profiles" / "broken.yaml").write_text("train: {iterations: -1}\n")
@@ -128,7 +148,12 @@ def test_a_study_runs_with_its_profile_and_writes_below_its_own_folder(tmp_path,
     assert study.params({"train.seed": 7}).train.seed == 7  # a candidate's override on top
     assert study.metrics("exp1b") == Path("studies/seed-2/reports/metrics/exp1b.json")
     assert study.run_weights("exp1b", "pvae-cs", 0) == Path("studies/seed-2/models/exp1b/pvae-cs/fold-0.safetensors")
-    assert study.features("colours", "regular") == Path("data/features/colours/regular.parquet")
+    # a replicate's CAEs are its own (its profile sets cae.seed): so are their features; a configuration's are not
+    assert study.params().cae.seed == 2 and study.cae_weights("colours", "regular") == \
+        Path("studies/seed-2/models/cae/colours/regular.safetensors")
+    assert study.features("colours", "regular") == Path("studies/seed-2/data/features/colours/regular.parquet")
+    assert study.dataset("colours") == Path("data/lerobot/colours")
+    assert Workspace.for_study("paper").features("colours", "regular") == Path("data/features/colours/regular.parquet")
     assert load_params(root / "params.yaml").train.seed == Workspace().params().train.seed != 2
     assert Workspace().metrics("exp1b") == Path("reports/metrics/exp1b.json")
 

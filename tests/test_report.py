@@ -3,10 +3,11 @@ precision, and whether each validation choice was made on the data it reports.""
 
 from __future__ import annotations
 
+import json
 import re
 
 from pipeline.report.build import _measured_on, _runs_line, _steps_line
-from pipeline.report.study import Study, training_steps
+from pipeline.report.study import Study, cae_draws, training_steps
 
 
 def _curve(path, rows):
@@ -97,10 +98,10 @@ def test_the_report_holds_every_evaluation_to_the_settings_the_params_give_now(t
         return {"methods": {"pvae": {"folds": {}} | ({"trained_with": settings} if settings else {})}}
 
     study = Study({"learn": evaluated(now)}, {}, {}, {}, [], "", "abc", variants={
-        "seed-1": {"learn": evaluated(flipped)}, "paper": {"learn": evaluated(paper)}}, seed_variants=["seed-1"],
+        "seed-1": {"learn": evaluated(flipped)}, "paper": {"learn": evaluated(paper)}}, replicates=["seed-1"],
         corpus={"original": evaluated(flipped), "kept": evaluated(now)})
     check_settings(study, params, tmp_path / "params.yaml", tmp_path)
-    assert list(study.variants) == ["paper"] and study.seed_variants == []
+    assert list(study.variants) == ["paper"] and study.replicates == []
     why = (f"pvae was trained with other settings than the params give now (model.reverse_input "
            f"{flipped['model']['reverse_input']!r} -> {now['model']['reverse_input']!r})")
     assert study.left_out == {"seed-1": f"learn: {why}; run `dvc repro studies/dvc.yaml`"}
@@ -110,6 +111,42 @@ def test_the_report_holds_every_evaluation_to_the_settings_the_params_give_now(t
         study.metrics["learn"] = evaluated(stale)
         with pytest.raises(ReportError, match=r"reports/metrics/learn\.json: " + re.escape(problem)):
             check_settings(study, params, tmp_path / "params.yaml", tmp_path)
+
+
+def test_a_replicate_trained_on_the_main_cae_is_left_out_and_the_cae_draws_are_counted(tmp_path):
+    """A replicate's profile sets its own cae.seed: its models must have been trained on that CAE's features.
+    Models evaluated before the CAE seed was recorded were trained on features of CAEs of seed 0, so they are
+    left out of a replicate of another CAE seed; the runs Table 3 pools name how many CAE draws they rest on."""
+    from pipeline.config import load_params, parse_params
+    from pipeline.learn.runs import training_settings
+    from pipeline.profiles import apply_profile
+    from pipeline.report.study import check_settings, variant_metrics
+    from tests.learn.common import write_params
+
+    write_params(tmp_path / "params.yaml", {"cae.seed": 0})
+    (tmp_path / "profiles").mkdir()
+    for n in (1, 2):
+        (tmp_path / "profiles" / f"seed-{n}.yaml").write_text(f"cae: {{seed: {n}}}\ntrain: {{seed: {n}}}\n")
+    params = load_params(tmp_path / "params.yaml")
+    now = training_settings(params, "pvae")
+    before = {k: v for k, v in now.items() if k != "cae_seed"}  # recorded before the CAE seed was
+    own = training_settings(parse_params(apply_profile(tmp_path / "params.yaml", "seed-2", tmp_path / "profiles")),
+                            "pvae")
+    assert own["cae_seed"] == 2
+    metrics = {"seed-1": before, "seed-2": own}
+    for name, settings in metrics.items():
+        folder = tmp_path / "studies" / name / "reports" / "metrics"
+        folder.mkdir(parents=True)
+        (folder / "learn.json").write_text(json.dumps({"methods": {"pvae": {"folds": {}, "trained_with": settings}}}))
+    raw = {"experiments": {"learn": {}}, "replicates": ["seed-1", "seed-2"], "cae": {"seed": 0}}
+    variants, replicates, cae_seeds = variant_metrics(raw, tmp_path)
+    assert replicates == ["seed-1", "seed-2"] and cae_seeds == {None: 0, "seed-1": 1, "seed-2": 2}
+    study = Study({"learn": {"methods": {"pvae": {"folds": {}, "trained_with": before}}}}, {}, {}, {}, [], "", "abc",
+                  variants=variants, replicates=replicates, cae_seeds=cae_seeds)
+    assert cae_draws(study) == 3
+    check_settings(study, params, tmp_path / "params.yaml", tmp_path)  # the main study's: cae_seed 0 unrecorded
+    assert study.replicates == ["seed-2"] and "cae_seed 0 -> 1" in study.left_out["seed-1"]
+    assert cae_draws(study) == 2 and "2 CAE draws" in _runs_line(study)
 
 
 def test_the_report_reads_each_experiments_record_and_its_named_ones(tmp_path):

@@ -56,11 +56,13 @@ class Run:
         return paths.run_weights(self.experiment, self.method, self.fold, models)
 
 
-def load_experiment_data(params: Params, experiment: str, data: Path) -> EpisodeSet:
-    """The episodes of an experiment (its dataset, restricted to its objects) with every feature kind it uses."""
+def load_experiment_data(params: Params, experiment: str, data: Path = paths.DATA,
+                         features_data: Path | None = None) -> EpisodeSet:
+    """The episodes of an experiment (its dataset under ``data``, restricted to its objects) with every feature
+    kind it uses (under ``features_data``, default ``data``: a replicate's CAE features are its own)."""
     config = params.experiment(experiment)
     kinds = sorted({params.methods[m].features for m in config.methods})
-    features = {kind: paths.features(config.dataset, kind, data) for kind in kinds}
+    features = {kind: paths.features(config.dataset, kind, features_data or data) for kind in kinds}
     episodes = load_episodes(paths.dataset(config.dataset, data), features)
     return select_objects(episodes, config.objects)
 
@@ -97,6 +99,10 @@ def plan_runs(params: Params, experiment: str, episodes: EpisodeSet, methods: li
     return runs
 
 
+# what a setting recorded before it existed was: every model trained on features of CAEs of seed 0
+UNRECORDED = {"cae_seed": 0}
+
+
 def training_settings(params: Params, method: str) -> dict[str, Any]:
     """What ``method``'s runs train with as ``params`` set it: the model settings (its own alpha and reading
     order in place of the shared ones), lr, steps, the numerics and, for PVAE-BERT, the BERT settings. ``pvae evaluate``
@@ -106,7 +112,7 @@ def training_settings(params: Params, method: str) -> dict[str, Any]:
     return {"model": config.model_settings(params.model).model_dump(mode="json"),
             "lr": config.lr or params.train.lr, "iterations": config.iterations or params.train.iterations,
             "bert": params.bert.model_dump(mode="json") if config.model == "pvae-bert" else None,
-            "numerics": params.numerics}
+            "numerics": params.numerics, "cae_seed": params.cae.seed}
 
 
 def _model_defaults() -> dict[str, Any]:
@@ -120,14 +126,15 @@ def recorded_settings(sidecar: dict[str, Any]) -> dict[str, Any]:
                                               if k in sidecar["model"]}},
             "lr": sidecar["training"]["lr"], "iterations": sidecar["training"]["iterations"], "bert": sidecar["bert"],
             # models from before the setting existed were trained with each library's own kernels
-            "numerics": sidecar["training"].get("numerics", "native")}
+            "numerics": sidecar["training"].get("numerics", "native"),
+            "cae_seed": sidecar["training"].get("cae_seed", UNRECORDED["cae_seed"])}
 
 
 def settings_differences(recorded: dict[str, Any], expected: dict[str, Any]) -> list[str]:
     """``key recorded -> expected`` for every setting that differs (dotted keys; empty when they agree)."""
     out = []
     for key in expected:
-        got, want = recorded.get(key), expected[key]
+        got, want = recorded.get(key, UNRECORDED.get(key)), expected[key]
         if isinstance(want, dict) and isinstance(got, dict):
             got = {**_model_defaults(), **got} if key == "model" else got
             out += [f"{key}.{k} {got.get(k)!r} -> {v!r}" for k, v in want.items() if got.get(k) != v]

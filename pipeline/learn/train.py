@@ -317,6 +317,8 @@ def _save_runs(trainer: EnsembleTrainer, models: Path, curve: list[dict], iterat
                     "curve": [row for row in curve if row["method"] == run.method and row["fold"] == run.fold]}
         if trainer.params.train.matmul_precision != "float32":  # absent: float32, as before the setting existed
             training["matmul_precision"] = trainer.params.train.matmul_precision
+        if trainer.params.cae.seed:  # absent: the features of CAEs of seed 0, as before the setting was recorded
+            training["cae_seed"] = trainer.params.cae.seed
         sidecar = sidecar_for(run, trainer.configs[e], trainer.episodes.vocabulary, trainer.episodes.dataset,
                               trainer.bert, training)
         path = run.weights_path(models)

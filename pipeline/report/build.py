@@ -14,7 +14,7 @@ from pipeline.config import Params
 from pipeline.files import atomic_text
 from pipeline.report import figures, summary, tables
 from pipeline.report.paper import METHOD_TITLES
-from pipeline.report.study import ReportError, Study
+from pipeline.report.study import ReportError, Study, cae_draws
 from pipeline.workspace import Workspace
 
 
@@ -138,16 +138,18 @@ def render_markdown(study: Study, images: dict[str, str]) -> str:
 
 
 def _runs_line(study: Study) -> str:
-    """Which runs the table's columns pool: the main study's folds and each seed replicate's."""
-    seeds = ", ".join(f"`{name}`" for name in study.seed_variants)
-    configs = [name for name in study.variants if name not in study.seed_variants]
-    pooled = (f"ours pools the main study's folds with those of the seed replicates {seeds} (`train.seed`; "
-              "`dvc repro studies/dvc.yaml`)" if seeds else
-              "ours is the main study's one seed (`dvc repro studies/dvc.yaml` adds the seed replicates)")
-    other = "; " + ", ".join(f"the `{c}` configuration is profiles/{c}.yaml trained at the same budget" for c in configs) \
-        if configs else ""
+    """Which runs the table's columns pool: the main study's folds and each replicate's."""
+    seeds = ", ".join(f"`{name}`" for name in study.replicates)
+    configs = [name for name in study.variants if name not in study.replicates]
+    draws = cae_draws(study)
+    pooled = (f"ours pools the main study's folds with those of the replicates {seeds} (each with CAEs of its own, "
+              f"`cae.seed`, and models, `train.seed`: {draws} CAE draws; `dvc repro studies/dvc.yaml`)" if seeds else
+              "ours is the main study's one seed and one CAE draw (`dvc repro studies/dvc.yaml` adds the replicates)")
+    other = "; " + ", ".join(f"the `{c}` configuration is profiles/{c}.yaml trained at the same budget on the main "
+                             "study's CAE features" for c in configs) if configs else ""
     stale = _left_out_line(study.left_out)
-    return f"Mean ± std over runs (folds × seeds; the number of runs in brackets): {pooled}{other}." + \
+    return f"Mean ± std over runs (folds × replicates, each replicate a CAE seed and a model seed; the number of " \
+        f"runs in brackets): {pooled}{other}." + \
         (f" {stale}" if stale else "")
 
 
@@ -316,7 +318,7 @@ def make_figures(params, ws: Workspace) -> dict[str, str]:
     folder = reports / paths.FIGURES
     experiment = "exp2"
     if experiment in params.experiments and {"pvae-cs", "pvae-bert-cs"} <= set(params.experiments[experiment].methods):
-        episodes = load_experiment_data(params, experiment, ws.data)
+        episodes = load_experiment_data(params, experiment, ws.data, ws.features_data)
         path = figures.figure4(figure4_traces(experiment, episodes, ws.models), episodes.joint_names, folder / "figure4.png")
         images["figure4"] = str(path.relative_to(reports))
         for method in params.experiments[experiment].methods:

@@ -39,7 +39,8 @@ class Study:
     corpus: dict[str, dict] = field(default_factory=dict)  # corpus experiment -> corpus/reports/metrics/<exp>.json
     selection: dict[str, dict] = field(default_factory=dict)  # record -> reports/selection/<record>.json
     variants: dict[str, dict[str, dict]] = field(default_factory=dict)  # study -> experiment -> its metrics
-    seed_variants: list[str] = field(default_factory=list)  # the studies that only set another train.seed
+    replicates: list[str] = field(default_factory=list)  # the studies that replicate ours with other seeds
+    cae_seeds: dict[str | None, int] = field(default_factory=lambda: {None: 0})  # study (None: the main) -> its CAEs' seed
     present_data: dict[str, str] = field(default_factory=dict)  # experiment -> digest of its data in this checkout
     present_settings: dict[str, dict[str, dict]] = field(default_factory=dict)  # experiment -> method -> its settings now
     left_out: dict[str, str] = field(default_factory=dict)  # study -> why the report leaves it out
@@ -84,20 +85,28 @@ def selection_records(experiments: dict, reports: Path) -> dict[str, dict]:
     return found
 
 
-def variant_metrics(params: dict, root: Path = Path(".")) -> tuple[dict[str, dict[str, dict]], list[str]]:
-    """The metrics ``dvc repro studies/dvc.yaml`` has written, per study and experiment, and which studies are
-    seed replicates of ours (their profile sets ``train.seed`` and nothing else)."""
-    found, seeds = {}, []
-    for name in params.get("studies", []):
+def variant_metrics(params: dict, root: Path = Path(".")) -> tuple[dict[str, dict[str, dict]], list[str],
+                                                                   dict[str | None, int]]:
+    """The metrics ``dvc repro studies/dvc.yaml`` has written, per study and experiment (the replicates', then
+    the other configurations'), which of them are replicates of ours (``params.yaml: replicates``: CAEs and
+    models of other seeds), and the CAE seeds of the runs Table 3 pools: the main study's and each replicate's."""
+    found, replicates = {}, []
+    cae_seeds: dict[str | None, int] = {None: params.get("cae", {}).get("seed", 0)}
+    for name in [*params.get("replicates", []), *params.get("studies", [])]:
         reports = root / paths.study_outputs(name) / "reports"
         metrics = {e: _json(paths.metrics(e, reports), "dvc repro studies/dvc.yaml") for e in params.get("experiments", {})
                    if paths.metrics(e, reports).exists()}
         if metrics:
             found[name] = metrics
-            profile = load_profile(name, root / "profiles")
-            if set(profile) == {"train"} and set(profile["train"]) == {"seed"}:
-                seeds.append(name)
-    return found, seeds
+            if name in params.get("replicates", []):
+                replicates.append(name)
+                cae_seeds[name] = load_profile(name, root / "profiles").get("cae", {}).get("seed", cae_seeds[None])
+    return found, replicates, cae_seeds
+
+
+def cae_draws(study: Study) -> int:
+    """How many CAE draws the pooled runs rest on: the main study's and each replicate's, by seed."""
+    return len({seed for name, seed in study.cae_seeds.items() if name is None or name in study.replicates})
 
 
 def check_settings(study: Study, params: Params, params_path: Path, root: Path = Path(".")) -> None:
@@ -116,7 +125,7 @@ def check_settings(study: Study, params: Params, params_path: Path, root: Path =
         if problems:
             study.left_out[name] = f"{problems[0]}; run `dvc repro studies/dvc.yaml`"
             del study.variants[name]
-            study.seed_variants = [s for s in study.seed_variants if s != name]
+            study.replicates = [s for s in study.replicates if s != name]
     for experiment in list(study.corpus):
         problem = _stale(study.corpus[experiment], params)
         if problem:

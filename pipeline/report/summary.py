@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 
 from pipeline.report import paper
-from pipeline.report.study import EXPERIMENTS_1, ReportError, Study
+from pipeline.report.study import EXPERIMENTS_1, ReportError, Study, cae_draws
 from pipeline.report.tables import markdown_table, our_runs, pct, published_accuracy, spread
 
 BEGIN = "<!-- results: written by `pvae summary` from reports/; do not edit by hand -->"
@@ -30,8 +30,10 @@ def render(study: Study) -> str:
 
 
 def _scope(study: Study) -> str:
-    runs = "folds × seeds: the main study's and those of " + ", ".join(f"`{s}`" for s in study.seed_variants) \
-        if study.seed_variants else "the folds of the main study's one seed"
+    draws = cae_draws(study)
+    runs = f"folds × replicates ({draws} CAE draws, each with models of its own seed): the main study's and " + \
+        ", ".join(f"`{s}`" for s in study.replicates) if study.replicates else \
+        "the folds of the main study's one seed and one CAE draw"
     names = [*study.left_out, *study.corpus_left_out]
     left = ("Left out, trained with other settings than the params give now (the report says which): "
             + ", ".join(f"`{n}`" for n in names)) if names else ""

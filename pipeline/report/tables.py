@@ -46,18 +46,18 @@ def fold_accuracies(metrics: dict, method: str, side: str, direction: str = "act
 
 def our_runs(study: Study, experiment: str, method: str, side: str = "test", direction: str = "action_to_language",
              kind: str | None = None) -> dict[tuple[str, int], float]:
-    """(study, fold) -> accuracy over our runs: the main study's and every seed replicate's."""
+    """(study, fold) -> accuracy over our runs: the main study's and every replicate's."""
     sources = [("main", study.metrics.get(experiment, {}))]
-    sources += [(name, study.variants[name].get(experiment, {})) for name in study.seed_variants]
+    sources += [(name, study.variants[name].get(experiment, {})) for name in study.replicates]
     return {(name, fold): acc for name, metrics in sources
             for fold, acc in fold_accuracies(metrics, method, side, direction, kind).items()}
 
 
 def config_runs(study: Study, experiment: str, method: str, side: str = "test", direction: str = "action_to_language",
                 kind: str | None = None) -> dict[str, list[float]]:
-    """Per study that is not a seed replicate (the paper's configuration): its runs' accuracies."""
+    """Per study that is not a replicate (the paper's configuration): its runs' accuracies."""
     return {name: list(fold_accuracies(metrics.get(experiment, {}), method, side, direction, kind).values())
-            for name, metrics in study.variants.items() if name not in study.seed_variants}
+            for name, metrics in study.variants.items() if name not in study.replicates}
 
 
 def spread(values: list[float]) -> str:
@@ -69,7 +69,7 @@ def spread(values: list[float]) -> str:
 
 def table3(study: Study) -> str:
     """Action→language accuracy (train / test) for Experiments 1a–1c: ours over folds x seeds, the paper's
-    configuration trained here (the studies that are not seed replicates), and the paper's published numbers."""
+    configuration trained here (the studies that are not replicates), and the paper's published numbers."""
     configs = _configs(study)
     rows = []
     for method in paper.EXPERIMENT1_METHODS:
@@ -135,7 +135,7 @@ def table4(study: Study) -> str:
                                  ("language_to_language", "language→language")):
             theirs, t_true, t_false = published[direction]
             runs = list(our_runs(study, "exp2", method, "test", direction).values())
-            if test and not study.seed_variants:
+            if test and not study.replicates:
                 cell = f"{100 * test[direction]['accuracy_mean']:.2f} % ({test[direction]['true']} – " \
                        f"{test[direction]['false']})"
             else:
@@ -148,13 +148,13 @@ def table4(study: Study) -> str:
             rows.append([paper.METHOD_TITLES[method], "language→action", f"nRMSE {l2a['nrmse_mean']:.4f}, "
                          f"MSE {l2a['mse_mean']:.5f}", *("–" for _ in _configs(study)),
                          "“very close to zero” (MSE, not given)", "–"])
-    ours = "ours, test (runs)" if study.seed_variants else "ours, test (T – F)"
+    ours = "ours, test (runs)" if study.replicates else "ours, test (T – F)"
     return markdown_table(["method", "direction", ours, *(f"{c} configuration (runs)" for c in _configs(study)),
                            "paper, test (T – F)", "ours − paper"], rows)
 
 
 def _configs(study: Study) -> list[str]:
-    return [name for name in study.variants if name not in study.seed_variants]
+    return [name for name in study.variants if name not in study.replicates]
 
 
 def table5(study: Study) -> str:
@@ -176,7 +176,7 @@ def table5(study: Study) -> str:
                 row += ["cannot read the words", "–", "–"]
             if method == "pvae-bert-cs":
                 runs = list(our_runs(study, "exp2", method, "test", "language_to_language", kind).values())
-                if study.seed_variants:
+                if study.replicates:
                     row[-3] = spread(runs)
                 ours = float(np.mean(runs)) if runs else None
                 row += [*map(spread, config_runs(study, "exp2", method, "test", "language_to_language", kind).values()),
