@@ -132,11 +132,12 @@ train:
   engine: local            # where the groups train: one after another here, or each a task on a Ray cluster (docs/scale.md)
   address: null            # ray: the cluster to join; null starts one here
 
-methods:                   # each may set its own iterations, lr, alpha and reverse_input (overriding train.* and model.*)
+methods:                   # each may set its own iterations, lr, alpha and reverse_input (overriding train.* and model.*), and cae: per_fold
   prae-regular: {model: prae, features: regular, alpha: 1.0, reverse_input: true}  # the paper's alpha, read backwards: both chosen on validation
   pvae-regular: {model: pvae, features: regular, reverse_input: false}  # forwards: chosen on validation (the report's selection tables)
   prae-cs: {model: prae, features: channel_separated, alpha: 1.0, reverse_input: true}  # not in the paper: PRAE on the features PVAE reads, so the VAE's share is told from the CAE's
   pvae-cs: {model: pvae, features: channel_separated}
+  pvae-cs-fold: {model: pvae, features: channel_separated, cae: per_fold}  # pvae-cs on each fold's own CAE, never shown a test frame (the fold_cae ablation)
   pvae-bert-cs: {model: pvae-bert, features: channel_separated}
   prae-original: {model: prae, features: original, alpha: 1.0, reverse_input: true}  # on the authors' corpus: their 30 visual features
   pvae-original: {model: pvae, features: original}  # backwards (model.reverse_input), as the reference code reads these features
@@ -187,6 +188,11 @@ select:                    # choices made on validation patterns carved from eac
     lr-1e-3: {train.lr: 0.001}
     bert-finetuned: {bert.freeze_layers: 0}
     no-fillers: {bert.fillers: false}
+
+fold_cae:                  # the ablation of CAEs that never saw a test frame: dvc repro studies/dvc.yaml (docs/experiments.md)
+  experiment: exp1c        # profiles/fold-cae.yaml trains pvae-cs-fold there, into studies/fold-cae/
+  dataset: shapes          # the experiment's
+  folds: [0, 1, 2, 3]      # each its own channel-separated CAE, trained without a frame of the fold's test patterns
 
 corpus:                    # the study on the authors' released corpus: dvc repro corpus/dvc.yaml (docs/experiments.md)
   root: PVAE-BERT          # a clone of github.com/oo222bs/PVAE-BERT, relative to corpus/ (never committed)

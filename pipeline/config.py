@@ -328,6 +328,12 @@ class MethodConfig(_Strict):
 
     model: Literal["prae", "pvae", "pvae-bert"] = Field(description="PRAE, PVAE or PVAE-BERT")
     features: str = Field(description="feature file of the dataset: data/features/<dataset>/<features>.parquet")
+    # left out of the dump while shared, so the fingerprints of the methods that do not set it stay as they were
+    cae: Literal["shared", "per_fold"] = Field(
+        "shared", exclude_if=lambda v: v == "shared",
+        description="shared: one CAE per dataset and kind, trained on every recorded episode; per_fold: one per "
+        "fold, trained without a frame of the fold's test patterns (data/features/<dataset>/<features>-<experiment>"
+        "-fold-<k>.parquet, written by pvae cae extract --fold)")
     iterations: int | None = Field(None, ge=1, description="overrides train.iterations")
     lr: float | None = Field(None, gt=0, description="overrides train.lr")
     alpha: float | None = Field(None, gt=0, description="overrides model.alpha (the language reconstruction weight)")
@@ -412,6 +418,16 @@ class CorpusDatasetConfig(_Strict):
     named_by: Literal["colour", "shape"] = Field(description="which vocabulary its language files use")
 
 
+class FoldCAEConfig(_Strict):
+    """The ablation of CAEs that never saw a test frame (``studies/dvc.yaml``, ``profiles/fold-cae.yaml``)."""
+
+    experiment: str = Field("exp1c", description="whose folds get CAEs of their own (the profile trains its "
+                            "per-fold method there)")
+    dataset: str = Field("shapes", description="the experiment's dataset (studies/dvc.yaml's paths name it)")
+    folds: list[int] = Field(default_factory=lambda: [0, 1, 2, 3], description="those folds: each a CAE trained "
+                             "without a frame of its test patterns, and the runs on its features")
+
+
 class CorpusConfig(_Strict):
     """The study on the authors' released corpus (``corpus/dvc.yaml``; never part of ``dvc repro``)."""
 
@@ -438,11 +454,27 @@ class Params(_Strict):
     execute: ExecuteConfig = ExecuteConfig()
     select: SelectConfig = SelectConfig()
     corpus: CorpusConfig = CorpusConfig()
+    fold_cae: FoldCAEConfig = FoldCAEConfig()
     replicates: list[str] = Field(default_factory=list, description="profiles that replicate the whole study "
                                   "under other seeds, each training CAEs (cae.seed) and models (train.seed) of its "
                                   "own (studies/dvc.yaml: studies/<name>/); Table 3 pools them with the main study")
     studies: list[str] = Field(default_factory=list, description="profiles run as other configurations of the "
                                "study on the main study's CAE features (studies/dvc.yaml: studies/<name>/)")
+
+    @model_validator(mode="after")
+    def _fold_cae_folds(self) -> Params:
+        experiment = self.experiments.get(self.fold_cae.experiment)
+        if experiment is None:  # a params file without the experiment runs no ablation of it
+            return self
+        if experiment.dataset != self.fold_cae.dataset:
+            raise ValueError(f"fold_cae.dataset: {self.fold_cae.dataset!r}, but experiment {self.fold_cae.experiment} "
+                             f"is on {experiment.dataset!r}")
+        folds = 1 if experiment.split == "paper" else experiment.folds
+        bad = [k for k in self.fold_cae.folds if not 0 <= k < folds]
+        if bad:
+            raise ValueError(f"fold_cae.folds: {bad[0]} is not a fold of experiment {self.fold_cae.experiment} "
+                             f"(its folds: 0..{folds - 1})")
+        return self
 
     @model_validator(mode="after")
     def _one_kind_of_study(self) -> Params:

@@ -44,6 +44,12 @@ REPORT = "report.md"
 FIGURES = "figures"
 
 
+def fold_kind(kind: str, experiment: str, fold: int) -> str:
+    """The name, in place of ``kind`` in every CAE path, of the CAE of ``kind`` trained without a frame of
+    ``experiment``'s fold ``fold`` test patterns (``methods.<m>.cae: per_fold``)."""
+    return f"{kind}-{experiment}-fold-{fold}"
+
+
 def raw(dataset: str, data: Path | None = None) -> Path:
     return (data or DATA) / RAW.format(dataset=dataset)
 

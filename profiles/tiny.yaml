@@ -10,6 +10,7 @@ experiments:
   exp1b: {folds: 2}
   exp1c: {folds: 2}
   exp2: {split: folds, folds: 2}
+fold_cae: {folds: [0, 1]}  # the ablation's folds: the experiment's two
 corpus:
   experiments:
     original-exp1b: {folds: 2}

@@ -47,6 +47,15 @@ def test_overrides_are_validated_like_the_file(tmp_path):
         load_params(path, {"datasets.d.repetitions": 0})
 
 
+@pytest.mark.parametrize(("overrides", "message"), [
+    ({"fold_cae.folds": [0, 4]}, r"fold_cae\.folds: 4 is not a fold of experiment exp1c \(its folds: 0\.\.3\)"),
+    ({"fold_cae.dataset": "colours"}, r"fold_cae\.dataset: 'colours', but experiment exp1c is on 'shapes'"),
+])
+def test_the_fold_cae_ablation_must_name_folds_and_the_dataset_of_its_experiment(overrides, message):
+    with pytest.raises(ConfigError, match=message):
+        load_params(REPO / "params.yaml", overrides)
+
+
 def test_invalid_yaml_names_the_file(tmp_path):
     path = tmp_path / "params.yaml"
     path.write_text("simulate: [unclosed\n")

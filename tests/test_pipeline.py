@@ -93,6 +93,13 @@ def test_dvc_repro_on_the_tiny_profile_makes_every_output_and_the_report(tmp_pat
     own = repo / "studies" / "seed-1" / "data" / features
     assert own.read_bytes() != (repo / "data" / features).read_bytes()  # another CAE draw, its own features
     assert not (repo / "studies" / "paper" / "data").exists()  # the configuration reads the main study's
+    # the fold_cae ablation: each fold's CAE trained without its test patterns, the model on its own features
+    for fold in written["fold_cae"]["folds"]:
+        name = f"channel_separated-{written['fold_cae']['experiment']}-fold-{fold}"
+        dataset = written["fold_cae"]["dataset"]
+        trained = json.loads((repo / "studies" / "fold-cae" / "models" / "cae" / dataset / f"{name}.json").read_text())
+        assert trained["training"]["excluded_episodes"] > 0, trained["training"]
+        assert (repo / "studies" / "fold-cae" / "data" / "features" / dataset / f"{name}.parquet").exists()
     assert "up to date" in _run(["dvc", "status", "dvc.yaml"], repo).stdout  # the main study is untouched
     assert _run(["dvc", "repro", "-f", "-s", "report"], repo).returncode == 0
     report = (repo / "reports" / "report.md").read_text()
@@ -102,6 +109,8 @@ def test_dvc_repro_on_the_tiny_profile_makes_every_output_and_the_report(tmp_pat
     row = next(r for r in table3.splitlines() if r.startswith("| PVAE + channel-separated CAE | Experiment 1b") and "| test |" in r)
     assert row.count("(6)") == 1 and row.count("(2)") == 1, row  # ours: 2 folds x 3 seeds; the paper's: 2 folds
     paired = report.split("### Paired comparison", 1)[1].split("\n## ", 1)[0]
+    ablation = report.split("### CAEs without test frames", 1)[1].split("\n## ", 1)[0]
+    assert "the fold's CAE" in ablation and "| mean |" in ablation, ablation[:800]
     assert "| 6 |" in paired and "Wilcoxon" in paired, paired
 
     # an edit of the learning rate reruns training and what follows, never the simulation or the CAEs

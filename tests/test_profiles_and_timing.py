@@ -70,7 +70,7 @@ def test_a_bad_profile_is_a_clear_error(tmp_path, monkeypatch):
     (tmp_path / "profiles" / "broken.yaml").write_text("train: {iterations: -1}\n")
     runner = CliRunner()
     missing = runner.invoke(app, ["profile", "nope"])
-    assert missing.exit_code == 2 and "profile 'nope': no profiles/nope.yaml (profiles: broken, paper, quick, seed-1, seed-2, tiny)" in missing.output
+    assert missing.exit_code == 2 and "profile 'nope': no profiles/nope.yaml (profiles: broken, fold-cae, paper, quick, seed-1, seed-2, tiny)" in missing.output
     broken = runner.invoke(app, ["profile", "broken"])
     assert broken.exit_code == 2 and "train.iterations" in broken.output and "Traceback" not in broken.output
 

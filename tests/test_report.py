@@ -199,3 +199,29 @@ def test_a_question_asked_on_several_experiments_gets_one_row_per_setting_and_th
     selection["exp1c-order"]["candidates"]["ours"]["methods"]["pvae"][str(steps)]["score"] = 0.1
     rows = pooled_selection_table(study).splitlines()[2:]
     assert rows[1].endswith(f"| **60.0 %** | **no**: reverse_input {now['reverse_input']} |")
+
+
+def test_the_fold_cae_ablation_sets_each_folds_own_cae_beside_the_shared_one():
+    """Per fold: the shared CAE's run, the fold's own CAE's run and the difference; the mean row pools them, and
+    the summary says it in one sentence."""
+    from pipeline.report.study import FoldCAE
+    from pipeline.report.summary import _fold_cae
+    from pipeline.report.tables import fold_cae_table
+
+    def metrics(method: str, accuracies: list[float]) -> dict:
+        cell = {"accuracy": 0.0}
+        return {"methods": {method: {"folds": {f"fold-{k}": {"test": {
+            "action_to_language": {"accuracy": a}, "language_to_language": cell}} for k, a in enumerate(accuracies)}}}}
+
+    probe = {"training": {"held_out": {"object_error": 0.0123, "probe": 0.9}}}
+    ablation = FoldCAE("exp1c", "shapes", "channel_separated", "pvae-cs-fold", "pvae-cs",
+                       metrics("pvae-cs-fold", [0.9, 0.8]), {0: probe, 1: probe})
+    study = Study({"exp1c": metrics("pvae-cs", [0.95, 0.8])}, {}, {("shapes", "channel_separated"): probe}, {}, [],
+                  "", "abc", fold_cae=ablation)
+    rows = fold_cae_table(study).splitlines()[2:]
+    assert rows[0].startswith("| 0 | 95.00 % | 90.00 % | -5.00 |") and "| 0.0123 | 0.900 |" in rows[0]
+    assert rows[1].startswith("| 1 | 80.00 % | 80.00 % | +0.00 |")
+    assert rows[2].startswith("| mean | 87.50 % | 85.00 % | -2.50 |") and "(shared)" in rows[2]
+    sentence = _fold_cae(study)
+    assert "85.00 % test action→language on exp1c against 87.50 %" in sentence and "0–1–1" in sentence
+    assert fold_cae_table(Study({}, {}, {}, {}, [], "", "abc")) == ""

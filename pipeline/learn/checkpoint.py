@@ -90,7 +90,7 @@ def sidecar_for(run, config: PVAEConfig, vocabulary: list[str], dataset: str, be
     """Everything needed to rebuild and use a trained run."""
     return {
         "experiment": run.experiment, "method": run.method, "fold": run.fold, "model_kind": run.config.model,
-        "features": run.config.features, "variational": run.variational, "dataset": dataset,
+        "features": run.features, "variational": run.variational, "dataset": dataset,
         "model": config.model_dump(), "bert": bert and bert.model_dump(), "normaliser": run.normaliser.to_dict(), "vocabulary": vocabulary,
         "train_episodes": run.split.train.tolist(), "test_episodes": run.split.test.tolist(), "training": training,
     }

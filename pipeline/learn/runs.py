@@ -41,6 +41,11 @@ class Run:
         return self.split.fold
 
     @property
+    def features(self) -> str:
+        """The feature kind the run reads: its method's, or that of its fold's own CAE (``cae: per_fold``)."""
+        return feature_kind(self.config, self.experiment, self.fold)
+
+    @property
     def key(self) -> str:
         return f"{self.method}/fold-{self.fold}"
 
@@ -56,15 +61,36 @@ class Run:
         return paths.run_weights(self.experiment, self.method, self.fold, models)
 
 
+def feature_kind(config: MethodConfig, experiment: str, fold: int) -> str:
+    """The feature kind a method's run on ``fold`` of ``experiment`` reads (:attr:`Run.features`)."""
+    return paths.fold_kind(config.features, experiment, fold) if config.cae == "per_fold" else config.features
+
+
+def fold_numbers(config: ExperimentConfig) -> list[int]:
+    """The folds of an experiment: its one paper split, or each of its folds."""
+    return [0] if config.split == "paper" else list(range(config.folds))
+
+
 def load_experiment_data(params: Params, experiment: str, data: Path = paths.DATA,
                          features_data: Path | None = None) -> EpisodeSet:
     """The episodes of an experiment (its dataset under ``data``, restricted to its objects) with every feature
-    kind it uses (under ``features_data``, default ``data``: a replicate's CAE features are its own)."""
+    kind its runs read (under ``features_data``, default ``data``: a replicate's CAE features are its own)."""
     config = params.experiment(experiment)
-    kinds = sorted({params.methods[m].features for m in config.methods})
+    kinds = sorted({feature_kind(params.methods[m], experiment, k) for m in config.methods for k in fold_numbers(config)})
     features = {kind: paths.features(config.dataset, kind, features_data or data) for kind in kinds}
     episodes = load_episodes(paths.dataset(config.dataset, data), features)
     return select_objects(episodes, config.objects)
+
+
+def test_episodes(params: Params, experiment: str, fold: int, data: Path = paths.DATA) -> set[int]:
+    """The dataset's episode indices of ``fold``'s test patterns: what a CAE of that fold must never see."""
+    config = params.experiment(experiment)
+    folds = fold_numbers(config)
+    if fold not in folds:
+        raise ConfigError(f"--fold {experiment}:{fold}: experiment {experiment} has folds {folds[0]}..{folds[-1]}")
+    episodes = select_objects(load_episodes(paths.dataset(config.dataset, data), {}), config.objects)
+    split = make_splits(episodes, config.split, config.folds, config.fold_seed)[fold]
+    return set(episodes.episode_index[split.test].tolist())
 
 
 def plan_runs(params: Params, experiment: str, episodes: EpisodeSet, methods: list[str] | None = None,
@@ -93,26 +119,28 @@ def plan_runs(params: Params, experiment: str, episodes: EpisodeSet, methods: li
         method_config = params.methods[method]
         for split in splits:
             train = episodes.subset(split.train)
-            runs.append(Run(experiment, method, method_config, split, Normaliser.fit(train, method_config.features),
+            kind = feature_kind(method_config, experiment, split.fold)
+            runs.append(Run(experiment, method, method_config, split, Normaliser.fit(train, kind),
                             method_config.iterations or params.train.iterations, method_config.lr or params.train.lr,
                             run_seed(params.train.seed, method, split.fold)))
     return runs
 
 
-# what a setting recorded before it existed was: every model trained on features of CAEs of seed 0
-UNRECORDED = {"cae_seed": 0}
+# what a setting recorded before it existed was: every model trained on features of shared CAEs of seed 0
+UNRECORDED = {"cae_seed": 0, "cae": "shared"}
 
 
 def training_settings(params: Params, method: str) -> dict[str, Any]:
     """What ``method``'s runs train with as ``params`` set it: the model settings (its own alpha and reading
-    order in place of the shared ones), lr, steps, the numerics and, for PVAE-BERT, the BERT settings. ``pvae evaluate``
+    order in place of the shared ones), lr, steps, the numerics, the CAEs whose features it reads (their seed; shared
+    or per fold) and, for PVAE-BERT, the BERT settings. ``pvae evaluate``
     stores what the models were trained with in the same form (:func:`recorded_settings`), so whoever reads
     the metrics can tell models trained with other settings than the params give now."""
     config = params.methods[method]
     return {"model": config.model_settings(params.model).model_dump(mode="json"),
             "lr": config.lr or params.train.lr, "iterations": config.iterations or params.train.iterations,
             "bert": params.bert.model_dump(mode="json") if config.model == "pvae-bert" else None,
-            "numerics": params.numerics, "cae_seed": params.cae.seed}
+            "numerics": params.numerics, "cae_seed": params.cae.seed, "cae": config.cae}
 
 
 def _model_defaults() -> dict[str, Any]:
@@ -127,7 +155,7 @@ def recorded_settings(sidecar: dict[str, Any]) -> dict[str, Any]:
             "lr": sidecar["training"]["lr"], "iterations": sidecar["training"]["iterations"], "bert": sidecar["bert"],
             # models from before the setting existed were trained with each library's own kernels
             "numerics": sidecar["training"].get("numerics", "native"),
-            "cae_seed": sidecar["training"].get("cae_seed", UNRECORDED["cae_seed"])}
+            **{key: sidecar["training"].get(key, default) for key, default in UNRECORDED.items()}}
 
 
 def settings_differences(recorded: dict[str, Any], expected: dict[str, Any]) -> list[str]:
@@ -151,6 +179,6 @@ def run_seed(seed: int, method: str, fold: int) -> int:
 def run_arrays(run: Run, episodes: EpisodeSet) -> dict[str, np.ndarray]:
     """Normalised, zero-padded model inputs of every episode for ``run``: vision, joints, mask."""
     mask = episodes.mask
-    vision = run.normaliser.vision(episodes.vision[run.config.features]) * mask[..., None]
+    vision = run.normaliser.vision(episodes.vision[run.features]) * mask[..., None]
     joints = run.normaliser.joints(episodes.joints) * mask[..., None]
     return {"vision": vision.astype(np.float32), "joints": joints.astype(np.float32), "mask": mask}

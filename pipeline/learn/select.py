@@ -211,7 +211,7 @@ def validation_scores(runs: list[Run], episodes: EpisodeSet, models: dict[int, P
         for run in runs:
             model, _ = load_member(run.weights_path(root))
             validation = episodes.subset(run.split.test)
-            features = run.config.features
+            features = run.features
             from_action, from_language = read_sentences(model, validation, run.normaliser, features)
             alternatives = [read_descriptions(model, validation, [texts[a] for texts in validation.texts])
                             for a in range(validation.tokens.shape[1])]

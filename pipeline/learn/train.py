@@ -87,7 +87,7 @@ class EnsembleTrainer:
 
     def __init__(self, runs: list[Run], episodes: EpisodeSet, params: Params, device: torch.device) -> None:
         self.runs, self.episodes, self.params, self.device = runs, episodes, params, device
-        vision = episodes.vision[runs[0].config.features].shape[-1]
+        vision = episodes.vision[runs[0].features].shape[-1]
         # one config per member: they share every setting but those a member sets alone (group_runs)
         self.configs = [model_config(params, len(episodes.vocabulary), vision, r.config) for r in runs]
         self.config = self.configs[0]
@@ -319,6 +319,8 @@ def _save_runs(trainer: EnsembleTrainer, models: Path, curve: list[dict], iterat
             training["matmul_precision"] = trainer.params.train.matmul_precision
         if trainer.params.cae.seed:  # absent: the features of CAEs of seed 0, as before the setting was recorded
             training["cae_seed"] = trainer.params.cae.seed
+        if run.config.cae != "shared":  # absent: a shared CAE's features, as before per-fold CAEs existed
+            training["cae"] = run.config.cae
         sidecar = sidecar_for(run, trainer.configs[e], trainer.episodes.vocabulary, trainer.episodes.dataset,
                               trainer.bert, training)
         path = run.weights_path(models)
@@ -335,7 +337,7 @@ def _group_id(runs: list[Run], params: Params) -> str:
              "threads": torch.get_num_threads(), "numerics": numerics.in_force()}
     blob = json.dumps({"runs": [r.key for r in runs], "seeds": [r.seed for r in runs], "lr": runs[0].lr,
                        "iterations": runs[0].iterations, "train_episodes": [r.split.train.tolist() for r in runs],
-                       "data": [r.normaliser.to_dict() for r in runs], "features": [r.config.features for r in runs],
+                       "data": [r.normaliser.to_dict() for r in runs], "features": [r.features for r in runs],
                        "train": train,
                        "params": [fingerprint(r.config.model_settings(params.model), params.bert) for r in runs]},
                       sort_keys=True)

@@ -14,7 +14,7 @@ from pipeline.config import Params
 from pipeline.files import atomic_text
 from pipeline.report import figures, summary, tables
 from pipeline.report.paper import METHOD_TITLES
-from pipeline.report.study import ReportError, Study, cae_draws
+from pipeline.report.study import FOLD_CAE, ReportError, Study, cae_draws
 from pipeline.workspace import Workspace
 
 
@@ -74,11 +74,13 @@ def render_markdown(study: Study, images: dict[str, str]) -> str:
         tables.table3(study),
         _steps_line(study, ("exp1a", "exp1b", "exp1c")),
         "### Paired comparison of the methods",
-        "PVAE + channel-separated CAE against each baseline on the same test folds and seeds (the same split and "
+        "PVAE + channel-separated CAE against each baseline on the same test folds and replicates (the same split and "
         "the same training data for both in every pair): test action→language accuracy, ours minus theirs per "
         "run, with the two-sided Wilcoxon signed-rank test over the pairs (the smallest p that n pairs allow "
         "is 2 / 2ⁿ: 0.125 for 4, 0.0078 for 8, 0.0005 for 12).",
         tables.paired_table(study),
+        "### CAEs without test frames",
+        _fold_cae_section(study),
         "## Which word is wrong (test action→language, all folds)",
         "Each wrong sentence is compared with the alternative it comes closest to; one with two wrong words "
         "counts under both.",
@@ -151,6 +153,22 @@ def _runs_line(study: Study) -> str:
     return f"Mean ± std over runs (folds × replicates, each replicate a CAE seed and a model seed; the number of " \
         f"runs in brackets): {pooled}{other}." + \
         (f" {stale}" if stale else "")
+
+
+def _fold_cae_section(study: Study) -> str:
+    """The ablation of CAEs that never saw a test frame, or how to run it."""
+    ablation = study.fold_cae
+    if ablation is None:
+        why = study.left_out.get(FOLD_CAE)
+        return (f"**Left out: `{FOLD_CAE}`** ({why})." if why else
+                "Not run in this checkout: `dvc repro studies/dvc.yaml` trains, for each fold of `fold_cae`, a CAE "
+                "without a frame of that fold's test patterns and the model on its features.")
+    return (f"Each CAE above trains on frames of every recorded episode, the test patterns' too. Here each fold of "
+            f"{ablation.experiment} has a {ablation.features.replace('_', '-')} CAE of its own, trained to the same "
+            f"rule without a frame of that fold's test patterns (`{ablation.method}`: `cae: per_fold`), and the "
+            f"model is trained on its features; beside it, the main study's `{ablation.against}` on the shared CAE. "
+            "Test accuracies on the same folds and the same model seed; the CAEs' held-out measures are on the "
+            "last repetition of the patterns each trained on.\n\n" + tables.fold_cae_table(study))
 
 
 def _selection_section(study: Study) -> str:

@@ -15,10 +15,25 @@ from pipeline.profiles import apply_profile, load_profile
 from pipeline.timing import read_timings
 
 EXPERIMENTS_1 = ("exp1a", "exp1b", "exp1c")
+FOLD_CAE = "fold-cae"  # the study of the ablation of CAEs without test frames (params.yaml: fold_cae)
 
 
 class ReportError(PipelineError):
     """A pipeline output the report needs is missing or unreadable; the message names it."""
+
+
+@dataclass
+class FoldCAE:
+    """The ablation of CAEs that never saw a test frame: a method on each fold's own CAE against the main study's
+    same method on the shared CAE."""
+
+    experiment: str
+    dataset: str
+    features: str  # the CAE kind of both methods
+    method: str  # the per-fold method (methods.<m>.cae: per_fold)
+    against: str  # the main study's method of the same model and features on the shared CAE
+    metrics: dict  # studies/fold-cae/reports/metrics/<experiment>.json
+    probes: dict[int, dict]  # fold -> the probe.json of its CAE
 
 
 @dataclass
@@ -43,6 +58,7 @@ class Study:
     cae_seeds: dict[str | None, int] = field(default_factory=lambda: {None: 0})  # study (None: the main) -> its CAEs' seed
     present_data: dict[str, str] = field(default_factory=dict)  # experiment -> digest of its data in this checkout
     present_settings: dict[str, dict[str, dict]] = field(default_factory=dict)  # experiment -> method -> its settings now
+    fold_cae: FoldCAE | None = None  # the ablation, where studies/dvc.yaml has run it
     left_out: dict[str, str] = field(default_factory=dict)  # study -> why the report leaves it out
     corpus_left_out: dict[str, str] = field(default_factory=dict)  # corpus experiment -> why it is left out
 
@@ -68,7 +84,7 @@ def load_study(params: dict, params_text: str, root: Path = Path("."), reports: 
     return Study(metrics, execution, probes, datasets, read_timings(paths.timings(reports)), params_text,
                  code_version(root), experiments, steps, precision, params.get("numerics", "portable"),
                  corpus_metrics(params, root), selection_records(experiments, reports),
-                 *variant_metrics(params, root))
+                 *variant_metrics(params, root), fold_cae=fold_cae_ablation(params, root))
 
 
 def selection_records(experiments: dict, reports: Path) -> dict[str, dict]:
@@ -104,6 +120,33 @@ def variant_metrics(params: dict, root: Path = Path(".")) -> tuple[dict[str, dic
     return found, replicates, cae_seeds
 
 
+def fold_cae_ablation(params: dict, root: Path = Path(".")) -> FoldCAE | None:
+    """What ``dvc repro studies/dvc.yaml`` wrote of the fold_cae ablation (None where it has not run)."""
+    section, methods = params.get("fold_cae") or {}, params.get("methods", {})
+    experiment = section.get("experiment")
+    reports = root / paths.study_outputs(FOLD_CAE) / "reports"
+    if experiment not in params.get("experiments", {}) or not paths.metrics(experiment, reports).exists():
+        return None
+    metrics = _json(paths.metrics(experiment, reports), "dvc repro studies/dvc.yaml")
+    own = [m for m in metrics.get("methods", {}) if methods.get(m, {}).get("cae") == "per_fold"]
+    if not own:
+        raise ReportError(f"{paths.metrics(experiment, reports)}: no method with cae: per_fold; run "
+                          "`dvc repro studies/dvc.yaml`")
+    method = methods[own[0]]
+    against = next((m for m in params["experiments"][experiment]["methods"]
+                    if methods[m]["model"] == method["model"] and methods[m]["features"] == method["features"]
+                    and methods[m].get("cae", "shared") == "shared"), None)
+    if against is None:
+        raise ReportError(f"experiments.{experiment}: no method of model {method['model']} on the shared "
+                          f"{method['features']} CAE to set {own[0]} beside")
+    probes = {}
+    for fold in section.get("folds", []):
+        path = paths.cae_reports(section["dataset"], paths.fold_kind(method["features"], experiment, fold), reports)
+        if (path / "probe.json").exists():
+            probes[fold] = _json(path / "probe.json", "dvc repro studies/dvc.yaml")
+    return FoldCAE(experiment, section["dataset"], method["features"], own[0], against, metrics, probes)
+
+
 def cae_draws(study: Study) -> int:
     """How many CAE draws the pooled runs rest on: the main study's and each replicate's, by seed."""
     return len({seed for name, seed in study.cae_seeds.items() if name is None or name in study.replicates})
@@ -126,6 +169,12 @@ def check_settings(study: Study, params: Params, params_path: Path, root: Path =
             study.left_out[name] = f"{problems[0]}; run `dvc repro studies/dvc.yaml`"
             del study.variants[name]
             study.replicates = [s for s in study.replicates if s != name]
+    if study.fold_cae is not None:
+        profiled = parse_params(apply_profile(params_path, FOLD_CAE, root / "profiles"), source=f"profile {FOLD_CAE}")
+        problem = _stale(study.fold_cae.metrics, profiled)
+        if problem:
+            study.left_out[FOLD_CAE] = f"{study.fold_cae.experiment}: {problem}; run `dvc repro studies/dvc.yaml`"
+            study.fold_cae = None
     for experiment in list(study.corpus):
         problem = _stale(study.corpus[experiment], params)
         if problem:

@@ -14,7 +14,7 @@ import numpy as np
 
 from pipeline.report import paper
 from pipeline.report.study import EXPERIMENTS_1, ReportError, Study, cae_draws
-from pipeline.report.tables import markdown_table, our_runs, pct, published_accuracy, spread
+from pipeline.report.tables import fold_accuracies, markdown_table, our_runs, pct, published_accuracy, spread
 
 BEGIN = "<!-- results: written by `pvae summary` from reports/; do not edit by hand -->"
 END = "<!-- end of results -->"
@@ -24,8 +24,8 @@ BASELINES = ("pvae-regular", "prae-regular", "prae-cs")
 
 def render(study: Study) -> str:
     """The headline results as Markdown (no trailing newline)."""
-    parts = [_scope(study), _table3(study), _language(study), _paired(study), _exp2(study), _executed(study),
-             _corpus(study)]
+    parts = [_scope(study), _table3(study), _language(study), _paired(study), _fold_cae(study), _exp2(study),
+             _executed(study), _corpus(study)]
     return "\n\n".join(p for p in parts if p)
 
 
@@ -85,8 +85,26 @@ def _paired(study: Study) -> str:
             parts.append(f"against {paper.METHOD_TITLES[method]} " + ", ".join(counts))
     if not parts:
         return ""
-    return ("Paired over the same test folds and seeds, PVAE + channel-separated CAE wins – ties – loses "
+    return ("Paired over the same test folds and replicates, PVAE + channel-separated CAE wins – ties – loses "
             + "; ".join(parts) + " (the report's paired table gives the Wilcoxon tests).")
+
+
+def _fold_cae(study: Study) -> str:
+    """The ablation of CAEs without test frames, in one sentence (where studies/dvc.yaml has run it)."""
+    ablation = study.fold_cae
+    if ablation is None:
+        return ""
+    shared = fold_accuracies(study.metrics.get(ablation.experiment, {}), ablation.against, "test", "action_to_language")
+    own = fold_accuracies(ablation.metrics, ablation.method, "test", "action_to_language")
+    folds = sorted(set(shared) & set(own))
+    if not folds:
+        return ""
+    d = np.array([own[k] - shared[k] for k in folds])
+    return (f"With each fold's own CAE, never shown a frame of that fold's test patterns, "
+            f"{paper.METHOD_TITLES.get(ablation.against, ablation.against)} scores "
+            f"{np.mean([own[k] for k in folds]):.2f} % test action→language on {ablation.experiment} against "
+            f"{np.mean([shared[k] for k in folds]):.2f} % on the CAE trained on every episode ({len(folds)} folds, "
+            f"{d.mean():+.2f} points; wins – ties – losses {(d > 0).sum()}–{(d == 0).sum()}–{(d < 0).sum()}).")
 
 
 def _exp2(study: Study) -> str:

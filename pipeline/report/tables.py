@@ -110,6 +110,44 @@ def paired_table(study: Study, reference: str = "pvae-cs") -> str:
                            "wins – ties – losses", "Wilcoxon p (two-sided)"], rows)
 
 
+def fold_cae_table(study: Study) -> str:
+    """Per fold: test accuracy on the shared CAE (trained on every episode, test patterns too) and on the fold's
+    own CAE (never shown a test frame), the difference, and what each CAE's held-out measures were."""
+    ablation = study.fold_cae
+    if ablation is None:
+        return ""
+    shared_metrics = study.metrics.get(ablation.experiment, {})
+    shared_cae = study.probes.get((ablation.dataset, ablation.features), {})
+    rows, differences = [], []
+    cells = {direction: (fold_accuracies(shared_metrics, ablation.against, "test", direction),
+                         fold_accuracies(ablation.metrics, ablation.method, "test", direction))
+             for direction in ("action_to_language", "language_to_language")}
+    for fold in sorted(cells["action_to_language"][1]):
+        a2l_shared, a2l_own = (c.get(fold) for c in cells["action_to_language"])
+        l2l_shared, l2l_own = (c.get(fold) for c in cells["language_to_language"])
+        held = ablation.probes.get(fold, {}).get("training", {}).get("held_out") or {}
+        if a2l_shared is not None:
+            differences.append(a2l_own - a2l_shared)
+        rows.append([str(fold), _percent(a2l_shared), _percent(a2l_own),
+                     f"{a2l_own - a2l_shared:+.2f}" if a2l_shared is not None else "–",
+                     _percent(l2l_shared), _percent(l2l_own),
+                     f"{held['object_error']:.4g}" if held else "–", f"{held['probe']:.3f}" if held else "–"])
+    shared_held = shared_cae.get("training", {}).get("held_out") or {}
+    rows.append(["mean", *(f"{np.mean(list(c.values())):.2f} %" if c else "–"
+                           for c in cells["action_to_language"]),
+                 f"{np.mean(differences):+.2f}" if differences else "–",
+                 *(f"{np.mean(list(c.values())):.2f} %" if c else "–" for c in cells["language_to_language"]),
+                 f"{shared_held['object_error']:.4g} (shared)" if shared_held else "–",
+                 f"{shared_held['probe']:.3f} (shared)" if shared_held else "–"])
+    return markdown_table(["fold", "action→language, shared CAE", "action→language, the fold's CAE",
+                           "difference (points)", "language→language, shared CAE", "language→language, the fold's CAE",
+                           "CAE held-out object error", "CAE held-out probe"], rows)
+
+
+def _percent(value: float | None) -> str:
+    return "–" if value is None else f"{value:.2f} %"
+
+
 def wrong_words_table(study: Study) -> str:
     """Test action→language errors of every experiment and method, by which word is wrong (summed over folds)."""
     rows = []

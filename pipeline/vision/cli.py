@@ -3,13 +3,14 @@
 from __future__ import annotations
 
 from collections.abc import Callable
+from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Annotated
 
 import typer
 
-from pipeline import numerics
-from pipeline.config import CAETrainConfig, Params
+from pipeline import numerics, paths
+from pipeline.config import Params
 from pipeline.errors import UsageError
 from pipeline.files import output_lock
 from pipeline.outputs import check_models
@@ -21,16 +22,61 @@ if TYPE_CHECKING:
     from pipeline.vision.train import TrainResult
 
 cae_app = typer.Typer(no_args_is_help=True, help="Convolutional autoencoders: train, extract features.")
+DatasetArg = Annotated[str | None, typer.Argument(help="converted dataset name (data/lerobot/<dataset>; with "
+                                                 "--fold, default: the experiment's)", show_default=False)]
 KindOption = Annotated[str, typer.Option(help="'regular' or 'channel-separated'")]
-TRAINING_FACTS = ("iterations", "frames", "step", "stopped_at", "held_out", "held_out_episodes")
+FoldOption = Annotated[str | None, typer.Option(
+    "--fold", metavar="EXPERIMENT:K", help="the CAE of fold K of EXPERIMENT, trained without a frame of its test "
+    "patterns (its files named <kind>-<experiment>-fold-<k>; methods.<m>.cae: per_fold reads its features)")]
+TRAINING_FACTS = ("iterations", "frames", "step", "stopped_at", "held_out", "held_out_episodes", "excluded_episodes")
 
 
-def _cae_paths(ws: Workspace, dataset: str, kind: str) -> dict[str, Path]:
+@dataclass(frozen=True)
+class Fold:
+    """A fold whose test patterns a CAE must not see (``--fold EXPERIMENT:K``)."""
+
+    experiment: str
+    number: int
+
+    @classmethod
+    def parse(cls, text: str | None) -> Fold | None:
+        if text is None:
+            return None
+        experiment, _, number = text.rpartition(":")
+        if not experiment or not number.isdigit():
+            raise UsageError(f"--fold {text!r}: expected EXPERIMENT:K, e.g. exp1c:0")
+        return cls(experiment, int(number))
+
+
+def _cae_paths(ws: Workspace, dataset: str, kind: str, fold: Fold | None = None) -> dict[str, Path]:
     kind = normalise_kind(kind)
-    report = ws.cae_reports(dataset, kind)
-    return {"weights": ws.cae_weights(dataset, kind), "curve": report / "loss.csv",
+    name = paths.fold_kind(kind, fold.experiment, fold.number) if fold else kind
+    report = ws.cae_reports(dataset, name)
+    return {"weights": ws.cae_weights(dataset, name), "curve": report / "loss.csv",
             "reconstructions": report / "reconstructions.png", "probe": report / "probe.json",
-            "features": ws.features(dataset, kind), "dataset": ws.dataset(dataset)}
+            "features": ws.features(dataset, name), "dataset": ws.dataset(dataset)}
+
+
+def _dataset(params: Params, dataset: str | None, fold: Fold | None) -> str:
+    """The dataset named, or else the one of ``fold``'s experiment."""
+    if dataset is not None:
+        return dataset
+    if fold is None:
+        raise UsageError("missing argument DATASET (or --fold EXPERIMENT:K, whose experiment names it)")
+    return params.experiment(fold.experiment).dataset
+
+
+def _excluded(ws: Workspace, params: Params, dataset: str, fold: Fold | None) -> set[int]:
+    """The episodes of ``fold``'s test patterns (none without a fold); the fold's experiment must be on ``dataset``."""
+    if fold is None:
+        return set()
+    from pipeline.learn.runs import test_episodes
+
+    on = params.experiment(fold.experiment).dataset
+    if on != dataset:
+        raise UsageError(f"--fold {fold.experiment}:{fold.number}: experiment {fold.experiment} is on dataset "
+                         f"{on}, not {dataset}")
+    return test_episodes(params, fold.experiment, fold.number, ws.data)
 
 
 def _params(ws: Workspace, overrides: dict | None = None) -> Params:
@@ -38,11 +84,6 @@ def _params(ws: Workspace, overrides: dict | None = None) -> Params:
     params = ws.params(overrides)
     numerics.apply(params.numerics)
     return params
-
-
-def _cae_config(ws: Workspace, overrides: dict | None = None) -> CAETrainConfig:
-    """The params' ``cae`` section, their numerics set up first."""
-    return _params(ws, overrides).cae
 
 
 def _require_products(mode: str) -> None:
@@ -57,32 +98,33 @@ def _require_products(mode: str) -> None:
 
 
 def train_task(ws: Workspace, dataset: str, kind: str, overrides: dict | None,
-               progress: Callable[[int, float], None] | None = None) -> TrainResult:
-    """Train the CAE ``kind`` of ``dataset`` as the params (with ``overrides``) set it: here, or as an engine
-    task in a worker process (its numerics set up from the params before torch loads)."""
+               progress: Callable[[int, float], None] | None = None, fold: Fold | None = None) -> TrainResult:
+    """Train the CAE ``kind`` of ``dataset`` (without ``fold``'s test patterns) as the params (with ``overrides``)
+    set it: here, or as an engine task in a worker process (its numerics set up from the params before torch loads)."""
     params = _params(ws, overrides)
     config = params.cae
     _require_products(params.numerics)
     from pipeline.vision.train import train_cae
 
-    paths = _cae_paths(ws, dataset, kind)
+    files = _cae_paths(ws, dataset, kind, fold)
+    excluded = _excluded(ws, params, dataset, fold)
     held_out = None
     if config.held_out_repetitions:
         from pipeline.vision.held_out import load_held_out
 
-        held_out = load_held_out(paths["dataset"], ws.raw(dataset), params.simulate,
-                                 config.frames_per_episode, config.held_out_repetitions)
-    return train_cae(paths["dataset"], kind, config, paths["weights"], paths["curve"], paths["reconstructions"],
-                     progress=progress, held_out=held_out)
+        held_out = load_held_out(files["dataset"], ws.raw(dataset), params.simulate,
+                                 config.frames_per_episode, config.held_out_repetitions, excluded)
+    return train_cae(files["dataset"], kind, config, files["weights"], files["curve"], files["reconstructions"],
+                     progress=progress, held_out=held_out, excluded=excluded)
 
 
 def _train_remotely(ws: Workspace, dataset: str, kind: str, overrides: dict | None, engine: str,
-                    address: str | None, threads: int) -> TrainResult:
+                    address: str | None, threads: int, fold: Fold | None) -> TrainResult:
     """:func:`train_task` as one engine task holding ``threads`` CPUs."""
     from pipeline.engines import run_tasks, task_cpus
     from pipeline.threads import available_cores
 
-    (result,) = run_tasks(train_task, [(ws, dataset, kind, overrides)], engine=engine, address=address,
+    (result,) = run_tasks(train_task, [(ws, dataset, kind, overrides, None, fold)], engine=engine, address=address,
                           cpus=task_cpus(threads, "cae.threads"), workers=max(threads, available_cores()),
                           describe=lambda task: f"cae {kind} on {dataset}")
     return result
@@ -90,34 +132,39 @@ def _train_remotely(ws: Workspace, dataset: str, kind: str, overrides: dict | No
 
 def cae_train(
     ctx: typer.Context,
-    dataset: Annotated[str, typer.Argument(help="converted dataset name (data/lerobot/<dataset>)")],
+    dataset: DatasetArg = None,
     kind: KindOption = "channel-separated",
     iterations: Annotated[int | None, typer.Option(min=1, help="override cae.iterations")] = None,
     engine: Annotated[str | None, typer.Option(help="'local' (this process) or 'ray': one task on a cluster "
                                                "(default cae.engine)")] = None,
     address: Annotated[str | None, typer.Option(help="ray: the cluster to join (default cae.address)")] = None,
+    fold: FoldOption = None,
     params: ParamsOption = Path("params.yaml"),
 ) -> None:
     """Train a CAE on a dataset's frames (weights in models/cae/<dataset>/<kind>.safetensors)."""
     ws = workspace(ctx, params)
     kind = normalise_kind(kind)
     overrides = {"cae.iterations": iterations} if iterations else None
-    config = _cae_config(ws, overrides)
+    settings = _params(ws, overrides)
+    config = settings.cae
     engine = nonempty("--engine", engine) or config.engine
-    paths = _cae_paths(ws, dataset, kind)
-    if not (paths["dataset"] / "meta" / "info.json").exists():
-        raise UsageError(f"{paths['dataset']}: no converted dataset; run `pvae convert {dataset}` first")
-    with output_lock(paths["weights"].with_suffix("")):
-        check_models([paths["weights"]])  # refused before the progress bar is drawn
+    part = Fold.parse(fold)
+    dataset = _dataset(settings, dataset, part)
+    files = _cae_paths(ws, dataset, kind, part)
+    if not (files["dataset"] / "meta" / "info.json").exists():
+        raise UsageError(f"{files['dataset']}: no converted dataset; run `pvae convert {dataset}` first")
+    _excluded(ws, settings, dataset, part)  # a bad fold refused before the bar is drawn
+    name = f"cae {kind} on {dataset}" + (f" without {part.experiment} fold {part.number}'s test patterns" if part else "")
+    with output_lock(files["weights"].with_suffix("")):
+        check_models([files["weights"]])  # refused before the progress bar is drawn
         with progress("steps", "loss") as bar:
-            task = bar.add_task(f"cae {kind} on {dataset}" + (" (a Ray task)" if engine != "local" else ""),
-                                total=config.iterations, loss="-")
+            task = bar.add_task(name + (" (a Ray task)" if engine != "local" else ""), total=config.iterations, loss="-")
             if engine == "local":
                 result = train_task(ws, dataset, kind, overrides,
-                                    lambda step, loss: bar.update(task, completed=step, loss=f"{loss:.4f}"))
+                                    lambda step, loss: bar.update(task, completed=step, loss=f"{loss:.4f}"), part)
             else:
                 result = _train_remotely(ws, dataset, kind, overrides, engine, nonempty("--address", address)
-                                         or config.address, config.threads)
+                                         or config.address, config.threads, part)
                 bar.update(task, completed=config.iterations, loss=f"{result.final_loss:.4f}")
     console.print(f"{kind} CAE on {dataset}: loss {result.final_loss:.4f} after {config.iterations} steps on "
                   f"{result.frames} frames in {result.seconds:.0f} s -> {result.weights}", highlight=False)
@@ -128,8 +175,9 @@ def cae_train(
 
 def cae_extract(
     ctx: typer.Context,
-    dataset: Annotated[str, typer.Argument(help="converted dataset name (data/lerobot/<dataset>)")],
+    dataset: DatasetArg = None,
     kind: KindOption = "channel-separated",
+    fold: FoldOption = None,
     params: ParamsOption = Path("params.yaml"),
 ) -> None:
     """Encode every frame into data/features/<dataset>/<kind>.parquet and run the object probe."""
@@ -137,24 +185,26 @@ def cae_extract(
     kind = normalise_kind(kind)
     settings = _params(ws)
     config = settings.cae
-    paths = _cae_paths(ws, dataset, kind)
+    part = Fold.parse(fold)
+    dataset = _dataset(settings, dataset, part)
+    files = _cae_paths(ws, dataset, kind, part)
     from pipeline.vision.extract import extract_features
     from pipeline.vision.probe import object_probe, write_probe
-    if not (paths["dataset"] / "meta" / "info.json").exists():
-        raise UsageError(f"{paths['dataset']}: no converted dataset; run `pvae convert {dataset}` first")
+    if not (files["dataset"] / "meta" / "info.json").exists():
+        raise UsageError(f"{files['dataset']}: no converted dataset; run `pvae convert {dataset}` first")
     import json
 
-    total = json.loads((paths["dataset"] / "meta" / "info.json").read_text())["total_frames"]
+    total = json.loads((files["dataset"] / "meta" / "info.json").read_text())["total_frames"]
     _require_products(settings.numerics)
-    with output_lock(paths["features"].with_suffix("")), progress() as bar:
+    with output_lock(files["features"].with_suffix("")), progress() as bar:
         task = bar.add_task(f"extract {kind} features of {dataset}", total=total)
-        table = extract_features(paths["dataset"], paths["weights"], paths["features"], config.extract_batch_size,
+        table = extract_features(files["dataset"], files["weights"], files["features"], config.extract_batch_size,
                                  config.threads, progress=lambda n: bar.update(task, advance=n))
-    probe = object_probe(table, paths["dataset"])
-    trained = json.loads(paths["weights"].with_suffix(".json").read_text()).get("training", {})
+    probe = object_probe(table, files["dataset"])
+    trained = json.loads(files["weights"].with_suffix(".json").read_text()).get("training", {})
     probe["training"] = {k: trained[k] for k in TRAINING_FACTS if k in trained}  # what the report tells of the CAE
-    write_probe(probe, paths["probe"])
-    console.print(f"{paths['features']}: {len(table.frame_index)} frames x {table.features.shape[1]} features; "
+    write_probe(probe, files["probe"])
+    console.print(f"{files['features']}: {len(table.frame_index)} frames x {table.features.shape[1]} features; "
                   f"object probe left {probe['left_accuracy']:.3f}, right {probe['right_accuracy']:.3f} "
                   f"(chance {probe['left_chance']:.3f})", highlight=False)
 

@@ -46,7 +46,13 @@ class HeldOut:
     masks: torch.Tensor  # (F, 1, H, W) bool: the objects' pixels
     first: torch.Tensor  # (E, 3, H, W) uint8: the first frame of every episode, in episode order
     labels: dict[str, np.ndarray]  # side -> (E,) the object standing there
-    held_out: np.ndarray  # (E,) bool: the episodes held out of training
+    held_out: np.ndarray  # (E,) bool: the episodes held out of training and measured on
+    excluded: np.ndarray  # (E,) bool: the episodes neither trained nor measured on (a fold's test patterns)
+
+    @property
+    def training(self) -> set[int]:
+        """The episodes the CAE trains on."""
+        return set(np.flatnonzero(~self.held_out & ~self.excluded).tolist())
 
 
 def held_out_episodes(episodes: list[dict], repetitions: int) -> np.ndarray:
@@ -60,15 +66,17 @@ def held_out_episodes(episodes: list[dict], repetitions: int) -> np.ndarray:
 
 
 def load_held_out(dataset: str | Path, raw: str | Path, simulate: SimulateConfig, per_episode: int,
-                  repetitions: int) -> HeldOut:
-    """The held-out frames of converted dataset ``dataset``, their masks rendered from the recordings in ``raw``."""
+                  repetitions: int, excluded: set[int] = frozenset()) -> HeldOut:
+    """The held-out frames of converted dataset ``dataset``, their masks rendered from the recordings in ``raw``;
+    the ``excluded`` episodes (a fold's test patterns) are neither held out nor in the probe."""
     from pipeline.formats.mcap_episode import read_episode
     from pipeline.sim.dataset import episode_filename
     from pipeline.sim.masks import object_masks
     from pipeline.sim.recorder import EpisodeRecorder
 
     episodes = read_episodes(dataset)
-    held = held_out_episodes(episodes, repetitions)
+    out = np.isin(np.arange(len(episodes)), sorted(excluded))
+    held = held_out_episodes(episodes, repetitions) & ~out
     images, episode_index, frame_index = sampled_frames(dataset, per_episode, set(np.flatnonzero(held).tolist()))
     masks = np.zeros((len(images), *images.shape[2:]), bool)
     with EpisodeRecorder(simulate) as recorder:
@@ -82,7 +90,7 @@ def load_held_out(dataset: str | Path, raw: str | Path, simulate: SimulateConfig
             masks[rows] = rendered > 0
     first, _, _ = sampled_frames(dataset, 1)
     labels = {side: np.array([e[f"{side}_object"] for e in episodes]) for side in ("left", "right")}
-    return HeldOut(images, torch.from_numpy(masks)[:, None], first, labels, held)
+    return HeldOut(images, torch.from_numpy(masks)[:, None], first, labels, held, out)
 
 
 @torch.no_grad()
@@ -100,7 +108,7 @@ def measure(model, held: HeldOut, batch: int = 256) -> dict[str, float]:
         pixels += float(mask.sum()) * x.shape[1]
     features = torch.cat([model.encode(held.first[s:s + batch].float().div_(255))
                           for s in range(0, len(held.first), batch)]).double().numpy()
-    train, test = ~held.held_out, held.held_out
+    train, test = ~held.held_out & ~held.excluded, held.held_out
     probe = np.mean([(nearest_centroid(features[train], held.labels[side][train], features[test])
                       == held.labels[side][test]).mean() for side in ("left", "right")])
     model.train(training)

@@ -23,6 +23,7 @@ from safetensors.torch import load_file, save_file
 from pipeline import kernels, numerics
 from pipeline.config import CAETrainConfig
 from pipeline.files import atomic_path
+from pipeline.formats.lerobot import read_episodes
 from pipeline.threads import set_threads
 from pipeline.vision.cae import CAE, CAEConfig, CaeError, normalise_kind
 from pipeline.vision.frames import sample_frames
@@ -50,13 +51,18 @@ def model_config(kind: str, config: CAETrainConfig) -> CAEConfig:
 
 def train_cae(dataset_root: str | Path, kind: str, config: CAETrainConfig, weights: str | Path,
               curve: str | Path, reconstructions: str | Path,
-              progress: Callable[[int, float], None] | None = None, held_out: HeldOut | None = None) -> TrainResult:
-    """Train ``kind`` on ``dataset_root``; writes the weights, the loss curve CSV (with ``held_out``, the
-    held-out measures beside the loss) and a reconstruction PNG."""
+              progress: Callable[[int, float], None] | None = None, held_out: HeldOut | None = None,
+              excluded: set[int] = frozenset()) -> TrainResult:
+    """Train ``kind`` on ``dataset_root`` without the ``excluded`` episodes (a fold's test patterns; with
+    ``held_out``, its own); writes the weights, the loss curve CSV (with ``held_out``, the held-out measures
+    beside the loss) and a reconstruction PNG."""
     torch.manual_seed(config.seed)
     set_threads(config.threads)
     kernels.install_products()  # portable numerics: the products in an order fixed by their shapes
-    training = None if held_out is None else set(np.flatnonzero(~held_out.held_out).tolist())
+    if held_out is not None:
+        training = held_out.training
+    else:  # None: every episode, as before a fold's episodes could be left out
+        training = set(range(len(read_episodes(dataset_root)))) - set(excluded) if excluded else None
     images = sample_frames(dataset_root, config.frames_per_episode, training)
     model = CAE(model_config(kind, config))
     optimiser = torch.optim.Adam(model.parameters(), lr=config.lr)
@@ -89,6 +95,8 @@ def train_cae(dataset_root: str | Path, kind: str, config: CAETrainConfig, weigh
     if best is not None:
         training_facts |= {"step": best["step"], "stopped_at": measured[-1]["step"], "held_out": kept_measures,
                            "held_out_episodes": int(held_out.held_out.sum())}
+    if excluded:  # absent: trained on every episode's frames (a shared CAE)
+        training_facts["excluded_episodes"] = len(excluded)
     save_cae(model, weights, training_facts)
     _write_curve(curve, rows)
     showcase = held_out.images if held_out is not None else images

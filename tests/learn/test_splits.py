@@ -5,6 +5,8 @@ from __future__ import annotations
 from collections import Counter
 
 import numpy as np
+import pyarrow as pa
+import pyarrow.parquet as pq
 import pytest
 
 from pipeline import language
@@ -149,3 +151,38 @@ def test_fold_splits_of_the_small_real_dataset(learn_data):
     # its pattern 0 is PUSH-LEFT-FAST, the paper's pattern 0 PUSH-LEFT-SLOWLY
     with pytest.raises(SplitError, match=r"pattern 0 \(PUSH-LEFT-FAST\) is not pattern 0"):
         make_splits(episodes, "paper")
+
+
+def test_a_per_fold_method_reads_each_folds_own_features_and_a_fold_cae_excludes_its_test_patterns(learn_data,
+                                                                                                     tmp_path):
+    """``cae: per_fold``: each run reads the features of its fold's CAE (``<kind>-<experiment>-fold-<k>``), and
+    the episodes such a CAE must never see are exactly its fold's test episodes."""
+    from pipeline import paths
+    from pipeline.config import ConfigError
+    from pipeline.learn.data import Normaliser
+    from pipeline.learn.runs import plan_runs, test_episodes
+    from tests.learn.common import FEATURES, raw_params
+
+    params = make_params({"methods": {**raw_params()["methods"], "pvae-fold": {
+        "model": "pvae", "features": FEATURES, "cae": "per_fold"}}, f"experiments.{EXPERIMENT}.methods": ["pvae-fold"]})
+    data = tmp_path / "data"
+    (data / "lerobot").mkdir(parents=True)
+    (data / "lerobot" / "small").symlink_to((learn_data / "lerobot" / "small").resolve(), target_is_directory=True)
+    shared = pq.read_table(paths.features("small", FEATURES, learn_data))
+    for fold in (0, 1):  # each fold's "CAE": the shared features, scaled apart
+        scaled = shared.set_column(shared.schema.get_field_index("features"), "features", pa.array(
+            [[v * (fold + 2) for v in row] for row in shared["features"].to_pylist()], shared["features"].type))
+        target = paths.features("small", paths.fold_kind(FEATURES, EXPERIMENT, fold), data)
+        target.parent.mkdir(parents=True, exist_ok=True)
+        pq.write_table(scaled.replace_schema_metadata(shared.schema.metadata), target)
+    episodes = load_experiment_data(params, EXPERIMENT, data)
+    assert set(episodes.vision) == {f"{FEATURES}-{EXPERIMENT}-fold-0", f"{FEATURES}-{EXPERIMENT}-fold-1"}
+    runs = plan_runs(params, EXPERIMENT, episodes)
+    assert [r.features for r in runs] == [f"{FEATURES}-{EXPERIMENT}-fold-{k}" for k in (0, 1)]
+    plain = load_experiment_data(make_params(), EXPERIMENT, learn_data)  # the shared features, by the same episodes
+    for run in runs:
+        fitted = Normaliser.fit(plain.subset(run.split.train), FEATURES).vision_mean
+        assert np.allclose(run.normaliser.vision_mean, fitted * (run.fold + 2), rtol=1e-5, atol=1e-5)
+        assert test_episodes(params, EXPERIMENT, run.fold, data) == set(episodes.episode_index[run.split.test].tolist())
+    with pytest.raises(ConfigError, match=rf"--fold {EXPERIMENT}:2: experiment {EXPERIMENT} has folds 0..1"):
+        test_episodes(params, EXPERIMENT, 2, data)

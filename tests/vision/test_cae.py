@@ -3,6 +3,7 @@
 import json
 import subprocess
 import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -127,3 +128,30 @@ def test_cli_rejects_an_unknown_kind(tmp_path):
                             capture_output=True, text=True, cwd=tmp_path)
     assert result.returncode == 2 and "unknown CAE kind 'fancy'" in result.stderr
     assert "Traceback" not in result.stderr
+
+
+@pytest.mark.parametrize(("args", "message"), [
+    (["--fold", "exp1c"], "--fold 'exp1c': expected EXPERIMENT:K, e.g. exp1c:0"),
+    (["--fold", "nope:0"], "experiments.nope: no such experiment"),
+    (["colours", "--fold", "exp1c:0"], "--fold exp1c:0: experiment exp1c is on dataset shapes, not colours"),
+    (["--fold", "exp1c:9"], "--fold exp1c:9: experiment exp1c has folds 0..3"),
+    ([], "missing argument DATASET (or --fold EXPERIMENT:K, whose experiment names it)"),
+])
+def test_a_folds_cae_is_named_by_an_experiment_and_fold_of_its_dataset(args, message, tmp_path):
+    """`pvae cae train --fold EXPERIMENT:K`: a bad fold is one line naming it, before anything is trained."""
+    import shutil
+
+    from typer.testing import CliRunner
+
+    from pipeline.cli import app
+
+    shutil.copy(Path(__file__).resolve().parents[2] / "params.yaml", tmp_path / "params.yaml")
+    for dataset in ("colours", "shapes"):  # a converted dataset's marker: the fold is checked next
+        (tmp_path / "data" / "lerobot" / dataset / "meta").mkdir(parents=True)
+        (tmp_path / "data" / "lerobot" / dataset / "meta" / "info.json").write_text("{}")
+    with pytest.MonkeyPatch.context() as patch:
+        patch.chdir(tmp_path)
+        result = CliRunner().invoke(app, ["cae", "train", *args])
+    assert result.exit_code == 2, result.output
+    assert message in " ".join(result.output.split()) and "Traceback" not in result.output
+    assert not (tmp_path / "models").exists()

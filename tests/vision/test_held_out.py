@@ -99,6 +99,33 @@ def test_a_cae_trains_without_its_held_out_episodes_and_keeps_the_chosen_step(tw
     assert again.step == result.step and weights.read_bytes() == (tmp_path / "again.safetensors").read_bytes()
 
 
+def test_a_folds_cae_never_sees_a_frame_of_the_excluded_episodes(two_repetitions, tmp_path):
+    """A fold's CAE (``--fold``): its test patterns' episodes are neither trained on, held out, nor in the probe;
+    the CAE trained without them differs from the one trained on every episode."""
+    raw, dataset = two_repetitions
+    episodes = read_episodes(dataset)
+    excluded = {i for i, e in enumerate(episodes) if e["action"] in {episodes[0]["action"], episodes[1]["action"]}}
+    assert 0 < len(excluded) < len(episodes)
+    held = load_held_out(dataset, raw, SimulateConfig(), 4, 1, excluded)
+    assert not held.held_out[sorted(excluded)].any() and held.excluded[sorted(excluded)].all()
+    assert held.training.isdisjoint(excluded) and held.training | set(np.flatnonzero(held.held_out)) | excluded \
+        == set(range(len(episodes)))
+    config = CAETrainConfig(iterations=10, batch_size=8, frames_per_episode=4, log_every=5, validate_every=5)
+    fold = train_cae(dataset, "regular", config, tmp_path / "fold.safetensors", tmp_path / "f.csv",
+                     tmp_path / "f.png", held_out=held, excluded=excluded)
+    assert fold.frames == 4 * len(held.training)
+    sidecar = json.loads((tmp_path / "fold.safetensors").with_suffix(".json").read_text())["training"]
+    assert sidecar["excluded_episodes"] == len(excluded) and sidecar["held_out_episodes"] == int(held.held_out.sum())
+    # without held-out frames the exclusion holds alone
+    bare = train_cae(dataset, "regular", config, tmp_path / "bare.safetensors", tmp_path / "b.csv",
+                     tmp_path / "b.png", excluded=excluded)
+    every = train_cae(dataset, "regular", config, tmp_path / "every.safetensors", tmp_path / "e.csv",
+                      tmp_path / "e.png")
+    assert bare.frames == 4 * (len(episodes) - len(excluded)) and every.frames == 4 * len(episodes)
+    assert (tmp_path / "bare.safetensors").read_bytes() != (tmp_path / "every.safetensors").read_bytes()
+    assert "excluded_episodes" not in json.loads((tmp_path / "every.json").read_text())["training"]
+
+
 def test_a_dataset_without_its_recordings_is_one_clear_error(two_repetitions, tmp_path):
     _, dataset = two_repetitions
     with pytest.raises(HeldOutError, match="missing; the held-out masks are rendered from the recordings"):
