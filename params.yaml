@@ -192,7 +192,7 @@ select:                    # choices made on validation patterns carved from eac
 fold_cae:                  # the ablation of CAEs that never saw a test frame: dvc repro studies/dvc.yaml (docs/experiments.md)
   experiment: exp1c        # profiles/fold-cae.yaml trains pvae-cs-fold there, into studies/fold-cae/
   dataset: shapes          # the experiment's
-  folds: [0, 1, 2, 3]      # each its own channel-separated CAE, trained without a frame of the fold's test patterns
+  folds: [0, 1, 2, 3]      # every fold of it, each its own channel-separated CAE trained without the fold's test patterns
 
 corpus:                    # the study on the authors' released corpus: dvc repro corpus/dvc.yaml (docs/experiments.md)
   root: PVAE-BERT          # a clone of github.com/oo222bs/PVAE-BERT, relative to corpus/ (never committed)

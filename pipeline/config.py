@@ -424,8 +424,8 @@ class FoldCAEConfig(_Strict):
     experiment: str = Field("exp1c", description="whose folds get CAEs of their own (the profile trains its "
                             "per-fold method there)")
     dataset: str = Field("shapes", description="the experiment's dataset (studies/dvc.yaml's paths name it)")
-    folds: list[int] = Field(default_factory=lambda: [0, 1, 2, 3], description="those folds: each a CAE trained "
-                             "without a frame of its test patterns, and the runs on its features")
+    folds: list[int] = Field(default_factory=lambda: [0, 1, 2, 3], description="every fold of the experiment, "
+                             "listed (a DVC stage each): each a CAE trained without a frame of its test patterns")
 
 
 class CorpusConfig(_Strict):
@@ -470,10 +470,9 @@ class Params(_Strict):
             raise ValueError(f"fold_cae.dataset: {self.fold_cae.dataset!r}, but experiment {self.fold_cae.experiment} "
                              f"is on {experiment.dataset!r}")
         folds = 1 if experiment.split == "paper" else experiment.folds
-        bad = [k for k in self.fold_cae.folds if not 0 <= k < folds]
-        if bad:
-            raise ValueError(f"fold_cae.folds: {bad[0]} is not a fold of experiment {self.fold_cae.experiment} "
-                             f"(its folds: 0..{folds - 1})")
+        if self.fold_cae.folds != list(range(folds)):  # every fold: the experiment trains and evaluates them all
+            raise ValueError(f"fold_cae.folds: {self.fold_cae.folds} must list every fold of experiment "
+                             f"{self.fold_cae.experiment}, {list(range(folds))} (DVC runs a stage per entry)")
         return self
 
     @model_validator(mode="after")

@@ -48,7 +48,8 @@ def test_overrides_are_validated_like_the_file(tmp_path):
 
 
 @pytest.mark.parametrize(("overrides", "message"), [
-    ({"fold_cae.folds": [0, 4]}, r"fold_cae\.folds: 4 is not a fold of experiment exp1c \(its folds: 0\.\.3\)"),
+    ({"fold_cae.folds": [0, 4]}, r"fold_cae\.folds: \[0, 4\] must list every fold of experiment exp1c, \[0, 1, 2, 3\]"),
+    ({"fold_cae.folds": [0, 1]}, r"fold_cae\.folds: \[0, 1\] must list every fold"),
     ({"fold_cae.dataset": "colours"}, r"fold_cae\.dataset: 'colours', but experiment exp1c is on 'shapes'"),
 ])
 def test_the_fold_cae_ablation_must_name_folds_and_the_dataset_of_its_experiment(overrides, message):
