@@ -1,0 +1,101 @@
+"""The tabletop as a Gymnasium environment: the API check, the recorder's physics and check, determinism."""
+
+from __future__ import annotations
+
+import re
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+
+from pipeline.config import SimulateConfig
+from pipeline.formats.lerobot import ENV_KEY, IMAGE_KEY, STATE_KEY
+from pipeline.formats.mcap_episode import read_episode
+from pipeline.sim.dataset import episode_filename, plan
+from pipeline.sim.env import ENV_ID, TabletopEnv, TaskError
+from tests.conftest import small_dataset_config
+
+
+@pytest.fixture()
+def env():
+    made = gym.make(f"pipeline.sim.env:{ENV_ID}")
+    yield made
+    made.close()
+
+
+def test_gymnasiums_own_checker_passes(env):
+    check_env(env.unwrapped)
+    assert env.observation_space[IMAGE_KEY].shape == (120, 160, 3) and env.action_space.shape == (5,)
+
+
+def test_the_recorded_commands_stepped_in_the_recorded_scene_give_the_recorded_motion_and_succeed(small_dataset):
+    """With a recorded episode's seed the environment stands the objects where the recording did, and its steps
+    are the recorder's: every joint angle and object pose of the recording again, then the check passes."""
+    env = TabletopEnv()
+    try:
+        for index in (0, 3):
+            spec = plan("small", small_dataset_config())[index]
+            episode = read_episode(small_dataset / episode_filename(index))
+            obs, info = env.reset(seed=0, options={"arrangement": spec.arrangement.name, "action": spec.action.name,
+                                                   "scene_seed": episode.record.seed})
+            assert obs["task"] == spec.description and info["action"] == spec.action.name
+            np.testing.assert_allclose(obs[ENV_KEY].reshape(2, 7), episode.object_poses[0], atol=1e-9)
+            np.testing.assert_array_equal(obs[IMAGE_KEY], episode.images[0])
+            succeeded = None
+            for t, command in enumerate(episode.joint_commands):
+                obs, reward, terminated, truncated, info = env.step(command)
+                if t + 1 < len(episode.joint_positions):
+                    np.testing.assert_allclose(obs[STATE_KEY], episode.joint_positions[t + 1], atol=1e-5)
+                if terminated:
+                    succeeded = t
+                    break
+            assert succeeded is not None and reward == 1.0 and info["is_success"], (spec.action.name, info)
+    finally:
+        env.close()
+
+
+def test_holding_still_fails_and_truncates_at_the_step_limit():
+    env = TabletopEnv(max_steps=20)
+    obs, _ = env.reset(seed=1, options={"arrangement": "red+blue", "task": "push red slowly"})
+    home = obs[STATE_KEY]
+    for _ in range(20):
+        obs, reward, terminated, truncated, info = env.step(home)
+    assert truncated and not terminated and reward == 0.0 and not info["is_success"]
+    assert abs(info["target_displacement"]) < 1e-3
+    env.close()
+
+
+def test_the_same_seed_draws_the_same_scene_and_a_shift_moves_every_object_by_its_amount():
+    env, shifted = TabletopEnv(), TabletopEnv(shift_m=0.03, yaw_shift_deg=20)
+    a, info = env.reset(seed=5)
+    b, _ = env.reset(seed=5)
+    c, _ = env.reset(seed=6)
+    np.testing.assert_array_equal(a[IMAGE_KEY], b[IMAGE_KEY])
+    assert a["task"] == b["task"] and not np.array_equal(a[ENV_KEY], c[ENV_KEY])
+    moved, _ = shifted.reset(seed=5)
+    offset = moved[ENV_KEY].reshape(2, 7)[:, :2] - a[ENV_KEY].reshape(2, 7)[:, :2]
+    np.testing.assert_allclose(np.linalg.norm(offset, axis=1), 0.03, atol=1e-6)
+    assert shifted.reset(seed=5)[0]["task"] == info["task"]  # the same task, the scene beyond the jitter
+    env.close(), shifted.close()
+
+
+@pytest.mark.parametrize(("options", "message"), [
+    ({"arrangement": "red+red"}, "arrangement 'red+red': two different colour words"),
+    ({"arrangement": "red+blue", "task": "push green slowly"}, "'green' is no object in the scene"),
+    ({"arrangement": "red+blue", "task": "shove red slowly"}, "'shove' is no verb"),
+    ({"arrangement": "red+blue", "task": "push red"}, "expected three words"),
+    ({"action": "PUSH-UP-FAST"}, "action 'PUSH-UP-FAST': not one of"),
+])
+def test_a_task_the_scene_cannot_stage_is_one_clear_error(options, message):
+    env = TabletopEnv()
+    with pytest.raises(TaskError, match=re.escape(message)):
+        env.reset(seed=0, options=options)
+    env.close()
+
+
+def test_synonyms_name_the_same_action():
+    env = TabletopEnv(config=SimulateConfig())
+    _, info = env.reset(seed=0, options={"arrangement": "red+blue", "task": "move-down azure quickly"})
+    assert info["action"] == "PULL-RIGHT-FAST" and info["task"] == "pull blue fast"
+    env.close()
