@@ -137,7 +137,7 @@ methods:                   # each may set its own iterations, lr, alpha and reve
   pvae-regular: {model: pvae, features: regular, reverse_input: false}  # forwards: chosen on validation (the report's selection tables)
   prae-cs: {model: prae, features: channel_separated, alpha: 1.0, reverse_input: true}  # not in the paper: PRAE on the features PVAE reads, so the VAE's share is told from the CAE's
   pvae-cs: {model: pvae, features: channel_separated}
-  pvae-cs-fold: {model: pvae, features: channel_separated, cae: per_fold}  # pvae-cs on each fold's own CAE, never shown a test frame (the fold_cae ablation)
+  pvae-cs-fold: {model: pvae, features: channel_separated, cae: per_fold, seed_as: pvae-cs}  # pvae-cs on each fold's own CAE, never shown a test frame (the fold_cae ablation), with pvae-cs's draws
   pvae-bert-cs: {model: pvae-bert, features: channel_separated}
   prae-original: {model: prae, features: original, alpha: 1.0, reverse_input: true}  # on the authors' corpus: their 30 visual features
   pvae-original: {model: pvae, features: original}  # backwards (model.reverse_input), as the reference code reads these features

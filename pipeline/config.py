@@ -328,6 +328,9 @@ class MethodConfig(_Strict):
 
     model: Literal["prae", "pvae", "pvae-bert"] = Field(description="PRAE, PVAE or PVAE-BERT")
     features: str = Field(description="feature file of the dataset: data/features/<dataset>/<features>.parquet")
+    seed_as: str | None = Field(None, exclude_if=lambda v: v is None, description="draw each run's initialisation "
+                                "and batches as this method's run on the same fold does (an ablation then differs "
+                                "from it in one thing only)")
     # left out of the dump while shared, so the fingerprints of the methods that do not set it stay as they were
     cae: Literal["shared", "per_fold"] = Field(
         "shared", exclude_if=lambda v: v == "shared",
@@ -363,6 +366,10 @@ class ExperimentConfig(_Strict):
     split: Literal["paper", "folds"] = Field("folds", description="the paper's held-out patterns, or k folds over patterns")
     folds: int = Field(4, ge=2, description="folds of the cross-validation (split: folds)")
     fold_seed: int = Field(0, ge=0, description="seed of the assignment of patterns to folds")
+
+    def fold_numbers(self) -> list[int]:
+        """Its folds: the paper split's one, or each of ``folds``."""
+        return [0] if self.split == "paper" else list(range(self.folds))
 
 
 class ExecuteConfig(_Strict):
@@ -469,10 +476,9 @@ class Params(_Strict):
         if experiment.dataset != self.fold_cae.dataset:
             raise ValueError(f"fold_cae.dataset: {self.fold_cae.dataset!r}, but experiment {self.fold_cae.experiment} "
                              f"is on {experiment.dataset!r}")
-        folds = 1 if experiment.split == "paper" else experiment.folds
-        if self.fold_cae.folds != list(range(folds)):  # every fold: the experiment trains and evaluates them all
+        if self.fold_cae.folds != experiment.fold_numbers():  # every fold: the experiment trains them all
             raise ValueError(f"fold_cae.folds: {self.fold_cae.folds} must list every fold of experiment "
-                             f"{self.fold_cae.experiment}, {list(range(folds))} (DVC runs a stage per entry)")
+                             f"{self.fold_cae.experiment}, {experiment.fold_numbers()} (DVC runs a stage per entry)")
         return self
 
     @model_validator(mode="after")
@@ -496,6 +502,13 @@ class Params(_Strict):
             if self.numerics == "portable" and config.threads == 0:
                 raise ValueError(f"{section}.threads: 0 (one per core) makes the bytes depend on the machine; "
                                  "numerics: portable needs a fixed count (e.g. 2), or set numerics: native")
+        return self
+
+    @model_validator(mode="after")
+    def _seeded_as_a_method(self) -> Params:
+        for name, method in self.methods.items():
+            if method.seed_as is not None and method.seed_as not in self.methods:
+                raise ValueError(f"methods.{name}.seed_as: unknown method {method.seed_as!r}")
         return self
 
     @model_validator(mode="after")

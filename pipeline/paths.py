@@ -15,6 +15,7 @@ CORPUS_STUDY = Path("corpus")  # the study on the authors' corpus runs in here (
 
 
 STUDIES = Path("studies")  # variants of the study (studies/dvc.yaml), each with models/ and reports/ of its own
+FOLD_CAE = "fold-cae"  # the study of the ablation of CAEs without test frames (params.yaml: fold_cae)
 
 
 def study_outputs(name: str) -> Path:

@@ -2,8 +2,8 @@
 
 A :class:`Workspace` holds the three top folders (``data/``, ``models/``, ``reports/``), the params
 file and a study's profile (``pvae --study NAME``: the params with ``profiles/NAME.yaml`` applied,
-models/ and reports/ under ``studies/NAME/``; a profile that sets ``cae`` settings, a replicate, has CAE
-features of its own there too, in ``studies/NAME/data/features/``). The command line builds one per command; a test or a
+models/ and reports/ under ``studies/NAME/``; a study that trains CAEs of its own, a replicate or the
+fold_cae ablation, has its CAE features there too, in ``studies/NAME/data/features/``). The command line builds one per command; a test or a
 notebook builds its own. Nothing about it lives in a process-wide global, so two workspaces can be
 used side by side in one process.
 """
@@ -15,7 +15,7 @@ from pathlib import Path
 from typing import Any
 
 from pipeline import paths
-from pipeline.config import Params, load_params
+from pipeline.config import ConfigError, Params, load_params, read_yaml
 
 
 @dataclass(frozen=True)
@@ -23,7 +23,7 @@ class Workspace:
     """The output roots and the params of one run of the pipeline."""
 
     data: Path = paths.DATA
-    features_data: Path = paths.DATA  # the data/ folder holding features/: a replicate's own, under studies/NAME/
+    features_data: Path | None = None  # the data/ folder holding features/ (None: ``data``); a replicate's own
     models: Path = paths.MODELS
     reports: Path = paths.REPORTS
     params_file: Path = Path("params.yaml")
@@ -32,14 +32,17 @@ class Workspace:
 
     @classmethod
     def for_study(cls, name: str, params_file: Path = Path("params.yaml")) -> Workspace:
-        """The variant ``name`` of the study: its profile applied, models/ and reports/ of its own."""
+        """The variant ``name`` of the study: its profile applied, models/ and reports/ of its own, and CAE
+        features of its own where it trains CAEs of its own (a replicate, the fold_cae ablation)."""
         from pipeline.profiles import load_profile
 
-        root = paths.study_outputs(name)
-        profile = load_profile(name)
-        # other CAE settings are other CAEs: their features must not overwrite (or be) the main study's
-        features_data = root / "data" if "cae" in profile else paths.DATA
-        return cls(features_data=features_data, models=root / "models", reports=root / "reports",
+        root, profile = paths.study_outputs(name), load_profile(name)
+        replicates = (read_yaml(params_file) or {}).get("replicates", []) if Path(params_file).exists() else []
+        if name in replicates and "seed" not in (profile.get("cae") or {}):
+            raise ConfigError(f"profiles/{name}.yaml: a replicate must set cae.seed (its CAEs are its own)")
+        # other CAEs are other features: they must not overwrite (or be read as) the main study's
+        own = name in replicates or name == paths.FOLD_CAE
+        return cls(features_data=root / "data" if own else None, models=root / "models", reports=root / "reports",
                    params_file=params_file, profile=profile, study=name)
 
     def with_params(self, params_file: Path) -> Workspace:
@@ -58,7 +61,7 @@ class Workspace:
         return paths.dataset(name, self.data)
 
     def features(self, dataset: str, kind: str) -> Path:
-        return paths.features(dataset, kind, self.features_data)
+        return paths.features(dataset, kind, self.features_data or self.data)
 
     def publish(self, name: str) -> Path:
         return paths.publish(name, self.data)

@@ -12,7 +12,7 @@ import yaml
 from typer.testing import CliRunner
 
 from pipeline.cli import app
-from pipeline.config import load_params
+from pipeline.config import ConfigError, load_params
 from pipeline.profiles import flags, merged
 from pipeline.timing import cpu_kind
 
@@ -154,6 +154,12 @@ def test_a_study_runs_with_its_profile_and_writes_below_its_own_folder(tmp_path,
     assert study.features("colours", "regular") == Path("studies/seed-2/data/features/colours/regular.parquet")
     assert study.dataset("colours") == Path("data/lerobot/colours")
     assert Workspace.for_study("paper").features("colours", "regular") == Path("data/features/colours/regular.parquet")
+    assert Workspace.for_study("fold-cae").features("shapes", "x") == Path("studies/fold-cae/data/features/shapes/x.parquet")
+    assert Workspace(data=Path("elsewhere")).features("colours", "regular") == \
+        Path("elsewhere/features/colours/regular.parquet")  # a workspace's own data/ holds its features
+    (root / "profiles" / "seed-2.yaml").write_text("train: {seed: 2}\n")  # a replicate that keeps the main CAEs
+    with pytest.raises(ConfigError, match=r"profiles/seed-2.yaml: a replicate must set cae.seed"):
+        Workspace.for_study("seed-2")
     assert load_params(root / "params.yaml").train.seed == Workspace().params().train.seed != 2
     assert Workspace().metrics("exp1b") == Path("reports/metrics/exp1b.json")
 

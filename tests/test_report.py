@@ -6,6 +6,8 @@ from __future__ import annotations
 import json
 import re
 
+import yaml
+
 from pipeline.report.build import _measured_on, _runs_line, _steps_line
 from pipeline.report.study import Study, cae_draws, training_steps
 
@@ -201,27 +203,68 @@ def test_a_question_asked_on_several_experiments_gets_one_row_per_setting_and_th
     assert rows[1].endswith(f"| **60.0 %** | **no**: reverse_input {now['reverse_input']} |")
 
 
+def _fold_metrics(method: str, a2l: list[float], l2l: list[float], trained_with: dict | None = None) -> dict:
+    folds = {f"fold-{k}": {"test": {"action_to_language": {"accuracy": a}, "language_to_language": {"accuracy": b}}}
+             for k, (a, b) in enumerate(zip(a2l, l2l, strict=True))}
+    return {"methods": {method: {"folds": folds} | ({"trained_with": trained_with} if trained_with else {})}}
+
+
+def _probe(object_error: float, probe: float) -> dict:
+    return {"training": {"held_out": {"object_error": object_error, "probe": probe}}}
+
+
 def test_the_fold_cae_ablation_sets_each_folds_own_cae_beside_the_shared_one():
-    """Per fold: the shared CAE's run, the fold's own CAE's run and the difference; the mean row pools them, and
-    the summary says it in one sentence."""
+    """Per fold: the shared CAE's run, the fold's own CAE's run and the difference, each fold's own CAE measures;
+    the mean row pools them beside the shared CAE's measures, and the summary says it in one sentence."""
     from pipeline.report.study import FoldCAE
     from pipeline.report.summary import _fold_cae
     from pipeline.report.tables import fold_cae_table
 
-    def metrics(method: str, accuracies: list[float]) -> dict:
-        cell = {"accuracy": 0.0}
-        return {"methods": {method: {"folds": {f"fold-{k}": {"test": {
-            "action_to_language": {"accuracy": a}, "language_to_language": cell}} for k, a in enumerate(accuracies)}}}}
-
-    probe = {"training": {"held_out": {"object_error": 0.0123, "probe": 0.9}}}
     ablation = FoldCAE("exp1c", "shapes", "channel_separated", "pvae-cs-fold", "pvae-cs",
-                       metrics("pvae-cs-fold", [0.9, 0.8]), {0: probe, 1: probe})
-    study = Study({"exp1c": metrics("pvae-cs", [0.95, 0.8])}, {}, {("shapes", "channel_separated"): probe}, {}, [],
-                  "", "abc", fold_cae=ablation)
+                       _fold_metrics("pvae-cs-fold", [0.9, 0.8], [0.5, 0.25]), {0: _probe(0.011, 0.9), 1: _probe(0.012, 0.8)})
+    study = Study({"exp1c": _fold_metrics("pvae-cs", [0.95, 0.8], [0.75, 0.5])}, {},
+                  {("shapes", "channel_separated"): _probe(0.0099, 0.95), ("shapes", "regular"): _probe(0.5, 0.1)},
+                  {}, [], "", "abc", fold_cae=ablation)
     rows = fold_cae_table(study).splitlines()[2:]
-    assert rows[0].startswith("| 0 | 95.00 % | 90.00 % | -5.00 |") and "| 0.0123 | 0.900 |" in rows[0]
-    assert rows[1].startswith("| 1 | 80.00 % | 80.00 % | +0.00 |")
-    assert rows[2].startswith("| mean | 87.50 % | 85.00 % | -2.50 |") and "(shared)" in rows[2]
+    assert rows[0] == "| 0 | 95.00 % | 90.00 % | -5.00 | 75.00 % | 50.00 % | 0.011 | 0.900 |"
+    assert rows[1] == "| 1 | 80.00 % | 80.00 % | +0.00 | 50.00 % | 25.00 % | 0.012 | 0.800 |"
+    assert rows[2] == "| mean | 87.50 % | 85.00 % | -2.50 | 62.50 % | 37.50 % | 0.0099 (shared) | 0.950 (shared) |"
     sentence = _fold_cae(study)
     assert "85.00 % test action→language on exp1c against 87.50 %" in sentence and "0–1–1" in sentence
     assert fold_cae_table(Study({}, {}, {}, {}, [], "", "abc")) == ""
+
+
+def test_the_fold_cae_ablation_is_read_from_its_study_and_left_out_when_trained_otherwise(tmp_path):
+    from pipeline.config import load_params, parse_params
+    from pipeline.learn.runs import training_settings
+    from pipeline.profiles import apply_profile
+    from pipeline.report.study import check_settings, fold_cae_ablation
+    from tests.learn.common import raw_params, write_params
+
+    methods = {**raw_params()["methods"], "pvae-fold": {"model": "pvae", "features": "poses", "cae": "per_fold"}}
+    write_params(tmp_path / "params.yaml", {"methods": methods, "fold_cae": {"experiment": "learn", "dataset": "small",
+                                                                              "folds": [0, 1]}})
+    (tmp_path / "profiles").mkdir()
+    (tmp_path / "profiles" / "fold-cae.yaml").write_text("experiments: {learn: {methods: [pvae-fold]}}\n")
+    params = load_params(tmp_path / "params.yaml")
+    raw = yaml.safe_load((tmp_path / "params.yaml").read_text())
+    assert fold_cae_ablation(raw, tmp_path) == (None, None)  # not run
+    profiled = parse_params(apply_profile(tmp_path / "params.yaml", "fold-cae", tmp_path / "profiles"))
+    settings = training_settings(profiled, "pvae-fold")
+    assert settings["cae"] == "per_fold" and "cae" not in training_settings(params, "pvae")
+    folder = tmp_path / "studies" / "fold-cae" / "reports"
+    (folder / "metrics").mkdir(parents=True)
+    (folder / "metrics" / "learn.json").write_text(json.dumps(_fold_metrics("pvae-fold", [1, 1], [1, 1], settings)))
+    probe = folder / "cae" / "small" / "poses-learn-fold-1"
+    probe.mkdir(parents=True)
+    (probe / "probe.json").write_text(json.dumps(_probe(0.02, 0.7)))
+    ablation, why = fold_cae_ablation(raw, tmp_path)
+    assert why is None and (ablation.method, ablation.against, list(ablation.probes)) == ("pvae-fold", "pvae", [1])
+    study = Study({"learn": _fold_metrics("pvae", [1, 1], [1, 1], training_settings(params, "pvae"))}, {}, {}, {}, [],
+                  "", "abc", fold_cae=ablation)
+    check_settings(study, params, tmp_path / "params.yaml", tmp_path)
+    assert study.fold_cae is ablation and not study.left_out
+    shared = {**settings, "cae": "shared"}  # trained on the shared CAE's features: not the ablation
+    study.fold_cae.metrics = _fold_metrics("pvae-fold", [1, 1], [1, 1], shared)
+    check_settings(study, params, tmp_path / "params.yaml", tmp_path)
+    assert study.fold_cae is None and "cae 'shared' -> 'per_fold'" in study.left_out["fold-cae"]

@@ -66,28 +66,29 @@ def feature_kind(config: MethodConfig, experiment: str, fold: int) -> str:
     return paths.fold_kind(config.features, experiment, fold) if config.cae == "per_fold" else config.features
 
 
-def fold_numbers(config: ExperimentConfig) -> list[int]:
-    """The folds of an experiment: its one paper split, or each of its folds."""
-    return [0] if config.split == "paper" else list(range(config.folds))
-
-
 def load_experiment_data(params: Params, experiment: str, data: Path = paths.DATA,
                          features_data: Path | None = None) -> EpisodeSet:
     """The episodes of an experiment (its dataset under ``data``, restricted to its objects) with every feature
     kind its runs read (under ``features_data``, default ``data``: a replicate's CAE features are its own)."""
     config = params.experiment(experiment)
-    kinds = sorted({feature_kind(params.methods[m], experiment, k) for m in config.methods for k in fold_numbers(config)})
+    kinds = sorted({feature_kind(params.methods[m], experiment, k) for m in config.methods for k in config.fold_numbers()})
     features = {kind: paths.features(config.dataset, kind, features_data or data) for kind in kinds}
     episodes = load_episodes(paths.dataset(config.dataset, data), features)
     return select_objects(episodes, config.objects)
 
 
-def test_episodes(params: Params, experiment: str, fold: int, data: Path = paths.DATA) -> set[int]:
-    """The dataset's episode indices of ``fold``'s test patterns: what a CAE of that fold must never see."""
+def check_fold(params: Params, experiment: str, fold: int) -> ExperimentConfig:
+    """The experiment, once ``fold`` is one of its folds (else one line naming both)."""
     config = params.experiment(experiment)
-    folds = fold_numbers(config)
+    folds = config.fold_numbers()
     if fold not in folds:
         raise ConfigError(f"--fold {experiment}:{fold}: experiment {experiment} has folds {folds[0]}..{folds[-1]}")
+    return config
+
+
+def test_episodes(params: Params, experiment: str, fold: int, data: Path = paths.DATA) -> set[int]:
+    """The dataset's episode indices of ``fold``'s test patterns: what a CAE of that fold must never see."""
+    config = check_fold(params, experiment, fold)
     episodes = select_objects(load_episodes(paths.dataset(config.dataset, data), {}), config.objects)
     split = make_splits(episodes, config.split, config.folds, config.fold_seed)[fold]
     return set(episodes.episode_index[split.test].tolist())
@@ -122,12 +123,17 @@ def plan_runs(params: Params, experiment: str, episodes: EpisodeSet, methods: li
             kind = feature_kind(method_config, experiment, split.fold)
             runs.append(Run(experiment, method, method_config, split, Normaliser.fit(train, kind),
                             method_config.iterations or params.train.iterations, method_config.lr or params.train.lr,
-                            run_seed(params.train.seed, method, split.fold)))
+                            run_seed(params.train.seed, method_config.seed_as or method, split.fold)))
     return runs
 
 
-# what a setting recorded before it existed was: every model trained on features of shared CAEs of seed 0
+# Settings written only where they differ from these (so the metrics of the default study keep their bytes), and
+# what a run recorded before they existed was trained with: features of shared CAEs of seed 0.
 UNRECORDED = {"cae_seed": 0, "cae": "shared"}
+
+
+def _recorded_only_if_set(settings: dict[str, Any]) -> dict[str, Any]:
+    return {k: v for k, v in settings.items() if k not in UNRECORDED or v != UNRECORDED[k]}
 
 
 def training_settings(params: Params, method: str) -> dict[str, Any]:
@@ -137,10 +143,11 @@ def training_settings(params: Params, method: str) -> dict[str, Any]:
     stores what the models were trained with in the same form (:func:`recorded_settings`), so whoever reads
     the metrics can tell models trained with other settings than the params give now."""
     config = params.methods[method]
-    return {"model": config.model_settings(params.model).model_dump(mode="json"),
-            "lr": config.lr or params.train.lr, "iterations": config.iterations or params.train.iterations,
-            "bert": params.bert.model_dump(mode="json") if config.model == "pvae-bert" else None,
-            "numerics": params.numerics, "cae_seed": params.cae.seed, "cae": config.cae}
+    return _recorded_only_if_set({
+        "model": config.model_settings(params.model).model_dump(mode="json"),
+        "lr": config.lr or params.train.lr, "iterations": config.iterations or params.train.iterations,
+        "bert": params.bert.model_dump(mode="json") if config.model == "pvae-bert" else None,
+        "numerics": params.numerics, "cae_seed": params.cae.seed, "cae": config.cae})
 
 
 def _model_defaults() -> dict[str, Any]:
@@ -150,19 +157,20 @@ def _model_defaults() -> dict[str, Any]:
 
 def recorded_settings(sidecar: dict[str, Any]) -> dict[str, Any]:
     """:func:`training_settings` as a trained run's sidecar records them."""
-    return {"model": {**_model_defaults(), **{k: sidecar["model"][k] for k in ModelConfig.model_fields
-                                              if k in sidecar["model"]}},
-            "lr": sidecar["training"]["lr"], "iterations": sidecar["training"]["iterations"], "bert": sidecar["bert"],
-            # models from before the setting existed were trained with each library's own kernels
-            "numerics": sidecar["training"].get("numerics", "native"),
-            **{key: sidecar["training"].get(key, default) for key, default in UNRECORDED.items()}}
+    return _recorded_only_if_set({
+        "model": {**_model_defaults(), **{k: sidecar["model"][k] for k in ModelConfig.model_fields
+                                          if k in sidecar["model"]}},
+        "lr": sidecar["training"]["lr"], "iterations": sidecar["training"]["iterations"], "bert": sidecar["bert"],
+        # models from before the setting existed were trained with each library's own kernels
+        "numerics": sidecar["training"].get("numerics", "native"),
+        **{key: sidecar["training"].get(key, default) for key, default in UNRECORDED.items()}})
 
 
 def settings_differences(recorded: dict[str, Any], expected: dict[str, Any]) -> list[str]:
     """``key recorded -> expected`` for every setting that differs (dotted keys; empty when they agree)."""
     out = []
-    for key in expected:
-        got, want = recorded.get(key, UNRECORDED.get(key)), expected[key]
+    for key in [*expected, *(k for k in UNRECORDED if k in recorded and k not in expected)]:
+        got, want = recorded.get(key, UNRECORDED.get(key)), expected.get(key, UNRECORDED.get(key))
         if isinstance(want, dict) and isinstance(got, dict):
             got = {**_model_defaults(), **got} if key == "model" else got
             out += [f"{key}.{k} {got.get(k)!r} -> {v!r}" for k, v in want.items() if got.get(k) != v]

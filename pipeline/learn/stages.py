@@ -58,7 +58,7 @@ def load(ws: Workspace, experiment: str, methods: list[str] | None = None) -> tu
         raise numerics.NumericsError(f"numerics: portable needs the pipeline's kernels, which cannot be built here "
                                      f"({kernels.unavailable_reason()}): install a C++ compiler with OpenMP, or "
                                      "set numerics: native")
-    return params, load_experiment_data(params, experiment, ws.data, ws.features_data)
+    return params, load_experiment_data(params, experiment, ws.data, ws.features_data or ws.data)
 
 
 def group_label(prefix: str, group: list[Run]) -> str:

@@ -198,6 +198,18 @@ class ActionDecoder(nn.Module):
             outputs.append(segment)
         return pad_rows(outputs, rows).transpose(1, 2)
 
+    def begin(self, z: torch.Tensor) -> State:
+        """The state before the first step of :meth:`step`, from the latent ``z`` (E, B, latent)."""
+        return _initial_state(self.init, z, len(self.lstm.cells))
+
+    def step(self, vision: torch.Tensor, joints: torch.Tensor, state: State) -> tuple[torch.Tensor, State]:
+        """One step of :meth:`forward`: the next joints (E, B, joints) from a step's vision (E, B, vision), the
+        joints before them and the state. In closed loop the vision is that of the frame the joints before led to."""
+        first = self.lstm.cells[0]
+        gates = torch.baddbmm(first.bias.unsqueeze(1), vision, first.weight[:, :self.config.vision])
+        segment, state = self._segment(gates.unsqueeze(1), joints, state)
+        return segment[:, 0], state
+
     def _weights(self) -> list[torch.Tensor]:
         """Per layer, the weight rows of the eager decoder's product of [input, h] per step: layer 1
         takes [previous joints, h] (its vision half is projected per segment), the others [h below, h]."""

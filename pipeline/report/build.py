@@ -204,13 +204,15 @@ def _pooled_section(study: Study) -> str:
             "then differ from params.yaml's.\n\n" + table)
 
 
-def present_data(params: Params, experiments: Iterable[str], data: Path) -> dict[str, str]:
+def present_data(params: Params, experiments: Iterable[str], data: Path,
+                 features_data: Path | None = None) -> dict[str, str]:
     """The digest of each experiment's data as this checkout has it, to hold against what ``pvae select``
     recorded it chose on."""
     from pipeline.learn.runs import load_experiment_data
     from pipeline.learn.select import data_digest
 
-    return {name: data_digest(load_experiment_data(params, name, data)) for name in experiments if name in params.experiments}
+    return {name: data_digest(load_experiment_data(params, name, data, features_data))
+            for name in experiments if name in params.experiments}
 
 
 def present_settings(params: Params, selection: dict[str, dict]) -> dict[str, dict[str, dict]]:
@@ -336,7 +338,7 @@ def make_figures(params, ws: Workspace) -> dict[str, str]:
     folder = reports / paths.FIGURES
     experiment = "exp2"
     if experiment in params.experiments and {"pvae-cs", "pvae-bert-cs"} <= set(params.experiments[experiment].methods):
-        episodes = load_experiment_data(params, experiment, ws.data, ws.features_data)
+        episodes = load_experiment_data(params, experiment, ws.data, ws.features_data or ws.data)
         path = figures.figure4(figure4_traces(experiment, episodes, ws.models), episodes.joint_names, folder / "figure4.png")
         images["figure4"] = str(path.relative_to(reports))
         for method in params.experiments[experiment].methods:

@@ -33,7 +33,8 @@ def report(ctx: typer.Context, params: ParamsOption = Path("params.yaml")) -> No
         check_settings(study, config, params)
         for name, why in {**study.left_out, **study.corpus_left_out}.items():
             console.print(f"[yellow]left out of the report[/]: {name}: {why}")
-        study.present_data = present_data(config, {r["experiment"] for r in study.selection.values()}, ws.data)
+        study.present_data = present_data(config, {r["experiment"] for r in study.selection.values()}, ws.data,
+                                          ws.features_data)
         study.present_settings = present_settings(config, study.selection)
         md, html = write_report(study, make_figures(config, ws), ws.reports)
     console.print(f"wrote {md} and {html}", highlight=False)

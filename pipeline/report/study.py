@@ -15,7 +15,7 @@ from pipeline.profiles import apply_profile, load_profile
 from pipeline.timing import read_timings
 
 EXPERIMENTS_1 = ("exp1a", "exp1b", "exp1c")
-FOLD_CAE = "fold-cae"  # the study of the ablation of CAEs without test frames (params.yaml: fold_cae)
+FOLD_CAE = paths.FOLD_CAE
 
 
 class ReportError(PipelineError):
@@ -81,10 +81,11 @@ def load_study(params: dict, params_text: str, root: Path = Path("."), reports: 
     datasets = {name: dataset_statistics(root, name) for name in params.get("datasets", {})} if data else {}
     steps = {name: training_steps(paths.train_curves(name, reports)) for name in experiments}
     precision = params.get("train", {}).get("matmul_precision", "float32")
+    ablation, why = fold_cae_ablation(params, root)
     return Study(metrics, execution, probes, datasets, read_timings(paths.timings(reports)), params_text,
                  code_version(root), experiments, steps, precision, params.get("numerics", "portable"),
                  corpus_metrics(params, root), selection_records(experiments, reports),
-                 *variant_metrics(params, root), fold_cae=fold_cae_ablation(params, root))
+                 *variant_metrics(params, root), fold_cae=ablation, left_out={FOLD_CAE: why} if why else {})
 
 
 def selection_records(experiments: dict, reports: Path) -> dict[str, dict]:
@@ -120,31 +121,32 @@ def variant_metrics(params: dict, root: Path = Path(".")) -> tuple[dict[str, dic
     return found, replicates, cae_seeds
 
 
-def fold_cae_ablation(params: dict, root: Path = Path(".")) -> FoldCAE | None:
-    """What ``dvc repro studies/dvc.yaml`` wrote of the fold_cae ablation (None where it has not run)."""
+def fold_cae_ablation(params: dict, root: Path = Path(".")) -> tuple[FoldCAE | None, str | None]:
+    """What ``dvc repro studies/dvc.yaml`` wrote of the fold_cae ablation, or why it cannot be read (both None
+    where it has not run)."""
     section, methods = params.get("fold_cae") or {}, params.get("methods", {})
     experiment = section.get("experiment")
     reports = root / paths.study_outputs(FOLD_CAE) / "reports"
-    if experiment not in params.get("experiments", {}) or not paths.metrics(experiment, reports).exists():
-        return None
-    metrics = _json(paths.metrics(experiment, reports), "dvc repro studies/dvc.yaml")
+    path = paths.metrics(experiment, reports) if experiment else None
+    if experiment not in params.get("experiments", {}) or not path.exists():
+        return None, None
+    metrics = _json(path, "dvc repro studies/dvc.yaml")
     own = [m for m in metrics.get("methods", {}) if methods.get(m, {}).get("cae") == "per_fold"]
     if not own:
-        raise ReportError(f"{paths.metrics(experiment, reports)}: no method with cae: per_fold; run "
-                          "`dvc repro studies/dvc.yaml`")
+        return None, f"{path}: no method with cae: per_fold (profiles/{FOLD_CAE}.yaml must train one on {experiment})"
     method = methods[own[0]]
     against = next((m for m in params["experiments"][experiment]["methods"]
                     if methods[m]["model"] == method["model"] and methods[m]["features"] == method["features"]
                     and methods[m].get("cae", "shared") == "shared"), None)
     if against is None:
-        raise ReportError(f"experiments.{experiment}: no method of model {method['model']} on the shared "
-                          f"{method['features']} CAE to set {own[0]} beside")
+        return None, (f"experiments.{experiment}: no method of model {method['model']} on the shared "
+                      f"{method['features']} CAE to set {own[0]} beside")
     probes = {}
     for fold in section.get("folds", []):
-        path = paths.cae_reports(section["dataset"], paths.fold_kind(method["features"], experiment, fold), reports)
-        if (path / "probe.json").exists():
-            probes[fold] = _json(path / "probe.json", "dvc repro studies/dvc.yaml")
-    return FoldCAE(experiment, section["dataset"], method["features"], own[0], against, metrics, probes)
+        probe = paths.cae_reports(section["dataset"], paths.fold_kind(method["features"], experiment, fold), reports)
+        if (probe / "probe.json").exists():
+            probes[fold] = _json(probe / "probe.json", "dvc repro studies/dvc.yaml")
+    return FoldCAE(experiment, section["dataset"], method["features"], own[0], against, metrics, probes), None
 
 
 def cae_draws(study: Study) -> int:

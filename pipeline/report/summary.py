@@ -14,7 +14,7 @@ import numpy as np
 
 from pipeline.report import paper
 from pipeline.report.study import EXPERIMENTS_1, ReportError, Study, cae_draws
-from pipeline.report.tables import fold_accuracies, markdown_table, our_runs, pct, published_accuracy, spread
+from pipeline.report.tables import fold_cae_pairs, markdown_table, our_runs, pct, published_accuracy, spread
 
 BEGIN = "<!-- results: written by `pvae summary` from reports/; do not edit by hand -->"
 END = "<!-- end of results -->"
@@ -91,20 +91,16 @@ def _paired(study: Study) -> str:
 
 def _fold_cae(study: Study) -> str:
     """The ablation of CAEs without test frames, in one sentence (where studies/dvc.yaml has run it)."""
-    ablation = study.fold_cae
-    if ablation is None:
+    pairs = {fold: pair for fold, pair in fold_cae_pairs(study).items() if pair[0] is not None}
+    if not pairs:
         return ""
-    shared = fold_accuracies(study.metrics.get(ablation.experiment, {}), ablation.against, "test", "action_to_language")
-    own = fold_accuracies(ablation.metrics, ablation.method, "test", "action_to_language")
-    folds = sorted(set(shared) & set(own))
-    if not folds:
-        return ""
-    d = np.array([own[k] - shared[k] for k in folds])
+    shared, own = (np.array([pair[i] for pair in pairs.values()]) for i in (0, 1))
+    d = own - shared
     return (f"With each fold's own CAE, never shown a frame of that fold's test patterns, "
-            f"{paper.METHOD_TITLES.get(ablation.against, ablation.against)} scores "
-            f"{np.mean([own[k] for k in folds]):.2f} % test action→language on {ablation.experiment} against "
-            f"{np.mean([shared[k] for k in folds]):.2f} % on the CAE trained on every episode ({len(folds)} folds, "
-            f"{d.mean():+.2f} points; wins – ties – losses {(d > 0).sum()}–{(d == 0).sum()}–{(d < 0).sum()}).")
+            f"{paper.METHOD_TITLES.get(study.fold_cae.against, study.fold_cae.against)} scores {own.mean():.2f} % "
+            f"test action→language on {study.fold_cae.experiment} against {shared.mean():.2f} % on the CAE trained "
+            f"on every episode ({len(pairs)} folds, {d.mean():+.2f} points; wins – ties – losses "
+            f"{(d > 0).sum()}–{(d == 0).sum()}–{(d < 0).sum()}).")
 
 
 def _exp2(study: Study) -> str:

@@ -68,7 +68,7 @@ def spread(values: list[float]) -> str:
 
 
 def table3(study: Study) -> str:
-    """Action→language accuracy (train / test) for Experiments 1a–1c: ours over folds x seeds, the paper's
+    """Action→language accuracy (train / test) for Experiments 1a–1c: ours over folds x replicates, the paper's
     configuration trained here (the studies that are not replicates), and the paper's published numbers."""
     configs = _configs(study)
     rows = []
@@ -89,7 +89,7 @@ def table3(study: Study) -> str:
 
 
 def paired_table(study: Study, reference: str = "pvae-cs") -> str:
-    """``reference`` against every other method of each experiment on the same test folds and seeds: the mean
+    """``reference`` against every other method of each experiment on the same test folds and replicates: the mean
     difference, wins – ties – losses, and the two-sided Wilcoxon signed-rank test over the paired runs."""
     from scipy.stats import wilcoxon
 
@@ -110,42 +110,39 @@ def paired_table(study: Study, reference: str = "pvae-cs") -> str:
                            "wins – ties – losses", "Wilcoxon p (two-sided)"], rows)
 
 
+def fold_cae_pairs(study: Study, direction: str = "action_to_language") -> dict[int, tuple[float | None, float]]:
+    """Fold -> (test accuracy on the shared CAE, on the fold's own CAE) of the fold_cae ablation."""
+    ablation = study.fold_cae
+    if ablation is None:
+        return {}
+    shared = fold_accuracies(study.metrics.get(ablation.experiment, {}), ablation.against, "test", direction)
+    own = fold_accuracies(ablation.metrics, ablation.method, "test", direction)
+    return {fold: (shared.get(fold), accuracy) for fold, accuracy in sorted(own.items())}
+
+
 def fold_cae_table(study: Study) -> str:
     """Per fold: test accuracy on the shared CAE (trained on every episode, test patterns too) and on the fold's
     own CAE (never shown a test frame), the difference, and what each CAE's held-out measures were."""
     ablation = study.fold_cae
     if ablation is None:
         return ""
-    shared_metrics = study.metrics.get(ablation.experiment, {})
-    shared_cae = study.probes.get((ablation.dataset, ablation.features), {})
-    rows, differences = [], []
-    cells = {direction: (fold_accuracies(shared_metrics, ablation.against, "test", direction),
-                         fold_accuracies(ablation.metrics, ablation.method, "test", direction))
-             for direction in ("action_to_language", "language_to_language")}
-    for fold in sorted(cells["action_to_language"][1]):
-        a2l_shared, a2l_own = (c.get(fold) for c in cells["action_to_language"])
-        l2l_shared, l2l_own = (c.get(fold) for c in cells["language_to_language"])
-        held = ablation.probes.get(fold, {}).get("training", {}).get("held_out") or {}
-        if a2l_shared is not None:
-            differences.append(a2l_own - a2l_shared)
-        rows.append([str(fold), _percent(a2l_shared), _percent(a2l_own),
-                     f"{a2l_own - a2l_shared:+.2f}" if a2l_shared is not None else "–",
-                     _percent(l2l_shared), _percent(l2l_own),
-                     f"{held['object_error']:.4g}" if held else "–", f"{held['probe']:.3f}" if held else "–"])
-    shared_held = shared_cae.get("training", {}).get("held_out") or {}
-    rows.append(["mean", *(f"{np.mean(list(c.values())):.2f} %" if c else "–"
-                           for c in cells["action_to_language"]),
-                 f"{np.mean(differences):+.2f}" if differences else "–",
-                 *(f"{np.mean(list(c.values())):.2f} %" if c else "–" for c in cells["language_to_language"]),
-                 f"{shared_held['object_error']:.4g} (shared)" if shared_held else "–",
-                 f"{shared_held['probe']:.3f} (shared)" if shared_held else "–"])
+    a2l, l2l = fold_cae_pairs(study), fold_cae_pairs(study, "language_to_language")
+
+    def measures(probe: dict, note: str = "") -> list[str]:
+        held = probe.get("training", {}).get("held_out")
+        return [f"{held['object_error']:.4g}{note}", f"{held['probe']:.3f}{note}"] if held else ["–", "–"]
+
+    def mean(values: list[float | None]) -> float | None:
+        return float(np.mean(values)) if values and None not in values else None
+
+    rows = [[str(fold), pct(shared), pct(own), diff(own, shared), pct(l2l[fold][0]), pct(l2l[fold][1]),
+             *measures(ablation.probes.get(fold, {}))] for fold, (shared, own) in a2l.items()]
+    columns = [mean([pair[i] for pair in cells.values()]) for cells in (a2l, l2l) for i in (0, 1)]
+    rows.append(["mean", pct(columns[0]), pct(columns[1]), diff(columns[1], columns[0]), pct(columns[2]),
+                 pct(columns[3]), *measures(study.probes.get((ablation.dataset, ablation.features), {}), " (shared)")])
     return markdown_table(["fold", "action→language, shared CAE", "action→language, the fold's CAE",
                            "difference (points)", "language→language, shared CAE", "language→language, the fold's CAE",
                            "CAE held-out object error", "CAE held-out probe"], rows)
-
-
-def _percent(value: float | None) -> str:
-    return "–" if value is None else f"{value:.2f} %"
 
 
 def wrong_words_table(study: Study) -> str:

@@ -66,16 +66,25 @@ def _dataset(params: Params, dataset: str | None, fold: Fold | None) -> str:
     return params.experiment(fold.experiment).dataset
 
 
+def _check_fold(params: Params, dataset: str, fold: Fold | None) -> None:
+    """``fold`` is a fold of an experiment on ``dataset`` (one line naming what is not), before anything runs."""
+    if fold is None:
+        return
+    from pipeline.learn.runs import check_fold
+
+    on = check_fold(params, fold.experiment, fold.number).dataset
+    if on != dataset:
+        raise UsageError(f"--fold {fold.experiment}:{fold.number}: experiment {fold.experiment} is on dataset "
+                         f"{on}, not {dataset}")
+
+
 def _excluded(ws: Workspace, params: Params, dataset: str, fold: Fold | None) -> set[int]:
-    """The episodes of ``fold``'s test patterns (none without a fold); the fold's experiment must be on ``dataset``."""
+    """The episodes of ``fold``'s test patterns (none without a fold)."""
     if fold is None:
         return set()
     from pipeline.learn.runs import test_episodes
 
-    on = params.experiment(fold.experiment).dataset
-    if on != dataset:
-        raise UsageError(f"--fold {fold.experiment}:{fold.number}: experiment {fold.experiment} is on dataset "
-                         f"{on}, not {dataset}")
+    _check_fold(params, dataset, fold)
     return test_episodes(params, fold.experiment, fold.number, ws.data)
 
 
@@ -126,7 +135,8 @@ def _train_remotely(ws: Workspace, dataset: str, kind: str, overrides: dict | No
 
     (result,) = run_tasks(train_task, [(ws, dataset, kind, overrides, None, fold)], engine=engine, address=address,
                           cpus=task_cpus(threads, "cae.threads"), workers=max(threads, available_cores()),
-                          describe=lambda task: f"cae {kind} on {dataset}")
+                          describe=lambda task: f"cae {kind} on {dataset}" + (f", {fold.experiment} fold {fold.number}"
+                                                                                 if fold else ""))
     return result
 
 
@@ -153,7 +163,7 @@ def cae_train(
     files = _cae_paths(ws, dataset, kind, part)
     if not (files["dataset"] / "meta" / "info.json").exists():
         raise UsageError(f"{files['dataset']}: no converted dataset; run `pvae convert {dataset}` first")
-    _excluded(ws, settings, dataset, part)  # a bad fold refused before the bar is drawn
+    _check_fold(settings, dataset, part)  # a bad fold refused before the bar is drawn
     name = f"cae {kind} on {dataset}" + (f" without {part.experiment} fold {part.number}'s test patterns" if part else "")
     with output_lock(files["weights"].with_suffix("")):
         check_models([files["weights"]])  # refused before the progress bar is drawn
@@ -187,6 +197,7 @@ def cae_extract(
     config = settings.cae
     part = Fold.parse(fold)
     dataset = _dataset(settings, dataset, part)
+    _check_fold(settings, dataset, part)
     files = _cae_paths(ws, dataset, kind, part)
     from pipeline.vision.extract import extract_features
     from pipeline.vision.probe import object_probe, write_probe

@@ -145,3 +145,22 @@ def test_a_batch_sorted_longest_first_gives_the_same_losses_and_gradients(fused)
         model.zero_grad()
     for segmented, whole in zip(*results, strict=True):
         torch.testing.assert_close(segmented, whole, rtol=1e-4, atol=1e-6)
+
+
+@pytest.mark.parametrize("fused", [False, True])
+def test_stepping_the_action_decoder_gives_its_forward_pass(fused):
+    """The closed loop decodes a step at a time (:meth:`ActionDecoder.step`): stepped through the recorded
+    frames it gives what the whole-sequence pass gives, eager or fused."""
+    torch.manual_seed(0)
+    model = PairedAutoencoders(PVAEConfig(**PLAIN), variational=[False, True])
+    use_fused(model, fused)
+    _, _, vision, joints, _ = _batch(lengths=(40, 40), members=2)
+    decoder = model.action_decoder
+    z = torch.randn(2, 2, model.config.latent)
+    with torch.no_grad():
+        whole = decoder(z, vision, joints[:, :, 0])
+        state, step, stepped = decoder.begin(z), joints[:, :, 0], [joints[:, :, 0]]
+        for t in range(1, vision.shape[2]):
+            step, state = decoder.step(vision[:, :, t - 1], step, state)
+            stepped.append(step)
+    torch.testing.assert_close(torch.stack(stepped, 2), whole, rtol=0, atol=1e-5 if fused else 0)

@@ -1,0 +1,54 @@
+"""Closed-loop language→action: a trained run drives the environment from its live observations."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from pipeline.formats.lerobot import ENV_KEY
+from pipeline.learn.closed_loop import Driver, drive, pose_features, scene_seed
+from pipeline.learn.evaluate import episode_descriptions, speed_lengths
+from pipeline.sim.env import TabletopEnv
+
+
+def _driver(trained, method: str = "pvae", features=pose_features) -> tuple[Driver, object]:
+    run = trained.run(method, 0)
+    lengths = speed_lengths(trained.episodes.subset(run.split.train))
+    return Driver.load(run.weights_path(trained.models), features, lengths), run
+
+
+def test_the_model_drives_from_each_live_observation_for_the_steps_of_its_own_speed(trained):
+    """Every step reads the observation the last target led to; the motion lasts the steps of the speed the
+    model decoded; the same seed drives the same motion, and what the model sees changes what it does."""
+    seen = []
+
+    def watching(observation):
+        seen.append(observation[ENV_KEY].copy())
+        return pose_features(observation)
+
+    driver, run = _driver(trained, features=watching)
+    test = trained.episodes.subset(run.split.test)
+    text = episode_descriptions(test)[0]
+    env = TabletopEnv()
+    try:
+        options = {"arrangement": test.meta[0]["arrangement"], "action": test.meta[0]["action"]}
+        first = drive(driver, env, text, scene_seed(int(test.episode_index[0])), options)
+        sent = len(first.joints)
+        words = first.understood.split()
+        speed = driver.vocabulary.index(words[2]) if len(words) > 2 and words[2] in driver.vocabulary else -1
+        assert first.steps == driver.lengths.get(speed, max(driver.lengths.values()))  # its own speed's steps
+        assert sent == first.steps - 1 or first.passed  # one target a step after the start pose, unless it succeeded
+        assert len(seen) == sent and not all(np.array_equal(seen[0], s) for s in seen[1:])  # the scene moved
+        again = drive(driver, env, text, scene_seed(int(test.episode_index[0])), options)
+        np.testing.assert_array_equal(first.joints, again.joints)
+        blind = Driver(driver.model, driver.normaliser, driver.vocabulary, driver.lengths,
+                       lambda observation: pose_features(observation) * 0 + 1)  # sees nothing of the scene
+        other = drive(blind, env, text, scene_seed(int(test.episode_index[0])), options)
+        assert not np.allclose(other.joints[:sent], first.joints[:len(other.joints)])
+    finally:
+        env.close()
+
+
+def test_fresh_scenes_are_not_the_recorded_ones(trained):
+    seeds = {int(m["seed"]) for m in trained.episodes.meta}
+    fresh = {scene_seed(int(i)) for i in trained.episodes.episode_index}
+    assert len(fresh) == len(trained.episodes) and not fresh & seeds
