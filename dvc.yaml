@@ -6,8 +6,16 @@ stages:
       cmd: pvae --timing simulate-${key} simulate ${key}
       # pipeline/config.py is left out on purpose: every knob is set in params.yaml (tracked
       # below), so adding a section for a later stage must not re-simulate.
-      deps:
-        - pipeline/sim
+      deps:  # the recorder's modules (the environment, the masks and the preview do not make recordings)
+        - pipeline/sim/assets
+        - pipeline/sim/actions.py
+        - pipeline/sim/bullet.py
+        - pipeline/sim/cli.py
+        - pipeline/sim/dataset.py
+        - pipeline/sim/objects.py
+        - pipeline/sim/recorder.py
+        - pipeline/sim/robot.py
+        - pipeline/sim/scene.py
         - pipeline/formats/mcap_episode.py
         - pipeline/episode.py
         - pipeline/language.py
@@ -174,13 +182,17 @@ stages:
       cmd: pvae --timing execute-${key} execute ${key}
       deps:
         - models/${key}
+        - models/cae/${item.dataset}  # the closed loop sees through the run's CAE
         - data/lerobot/${item.dataset}
         - data/features/${item.dataset}
         - pipeline/learn/execute.py
+        - pipeline/learn/closed_loop.py
         - pipeline/learn/evaluate.py
         - pipeline/learn/variants.py
         - pipeline/nets
         - pipeline/sim
+        - pipeline/vision/cae.py
+        - pipeline/vision/train.py
         - pipeline/threads.py
         - pipeline/numerics.py
         - pipeline/kernels.py

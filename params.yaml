@@ -168,6 +168,7 @@ experiments:
 
 execute:                   # language->action, executed in the simulator (pvae execute)
   workers: 0               # simulator processes, 0 = one per core
+  closed_loop_per_action: 1  # test patterns of each action a fold that every run drives in closed loop, in a fresh scene (0: none)
   engine: local            # local processes, or ray
   address: null            # ray: the cluster to join; null starts one here
 

@@ -376,6 +376,8 @@ class ExecuteConfig(_Strict):
     """Language→action, executed: generated trajectories run open-loop in the recorded scenes."""
 
     workers: int = Field(0, ge=0, description="simulator processes (0: one per core)")
+    closed_loop_per_action: int = Field(1, ge=0, description="test patterns of each action a fold whose command "
+                                        "each run carries out in closed loop, in a fresh scene (0: none)")
     engine: Engine = Field("local", description="execute in local processes or on a Ray cluster")
     address: str | None = Field(None, description="ray: the cluster to join; null starts a local Ray instance")
 

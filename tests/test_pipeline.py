@@ -124,5 +124,7 @@ def test_dvc_repro_on_the_tiny_profile_makes_every_output_and_the_report(tmp_pat
     execution = json.loads((repo / "reports" / "execution" / "exp2.json").read_text())
     assert set(execution["methods"]["pvae-bert-cs"]["summary"]) == {
         "standard", "changed_word_order", "full_command", "please_full_command", "full_command_please",
-        "changed_order_full_command_please", "polite_request", "first_frame"}
+        "changed_order_full_command_please", "polite_request", "first_frame", "closed_loop"}
+    driven = execution["methods"]["pvae-bert-cs"]["summary"]["closed_loop"]
+    assert driven["true"] + driven["false"] == 2 * 6  # each fold: one pattern of each of the 6 FAST actions
     assert execution["recorded"]["success"] == 1.0  # the recorded motion, replayed, always does its job

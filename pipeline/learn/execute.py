@@ -12,6 +12,10 @@ least ``simulate.check.min_displacement``, the other stayed put. Two protocols:
   episode's frames, as in training: a replay, which every method passes when the frames show the arm
   moving, so a ceiling of the protocol rather than a measure of understanding.
 
+- ``closed_loop`` (the standard description, ``execute.closed_loop_per_action`` test patterns of each
+  action a fold): the run drives the arm in a fresh scene of the pattern from its own camera, step by
+  step (:mod:`pipeline.learn.closed_loop`): what a robot would do with the command.
+
 The recorded joint states executed the same way give the ceiling of the check ("recorded").
 """
 
@@ -30,6 +34,7 @@ from pipeline.interrupts import ignoring_ctrl_c
 from pipeline.learn.data import DataError, EpisodeSet, Normaliser
 
 FIRST_FRAME = "first_frame"  # the label of the first-frame protocol beside the description kinds
+CLOSED_LOOP = "closed_loop"  # and of the closed loop
 
 
 @dataclass(frozen=True)
@@ -39,6 +44,19 @@ class Outcome:
     passed: bool
     target_displacement: float  # along the commanded direction (m)
     other_displacement: float  # of the other object (m)
+
+
+@dataclass(frozen=True)
+class DriveTask:
+    """One closed-loop episode: a trained run carries out ``text`` in a fresh scene of a test pattern."""
+
+    weights: str  # the run's model
+    cae: str  # the CAE whose features it reads
+    lengths: dict[int, int]  # speed word -> steps, from the run's training episodes
+    text: str
+    seed: int  # the scene's (a fresh one: pipeline.learn.closed_loop.scene_seed)
+    options: dict  # the environment's reset options: the arrangement and the action the check judges
+    objects: tuple[str, str, str]  # how the dataset names and draws its objects: named_by, shape, colour
 
 
 def scene_task(meta: dict, joints: np.ndarray) -> tuple:
@@ -89,18 +107,43 @@ def _execute_numbered(number: int, task: tuple) -> tuple[int, Outcome]:
 
 
 _recorder = None
+_config: SimulateConfig | None = None
+_drivers: dict[str, object] = {}  # the run being driven (tasks come run by run), and its CAE
+_envs: dict[tuple, object] = {}  # one environment per way of drawing objects
 
 
 def _init(config: SimulateConfig) -> None:
-    global _recorder
+    global _recorder, _config
     from pipeline.sim.recorder import EpisodeRecorder
 
     if _recorder is None:
-        _recorder = EpisodeRecorder(config)
+        _recorder, _config = EpisodeRecorder(config), config
 
 
-def _execute(task: tuple) -> Outcome:
+def _execute(task: tuple | DriveTask) -> Outcome:
+    if isinstance(task, DriveTask):
+        return _drive(task)
     return _replay(_recorder, task, render=False)[1]
+
+
+def _drive(task: DriveTask) -> Outcome:
+    from pipeline import kernels
+    from pipeline.learn.closed_loop import Driver, cae_features, drive
+    from pipeline.sim.env import TabletopEnv
+    from pipeline.threads import set_threads
+
+    if task.weights not in _drivers:
+        set_threads(1)  # one simulator process a core, as the replays
+        kernels.install_products()  # portable numerics: the products in an order fixed by their shapes
+        features = _drivers[task.cae] if task.cae in _drivers else cae_features(task.cae)
+        _drivers.clear()
+        _drivers[task.cae] = features
+        _drivers[task.weights] = Driver.load(task.weights, features, task.lengths)
+    if task.objects not in _envs:
+        named_by, shape, colour = task.objects
+        _envs[task.objects] = TabletopEnv(_config, named_by=named_by, shape=shape, colour=colour, render_mode=None)
+    driven = drive(_drivers[task.weights], _envs[task.objects], task.text, task.seed, task.options)
+    return Outcome(driven.passed, driven.target_displacement, driven.other_displacement)
 
 
 def _replay(recorder, task: tuple, render: bool) -> tuple[dict[str, np.ndarray], Outcome]:
@@ -153,8 +196,10 @@ class ExecutionPlan:
     recorded: list[int]  # episode indices of the test items
 
 
-def execution_plan(params: Params, experiment: str, episodes: EpisodeSet, models: Path) -> ExecutionPlan:
-    """Generate every trained run's test trajectories (each readable description kind) and the recorded ones."""
+def execution_plan(params: Params, experiment: str, episodes: EpisodeSet, models: Path,
+                   cae_weights: Callable[[str, str], Path] | None = None) -> ExecutionPlan:
+    """Generate every trained run's test trajectories (each readable description kind) and the recorded ones;
+    with ``cae_weights`` ((dataset, feature kind) -> the CAE), the closed-loop episodes of each run too."""
     from pipeline.learn.checkpoint import load_member, normaliser_of
     from pipeline.learn.evaluate import description_kinds, episode_descriptions, speed_lengths, translate
     from pipeline.learn.runs import plan_runs
@@ -176,6 +221,15 @@ def execution_plan(params: Params, experiment: str, episodes: EpisodeSet, models
                 for meta, joints in zip(test.meta, generated, strict=True):
                     plan.tasks.append(scene_task(meta, joints))
                     plan.labels.append((run.method, run.fold, label))
+        if cae_weights is not None and params.execute.closed_loop_per_action:
+            weights, cae = run.weights_path(models), cae_weights(sidecar["dataset"], sidecar["features"])
+            if not cae.exists():
+                raise DataError(f"{cae}: missing; the closed loop sees the live camera through the CAE of the "
+                                f"run's features ({sidecar['features']}): run `pvae cae train`, or set "
+                                "execute.closed_loop_per_action: 0")
+            for task in drive_tasks(test, weights, cae, lengths, params.execute.closed_loop_per_action):
+                plan.tasks.append(task)
+                plan.labels.append((run.method, run.fold, CLOSED_LOOP))
         for meta, joints in zip(test.meta, recorded_joints(test), strict=True):
             if meta["episode_index"] not in seen:  # each test episode once, whichever run holds it out
                 seen.add(meta["episode_index"])
@@ -183,6 +237,26 @@ def execution_plan(params: Params, experiment: str, episodes: EpisodeSet, models
                 plan.labels.append(("", -1, "recorded"))
                 plan.recorded.append(int(meta["episode_index"]))
     return plan
+
+
+def drive_tasks(test: EpisodeSet, weights: Path, cae: Path, lengths: dict[int, int], per_action: int) -> list[DriveTask]:
+    """The closed-loop episodes of one run: the first ``per_action`` test patterns of each action (by episode
+    index), each commanded by its standard description in a fresh scene."""
+    from pipeline.learn.closed_loop import scene_seed
+    from pipeline.learn.evaluate import episode_descriptions
+
+    texts, taken, tasks = episode_descriptions(test), {}, []
+    for row in np.argsort(test.episode_index, kind="stable"):
+        meta = test.meta[row]
+        patterns = taken.setdefault(meta["action"], set())
+        if int(test.pattern_index[row]) in patterns or len(patterns) >= per_action:
+            continue
+        patterns.add(int(test.pattern_index[row]))
+        named_by = "colour" if meta["left_object"] == meta["left_colour"] else "shape"
+        tasks.append(DriveTask(str(weights), str(cae), lengths, texts[row], scene_seed(int(test.episode_index[row])),
+                               {"arrangement": meta["arrangement"], "action": meta["action"]},
+                               (named_by, meta["left_shape"], meta["left_colour"])))
+    return tasks
 
 
 def execution_headline(result: dict) -> dict:

@@ -95,7 +95,11 @@ def render_markdown(study: Study, images: dict[str, str]) -> str:
         "## Language→action, executed in the simulator",
         "Every test item's motion generated from its description (standard kind) is executed open-loop in the "
         "recorded scene (same arrangement and object poses) and judged by the recorder's check: the named "
-        "object moved at least 2 cm the named way and the other by under 5 mm. Two protocols: the action "
+        "object moved at least 2 cm the named way and the other by under 5 mm. In closed loop (a sample: "
+        "`execute.closed_loop_per_action` test patterns of each action a fold, each in a fresh scene of its "
+        "arrangement), the model drives the arm itself: each step the live camera frame goes through its CAE into "
+        "the action decoder, whose output is the next joint target, for the steps of the speed it decodes from the "
+        "command; what a robot would do with it. Open loop, two protocols: the action "
         "decoder fed only the scene before the motion (the first frame's features, held) for the steps of the "
         "speed the model decodes itself, which tells what the model understood; and fed the recorded episode's "
         "frames at every step, as in training, a replay that shows the decoder the arm moving as it should, so a "

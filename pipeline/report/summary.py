@@ -127,7 +127,8 @@ def _executed(study: Study) -> str:
     """Language→action executed in the simulator under both protocols: the range over experiments, per method."""
     ceiling = [100 * result["recorded"]["success"] for result in study.execution.values()]
     lines = []
-    for protocol, title in (("first_frame", "fed the scene's first frame alone, for the steps of the speed it "
+    for protocol, title in (("closed_loop", "driving the arm in closed loop from its own camera, in fresh scenes"),
+                            ("first_frame", "fed the scene's first frame alone, for the steps of the speed it "
                                             "decodes itself"),
                             ("standard", "fed the recorded episode's frames at every step, a replay (a ceiling, "
                                          "not a test of understanding)")):

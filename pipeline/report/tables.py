@@ -350,22 +350,23 @@ def example(kind: str) -> str:
 
 
 def execution_table(study: Study) -> str:
-    """Language→action executed in the simulator (standard descriptions) under both protocols, beside the joint
-    errors: the decoder fed the scene's first frame alone (what the model understood), and fed the recorded
-    frames (a replay, a ceiling)."""
+    """Language→action executed in the simulator (standard descriptions) under the three protocols, beside the
+    joint errors: in closed loop from the live camera (what a robot would do), the decoder fed the scene's
+    first frame alone (what the model understood), and fed the recorded frames (a replay, a ceiling)."""
     rows = []
     for experiment, result in study.execution.items():
         recorded = result["recorded"]
-        rows.append([paper.EXPERIMENT_TITLES.get(experiment, experiment), "recorded motion (ceiling)", "–", "–",
+        rows.append([paper.EXPERIMENT_TITLES.get(experiment, experiment), "recorded motion (ceiling)", "–", "–", "–",
                      f"{100 * recorded['success']:.1f} % ({recorded['true']} – {recorded['false']})", "–"])
         order = study.experiments.get(experiment, {}).get("methods", list(result["methods"]))
         for method in [m for m in order if m in result["methods"]]:
             summary = result["methods"][method]["summary"]
             test = study.metrics.get(experiment, {}).get("methods", {}).get(method, {}).get("summary", {}).get("test", {})
-            rows.append(["", paper.METHOD_TITLES.get(method, method), _success(summary.get("first_frame")),
-                         _nrmse(test.get("language_to_action_first_frame")), _success(summary.get("standard")),
-                         _nrmse(test.get("language_to_action"))])
-    return markdown_table(["experiment", "motion", "first frame only: executed (T – F)", "nRMSE",
+            rows.append(["", paper.METHOD_TITLES.get(method, method), _success(summary.get("closed_loop")),
+                         _success(summary.get("first_frame")), _nrmse(test.get("language_to_action_first_frame")),
+                         _success(summary.get("standard")), _nrmse(test.get("language_to_action"))])
+    return markdown_table(["experiment", "motion", "closed loop, fresh scenes: executed (T – F)",
+                           "first frame only: executed (T – F)", "nRMSE",
                            "replay with the recorded frames: executed (T – F)", "nRMSE"], rows)
 
 

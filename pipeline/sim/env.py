@@ -72,15 +72,17 @@ class TabletopEnv(gym.Env):
     metadata = {"render_modes": ["rgb_array"], "render_fps": SimulateConfig().physics.fps}
 
     def __init__(self, config: SimulateConfig | None = None, objects: tuple[str, ...] = PRIMARY,
-                 named_by: language.NamedBy = "colour", max_steps: int | None = None, shift_m: float = 0.0,
-                 yaw_shift_deg: float = 0.0, render_mode: str | None = "rgb_array") -> None:
-        """``objects``: the words an episode without an arrangement draws from; ``shift_m`` / ``yaw_shift_deg``:
+                 named_by: language.NamedBy = "colour", shape: str = "cube", colour: str = "yellow",
+                 max_steps: int | None = None, shift_m: float = 0.0, yaw_shift_deg: float = 0.0,
+                 render_mode: str | None = "rgb_array") -> None:
+        """``objects``: the words an episode without an arrangement draws from, named by colour (each a cube of
+        ``shape``) or by shape (each of ``colour``), as a dataset's params say; ``shift_m`` / ``yaw_shift_deg``:
         every object moved this far (in a direction drawn per episode) and turned this much (either way) beyond
         the training jitter, for robustness; ``max_steps``: the truncation (default 1.5 x a SLOWLY episode)."""
         if render_mode not in (None, "rgb_array"):
             raise TaskError(f"render_mode {render_mode!r}: only 'rgb_array'")
         self.config = config or SimulateConfig()
-        self.named_by, self.objects = named_by, tuple(objects)
+        self.named_by, self.objects, self.shape, self.colour = named_by, tuple(objects), shape, colour
         self.shift_m, self.yaw_shift_deg = float(shift_m), float(yaw_shift_deg)
         self.max_steps = max_steps or round(1.5 * self.config.trajectory.steps_slow)
         self.render_mode = render_mode
@@ -147,7 +149,7 @@ class TabletopEnv(gym.Env):
         if len(words) != 2 or words[0] == words[1] or not all(w in known for w in words):
             raise TaskError(f"arrangement {'+'.join(map(str, words))!r}: two different {self.named_by} words "
                             f"joined by '+' ({', '.join(sorted(known))})")
-        left, right = (ObjectSpec.named(str(w), self.named_by) for w in words)
+        left, right = (ObjectSpec.named(str(w), self.named_by, shape=self.shape, colour=self.colour) for w in words)
         return Arrangement(left, right)
 
     def _action(self, options: dict[str, Any], arrangement: Arrangement, rng: np.random.Generator) -> ActionSpec:

@@ -33,6 +33,8 @@ RAW: dict = {
         "pvae-bert": {"model": "pvae-bert", "features": FEATURES, "lr": 0.0001},
         "pvae-cs": {"model": "pvae", "features": "channel_separated"},  # no such feature file is written
     },
+    # the pose features come from no CAE, so no closed loop (tests/learn/test_closed_loop.py drives them directly)
+    "execute": {"closed_loop_per_action": 0},
     "experiments": {
         # 6 patterns (one arrangement x 6 fast actions): 2 folds of 3 training and 3 test patterns.
         EXPERIMENT: {"dataset": DATASET, "methods": ["pvae", "prae"], "split": "folds", "folds": 2},

@@ -52,3 +52,20 @@ def test_fresh_scenes_are_not_the_recorded_ones(trained):
     seeds = {int(m["seed"]) for m in trained.episodes.meta}
     fresh = {scene_seed(int(i)) for i in trained.episodes.episode_index}
     assert len(fresh) == len(trained.episodes) and not fresh & seeds
+
+
+def test_the_closed_loop_sample_is_the_first_patterns_of_each_action_in_fresh_scenes(trained, tmp_path):
+    from pipeline.learn.execute import drive_tasks
+
+    run = trained.run("pvae", 0)
+    test = trained.episodes.subset(run.split.test)
+    tasks = drive_tasks(test, tmp_path / "m.safetensors", tmp_path / "cae.safetensors", {0: 5}, per_action=1)
+    actions = [m["action"] for m in test.meta]
+    assert sorted(t.options["action"] for t in tasks) == sorted(set(actions))  # every action once
+    texts = dict(zip(test.episode_index.tolist(), episode_descriptions(test), strict=True))
+    for task in tasks:
+        first = min(int(i) for i, m in zip(test.episode_index, test.meta, strict=True)
+                    if m["action"] == task.options["action"])
+        assert task.seed == scene_seed(first) and task.text == texts[first]
+        assert task.objects[:2] == ("colour", test.meta[0]["left_shape"])  # cubes named by their colour
+    assert drive_tasks(test, tmp_path, tmp_path, {0: 5}, per_action=0) == []
