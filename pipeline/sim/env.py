@@ -42,7 +42,7 @@ from pipeline.sim.scene import Arrangement, HeadCamera, Scene, build_scene
 ENV_ID = "pvae/Tabletop-v0"
 TASK_KEY = "task"
 TASK_CHARSET = frozenset(string.ascii_lowercase + string.digits + "- ")
-PRIMARY = ("red", "green", "blue")  # the objects an episode draws from by default (Experiment 1a's)
+DEFAULT_OBJECTS = {"colour": ("red", "green", "blue"), "shape": ("car", "duck", "cup")}  # drawn from by default
 
 
 class TaskError(PipelineError):
@@ -71,18 +71,20 @@ class TabletopEnv(gym.Env):
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": SimulateConfig().physics.fps}
 
-    def __init__(self, config: SimulateConfig | None = None, objects: tuple[str, ...] = PRIMARY,
+    def __init__(self, config: SimulateConfig | None = None, objects: tuple[str, ...] | None = None,
                  named_by: language.NamedBy = "colour", shape: str = "cube", colour: str = "yellow",
                  max_steps: int | None = None, shift_m: float = 0.0, yaw_shift_deg: float = 0.0,
                  render_mode: str | None = "rgb_array") -> None:
-        """``objects``: the words an episode without an arrangement draws from, named by colour (each a cube of
+        """``objects``: the words an episode without an arrangement draws from (default three of the paper's), named
+        by colour (each a cube of
         ``shape``) or by shape (each of ``colour``), as a dataset's params say; ``shift_m`` / ``yaw_shift_deg``:
         every object moved this far (in a direction drawn per episode) and turned this much (either way) beyond
         the training jitter, for robustness; ``max_steps``: the truncation (default 1.5 x a SLOWLY episode)."""
         if render_mode not in (None, "rgb_array"):
             raise TaskError(f"render_mode {render_mode!r}: only 'rgb_array'")
         self.config = config or SimulateConfig()
-        self.named_by, self.objects, self.shape, self.colour = named_by, tuple(objects), shape, colour
+        self.named_by, self.shape, self.colour = named_by, shape, colour
+        self.objects = tuple(objects or DEFAULT_OBJECTS[named_by])
         self.shift_m, self.yaw_shift_deg = float(shift_m), float(yaw_shift_deg)
         self.max_steps = max_steps or round(1.5 * self.config.trajectory.steps_slow)
         self.render_mode = render_mode

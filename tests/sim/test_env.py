@@ -94,6 +94,14 @@ def test_a_task_the_scene_cannot_stage_is_one_clear_error(options, message):
     env.close()
 
 
+def test_the_toys_are_staged_by_their_shape_words():
+    env = TabletopEnv(named_by="shape")
+    _, info = env.reset(seed=0, options={"task": "push automobile fast", "arrangement": "car+cup"})
+    assert info["action"] == "PUSH-LEFT-FAST" and env.unwrapped.scene.arrangement.left.shape == "car"
+    assert env.reset(seed=1)[1]["arrangement"].split("+")[0] in ("car", "duck", "cup")
+    env.close()
+
+
 def test_synonyms_name_the_same_action():
     env = TabletopEnv(config=SimulateConfig())
     _, info = env.reset(seed=0, options={"arrangement": "red+blue", "task": "move-down azure quickly"})
