@@ -132,11 +132,12 @@ train:
   engine: local            # where the groups train: one after another here, or each a task on a Ray cluster (docs/scale.md)
   address: null            # ray: the cluster to join; null starts one here
 
-methods:                   # each may set its own iterations, lr, alpha and reverse_input (overriding train.* and model.*)
+methods:                   # each may set its own iterations, lr, alpha and reverse_input (overriding train.* and model.*), and cae: per_fold
   prae-regular: {model: prae, features: regular, alpha: 1.0, reverse_input: true}  # the paper's alpha, read backwards: both chosen on validation
   pvae-regular: {model: pvae, features: regular, reverse_input: false}  # forwards: chosen on validation (the report's selection tables)
   prae-cs: {model: prae, features: channel_separated, alpha: 1.0, reverse_input: true}  # not in the paper: PRAE on the features PVAE reads, so the VAE's share is told from the CAE's
   pvae-cs: {model: pvae, features: channel_separated}
+  pvae-cs-fold: {model: pvae, features: channel_separated, cae: per_fold, seed_as: pvae-cs}  # pvae-cs on each fold's own CAE, never shown a test frame (the fold_cae ablation), with pvae-cs's draws
   pvae-bert-cs: {model: pvae-bert, features: channel_separated}
   prae-original: {model: prae, features: original, alpha: 1.0, reverse_input: true}  # on the authors' corpus: their 30 visual features
   pvae-original: {model: pvae, features: original}  # backwards (model.reverse_input), as the reference code reads these features
@@ -167,6 +168,7 @@ experiments:
 
 execute:                   # language->action, executed in the simulator (pvae execute)
   workers: 0               # simulator processes, 0 = one per core
+  closed_loop_per_action: 1  # test patterns of each action a fold that every run drives in closed loop, in a fresh scene (0: none)
   engine: local            # local processes, or ray
   address: null            # ray: the cluster to join; null starts one here
 
@@ -188,6 +190,11 @@ select:                    # choices made on validation patterns carved from eac
     bert-finetuned: {bert.freeze_layers: 0}
     no-fillers: {bert.fillers: false}
 
+fold_cae:                  # the ablation of CAEs that never saw a test frame: dvc repro studies/dvc.yaml (docs/experiments.md)
+  experiment: exp1c        # profiles/fold-cae.yaml trains pvae-cs-fold there, into studies/fold-cae/
+  dataset: shapes          # the experiment's
+  folds: [0, 1, 2, 3]      # every fold of it, each its own channel-separated CAE trained without the fold's test patterns
+
 corpus:                    # the study on the authors' released corpus: dvc repro corpus/dvc.yaml (docs/experiments.md)
   root: PVAE-BERT          # a clone of github.com/oo222bs/PVAE-BERT, relative to corpus/ (never committed)
   datasets:                # imported into corpus/data/ by pvae import-corpus
@@ -198,4 +205,6 @@ corpus:                    # the study on the authors' released corpus: dvc repr
     original-exp1c: {dataset: original-shapes, methods: [prae-original, pvae-original], split: folds, folds: 4}
     original-exp2: {dataset: original-colours, methods: [pvae-original, pvae-bert-original], split: paper}
 
-studies: [seed-1, seed-2, paper]  # the study again under these profiles, each into studies/<name>/: dvc repro studies/dvc.yaml (docs/experiments.md)
+# The study again under these profiles, each into studies/<name>/: dvc repro studies/dvc.yaml (docs/experiments.md)
+replicates: [seed-1, seed-2]  # other seeds of everything learnt: CAEs of their own (cae.seed) and models (train.seed)
+studies: [paper]              # other configurations, on the main study's CAE features

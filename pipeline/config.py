@@ -328,6 +328,15 @@ class MethodConfig(_Strict):
 
     model: Literal["prae", "pvae", "pvae-bert"] = Field(description="PRAE, PVAE or PVAE-BERT")
     features: str = Field(description="feature file of the dataset: data/features/<dataset>/<features>.parquet")
+    seed_as: str | None = Field(None, exclude_if=lambda v: v is None, description="draw each run's initialisation "
+                                "and batches as this method's run on the same fold does (an ablation then differs "
+                                "from it in one thing only)")
+    # left out of the dump while shared, so the fingerprints of the methods that do not set it stay as they were
+    cae: Literal["shared", "per_fold"] = Field(
+        "shared", exclude_if=lambda v: v == "shared",
+        description="shared: one CAE per dataset and kind, trained on every recorded episode; per_fold: one per "
+        "fold, trained without a frame of the fold's test patterns (data/features/<dataset>/<features>-<experiment>"
+        "-fold-<k>.parquet, written by pvae cae extract --fold)")
     iterations: int | None = Field(None, ge=1, description="overrides train.iterations")
     lr: float | None = Field(None, gt=0, description="overrides train.lr")
     alpha: float | None = Field(None, gt=0, description="overrides model.alpha (the language reconstruction weight)")
@@ -358,11 +367,17 @@ class ExperimentConfig(_Strict):
     folds: int = Field(4, ge=2, description="folds of the cross-validation (split: folds)")
     fold_seed: int = Field(0, ge=0, description="seed of the assignment of patterns to folds")
 
+    def fold_numbers(self) -> list[int]:
+        """Its folds: the paper split's one, or each of ``folds``."""
+        return [0] if self.split == "paper" else list(range(self.folds))
+
 
 class ExecuteConfig(_Strict):
     """Language→action, executed: generated trajectories run open-loop in the recorded scenes."""
 
     workers: int = Field(0, ge=0, description="simulator processes (0: one per core)")
+    closed_loop_per_action: int = Field(1, ge=0, description="test patterns of each action a fold whose command "
+                                        "each run carries out in closed loop, in a fresh scene (0: none)")
     engine: Engine = Field("local", description="execute in local processes or on a Ray cluster")
     address: str | None = Field(None, description="ray: the cluster to join; null starts a local Ray instance")
 
@@ -412,6 +427,16 @@ class CorpusDatasetConfig(_Strict):
     named_by: Literal["colour", "shape"] = Field(description="which vocabulary its language files use")
 
 
+class FoldCAEConfig(_Strict):
+    """The ablation of CAEs that never saw a test frame (``studies/dvc.yaml``, ``profiles/fold-cae.yaml``)."""
+
+    experiment: str = Field("exp1c", description="whose folds get CAEs of their own (the profile trains its "
+                            "per-fold method there)")
+    dataset: str = Field("shapes", description="the experiment's dataset (studies/dvc.yaml's paths name it)")
+    folds: list[int] = Field(default_factory=lambda: [0, 1, 2, 3], description="every fold of the experiment, "
+                             "listed (a DVC stage each): each a CAE trained without a frame of its test patterns")
+
+
 class CorpusConfig(_Strict):
     """The study on the authors' released corpus (``corpus/dvc.yaml``; never part of ``dvc repro``)."""
 
@@ -438,8 +463,33 @@ class Params(_Strict):
     execute: ExecuteConfig = ExecuteConfig()
     select: SelectConfig = SelectConfig()
     corpus: CorpusConfig = CorpusConfig()
-    studies: list[str] = Field(default_factory=list, description="profiles run as variants of the study "
-                                                                 "(studies/dvc.yaml: studies/<name>/)")
+    fold_cae: FoldCAEConfig = FoldCAEConfig()
+    replicates: list[str] = Field(default_factory=list, description="profiles that replicate the whole study "
+                                  "under other seeds, each training CAEs (cae.seed) and models (train.seed) of its "
+                                  "own (studies/dvc.yaml: studies/<name>/); Table 3 pools them with the main study")
+    studies: list[str] = Field(default_factory=list, description="profiles run as other configurations of the "
+                               "study on the main study's CAE features (studies/dvc.yaml: studies/<name>/)")
+
+    @model_validator(mode="after")
+    def _fold_cae_folds(self) -> Params:
+        experiment = self.experiments.get(self.fold_cae.experiment)
+        if experiment is None:  # a params file without the experiment runs no ablation of it
+            return self
+        if experiment.dataset != self.fold_cae.dataset:
+            raise ValueError(f"fold_cae.dataset: {self.fold_cae.dataset!r}, but experiment {self.fold_cae.experiment} "
+                             f"is on {experiment.dataset!r}")
+        if self.fold_cae.folds != experiment.fold_numbers():  # every fold: the experiment trains them all
+            raise ValueError(f"fold_cae.folds: {self.fold_cae.folds} must list every fold of experiment "
+                             f"{self.fold_cae.experiment}, {experiment.fold_numbers()} (DVC runs a stage per entry)")
+        return self
+
+    @model_validator(mode="after")
+    def _one_kind_of_study(self) -> Params:
+        both = sorted(set(self.replicates) & set(self.studies))
+        if both:
+            raise ValueError(f"studies: {both[0]!r} is also in replicates (a study is either a replicate, with CAEs "
+                             "of its own, or a configuration on the main study's CAEs)")
+        return self
 
     @model_validator(mode="after")
     def _portable_products(self) -> Params:
@@ -454,6 +504,13 @@ class Params(_Strict):
             if self.numerics == "portable" and config.threads == 0:
                 raise ValueError(f"{section}.threads: 0 (one per core) makes the bytes depend on the machine; "
                                  "numerics: portable needs a fixed count (e.g. 2), or set numerics: native")
+        return self
+
+    @model_validator(mode="after")
+    def _seeded_as_a_method(self) -> Params:
+        for name, method in self.methods.items():
+            if method.seed_as is not None and method.seed_as not in self.methods:
+                raise ValueError(f"methods.{name}.seed_as: unknown method {method.seed_as!r}")
         return self
 
     @model_validator(mode="after")

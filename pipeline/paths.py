@@ -15,6 +15,7 @@ CORPUS_STUDY = Path("corpus")  # the study on the authors' corpus runs in here (
 
 
 STUDIES = Path("studies")  # variants of the study (studies/dvc.yaml), each with models/ and reports/ of its own
+FOLD_CAE = "fold-cae"  # the study of the ablation of CAEs without test frames (params.yaml: fold_cae)
 
 
 def study_outputs(name: str) -> Path:
@@ -42,6 +43,12 @@ EXECUTION_RESULTS = "results/{experiment}-execution.json"  # and of execute
 TIMINGS = "timings"  # one {name}.json per step (`pvae --timing NAME`)
 REPORT = "report.md"
 FIGURES = "figures"
+
+
+def fold_kind(kind: str, experiment: str, fold: int) -> str:
+    """The name, in place of ``kind`` in every CAE path, of the CAE of ``kind`` trained without a frame of
+    ``experiment``'s fold ``fold`` test patterns (``methods.<m>.cae: per_fold``)."""
+    return f"{kind}-{experiment}-fold-{fold}"
 
 
 def raw(dataset: str, data: Path | None = None) -> Path:

@@ -31,6 +31,7 @@ def test_repository_params_are_valid():
         ({"datasets": {"x": {"groups": [["red"]]}}}, r"datasets\.x\.groups: .*at least two objects"),
         ({"datasets": {"x": {"groups": [["red", "blue"]], "arrangements": ["red+red"]}}}, r"arrangement 'red\+red'"),
         ({"datasets": {"x": {}}}, r"datasets\.x\.groups: required key is missing"),
+        ({"replicates": ["seed-1"], "studies": ["seed-1"]}, r"studies: 'seed-1' is also in replicates"),
     ],
 )
 def test_bad_params_name_the_key(raw, message):
@@ -44,6 +45,16 @@ def test_overrides_are_validated_like_the_file(tmp_path):
     assert load_params(path, {"datasets.d.repetitions": 2}).datasets["d"].repetitions == 2
     with pytest.raises(ConfigError, match="repetitions"):
         load_params(path, {"datasets.d.repetitions": 0})
+
+
+@pytest.mark.parametrize(("overrides", "message"), [
+    ({"fold_cae.folds": [0, 4]}, r"fold_cae\.folds: \[0, 4\] must list every fold of experiment exp1c, \[0, 1, 2, 3\]"),
+    ({"fold_cae.folds": [0, 1]}, r"fold_cae\.folds: \[0, 1\] must list every fold"),
+    ({"fold_cae.dataset": "colours"}, r"fold_cae\.dataset: 'colours', but experiment exp1c is on 'shapes'"),
+])
+def test_the_fold_cae_ablation_must_name_folds_and_the_dataset_of_its_experiment(overrides, message):
+    with pytest.raises(ConfigError, match=message):
+        load_params(REPO / "params.yaml", overrides)
 
 
 def test_invalid_yaml_names_the_file(tmp_path):

@@ -80,23 +80,37 @@ def test_dvc_repro_on_the_tiny_profile_makes_every_output_and_the_report(tmp_pat
     results = json.loads((repo / "reports" / "results" / "exp1b.json").read_text())
     assert set(results["pvae-cs"]) == {"action_to_language_accuracy", "language_to_language_accuracy",
                                        "language_to_action_nrmse", "language_to_action_first_frame_nrmse"}
-    # the variants of the study (seed replicates, the paper's configuration) on the main study's data
+    # the variants of the study: the replicates with CAEs of their own, the paper's configuration on the main CAEs
     studies = _run(["dvc", "repro", "studies/dvc.yaml"], repo)
     assert studies.returncode == 0, studies.stdout[-4000:] + studies.stderr[-4000:]
     written = yaml.safe_load((repo / "params.yaml").read_text())
-    for study in written["studies"]:
+    for study in written["replicates"] + written["studies"]:
         for experiment in written["experiments"]:
             assert (repo / "studies" / study / "reports" / "metrics" / f"{experiment}.json").exists(), (study, experiment)
     weights = "exp1b/pvae-cs/fold-0.safetensors"
     assert (repo / "studies" / "seed-1" / "models" / weights).read_bytes() != (repo / "models" / weights).read_bytes()
+    features = "features/colours/channel_separated.parquet"
+    own = repo / "studies" / "seed-1" / "data" / features
+    assert own.read_bytes() != (repo / "data" / features).read_bytes()  # another CAE draw, its own features
+    assert not (repo / "studies" / "paper" / "data").exists()  # the configuration reads the main study's
+    # the fold_cae ablation: each fold's CAE trained without its test patterns, the model on its own features
+    for fold in written["fold_cae"]["folds"]:
+        name = f"channel_separated-{written['fold_cae']['experiment']}-fold-{fold}"
+        dataset = written["fold_cae"]["dataset"]
+        trained = json.loads((repo / "studies" / "fold-cae" / "models" / "cae" / dataset / f"{name}.json").read_text())
+        assert trained["training"]["excluded_episodes"] > 0, trained["training"]
+        assert (repo / "studies" / "fold-cae" / "data" / "features" / dataset / f"{name}.parquet").exists()
     assert "up to date" in _run(["dvc", "status", "dvc.yaml"], repo).stdout  # the main study is untouched
     assert _run(["dvc", "repro", "-f", "-s", "report"], repo).returncode == 0
     report = (repo / "reports" / "report.md").read_text()
     table3 = report.split("## Table 3", 1)[1].split("\n## ", 1)[0]
     assert "paper configuration (runs)" in table3 and "seed-1" in table3, table3[:600]
+    assert "3 CAE draws" in table3, table3[:600]
     row = next(r for r in table3.splitlines() if r.startswith("| PVAE + channel-separated CAE | Experiment 1b") and "| test |" in r)
     assert row.count("(6)") == 1 and row.count("(2)") == 1, row  # ours: 2 folds x 3 seeds; the paper's: 2 folds
     paired = report.split("### Paired comparison", 1)[1].split("\n## ", 1)[0]
+    ablation = report.split("### CAEs without test frames", 1)[1].split("\n## ", 1)[0]
+    assert "the fold's CAE" in ablation and "| mean |" in ablation, ablation[:800]
     assert "| 6 |" in paired and "Wilcoxon" in paired, paired
 
     # an edit of the learning rate reruns training and what follows, never the simulation or the CAEs
@@ -110,5 +124,7 @@ def test_dvc_repro_on_the_tiny_profile_makes_every_output_and_the_report(tmp_pat
     execution = json.loads((repo / "reports" / "execution" / "exp2.json").read_text())
     assert set(execution["methods"]["pvae-bert-cs"]["summary"]) == {
         "standard", "changed_word_order", "full_command", "please_full_command", "full_command_please",
-        "changed_order_full_command_please", "polite_request", "first_frame"}
+        "changed_order_full_command_please", "polite_request", "first_frame", "closed_loop"}
+    driven = execution["methods"]["pvae-bert-cs"]["summary"]["closed_loop"]
+    assert driven["true"] + driven["false"] == 2 * 6  # each fold: one pattern of each of the 6 FAST actions
     assert execution["recorded"]["success"] == 1.0  # the recorded motion, replayed, always does its job

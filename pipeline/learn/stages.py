@@ -58,7 +58,7 @@ def load(ws: Workspace, experiment: str, methods: list[str] | None = None) -> tu
         raise numerics.NumericsError(f"numerics: portable needs the pipeline's kernels, which cannot be built here "
                                      f"({kernels.unavailable_reason()}): install a C++ compiler with OpenMP, or "
                                      "set numerics: native")
-    return params, load_experiment_data(params, experiment, ws.data)
+    return params, load_experiment_data(params, experiment, ws.data, ws.features_data or ws.data)
 
 
 def group_label(prefix: str, group: list[Run]) -> str:
@@ -245,7 +245,7 @@ def execute(ws: Workspace, experiment: str, workers: int | None = None, engine: 
 
     path = ws.execution(experiment)
     with output_lock(path.with_suffix("")):
-        plan = execution_plan(params, experiment, episodes, ws.models)
+        plan = execution_plan(params, experiment, episodes, ws.models, ws.cae_weights)
         advance = track(f"execute {experiment}", len(plan.tasks))
         outcomes = execute_all(plan.tasks, params.simulate, worker_count(workers, params.execute.workers),
                                on_done=lambda: advance(1), engine=engine or params.execute.engine,

@@ -14,7 +14,7 @@ from pipeline.config import Params
 from pipeline.files import atomic_text
 from pipeline.report import figures, summary, tables
 from pipeline.report.paper import METHOD_TITLES
-from pipeline.report.study import ReportError, Study
+from pipeline.report.study import FOLD_CAE, ReportError, Study, cae_draws
 from pipeline.workspace import Workspace
 
 
@@ -74,11 +74,13 @@ def render_markdown(study: Study, images: dict[str, str]) -> str:
         tables.table3(study),
         _steps_line(study, ("exp1a", "exp1b", "exp1c")),
         "### Paired comparison of the methods",
-        "PVAE + channel-separated CAE against each baseline on the same test folds and seeds (the same split and "
+        "PVAE + channel-separated CAE against each baseline on the same test folds and replicates (the same split and "
         "the same training data for both in every pair): test action→language accuracy, ours minus theirs per "
         "run, with the two-sided Wilcoxon signed-rank test over the pairs (the smallest p that n pairs allow "
         "is 2 / 2ⁿ: 0.125 for 4, 0.0078 for 8, 0.0005 for 12).",
         tables.paired_table(study),
+        "### CAEs without test frames",
+        _fold_cae_section(study),
         "## Which word is wrong (test action→language, all folds)",
         "Each wrong sentence is compared with the alternative it comes closest to; one with two wrong words "
         "counts under both.",
@@ -93,7 +95,11 @@ def render_markdown(study: Study, images: dict[str, str]) -> str:
         "## Language→action, executed in the simulator",
         "Every test item's motion generated from its description (standard kind) is executed open-loop in the "
         "recorded scene (same arrangement and object poses) and judged by the recorder's check: the named "
-        "object moved at least 2 cm the named way and the other by under 5 mm. Two protocols: the action "
+        "object moved at least 2 cm the named way and the other by under 5 mm. In closed loop (a sample: "
+        "`execute.closed_loop_per_action` test patterns of each action a fold, each in a fresh scene of its "
+        "arrangement), the model drives the arm itself: each step the live camera frame goes through its CAE into "
+        "the action decoder, whose output is the next joint target, for the steps of the speed it decodes from the "
+        "command; what a robot would do with it. Open loop, two protocols: the action "
         "decoder fed only the scene before the motion (the first frame's features, held) for the steps of the "
         "speed the model decodes itself, which tells what the model understood; and fed the recorded episode's "
         "frames at every step, as in training, a replay that shows the decoder the arm moving as it should, so a "
@@ -138,17 +144,35 @@ def render_markdown(study: Study, images: dict[str, str]) -> str:
 
 
 def _runs_line(study: Study) -> str:
-    """Which runs the table's columns pool: the main study's folds and each seed replicate's."""
-    seeds = ", ".join(f"`{name}`" for name in study.seed_variants)
-    configs = [name for name in study.variants if name not in study.seed_variants]
-    pooled = (f"ours pools the main study's folds with those of the seed replicates {seeds} (`train.seed`; "
-              "`dvc repro studies/dvc.yaml`)" if seeds else
-              "ours is the main study's one seed (`dvc repro studies/dvc.yaml` adds the seed replicates)")
-    other = "; " + ", ".join(f"the `{c}` configuration is profiles/{c}.yaml trained at the same budget" for c in configs) \
-        if configs else ""
+    """Which runs the table's columns pool: the main study's folds and each replicate's."""
+    seeds = ", ".join(f"`{name}`" for name in study.replicates)
+    configs = [name for name in study.variants if name not in study.replicates]
+    draws = cae_draws(study)
+    pooled = (f"ours pools the main study's folds with those of the replicates {seeds} (each with CAEs of its own, "
+              f"`cae.seed`, and models, `train.seed`: {draws} CAE draws; `dvc repro studies/dvc.yaml`)" if seeds else
+              "ours is the main study's one seed and one CAE draw (`dvc repro studies/dvc.yaml` adds the replicates)")
+    other = "; " + ", ".join(f"the `{c}` configuration is profiles/{c}.yaml trained at the same budget on the main "
+                             "study's CAE features" for c in configs) if configs else ""
     stale = _left_out_line(study.left_out)
-    return f"Mean ± std over runs (folds × seeds; the number of runs in brackets): {pooled}{other}." + \
+    return f"Mean ± std over runs (folds × replicates, each replicate a CAE seed and a model seed; the number of " \
+        f"runs in brackets): {pooled}{other}." + \
         (f" {stale}" if stale else "")
+
+
+def _fold_cae_section(study: Study) -> str:
+    """The ablation of CAEs that never saw a test frame, or how to run it."""
+    ablation = study.fold_cae
+    if ablation is None:
+        why = study.left_out.get(FOLD_CAE)
+        return (f"**Left out: `{FOLD_CAE}`** ({why})." if why else
+                "Not run in this checkout: `dvc repro studies/dvc.yaml` trains, for each fold of `fold_cae`, a CAE "
+                "without a frame of that fold's test patterns and the model on its features.")
+    return (f"Each CAE above trains on frames of every recorded episode, the test patterns' too. Here each fold of "
+            f"{ablation.experiment} has a {ablation.features.replace('_', '-')} CAE of its own, trained to the same "
+            f"rule without a frame of that fold's test patterns (`{ablation.method}`: `cae: per_fold`), and the "
+            f"model is trained on its features; beside it, the main study's `{ablation.against}` on the shared CAE. "
+            "Test accuracies on the same folds and the same model seed; the CAEs' held-out measures are on the "
+            "last repetition of the patterns each trained on.\n\n" + tables.fold_cae_table(study))
 
 
 def _selection_section(study: Study) -> str:
@@ -184,13 +208,15 @@ def _pooled_section(study: Study) -> str:
             "then differ from params.yaml's.\n\n" + table)
 
 
-def present_data(params: Params, experiments: Iterable[str], data: Path) -> dict[str, str]:
+def present_data(params: Params, experiments: Iterable[str], data: Path,
+                 features_data: Path | None = None) -> dict[str, str]:
     """The digest of each experiment's data as this checkout has it, to hold against what ``pvae select``
     recorded it chose on."""
     from pipeline.learn.runs import load_experiment_data
     from pipeline.learn.select import data_digest
 
-    return {name: data_digest(load_experiment_data(params, name, data)) for name in experiments if name in params.experiments}
+    return {name: data_digest(load_experiment_data(params, name, data, features_data))
+            for name in experiments if name in params.experiments}
 
 
 def present_settings(params: Params, selection: dict[str, dict]) -> dict[str, dict[str, dict]]:
@@ -316,7 +342,7 @@ def make_figures(params, ws: Workspace) -> dict[str, str]:
     folder = reports / paths.FIGURES
     experiment = "exp2"
     if experiment in params.experiments and {"pvae-cs", "pvae-bert-cs"} <= set(params.experiments[experiment].methods):
-        episodes = load_experiment_data(params, experiment, ws.data)
+        episodes = load_experiment_data(params, experiment, ws.data, ws.features_data or ws.data)
         path = figures.figure4(figure4_traces(experiment, episodes, ws.models), episodes.joint_names, folder / "figure4.png")
         images["figure4"] = str(path.relative_to(reports))
         for method in params.experiments[experiment].methods:

@@ -15,10 +15,25 @@ from pipeline.profiles import apply_profile, load_profile
 from pipeline.timing import read_timings
 
 EXPERIMENTS_1 = ("exp1a", "exp1b", "exp1c")
+FOLD_CAE = paths.FOLD_CAE
 
 
 class ReportError(PipelineError):
     """A pipeline output the report needs is missing or unreadable; the message names it."""
+
+
+@dataclass
+class FoldCAE:
+    """The ablation of CAEs that never saw a test frame: a method on each fold's own CAE against the main study's
+    same method on the shared CAE."""
+
+    experiment: str
+    dataset: str
+    features: str  # the CAE kind of both methods
+    method: str  # the per-fold method (methods.<m>.cae: per_fold)
+    against: str  # the main study's method of the same model and features on the shared CAE
+    metrics: dict  # studies/fold-cae/reports/metrics/<experiment>.json
+    probes: dict[int, dict]  # fold -> the probe.json of its CAE
 
 
 @dataclass
@@ -39,9 +54,11 @@ class Study:
     corpus: dict[str, dict] = field(default_factory=dict)  # corpus experiment -> corpus/reports/metrics/<exp>.json
     selection: dict[str, dict] = field(default_factory=dict)  # record -> reports/selection/<record>.json
     variants: dict[str, dict[str, dict]] = field(default_factory=dict)  # study -> experiment -> its metrics
-    seed_variants: list[str] = field(default_factory=list)  # the studies that only set another train.seed
+    replicates: list[str] = field(default_factory=list)  # the studies that replicate ours with other seeds
+    cae_seeds: dict[str | None, int] = field(default_factory=lambda: {None: 0})  # study (None: the main) -> its CAEs' seed
     present_data: dict[str, str] = field(default_factory=dict)  # experiment -> digest of its data in this checkout
     present_settings: dict[str, dict[str, dict]] = field(default_factory=dict)  # experiment -> method -> its settings now
+    fold_cae: FoldCAE | None = None  # the ablation, where studies/dvc.yaml has run it
     left_out: dict[str, str] = field(default_factory=dict)  # study -> why the report leaves it out
     corpus_left_out: dict[str, str] = field(default_factory=dict)  # corpus experiment -> why it is left out
 
@@ -64,10 +81,11 @@ def load_study(params: dict, params_text: str, root: Path = Path("."), reports: 
     datasets = {name: dataset_statistics(root, name) for name in params.get("datasets", {})} if data else {}
     steps = {name: training_steps(paths.train_curves(name, reports)) for name in experiments}
     precision = params.get("train", {}).get("matmul_precision", "float32")
+    ablation, why = fold_cae_ablation(params, root)
     return Study(metrics, execution, probes, datasets, read_timings(paths.timings(reports)), params_text,
                  code_version(root), experiments, steps, precision, params.get("numerics", "portable"),
                  corpus_metrics(params, root), selection_records(experiments, reports),
-                 *variant_metrics(params, root))
+                 *variant_metrics(params, root), fold_cae=ablation, left_out={FOLD_CAE: why} if why else {})
 
 
 def selection_records(experiments: dict, reports: Path) -> dict[str, dict]:
@@ -84,20 +102,56 @@ def selection_records(experiments: dict, reports: Path) -> dict[str, dict]:
     return found
 
 
-def variant_metrics(params: dict, root: Path = Path(".")) -> tuple[dict[str, dict[str, dict]], list[str]]:
-    """The metrics ``dvc repro studies/dvc.yaml`` has written, per study and experiment, and which studies are
-    seed replicates of ours (their profile sets ``train.seed`` and nothing else)."""
-    found, seeds = {}, []
-    for name in params.get("studies", []):
+def variant_metrics(params: dict, root: Path = Path(".")) -> tuple[dict[str, dict[str, dict]], list[str],
+                                                                   dict[str | None, int]]:
+    """The metrics ``dvc repro studies/dvc.yaml`` has written, per study and experiment (the replicates', then
+    the other configurations'), which of them are replicates of ours (``params.yaml: replicates``: CAEs and
+    models of other seeds), and the CAE seeds of the runs Table 3 pools: the main study's and each replicate's."""
+    found, replicates = {}, []
+    cae_seeds: dict[str | None, int] = {None: params.get("cae", {}).get("seed", 0)}
+    for name in [*params.get("replicates", []), *params.get("studies", [])]:
         reports = root / paths.study_outputs(name) / "reports"
         metrics = {e: _json(paths.metrics(e, reports), "dvc repro studies/dvc.yaml") for e in params.get("experiments", {})
                    if paths.metrics(e, reports).exists()}
         if metrics:
             found[name] = metrics
-            profile = load_profile(name, root / "profiles")
-            if set(profile) == {"train"} and set(profile["train"]) == {"seed"}:
-                seeds.append(name)
-    return found, seeds
+            if name in params.get("replicates", []):
+                replicates.append(name)
+                cae_seeds[name] = load_profile(name, root / "profiles").get("cae", {}).get("seed", cae_seeds[None])
+    return found, replicates, cae_seeds
+
+
+def fold_cae_ablation(params: dict, root: Path = Path(".")) -> tuple[FoldCAE | None, str | None]:
+    """What ``dvc repro studies/dvc.yaml`` wrote of the fold_cae ablation, or why it cannot be read (both None
+    where it has not run)."""
+    section, methods = params.get("fold_cae") or {}, params.get("methods", {})
+    experiment = section.get("experiment")
+    reports = root / paths.study_outputs(FOLD_CAE) / "reports"
+    path = paths.metrics(experiment, reports) if experiment else None
+    if experiment not in params.get("experiments", {}) or not path.exists():
+        return None, None
+    metrics = _json(path, "dvc repro studies/dvc.yaml")
+    own = [m for m in metrics.get("methods", {}) if methods.get(m, {}).get("cae") == "per_fold"]
+    if not own:
+        return None, f"{path}: no method with cae: per_fold (profiles/{FOLD_CAE}.yaml must train one on {experiment})"
+    method = methods[own[0]]
+    against = next((m for m in params["experiments"][experiment]["methods"]
+                    if methods[m]["model"] == method["model"] and methods[m]["features"] == method["features"]
+                    and methods[m].get("cae", "shared") == "shared"), None)
+    if against is None:
+        return None, (f"experiments.{experiment}: no method of model {method['model']} on the shared "
+                      f"{method['features']} CAE to set {own[0]} beside")
+    probes = {}
+    for fold in section.get("folds", []):
+        probe = paths.cae_reports(section["dataset"], paths.fold_kind(method["features"], experiment, fold), reports)
+        if (probe / "probe.json").exists():
+            probes[fold] = _json(probe / "probe.json", "dvc repro studies/dvc.yaml")
+    return FoldCAE(experiment, section["dataset"], method["features"], own[0], against, metrics, probes), None
+
+
+def cae_draws(study: Study) -> int:
+    """How many CAE draws the pooled runs rest on: the main study's and each replicate's, by seed."""
+    return len({seed for name, seed in study.cae_seeds.items() if name is None or name in study.replicates})
 
 
 def check_settings(study: Study, params: Params, params_path: Path, root: Path = Path(".")) -> None:
@@ -116,7 +170,13 @@ def check_settings(study: Study, params: Params, params_path: Path, root: Path =
         if problems:
             study.left_out[name] = f"{problems[0]}; run `dvc repro studies/dvc.yaml`"
             del study.variants[name]
-            study.seed_variants = [s for s in study.seed_variants if s != name]
+            study.replicates = [s for s in study.replicates if s != name]
+    if study.fold_cae is not None:
+        profiled = parse_params(apply_profile(params_path, FOLD_CAE, root / "profiles"), source=f"profile {FOLD_CAE}")
+        problem = _stale(study.fold_cae.metrics, profiled)
+        if problem:
+            study.left_out[FOLD_CAE] = f"{study.fold_cae.experiment}: {problem}; run `dvc repro studies/dvc.yaml`"
+            study.fold_cae = None
     for experiment in list(study.corpus):
         problem = _stale(study.corpus[experiment], params)
         if problem:

@@ -13,8 +13,8 @@ from pathlib import Path
 import numpy as np
 
 from pipeline.report import paper
-from pipeline.report.study import EXPERIMENTS_1, ReportError, Study
-from pipeline.report.tables import markdown_table, our_runs, pct, published_accuracy, spread
+from pipeline.report.study import EXPERIMENTS_1, ReportError, Study, cae_draws
+from pipeline.report.tables import fold_cae_pairs, markdown_table, our_runs, pct, published_accuracy, spread
 
 BEGIN = "<!-- results: written by `pvae summary` from reports/; do not edit by hand -->"
 END = "<!-- end of results -->"
@@ -24,14 +24,16 @@ BASELINES = ("pvae-regular", "prae-regular", "prae-cs")
 
 def render(study: Study) -> str:
     """The headline results as Markdown (no trailing newline)."""
-    parts = [_scope(study), _table3(study), _language(study), _paired(study), _exp2(study), _executed(study),
-             _corpus(study)]
+    parts = [_scope(study), _table3(study), _language(study), _paired(study), _fold_cae(study), _exp2(study),
+             _executed(study), _corpus(study)]
     return "\n\n".join(p for p in parts if p)
 
 
 def _scope(study: Study) -> str:
-    runs = "folds × seeds: the main study's and those of " + ", ".join(f"`{s}`" for s in study.seed_variants) \
-        if study.seed_variants else "the folds of the main study's one seed"
+    draws = cae_draws(study)
+    runs = f"folds × replicates ({draws} CAE draws, each with models of its own seed): the main study's and " + \
+        ", ".join(f"`{s}`" for s in study.replicates) if study.replicates else \
+        "the folds of the main study's one seed and one CAE draw"
     names = [*study.left_out, *study.corpus_left_out]
     left = ("Left out, trained with other settings than the params give now (the report says which): "
             + ", ".join(f"`{n}`" for n in names)) if names else ""
@@ -83,8 +85,22 @@ def _paired(study: Study) -> str:
             parts.append(f"against {paper.METHOD_TITLES[method]} " + ", ".join(counts))
     if not parts:
         return ""
-    return ("Paired over the same test folds and seeds, PVAE + channel-separated CAE wins – ties – loses "
+    return ("Paired over the same test folds and replicates, PVAE + channel-separated CAE wins – ties – loses "
             + "; ".join(parts) + " (the report's paired table gives the Wilcoxon tests).")
+
+
+def _fold_cae(study: Study) -> str:
+    """The ablation of CAEs without test frames, in one sentence (where studies/dvc.yaml has run it)."""
+    pairs = {fold: pair for fold, pair in fold_cae_pairs(study).items() if pair[0] is not None}
+    if not pairs:
+        return ""
+    shared, own = (np.array([pair[i] for pair in pairs.values()]) for i in (0, 1))
+    d = own - shared
+    return (f"With each fold's own CAE, never shown a frame of that fold's test patterns, "
+            f"{paper.METHOD_TITLES.get(study.fold_cae.against, study.fold_cae.against)} scores {own.mean():.2f} % "
+            f"test action→language on {study.fold_cae.experiment} against {shared.mean():.2f} % on the CAE trained "
+            f"on every episode ({len(pairs)} folds, {d.mean():+.2f} points; wins – ties – losses "
+            f"{(d > 0).sum()}–{(d == 0).sum()}–{(d < 0).sum()}).")
 
 
 def _exp2(study: Study) -> str:
@@ -111,7 +127,8 @@ def _executed(study: Study) -> str:
     """Language→action executed in the simulator under both protocols: the range over experiments, per method."""
     ceiling = [100 * result["recorded"]["success"] for result in study.execution.values()]
     lines = []
-    for protocol, title in (("first_frame", "fed the scene's first frame alone, for the steps of the speed it "
+    for protocol, title in (("closed_loop", "driving the arm in closed loop from its own camera, in fresh scenes"),
+                            ("first_frame", "fed the scene's first frame alone, for the steps of the speed it "
                                             "decodes itself"),
                             ("standard", "fed the recorded episode's frames at every step, a replay (a ceiling, "
                                          "not a test of understanding)")):

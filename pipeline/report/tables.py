@@ -46,18 +46,18 @@ def fold_accuracies(metrics: dict, method: str, side: str, direction: str = "act
 
 def our_runs(study: Study, experiment: str, method: str, side: str = "test", direction: str = "action_to_language",
              kind: str | None = None) -> dict[tuple[str, int], float]:
-    """(study, fold) -> accuracy over our runs: the main study's and every seed replicate's."""
+    """(study, fold) -> accuracy over our runs: the main study's and every replicate's."""
     sources = [("main", study.metrics.get(experiment, {}))]
-    sources += [(name, study.variants[name].get(experiment, {})) for name in study.seed_variants]
+    sources += [(name, study.variants[name].get(experiment, {})) for name in study.replicates]
     return {(name, fold): acc for name, metrics in sources
             for fold, acc in fold_accuracies(metrics, method, side, direction, kind).items()}
 
 
 def config_runs(study: Study, experiment: str, method: str, side: str = "test", direction: str = "action_to_language",
                 kind: str | None = None) -> dict[str, list[float]]:
-    """Per study that is not a seed replicate (the paper's configuration): its runs' accuracies."""
+    """Per study that is not a replicate (the paper's configuration): its runs' accuracies."""
     return {name: list(fold_accuracies(metrics.get(experiment, {}), method, side, direction, kind).values())
-            for name, metrics in study.variants.items() if name not in study.seed_variants}
+            for name, metrics in study.variants.items() if name not in study.replicates}
 
 
 def spread(values: list[float]) -> str:
@@ -68,8 +68,8 @@ def spread(values: list[float]) -> str:
 
 
 def table3(study: Study) -> str:
-    """Action→language accuracy (train / test) for Experiments 1a–1c: ours over folds x seeds, the paper's
-    configuration trained here (the studies that are not seed replicates), and the paper's published numbers."""
+    """Action→language accuracy (train / test) for Experiments 1a–1c: ours over folds x replicates, the paper's
+    configuration trained here (the studies that are not replicates), and the paper's published numbers."""
     configs = _configs(study)
     rows = []
     for method in paper.EXPERIMENT1_METHODS:
@@ -89,7 +89,7 @@ def table3(study: Study) -> str:
 
 
 def paired_table(study: Study, reference: str = "pvae-cs") -> str:
-    """``reference`` against every other method of each experiment on the same test folds and seeds: the mean
+    """``reference`` against every other method of each experiment on the same test folds and replicates: the mean
     difference, wins – ties – losses, and the two-sided Wilcoxon signed-rank test over the paired runs."""
     from scipy.stats import wilcoxon
 
@@ -108,6 +108,41 @@ def paired_table(study: Study, reference: str = "pvae-cs") -> str:
                          f"{(d > 0).sum()} – {(d == 0).sum()} – {(d < 0).sum()}", f"{p:.4f}"])
     return markdown_table(["experiment", "comparison", "paired runs", "mean difference (points)",
                            "wins – ties – losses", "Wilcoxon p (two-sided)"], rows)
+
+
+def fold_cae_pairs(study: Study, direction: str = "action_to_language") -> dict[int, tuple[float | None, float]]:
+    """Fold -> (test accuracy on the shared CAE, on the fold's own CAE) of the fold_cae ablation."""
+    ablation = study.fold_cae
+    if ablation is None:
+        return {}
+    shared = fold_accuracies(study.metrics.get(ablation.experiment, {}), ablation.against, "test", direction)
+    own = fold_accuracies(ablation.metrics, ablation.method, "test", direction)
+    return {fold: (shared.get(fold), accuracy) for fold, accuracy in sorted(own.items())}
+
+
+def fold_cae_table(study: Study) -> str:
+    """Per fold: test accuracy on the shared CAE (trained on every episode, test patterns too) and on the fold's
+    own CAE (never shown a test frame), the difference, and what each CAE's held-out measures were."""
+    ablation = study.fold_cae
+    if ablation is None:
+        return ""
+    a2l, l2l = fold_cae_pairs(study), fold_cae_pairs(study, "language_to_language")
+
+    def measures(probe: dict, note: str = "") -> list[str]:
+        held = probe.get("training", {}).get("held_out")
+        return [f"{held['object_error']:.4g}{note}", f"{held['probe']:.3f}{note}"] if held else ["–", "–"]
+
+    def mean(values: list[float | None]) -> float | None:
+        return float(np.mean(values)) if values and None not in values else None
+
+    rows = [[str(fold), pct(shared), pct(own), diff(own, shared), pct(l2l[fold][0]), pct(l2l[fold][1]),
+             *measures(ablation.probes.get(fold, {}))] for fold, (shared, own) in a2l.items()]
+    columns = [mean([pair[i] for pair in cells.values()]) for cells in (a2l, l2l) for i in (0, 1)]
+    rows.append(["mean", pct(columns[0]), pct(columns[1]), diff(columns[1], columns[0]), pct(columns[2]),
+                 pct(columns[3]), *measures(study.probes.get((ablation.dataset, ablation.features), {}), " (shared)")])
+    return markdown_table(["fold", "action→language, shared CAE", "action→language, the fold's CAE",
+                           "difference (points)", "language→language, shared CAE", "language→language, the fold's CAE",
+                           "CAE held-out object error", "CAE held-out probe"], rows)
 
 
 def wrong_words_table(study: Study) -> str:
@@ -135,7 +170,7 @@ def table4(study: Study) -> str:
                                  ("language_to_language", "language→language")):
             theirs, t_true, t_false = published[direction]
             runs = list(our_runs(study, "exp2", method, "test", direction).values())
-            if test and not study.seed_variants:
+            if test and not study.replicates:
                 cell = f"{100 * test[direction]['accuracy_mean']:.2f} % ({test[direction]['true']} – " \
                        f"{test[direction]['false']})"
             else:
@@ -148,13 +183,13 @@ def table4(study: Study) -> str:
             rows.append([paper.METHOD_TITLES[method], "language→action", f"nRMSE {l2a['nrmse_mean']:.4f}, "
                          f"MSE {l2a['mse_mean']:.5f}", *("–" for _ in _configs(study)),
                          "“very close to zero” (MSE, not given)", "–"])
-    ours = "ours, test (runs)" if study.seed_variants else "ours, test (T – F)"
+    ours = "ours, test (runs)" if study.replicates else "ours, test (T – F)"
     return markdown_table(["method", "direction", ours, *(f"{c} configuration (runs)" for c in _configs(study)),
                            "paper, test (T – F)", "ours − paper"], rows)
 
 
 def _configs(study: Study) -> list[str]:
-    return [name for name in study.variants if name not in study.seed_variants]
+    return [name for name in study.variants if name not in study.replicates]
 
 
 def table5(study: Study) -> str:
@@ -176,7 +211,7 @@ def table5(study: Study) -> str:
                 row += ["cannot read the words", "–", "–"]
             if method == "pvae-bert-cs":
                 runs = list(our_runs(study, "exp2", method, "test", "language_to_language", kind).values())
-                if study.seed_variants:
+                if study.replicates:
                     row[-3] = spread(runs)
                 ours = float(np.mean(runs)) if runs else None
                 row += [*map(spread, config_runs(study, "exp2", method, "test", "language_to_language", kind).values()),
@@ -315,22 +350,23 @@ def example(kind: str) -> str:
 
 
 def execution_table(study: Study) -> str:
-    """Language→action executed in the simulator (standard descriptions) under both protocols, beside the joint
-    errors: the decoder fed the scene's first frame alone (what the model understood), and fed the recorded
-    frames (a replay, a ceiling)."""
+    """Language→action executed in the simulator (standard descriptions) under the three protocols, beside the
+    joint errors: in closed loop from the live camera (what a robot would do), the decoder fed the scene's
+    first frame alone (what the model understood), and fed the recorded frames (a replay, a ceiling)."""
     rows = []
     for experiment, result in study.execution.items():
         recorded = result["recorded"]
-        rows.append([paper.EXPERIMENT_TITLES.get(experiment, experiment), "recorded motion (ceiling)", "–", "–",
+        rows.append([paper.EXPERIMENT_TITLES.get(experiment, experiment), "recorded motion (ceiling)", "–", "–", "–",
                      f"{100 * recorded['success']:.1f} % ({recorded['true']} – {recorded['false']})", "–"])
         order = study.experiments.get(experiment, {}).get("methods", list(result["methods"]))
         for method in [m for m in order if m in result["methods"]]:
             summary = result["methods"][method]["summary"]
             test = study.metrics.get(experiment, {}).get("methods", {}).get(method, {}).get("summary", {}).get("test", {})
-            rows.append(["", paper.METHOD_TITLES.get(method, method), _success(summary.get("first_frame")),
-                         _nrmse(test.get("language_to_action_first_frame")), _success(summary.get("standard")),
-                         _nrmse(test.get("language_to_action"))])
-    return markdown_table(["experiment", "motion", "first frame only: executed (T – F)", "nRMSE",
+            rows.append(["", paper.METHOD_TITLES.get(method, method), _success(summary.get("closed_loop")),
+                         _success(summary.get("first_frame")), _nrmse(test.get("language_to_action_first_frame")),
+                         _success(summary.get("standard")), _nrmse(test.get("language_to_action"))])
+    return markdown_table(["experiment", "motion", "closed loop, fresh scenes: executed (T – F)",
+                           "first frame only: executed (T – F)", "nRMSE",
                            "replay with the recorded frames: executed (T – F)", "nRMSE"], rows)
 
 
