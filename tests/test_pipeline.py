@@ -72,7 +72,9 @@ def test_dvc_repro_on_the_tiny_profile_makes_every_output_and_the_report(tmp_pat
     assert "data:image/png;base64," in html and "<table>" in html and 'src="figures/' not in html
 
     metrics = json.loads(_run(["dvc", "metrics", "show", "--json"], repo).stdout)
-    shown = json.dumps(metrics)
+    # the main pipeline's (the studies' pipeline names its stages' timings by fold, e.g. the fold CAEs')
+    shown = json.dumps({path: value for path, value in metrics[""]["data"].items()
+                        if not path.startswith(("studies/", "corpus/"))})
     for name in ("reports/results/exp2.json", "reports/results/exp1a-execution.json", "reports/timings/train-exp1b.json"):
         assert name in shown, name
     # the headline numbers only: the per-fold detail is an output the report reads, not a DVC metric
