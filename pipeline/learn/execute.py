@@ -108,7 +108,8 @@ def _execute_numbered(number: int, task: tuple) -> tuple[int, Outcome]:
 
 _recorder = None
 _config: SimulateConfig | None = None
-_drivers: dict[str, object] = {}  # the run being driven (tasks come run by run), and its CAE
+_features: dict[str, object] = {}  # CAE weights -> how it sees a frame (few: one per dataset and kind)
+_driver: dict[str, object] = {}  # the run being driven alone: the tasks come run by run
 _envs: dict[tuple, object] = {}  # one environment per way of drawing objects
 
 
@@ -132,17 +133,17 @@ def _drive(task: DriveTask) -> Outcome:
     from pipeline.sim.env import TabletopEnv
     from pipeline.threads import set_threads
 
-    if task.weights not in _drivers:
+    if task.weights not in _driver:
         set_threads(1)  # one simulator process a core, as the replays
         kernels.install_products()  # portable numerics: the products in an order fixed by their shapes
-        features = _drivers[task.cae] if task.cae in _drivers else cae_features(task.cae)
-        _drivers.clear()
-        _drivers[task.cae] = features
-        _drivers[task.weights] = Driver.load(task.weights, features, task.lengths)
+        if task.cae not in _features:
+            _features[task.cae] = cae_features(task.cae)
+        _driver.clear()
+        _driver[task.weights] = Driver.load(task.weights, _features[task.cae], task.lengths)
     if task.objects not in _envs:
         named_by, shape, colour = task.objects
         _envs[task.objects] = TabletopEnv(_config, named_by=named_by, shape=shape, colour=colour, render_mode=None)
-    driven = drive(_drivers[task.weights], _envs[task.objects], task.text, task.seed, task.options)
+    driven = drive(_driver[task.weights], _envs[task.objects], task.text, task.seed, task.options)
     return Outcome(driven.passed, driven.target_displacement, driven.other_displacement)
 
 
