@@ -128,7 +128,7 @@ def train_task(ws: Workspace, dataset: str, kind: str, overrides: dict | None,
 
 
 def _train_remotely(ws: Workspace, dataset: str, kind: str, overrides: dict | None, engine: str,
-                    address: str | None, threads: int, fold: Fold | None) -> TrainResult:
+                    address: str | None, threads: int, fold: Fold | None = None) -> TrainResult:
     """:func:`train_task` as one engine task holding ``threads`` CPUs."""
     from pipeline.engines import run_tasks, task_cpus
     from pipeline.threads import available_cores
