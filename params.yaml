@@ -169,6 +169,13 @@ experiments:
 execute:                   # language->action, executed in the simulator (pvae execute)
   workers: 0               # simulator processes, 0 = one per core
   closed_loop_per_action: 1  # test patterns of each action a fold that every run drives in closed loop, in a fresh scene (0: none)
+  closed_loop_kinds: every  # each closed-loop command in every description kind the run reads (standard: that one alone)
+  robustness:              # the closed loop again in scenes shifted beyond the training jitter (simulate.scene: 4 mm, 4 degrees std)
+    experiments: [exp1a]   # whose runs drive the shifted scenes (standard descriptions, the closed loop's sample)
+    shifts:                # each object moved this far in a drawn direction and turned this far either way
+      - {position_m: 0.01, yaw_deg: 10}
+      - {position_m: 0.02, yaw_deg: 20}
+      - {position_m: 0.04, yaw_deg: 40}
   engine: local            # local processes, or ray
   address: null            # ray: the cluster to join; null starts one here
 

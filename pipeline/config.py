@@ -372,12 +372,34 @@ class ExperimentConfig(_Strict):
         return [0] if self.split == "paper" else list(range(self.folds))
 
 
+class ShiftConfig(_Strict):
+    """How far a closed-loop scene is drawn beyond the training jitter: every object moved and turned."""
+
+    position_m: float = Field(ge=0, le=0.2, description="each object moved this far in a drawn direction (m)")
+    yaw_deg: float = Field(ge=0, le=180, description="and turned this far, either way (degrees)")
+
+
+class RobustnessConfig(_Strict):
+    """The closed loop again in shifted scenes: how success falls beyond the training jitter."""
+
+    experiments: list[str] = Field(["exp1a"], description="experiments whose runs drive the shifted scenes too "
+                                   "(standard descriptions, the closed loop's sample)")
+    shifts: list[ShiftConfig] = Field(
+        [ShiftConfig(position_m=0.01, yaw_deg=10), ShiftConfig(position_m=0.02, yaw_deg=20),
+         ShiftConfig(position_m=0.04, yaw_deg=40)], description="the shifts, each a point of the curve")
+
+
 class ExecuteConfig(_Strict):
-    """Language→action, executed: generated trajectories run open-loop in the recorded scenes."""
+    """Language→action, executed: generated trajectories run open-loop in the recorded scenes, and the runs
+    driving the arm in closed loop in fresh scenes."""
 
     workers: int = Field(0, ge=0, description="simulator processes (0: one per core)")
     closed_loop_per_action: int = Field(1, ge=0, description="test patterns of each action a fold whose command "
                                         "each run carries out in closed loop, in a fresh scene (0: none)")
+    closed_loop_kinds: Literal["standard", "every"] = Field(
+        "every", description="the description kinds of each closed-loop command: the standard one, or every kind "
+                             "the run can read (Table 5's)")
+    robustness: RobustnessConfig = RobustnessConfig()
     engine: Engine = Field("local", description="execute in local processes or on a Ray cluster")
     address: str | None = Field(None, description="ray: the cluster to join; null starts a local Ray instance")
 
@@ -481,6 +503,17 @@ class Params(_Strict):
         if self.fold_cae.folds != experiment.fold_numbers():  # every fold: the experiment trains them all
             raise ValueError(f"fold_cae.folds: {self.fold_cae.folds} must list every fold of experiment "
                              f"{self.fold_cae.experiment}, {experiment.fold_numbers()} (DVC runs a stage per entry)")
+        return self
+
+    @model_validator(mode="after")
+    def _robustness_experiments(self) -> Params:
+        robustness = self.execute.robustness
+        if "experiments" not in robustness.model_fields_set:  # the default names the study's: none here, no curve
+            return self
+        for name in robustness.experiments:
+            if name not in self.experiments:
+                raise ValueError(f"execute.robustness.experiments: unknown experiment {name!r} "
+                                 f"(defined: {', '.join(self.experiments) or 'none'})")
         return self
 
     @model_validator(mode="after")

@@ -10,6 +10,7 @@ experiments:
   exp1b: {folds: 2}
   exp1c: {folds: 2}
   exp2: {split: folds, folds: 2}
+execute: {robustness: {shifts: [{position_m: 0.04, yaw_deg: 40}]}}  # one point of the curve
 fold_cae: {folds: [0, 1]}  # the ablation's folds: the experiment's two
 corpus:
   experiments:

@@ -51,8 +51,11 @@ def test_overrides_are_validated_like_the_file(tmp_path):
     ({"fold_cae.folds": [0, 4]}, r"fold_cae\.folds: \[0, 4\] must list every fold of experiment exp1c, \[0, 1, 2, 3\]"),
     ({"fold_cae.folds": [0, 1]}, r"fold_cae\.folds: \[0, 1\] must list every fold"),
     ({"fold_cae.dataset": "colours"}, r"fold_cae\.dataset: 'colours', but experiment exp1c is on 'shapes'"),
+    ({"execute.robustness.experiments": ["exp9"]}, r"execute\.robustness\.experiments: unknown experiment 'exp9'"),
+    ({"execute.robustness.shifts": [{"position_m": 0.5, "yaw_deg": 0}]}, r"position_m"),
+    ({"execute.closed_loop_kinds": "some"}, r"closed_loop_kinds"),
 ])
-def test_the_fold_cae_ablation_must_name_folds_and_the_dataset_of_its_experiment(overrides, message):
+def test_cross_references_and_ranges_in_the_params_are_checked(overrides, message):
     with pytest.raises(ConfigError, match=message):
         load_params(REPO / "params.yaml", overrides)
 

@@ -124,9 +124,14 @@ def test_dvc_repro_on_the_tiny_profile_makes_every_output_and_the_report(tmp_pat
     assert all(name.split("@")[0] in {"train", "evaluate", "execute", "report"} for name in stale), stale
 
     execution = json.loads((repo / "reports" / "execution" / "exp2.json").read_text())
+    kinds = {"standard", "changed_word_order", "full_command", "please_full_command", "full_command_please",
+             "changed_order_full_command_please", "polite_request"}
     assert set(execution["methods"]["pvae-bert-cs"]["summary"]) == {
-        "standard", "changed_word_order", "full_command", "please_full_command", "full_command_please",
-        "changed_order_full_command_please", "polite_request", "first_frame", "closed_loop"}
-    driven = execution["methods"]["pvae-bert-cs"]["summary"]["closed_loop"]
-    assert driven["true"] + driven["false"] == 2 * 6  # each fold: one pattern of each of the 6 FAST actions
+        *kinds, "first_frame", "closed_loop", *(f"closed_loop:{k}" for k in kinds - {"standard"})}
+    for kind in ("closed_loop", "closed_loop:polite_request"):
+        driven = execution["methods"]["pvae-bert-cs"]["summary"][kind]
+        assert driven["true"] + driven["false"] == 2 * 6  # each fold: one pattern of each of the 6 FAST actions
+    shifted = json.loads((repo / "reports" / "execution" / "exp1a.json").read_text())["methods"]["pvae-cs"]["summary"]
+    assert {"closed_loop", "closed_loop:changed_word_order", "closed_loop+0.04m40deg"} <= set(shifted), sorted(shifted)
+    assert "### Closed loop in shifted scenes" in report and (repo / "reports" / "figures" / "robustness.png").exists()
     assert execution["recorded"]["success"] == 1.0  # the recorded motion, replayed, always does its job

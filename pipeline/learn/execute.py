@@ -12,9 +12,12 @@ least ``simulate.check.min_displacement``, the other stayed put. Two protocols:
   episode's frames, as in training: a replay, which every method passes when the frames show the arm
   moving, so a ceiling of the protocol rather than a measure of understanding.
 
-- ``closed_loop`` (the standard description, ``execute.closed_loop_per_action`` test patterns of each
-  action a fold): the run drives the arm in a fresh scene of the pattern from its own camera, step by
-  step (:mod:`pipeline.learn.closed_loop`): what a robot would do with the command.
+- ``closed_loop`` (``execute.closed_loop_per_action`` test patterns of each action a fold): the run drives
+  the arm in a fresh scene of the pattern from its own camera, step by step (:mod:`pipeline.learn.closed_loop`):
+  what a robot would do with the command. Labelled ``closed_loop`` for the standard description,
+  ``closed_loop:<kind>`` for the other kinds it reads (``execute.closed_loop_kinds``), and
+  ``closed_loop+<m>m<deg>deg`` in the same scenes shifted beyond the training jitter
+  (``execute.robustness``): :func:`closed_loop_label`.
 
 The recorded joint states executed the same way give the ceiling of the check ("recorded").
 """
@@ -22,6 +25,7 @@ The recorded joint states executed the same way give the ceiling of the check ("
 from __future__ import annotations
 
 import multiprocessing as mp
+import re
 from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
@@ -57,6 +61,22 @@ class DriveTask:
     seed: int  # the scene's (a fresh one: pipeline.learn.closed_loop.scene_seed)
     options: dict  # the environment's reset options: the arrangement and the action the check judges
     objects: tuple[str, str, str]  # how the dataset names and draws its objects: named_by, shape, colour
+    shift: tuple[float, float] = (0.0, 0.0)  # every object moved (m) and turned (degrees) beyond the jitter
+
+
+def closed_loop_label(kind: str = "standard", shift: tuple[float, float] = (0.0, 0.0)) -> str:
+    """The label of closed-loop outcomes: the description kind, and the scenes' shift where there is one."""
+    label = CLOSED_LOOP if kind == "standard" else f"{CLOSED_LOOP}:{kind}"
+    return f"{label}+{shift[0]:g}m{shift[1]:g}deg" if any(shift) else label
+
+
+def parse_closed_loop_label(label: str) -> tuple[str, tuple[float, float]] | None:
+    """``(kind, shift)`` of a :func:`closed_loop_label`; None for the labels of the other protocols."""
+    found = re.fullmatch(rf"{CLOSED_LOOP}(?::(\w+))?(?:\+([\d.e-]+)m([\d.e-]+)deg)?", label)
+    if not found:
+        return None
+    kind, metres, degrees = found.groups()
+    return kind or "standard", (float(metres or 0), float(degrees or 0))
 
 
 def scene_task(meta: dict, joints: np.ndarray) -> tuple:
@@ -110,7 +130,7 @@ _recorder = None
 _config: SimulateConfig | None = None
 _features: dict[str, object] = {}  # CAE weights -> how it sees a frame (few: one per dataset and kind)
 _driver: dict[str, object] = {}  # the run being driven alone: the tasks come run by run
-_envs: dict[tuple, object] = {}  # one environment per way of drawing objects
+_envs: dict[tuple, object] = {}  # one environment per way of drawing objects (and of shifting them)
 
 
 def _init(config: SimulateConfig) -> None:
@@ -140,10 +160,12 @@ def _drive(task: DriveTask) -> Outcome:
             _features[task.cae] = cae_features(task.cae)
         _driver.clear()
         _driver[task.weights] = Driver.load(task.weights, _features[task.cae], task.lengths)
-    if task.objects not in _envs:
+    way = (task.objects, task.shift)
+    if way not in _envs:
         named_by, shape, colour = task.objects
-        _envs[task.objects] = TabletopEnv(_config, named_by=named_by, shape=shape, colour=colour, render_mode=None)
-    driven = drive(_driver[task.weights], _envs[task.objects], task.text, task.seed, task.options)
+        _envs[way] = TabletopEnv(_config, named_by=named_by, shape=shape, colour=colour, shift_m=task.shift[0],
+                                 yaw_shift_deg=task.shift[1], render_mode=None)
+    driven = drive(_driver[task.weights], _envs[way], task.text, task.seed, task.options)
     return Outcome(driven.passed, driven.target_displacement, driven.other_displacement)
 
 
@@ -228,9 +250,14 @@ def execution_plan(params: Params, experiment: str, episodes: EpisodeSet, models
                 raise DataError(f"{cae}: missing; the closed loop sees the live camera through the CAE of the "
                                 f"run's features ({sidecar['features']}): run `pvae cae train`, or set "
                                 "execute.closed_loop_per_action: 0")
-            for task in drive_tasks(test, weights, cae, lengths, params.execute.closed_loop_per_action):
-                plan.tasks.append(task)
-                plan.labels.append((run.method, run.fold, CLOSED_LOOP))
+            kinds = description_kinds(model) if params.execute.closed_loop_kinds == "every" else ["standard"]
+            shifts = [(s.position_m, s.yaw_deg) for s in params.execute.robustness.shifts
+                      if experiment in params.execute.robustness.experiments]
+            drives = [(kind, (0.0, 0.0)) for kind in kinds] + [("standard", shift) for shift in shifts if any(shift)]
+            for kind, shift in drives:
+                for task in drive_tasks(test, weights, cae, lengths, params.execute.closed_loop_per_action, kind, shift):
+                    plan.tasks.append(task)
+                    plan.labels.append((run.method, run.fold, closed_loop_label(kind, shift)))
         for meta, joints in zip(test.meta, recorded_joints(test), strict=True):
             if meta["episode_index"] not in seen:  # each test episode once, whichever run holds it out
                 seen.add(meta["episode_index"])
@@ -240,13 +267,15 @@ def execution_plan(params: Params, experiment: str, episodes: EpisodeSet, models
     return plan
 
 
-def drive_tasks(test: EpisodeSet, weights: Path, cae: Path, lengths: dict[int, int], per_action: int) -> list[DriveTask]:
+def drive_tasks(test: EpisodeSet, weights: Path, cae: Path, lengths: dict[int, int], per_action: int,
+                kind: str = "standard", shift: tuple[float, float] = (0.0, 0.0)) -> list[DriveTask]:
     """The closed-loop episodes of one run: the first ``per_action`` test patterns of each action (by episode
-    index), each commanded by its standard description in a fresh scene."""
+    index), each commanded by its description of ``kind`` in a fresh scene (the same scenes for every kind and
+    run; ``shift``: moved and turned beyond the training jitter)."""
     from pipeline.learn.closed_loop import scene_seed
     from pipeline.learn.evaluate import episode_descriptions
 
-    texts, taken, tasks = episode_descriptions(test), {}, []
+    texts, taken, tasks = episode_descriptions(test, kind), {}, []
     for row in np.argsort(test.episode_index, kind="stable"):
         meta = test.meta[row]
         patterns = taken.setdefault(meta["action"], set())
@@ -256,7 +285,7 @@ def drive_tasks(test: EpisodeSet, weights: Path, cae: Path, lengths: dict[int, i
         named_by = "colour" if meta["left_object"] == meta["left_colour"] else "shape"
         tasks.append(DriveTask(str(weights), str(cae), lengths, texts[row], scene_seed(int(test.episode_index[row])),
                                {"arrangement": meta["arrangement"], "action": meta["action"]},
-                               (named_by, meta["left_shape"], meta["left_colour"])))
+                               (named_by, meta["left_shape"], meta["left_colour"]), shift))
     return tasks
 
 

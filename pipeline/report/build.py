@@ -10,9 +10,9 @@ from pathlib import Path
 import numpy as np
 
 from pipeline import paths
-from pipeline.config import Params
+from pipeline.config import Params, SceneConfig
 from pipeline.files import atomic_text
-from pipeline.report import figures, summary, tables
+from pipeline.report import closed_loop, figures, summary, tables
 from pipeline.report.paper import METHOD_TITLES
 from pipeline.report.study import FOLD_CAE, ReportError, Study, cae_draws
 from pipeline.workspace import Workspace
@@ -105,6 +105,7 @@ def render_markdown(study: Study, images: dict[str, str]) -> str:
         "frames at every step, as in training, a replay that shows the decoder the arm moving as it should, so a "
         "ceiling rather than a measure. The recorded joint angles, executed the same way, are the check's ceiling.",
         tables.execution_table(study),
+        *_closed_loop_sections(study, images),
         "## The authors' corpus",
         _corpus_section(study),
         "## Figure 4: language→action (PVAE-BERT and PVAE, Experiment 2, fold 0)",
@@ -288,6 +289,30 @@ def _steps_line(study: Study, experiments: tuple[str, ...]) -> str:
             f"Numerics: {NUMERICS.get(study.numerics, study.numerics)} (`numerics: {study.numerics}`).")
 
 
+def _closed_loop_sections(study: Study, images: dict[str, str]) -> list[str]:
+    """The closed loop by description kind and in shifted scenes, where the execution results hold them."""
+    sections = []
+    kinds = closed_loop.kinds_table(study)
+    if kinds:
+        sections += ["### Closed loop by kind of description",
+                     "The same fresh scenes, each command said in every kind of description the method can read "
+                     "(Table 5's; the LSTM encoders read the two made of the study's words).", kinds]
+    robustness = closed_loop.robustness_table(study)
+    if robustness:
+        sections += ["### Closed loop in shifted scenes",
+                     "The same fresh scenes with every object moved the stated distance in a drawn direction and "
+                     "turned the stated angle either way: beyond the training scenes' jitter (Gaussian, "
+                     f"{_jitter(study)} std). Standard descriptions.", robustness, _image(images, "robustness")]
+    return sections
+
+
+def _jitter(study: Study) -> str:
+    import yaml
+
+    scene = SceneConfig(**((yaml.safe_load(study.params_text) or {}).get("simulate", {}).get("scene", {})))
+    return f"{1000 * scene.position_std:g} mm and {scene.yaw_std_deg:g}°"
+
+
 def _folds(study: Study) -> str:
     folds = sorted({str(study.experiments.get(e, {}).get("folds", 4)) for e in ("exp1a", "exp1b", "exp1c")})
     return "/".join(folds)
@@ -333,7 +358,7 @@ def write_report(study: Study, images: dict[str, str], reports: Path) -> tuple[P
     return md, html
 
 
-def make_figures(params, ws: Workspace) -> dict[str, str]:
+def make_figures(params, ws: Workspace, study: Study | None = None) -> dict[str, str]:
     """Draw every figure the outputs allow; returns figure key -> path relative to reports/."""
     from pipeline.learn.runs import load_experiment_data
 
@@ -361,6 +386,9 @@ def make_figures(params, ws: Workspace) -> dict[str, str]:
     drawn = figures.cae_curves(cae, folder / "cae-held-out.png")
     if drawn is not None:
         images["cae-held-out"] = str(drawn.relative_to(reports))
+    drawn = figures.robustness_curves(closed_loop.curves(study), folder / "robustness.png") if study else None
+    if drawn is not None:
+        images["robustness"] = str(drawn.relative_to(reports))
     for png in sorted(reports.glob(paths.CAE_REPORTS.format(dataset="*", kind="*") + "/reconstructions.png")):
         images[f"cae/{png.parent.parent.name}/{png.parent.name}"] = str(png.relative_to(reports))
     return images

@@ -36,7 +36,7 @@ def report(ctx: typer.Context, params: ParamsOption = Path("params.yaml")) -> No
         study.present_data = present_data(config, {r["experiment"] for r in study.selection.values()}, ws.data,
                                           ws.features_data)
         study.present_settings = present_settings(config, study.selection)
-        md, html = write_report(study, make_figures(config, ws), ws.reports)
+        md, html = write_report(study, make_figures(config, ws, study), ws.reports)
     console.print(f"wrote {md} and {html}", highlight=False)
 
 

@@ -136,3 +136,26 @@ def cae_curves(curves: dict[tuple[str, str], Path], path: Path) -> Path | None:
     axes[0, 0].legend(fontsize=7)
     fig.tight_layout()
     return save(fig, path)
+
+
+def robustness_curves(curves: dict[str, dict[str, dict[tuple[float, float], dict]]], path: Path) -> Path | None:
+    """Closed-loop success against the scenes' shift (mean ± std over folds), one panel per experiment, a line
+    per method; None when no experiment drove shifted scenes."""
+    if not curves:
+        return None
+    fig, axes = plt.subplots(1, len(curves), figsize=(4.6 * len(curves), 3.2), squeeze=False)
+    for ax, (experiment, methods) in zip(axes[0], curves.items(), strict=True):
+        for method, points in methods.items():
+            shifts = list(points)
+            ax.errorbar([100 * s[0] for s in shifts], [100 * points[s]["success_mean"] for s in shifts],
+                        yerr=[100 * points[s]["success_std"] for s in shifts], marker="o", capsize=3,
+                        label=METHOD_TITLES.get(method, method))
+        ticks = sorted({s for points in methods.values() for s in points})
+        ax.set_xticks([100 * s[0] for s in ticks], [f"{100 * s[0]:g} cm\n{s[1]:g}°" for s in ticks], fontsize=8)
+        ax.set_ylim(0, 100)
+        ax.set_title(experiment)
+        ax.set_xlabel("objects moved, turned")
+    axes[0, 0].set_ylabel("closed-loop success (%)")
+    axes[0, 0].legend(fontsize=7)
+    fig.tight_layout()
+    return save(fig, path)

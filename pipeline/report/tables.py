@@ -362,15 +362,16 @@ def execution_table(study: Study) -> str:
         for method in [m for m in order if m in result["methods"]]:
             summary = result["methods"][method]["summary"]
             test = study.metrics.get(experiment, {}).get("methods", {}).get(method, {}).get("summary", {}).get("test", {})
-            rows.append(["", paper.METHOD_TITLES.get(method, method), _success(summary.get("closed_loop")),
-                         _success(summary.get("first_frame")), _nrmse(test.get("language_to_action_first_frame")),
-                         _success(summary.get("standard")), _nrmse(test.get("language_to_action"))])
+            rows.append(["", paper.METHOD_TITLES.get(method, method), success(summary.get("closed_loop")),
+                         success(summary.get("first_frame")), _nrmse(test.get("language_to_action_first_frame")),
+                         success(summary.get("standard")), _nrmse(test.get("language_to_action"))])
     return markdown_table(["experiment", "motion", "closed loop, fresh scenes: executed (T – F)",
                            "first frame only: executed (T – F)", "nRMSE",
                            "replay with the recorded frames: executed (T – F)", "nRMSE"], rows)
 
 
-def _success(cell: dict | None) -> str:
+def success(cell: dict | None) -> str:
+    """A cell of success over folds: mean ± std % (true – false)."""
     if not cell:
         return "–"
     return f"{100 * cell['success_mean']:.1f} ± {100 * cell['success_std']:.1f} % ({cell['true']} – {cell['false']})"

@@ -69,3 +69,20 @@ def test_the_closed_loop_sample_is_the_first_patterns_of_each_action_in_fresh_sc
         assert task.seed == scene_seed(first) and task.text == texts[first]
         assert task.objects[:2] == ("colour", test.meta[0]["left_shape"])  # cubes named by their colour
     assert drive_tasks(test, tmp_path, tmp_path, {0: 5}, per_action=0) == []
+
+
+def test_every_kind_and_shift_drives_the_same_fresh_scenes_with_its_own_text(trained, tmp_path):
+    from pipeline.learn.execute import drive_tasks
+
+    run = trained.run("pvae", 0)
+    test = trained.episodes.subset(run.split.test)
+    args = (test, tmp_path / "m.safetensors", tmp_path / "cae.safetensors", {0: 5})
+    standard = drive_tasks(*args, per_action=1)
+    reordered = drive_tasks(*args, per_action=1, kind="changed_word_order")
+    shifted = drive_tasks(*args, per_action=1, shift=(0.02, 20.0))
+    assert [t.seed for t in reordered] == [t.seed for t in shifted] == [t.seed for t in standard]
+    texts = dict(zip(test.episode_index.tolist(), episode_descriptions(test, "changed_word_order"), strict=True))
+    assert {t.text for t in reordered} <= set(texts.values())
+    assert all(a.text != b.text for a, b in zip(reordered, standard, strict=True))  # the speed word comes first
+    assert [t.text for t in shifted] == [t.text for t in standard] and {t.shift for t in shifted} == {(0.02, 20.0)}
+    assert {t.shift for t in standard} == {(0.0, 0.0)}
