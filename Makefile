@@ -59,6 +59,7 @@ lint: setup
 
 bench: setup
 	$(BIN)/python bench/simulate.py
+	$(BIN)/python bench/closed_loop.py
 	$(BIN)/python bench/convert.py
 	$(BIN)/python bench/cae.py
 	$(BIN)/python bench/train.py
