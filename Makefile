@@ -73,6 +73,7 @@ $(LEROBOT_BIN)/python:
 
 lerobot-setup: $(LEROBOT_BIN)/python
 	$(LEROBOT_BIN)/pip install --quiet -e '.[dev]' 'lerobot[training]==0.6.1'
+	$(LEROBOT_BIN)/pip install --quiet --no-deps -e integrations/lerobot_env_pvae  # lerobot-eval --env.type=pvae
 
 # Our dataset read, normalised, trained on, edited and viewed by LeRobot's own API and tools.
 lerobot-check: lerobot-setup

@@ -13,6 +13,7 @@ and ``lerobot[training]==0.6.1``. It makes a small dataset with our pipeline (``
 4. MEAN_STD and QUANTILES normalisation (LeRobot's ``NormalizerProcessorStep``) of a batch;
 5. ``TokenizerProcessorStep`` (the language step of SmolVLA / pi0 / pi05) tokenises the tasks;
 6. an ACT policy forward and backward on one batch, and ``lerobot-train`` (ACT, 2 steps);
+   ``lerobot-train`` (ACT, 300 steps) then ``lerobot-eval --env.type=pvae`` in our simulator (4 episodes);
 7. ``lerobot-edit-dataset`` ``split``, ``delete_episodes`` and ``merge`` keep the statistics (with
    quantiles, equal to the aggregate of the kept episodes), the task strings and our ``pvae.*``
    episode columns;
@@ -301,6 +302,30 @@ def check_train(root: Path, work: Path) -> None:
     assert "End of training" in log and len(losses) == 2 and all(np.isfinite(losses)), log[-2000:]
 
 
+ACT_STEPS = int(os.environ.get("PVAE_CHECK_ACT_STEPS", "300"))
+
+
+@step(f"lerobot-train ACT {ACT_STEPS} steps, then lerobot-eval in our environment (--env.type=pvae)")
+def check_eval(root: Path, work: Path) -> dict:
+    out = work / "act-eval"
+    sh(BIN / "lerobot-train", f"--dataset.repo_id={REPO_ID}", f"--dataset.root={root}", "--policy.type=act",
+       "--policy.device=cpu", "--policy.push_to_hub=false", "--policy.pretrained_backbone_weights=null",
+       "--policy.chunk_size=10", "--policy.n_action_steps=10", f"--steps={ACT_STEPS}", "--batch_size=8",
+       "--num_workers=0", f"--log_freq={ACT_STEPS}", f"--save_freq={ACT_STEPS}", "--wandb.enable=false",
+       f"--output_dir={out / 'train'}")
+    checkpoint = out / "train" / "checkpoints" / "last" / "pretrained_model"
+    log = sh(BIN / "lerobot-eval", "--env.type=pvae", f"--policy.path={checkpoint}", "--policy.device=cpu",
+             "--eval.n_episodes=4", "--eval.batch_size=2", "--eval.use_async_envs=false", "--seed=1000",
+             f"--output_dir={out / 'eval'}")
+    info = json.loads((out / "eval" / "eval_info.json").read_text())
+    overall = info["overall"]
+    assert overall["n_episodes"] == 4 and 0 <= overall["pc_success"] <= 100, overall
+    assert len(list((out / "eval" / "videos").rglob("*.mp4"))) >= 1, log[-2000:]  # rendered through rgb_array
+    print(f"    lerobot-eval: {overall['pc_success']:.0f} % success over {overall['n_episodes']} episodes, "
+          f"mean reward {overall['avg_sum_reward']:.2f}", flush=True)
+    return overall
+
+
 @step("lerobot-edit-dataset split / delete_episodes / merge keep stats, tasks and our columns")
 def check_edits(root: Path, work: Path) -> None:
     from lerobot.datasets import LeRobotDataset
@@ -415,6 +440,7 @@ def main() -> None:
     check_tokenizer(batch)
     check_act(dataset)
     check_train(root, work)
+    check_eval(root, work)
     check_edits(root, work)
     check_viz(root, work)
     check_shards(root, work)

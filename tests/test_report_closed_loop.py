@@ -67,3 +67,14 @@ def test_the_report_draws_the_curve_and_writes_both_sections(tmp_path):
     text = "\n".join(_closed_loop_sections(study, {"robustness": "figures/robustness.png"}))
     assert "### Closed loop by kind of description" in text and "### Closed loop in shifted scenes" in text
     assert "4 mm and 4° std" in text and "![robustness](figures/robustness.png)" in text
+
+
+def test_the_summary_says_how_far_success_falls_at_the_largest_shift():
+    from pipeline.report.summary import _shifted
+
+    study = _study({"pvae-cs": {"closed_loop": _cell(0.5, 0.0, 6, 6), "closed_loop+0.01m10deg": _cell(0.25, 0.0, 3, 9),
+                                "closed_loop+0.04m40deg": _cell(0.125, 0.0, 1, 7)}})
+    assert _shifted(study) == ("In closed loop with every object moved and turned beyond the training jitter (up to "
+                               "4 cm, 40°), success as trained → at the largest shift: PVAE + channel-separated CAE "
+                               "on exp1a 50.0 → 12.5 %.")
+    assert _shifted(_study({"pvae-cs": {"closed_loop": _cell(0.5, 0.0, 6, 6)}})) == ""

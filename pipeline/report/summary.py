@@ -25,7 +25,7 @@ BASELINES = ("pvae-regular", "prae-regular", "prae-cs")
 def render(study: Study) -> str:
     """The headline results as Markdown (no trailing newline)."""
     parts = [_scope(study), _table3(study), _language(study), _paired(study), _fold_cae(study), _exp2(study),
-             _executed(study), _corpus(study)]
+             _executed(study), _shifted(study), _corpus(study)]
     return "\n\n".join(p for p in parts if p)
 
 
@@ -145,6 +145,24 @@ def _executed(study: Study) -> str:
     return ("Language→action executed in the simulator (standard descriptions; the share of motions that moved "
             "the named object the named way, over the experiments), the decoder " + "; the decoder ".join(lines)
             + f". The recorded motions: {_range(ceiling)}.")
+
+
+def _shifted(study: Study) -> str:
+    """The closed loop's robustness curve in one sentence: success as trained and at the largest shift."""
+    from pipeline.report.closed_loop import curves, shift_title
+
+    cells = []
+    for experiment, methods in curves(study).items():
+        for method, points in methods.items():
+            shifts = list(points)  # the unshifted scenes first
+            start, end = points[shifts[0]], points[shifts[-1]]
+            cells.append(f"{paper.METHOD_TITLES.get(method, method)} on {experiment} "
+                         f"{100 * start['success_mean']:.1f} → {100 * end['success_mean']:.1f} %")
+            largest = shift_title(shifts[-1])
+    if not cells:
+        return ""
+    return (f"In closed loop with every object moved and turned beyond the training jitter (up to {largest}), "
+            "success as trained → at the largest shift: " + "; ".join(cells) + ".")
 
 
 def _range(values: list[float]) -> str:

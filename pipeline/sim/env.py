@@ -18,6 +18,11 @@ for the same ``s``. Registered as ``pvae/Tabletop-v0``::
     import gymnasium as gym
     env = gym.make("pipeline.sim.env:pvae/Tabletop-v0")   # imports this module, which registers it
     obs, info = env.reset(seed=7, options={"arrangement": "red+blue", "task": "pull blue fast"})
+
+``pvae/Tabletop-lerobot-v0`` is the same environment with the observations named as LeRobot's
+environments name theirs (``pixels`` {``head``}, ``agent_pos``, ``environment_state``), which LeRobot's
+``preprocess_observation`` turns back into our dataset's keys: what ``lerobot-eval --env.type=pvae``
+runs (the ``lerobot_env_pvae`` plugin, docs/dataset.md).
 """
 
 from __future__ import annotations
@@ -40,6 +45,7 @@ from pipeline.sim.recorder import CheckResult, check_outcome
 from pipeline.sim.scene import Arrangement, HeadCamera, Scene, build_scene
 
 ENV_ID = "pvae/Tabletop-v0"
+LEROBOT_ENV_ID = "pvae/Tabletop-lerobot-v0"
 TASK_KEY = "task"
 TASK_CHARSET = frozenset(string.ascii_lowercase + string.digits + "- ")
 DEFAULT_OBJECTS = {"colour": ("red", "green", "blue"), "shape": ("car", "duck", "cup")}  # drawn from by default
@@ -192,4 +198,43 @@ class TabletopEnv(gym.Env):
                 "arrangement": self.scene.arrangement.name, "joint_names": list(ARM_JOINTS)}
 
 
+class LeRobotObservations(gym.ObservationWrapper):
+    """Our observations under LeRobot's environment names: ``pixels`` {``head``: image}, ``agent_pos`` (the joint
+    state) and ``environment_state`` (the objects' poses); the command stays the ``task`` (and
+    ``task_description``) attribute, which ``lerobot-eval`` reads from each environment."""
+
+    def __init__(self, env: TabletopEnv) -> None:
+        super().__init__(env)
+        space = env.observation_space
+        self.observation_space = spaces.Dict({"pixels": spaces.Dict({"head": space[IMAGE_KEY]}),
+                                              "agent_pos": space[STATE_KEY], "environment_state": space[ENV_KEY]})
+
+    def observation(self, observation: dict[str, Any]) -> dict[str, Any]:
+        return {"pixels": {"head": observation[IMAGE_KEY]}, "agent_pos": observation[STATE_KEY],
+                "environment_state": observation[ENV_KEY]}
+
+    @property
+    def task(self) -> str:
+        return self.env.unwrapped.task
+
+    @property
+    def task_description(self) -> str:
+        return self.task
+
+    @property
+    def _max_episode_steps(self) -> int:  # lerobot-eval's rollout length
+        return self.env.unwrapped.max_steps
+
+
+def lerobot_env(params: str | None = None, **kwargs: Any) -> LeRobotObservations:
+    """``pvae/Tabletop-lerobot-v0``: :class:`TabletopEnv` (``kwargs``; the ``simulate`` settings of the params file
+    ``params``, else the study's) with LeRobot's observation names."""
+    if params is not None:
+        from pipeline.config import load_params
+
+        kwargs["config"] = load_params(params).simulate
+    return LeRobotObservations(TabletopEnv(**kwargs))
+
+
 gym.register(id=ENV_ID, entry_point="pipeline.sim.env:TabletopEnv")
+gym.register(id=LEROBOT_ENV_ID, entry_point="pipeline.sim.env:lerobot_env")
