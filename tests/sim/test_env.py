@@ -107,3 +107,23 @@ def test_synonyms_name_the_same_action():
     _, info = env.reset(seed=0, options={"arrangement": "red+blue", "task": "move-down azure quickly"})
     assert info["action"] == "PULL-RIGHT-FAST" and info["task"] == "pull blue fast"
     env.close()
+
+
+def test_the_lerobot_variant_names_the_same_observations_as_lerobots_environments_do():
+    """pixels {head}, agent_pos, environment_state: what LeRobot's preprocess_observation maps back to our dataset's
+    keys; the task and the rollout length as attributes lerobot-eval reads from each environment."""
+    from pipeline.sim.env import LEROBOT_ENV_ID
+
+    plain, made = TabletopEnv(), gym.make(f"pipeline.sim.env:{LEROBOT_ENV_ID}", max_steps=40)
+    try:
+        check_env(made, skip_render_check=True)
+        ours, _ = plain.reset(seed=3)
+        theirs, info = made.reset(seed=3, options={"lerobot_new_rollout": True})  # LeRobot's own option: ignored
+        assert set(theirs) == {"pixels", "agent_pos", "environment_state"} and set(theirs["pixels"]) == {"head"}
+        np.testing.assert_array_equal(theirs["pixels"]["head"], ours[IMAGE_KEY])
+        np.testing.assert_array_equal(theirs["agent_pos"], ours[STATE_KEY])
+        np.testing.assert_array_equal(theirs["environment_state"], ours[ENV_KEY])
+        assert made.get_wrapper_attr("task") == made.get_wrapper_attr("task_description") == ours["task"] == info["task"]
+        assert made.get_wrapper_attr("_max_episode_steps") == 40
+    finally:
+        plain.close(), made.close()
