@@ -13,7 +13,7 @@ and ``lerobot[training]==0.6.1``. It makes a small dataset with our pipeline (``
 4. MEAN_STD and QUANTILES normalisation (LeRobot's ``NormalizerProcessorStep``) of a batch;
 5. ``TokenizerProcessorStep`` (the language step of SmolVLA / pi0 / pi05) tokenises the tasks;
 6. an ACT policy forward and backward on one batch, and ``lerobot-train`` (ACT, 2 steps);
-   ``lerobot-train`` (ACT, 300 steps) then ``lerobot-eval --env.type=pvae`` in our simulator (4 episodes);
+   ``lerobot-train`` (ACT, 200 steps) then ``lerobot-eval --env.type=pvae`` in our simulator (4 episodes);
 7. ``lerobot-edit-dataset`` ``split``, ``delete_episodes`` and ``merge`` keep the statistics (with
    quantiles, equal to the aggregate of the kept episodes), the task strings and our ``pvae.*``
    episode columns;
@@ -302,7 +302,10 @@ def check_train(root: Path, work: Path) -> None:
     assert "End of training" in log and len(losses) == 2 and all(np.isfinite(losses)), log[-2000:]
 
 
-ACT_STEPS = int(os.environ.get("PVAE_CHECK_ACT_STEPS", "300"))
+ACT_STEPS = int(os.environ.get("PVAE_CHECK_ACT_STEPS", "200"))
+# ACT with a narrow transformer (its ResNet-18 backbone as it is), so 200 steps fit in CI on 2 cores
+ACT_SMALL = ("--policy.dim_model=64", "--policy.n_heads=2", "--policy.dim_feedforward=256",
+             "--policy.n_encoder_layers=2", "--policy.latent_dim=16")
 
 
 @step(f"lerobot-train ACT {ACT_STEPS} steps, then lerobot-eval in our environment (--env.type=pvae)")
@@ -310,7 +313,7 @@ def check_eval(root: Path, work: Path) -> dict:
     out = work / "act-eval"
     sh(BIN / "lerobot-train", f"--dataset.repo_id={REPO_ID}", f"--dataset.root={root}", "--policy.type=act",
        "--policy.device=cpu", "--policy.push_to_hub=false", "--policy.pretrained_backbone_weights=null",
-       "--policy.chunk_size=10", "--policy.n_action_steps=10", f"--steps={ACT_STEPS}", "--batch_size=8",
+       "--policy.chunk_size=10", "--policy.n_action_steps=10", *ACT_SMALL, f"--steps={ACT_STEPS}", "--batch_size=8",
        "--num_workers=0", f"--log_freq={ACT_STEPS}", f"--save_freq={ACT_STEPS}", "--wandb.enable=false",
        f"--output_dir={out / 'train'}")
     checkpoint = out / "train" / "checkpoints" / "last" / "pretrained_model"
