@@ -59,6 +59,7 @@ lint: setup
 
 bench: setup
 	$(BIN)/python bench/simulate.py
+	$(BIN)/python bench/closed_loop.py
 	$(BIN)/python bench/convert.py
 	$(BIN)/python bench/cae.py
 	$(BIN)/python bench/train.py
@@ -72,6 +73,7 @@ $(LEROBOT_BIN)/python:
 
 lerobot-setup: $(LEROBOT_BIN)/python
 	$(LEROBOT_BIN)/pip install --quiet -e '.[dev]' 'lerobot[training]==0.6.1'
+	$(LEROBOT_BIN)/pip install --quiet --no-deps -e integrations/lerobot_env_pvae  # lerobot-eval --env.type=pvae
 
 # Our dataset read, normalised, trained on, edited and viewed by LeRobot's own API and tools.
 lerobot-check: lerobot-setup
