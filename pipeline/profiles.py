@@ -67,9 +67,11 @@ def flags(overrides: dict[str, Any], prefix: str = "") -> list[str]:
 
 
 def _hydra(value: Any) -> str:
-    """A value in the override grammar of ``dvc exp run -S`` (lists as ``[a,b]``)."""
+    """A value in the override grammar of ``dvc exp run -S`` (lists as ``[a,b]``, mappings as ``{k:v,...}``)."""
     if isinstance(value, list):
         return "[" + ",".join(_hydra(v) for v in value) + "]"
+    if isinstance(value, dict):
+        return "{" + ",".join(f"{k}:{_hydra(v)}" for k, v in value.items()) + "}"
     if isinstance(value, bool):
         return "true" if value else "false"
     return str(value)
