@@ -170,6 +170,7 @@ execute:                   # language->action, executed in the simulator (pvae e
   workers: 0               # simulator processes, 0 = one per core
   closed_loop_per_action: 1  # test patterns of each action a fold that every run drives in closed loop, in a fresh scene (0: none)
   closed_loop_kinds: every  # each closed-loop command in every description kind the run reads (standard: that one alone)
+  closed_loop_control: true  # each closed-loop scene also commanded with another action's words, judged as its own: the floor
   robustness:              # the closed loop again in scenes shifted beyond the training jitter (simulate.scene: 4 mm, 4 degrees std)
     experiments: [exp1a]   # whose runs drive the shifted scenes (standard descriptions, the closed loop's sample)
     shifts:                # each object moved this far in a drawn direction and turned this far either way

@@ -399,6 +399,9 @@ class ExecuteConfig(_Strict):
     closed_loop_kinds: Literal["standard", "every"] = Field(
         "every", description="the description kinds of each closed-loop command: the standard one, or every kind "
                              "the run can read (Table 5's)")
+    closed_loop_control: bool = Field(True, description="each closed-loop scene also commanded with another "
+                                      "action's words and judged as its own: the floor a motion that ignores the "
+                                      "command reaches")
     robustness: RobustnessConfig = RobustnessConfig()
     engine: Engine = Field("local", description="execute in local processes or on a Ray cluster")
     address: str | None = Field(None, description="ray: the cluster to join; null starts a local Ray instance")

@@ -127,7 +127,8 @@ def test_dvc_repro_on_the_tiny_profile_makes_every_output_and_the_report(tmp_pat
     kinds = {"standard", "changed_word_order", "full_command", "please_full_command", "full_command_please",
              "changed_order_full_command_please", "polite_request"}
     assert set(execution["methods"]["pvae-bert-cs"]["summary"]) == {
-        *kinds, "first_frame", "closed_loop", *(f"closed_loop:{k}" for k in kinds - {"standard"})}
+        *kinds, "first_frame", "closed_loop", "closed_loop:other_command",
+        *(f"closed_loop:{k}" for k in kinds - {"standard"})}
     for kind in ("closed_loop", "closed_loop:polite_request"):
         driven = execution["methods"]["pvae-bert-cs"]["summary"][kind]
         assert driven["true"] + driven["false"] == 2 * 6  # each fold: one pattern of each of the 6 FAST actions

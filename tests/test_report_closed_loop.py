@@ -35,7 +35,8 @@ def test_the_kinds_table_has_a_column_per_kind_driven_and_a_dash_where_a_method_
     study = _study({
         "pvae-cs": {"closed_loop": _cell(0.5, 0.1, 6, 6), "closed_loop:changed_word_order": _cell(0.25, 0.0, 3, 9),
                     "closed_loop+0.02m20deg": _cell(0.1, 0.0, 1, 11), "standard": _cell(1.0, 0.0, 12, 0)},
-        "pvae-bert-cs": {"closed_loop": _cell(0.75, 0.0, 9, 3), "closed_loop:polite_request": _cell(0.5, 0.0, 6, 6)}})
+        "pvae-bert-cs": {"closed_loop": _cell(0.75, 0.0, 9, 3), "closed_loop:polite_request": _cell(0.5, 0.0, 6, 6),
+                         "closed_loop:other_command": _cell(0.1, 0.0, 1, 11)}})  # the control: not a kind
     lines = closed_loop.kinds_table(study).splitlines()
     assert lines[0].count("|") == 6  # experiment, method and the three kinds, in Table 5's order
     assert lines[2].endswith("| 50.0 ± 10.0 % (6 – 6) | 25.0 ± 0.0 % (3 – 9) | – |"), lines[2]
@@ -78,3 +79,14 @@ def test_the_summary_says_how_far_success_falls_at_the_largest_shift():
                                "4 cm, 40°), success as trained → at the largest shift: PVAE + channel-separated CAE "
                                "on exp1a 50.0 → 12.5 %.")
     assert _shifted(_study({"pvae-cs": {"closed_loop": _cell(0.5, 0.0, 6, 6)}})) == ""
+
+
+def test_the_execution_table_sets_the_control_beside_the_closed_loop():
+    from pipeline.report.tables import execution_table
+
+    study = _study({"pvae-cs": {"closed_loop": _cell(0.5, 0.0, 6, 6), "closed_loop:other_command": _cell(0.25, 0.0, 3, 9),
+                                "first_frame": _cell(0.0, 0.0, 0, 12), "standard": _cell(1.0, 0.0, 12, 0)}})
+    lines = execution_table(study).splitlines()
+    assert "another action's command (the floor)" in lines[0]
+    assert lines[3].startswith("|  | PVAE + channel-separated CAE | 50.0 ± 0.0 % (6 – 6) | 25.0 ± 0.0 % (3 – 9) | 0.0"), lines[3]
+    assert lines[0].count("|") == lines[2].count("|") == lines[3].count("|")  # the recorded row as wide

@@ -17,7 +17,10 @@ least ``simulate.check.min_displacement``, the other stayed put. Two protocols:
   what a robot would do with the command. Labelled ``closed_loop`` for the standard description,
   ``closed_loop:<kind>`` for the other kinds it reads (``execute.closed_loop_kinds``), and
   ``closed_loop+<m>m<deg>deg`` in the same scenes shifted beyond the training jitter
-  (``execute.robustness``): :func:`closed_loop_label`.
+  (``execute.robustness``): :func:`closed_loop_label`. The control ``closed_loop:other_command``
+  (``execute.closed_loop_control``) commands the same scenes with another action's words and judges the
+  motion as the pattern's own: the success of a motion that ignores the command, the floor to read the
+  closed loop against.
 
 The recorded joint states executed the same way give the ceiling of the check ("recorded").
 """
@@ -39,6 +42,8 @@ from pipeline.learn.data import DataError, EpisodeSet, Normaliser
 
 FIRST_FRAME = "first_frame"  # the label of the first-frame protocol beside the description kinds
 CLOSED_LOOP = "closed_loop"  # and of the closed loop
+OTHER_COMMAND = "other_command"  # the closed loop's control: another action's command, judged as the pattern's own
+OTHER_SEED = 41  # the namespace of the other commands' draws
 
 
 @dataclass(frozen=True)
@@ -253,7 +258,9 @@ def execution_plan(params: Params, experiment: str, episodes: EpisodeSet, models
             kinds = description_kinds(model) if params.execute.closed_loop_kinds == "every" else ["standard"]
             shifts = [(s.position_m, s.yaw_deg) for s in params.execute.robustness.shifts
                       if experiment in params.execute.robustness.experiments]
-            drives = [(kind, (0.0, 0.0)) for kind in kinds] + [("standard", shift) for shift in shifts if any(shift)]
+            control = [OTHER_COMMAND] if params.execute.closed_loop_control else []
+            drives = [(kind, (0.0, 0.0)) for kind in kinds + control] + [("standard", shift) for shift in shifts
+                                                                          if any(shift)]
             for kind, shift in drives:
                 for task in drive_tasks(test, weights, cae, lengths, params.execute.closed_loop_per_action, kind, shift):
                     plan.tasks.append(task)
@@ -275,7 +282,8 @@ def drive_tasks(test: EpisodeSet, weights: Path, cae: Path, lengths: dict[int, i
     from pipeline.learn.closed_loop import scene_seed
     from pipeline.learn.evaluate import episode_descriptions
 
-    texts, taken, tasks = episode_descriptions(test, kind), {}, []
+    texts = other_commands(test) if kind == OTHER_COMMAND else episode_descriptions(test, kind)
+    taken, tasks = {}, []
     for row in np.argsort(test.episode_index, kind="stable"):
         meta = test.meta[row]
         patterns = taken.setdefault(meta["action"], set())
@@ -287,6 +295,24 @@ def drive_tasks(test: EpisodeSet, weights: Path, cae: Path, lengths: dict[int, i
                                {"arrangement": meta["arrangement"], "action": meta["action"]},
                                (named_by, meta["left_shape"], meta["left_colour"]), shift))
     return tasks
+
+
+def other_commands(episodes: EpisodeSet) -> list[str]:
+    """For each episode, the standard command of another action in its scene: the same speed, another verb or the
+    other object (drawn per episode index, among the episodes' verbs). Judged as the episode's own action, a
+    motion that follows it fails; one that ignores the command passes as often as with the right words."""
+    from pipeline.language import description
+    from pipeline.schema import VERB_ORDER, all_actions
+
+    present = {m["verb"] for m in episodes.meta}
+    verbs = tuple(v for v in VERB_ORDER if v in present)
+    out = []
+    for index, meta in zip(episodes.episode_index, episodes.meta, strict=True):
+        others = [a for a in all_actions(verbs=verbs, speeds=(meta["speed"],))
+                  if (a.verb, a.side) != (meta["verb"], meta["side"])]
+        other = others[int(np.random.default_rng([OTHER_SEED, int(index)]).integers(len(others)))]
+        out.append(description(other.verb, meta[f"{other.side}_object"], other.speed))
+    return out
 
 
 def execution_headline(result: dict) -> dict:

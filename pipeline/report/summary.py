@@ -128,6 +128,9 @@ def _executed(study: Study) -> str:
     ceiling = [100 * result["recorded"]["success"] for result in study.execution.values()]
     lines = []
     for protocol, title in (("closed_loop", "driving the arm in closed loop from its own camera, in fresh scenes"),
+                            ("closed_loop:other_command", "driving the same scenes commanded with another action's "
+                                                          "words, judged as the scene's own (the floor of a motion "
+                                                          "that ignores the command)"),
                             ("first_frame", "fed the scene's first frame alone, for the steps of the speed it "
                                             "decodes itself"),
                             ("standard", "fed the recorded episode's frames at every step, a replay (a ceiling, "

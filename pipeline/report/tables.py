@@ -356,16 +356,18 @@ def execution_table(study: Study) -> str:
     rows = []
     for experiment, result in study.execution.items():
         recorded = result["recorded"]
-        rows.append([paper.EXPERIMENT_TITLES.get(experiment, experiment), "recorded motion (ceiling)", "–", "–", "–",
+        rows.append([paper.EXPERIMENT_TITLES.get(experiment, experiment), "recorded motion (ceiling)", *["–"] * 4,
                      f"{100 * recorded['success']:.1f} % ({recorded['true']} – {recorded['false']})", "–"])
         order = study.experiments.get(experiment, {}).get("methods", list(result["methods"]))
         for method in [m for m in order if m in result["methods"]]:
             summary = result["methods"][method]["summary"]
             test = study.metrics.get(experiment, {}).get("methods", {}).get(method, {}).get("summary", {}).get("test", {})
-            rows.append(["", paper.METHOD_TITLES.get(method, method), success(summary.get("closed_loop")),
-                         success(summary.get("first_frame")), _nrmse(test.get("language_to_action_first_frame")),
-                         success(summary.get("standard")), _nrmse(test.get("language_to_action"))])
+            rows.append(["", paper.METHOD_TITLES.get(method, method), *(success(summary.get(k)) for k in
+                         ("closed_loop", "closed_loop:other_command", "first_frame")),
+                         _nrmse(test.get("language_to_action_first_frame")), success(summary.get("standard")),
+                         _nrmse(test.get("language_to_action"))])
     return markdown_table(["experiment", "motion", "closed loop, fresh scenes: executed (T – F)",
+                           "closed loop, another action's command (the floor)",
                            "first frame only: executed (T – F)", "nRMSE",
                            "replay with the recorded frames: executed (T – F)", "nRMSE"], rows)
 

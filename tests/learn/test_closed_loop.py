@@ -86,3 +86,22 @@ def test_every_kind_and_shift_drives_the_same_fresh_scenes_with_its_own_text(tra
     assert all(a.text != b.text for a, b in zip(reordered, standard, strict=True))  # the speed word comes first
     assert [t.text for t in shifted] == [t.text for t in standard] and {t.shift for t in shifted} == {(0.02, 20.0)}
     assert {t.shift for t in standard} == {(0.0, 0.0)}
+
+
+def test_the_control_commands_another_action_of_the_same_scene_and_is_judged_as_the_patterns_own(trained, tmp_path):
+    from pipeline.learn.execute import OTHER_COMMAND, drive_tasks, other_commands
+    from pipeline.sim.env import parse_task
+    from pipeline.sim.objects import ObjectSpec
+    from pipeline.sim.scene import Arrangement
+
+    run = trained.run("pvae", 0)
+    test = trained.episodes.subset(run.split.test)
+    for meta, text in zip(test.meta, other_commands(test), strict=True):
+        arrangement = Arrangement(*(ObjectSpec.named(meta[f"{s}_object"], "colour") for s in ("left", "right")))
+        other = parse_task(text, arrangement, "colour")
+        assert other.speed == meta["speed"] and (other.verb, other.side) != (meta["verb"], meta["side"]), (text, meta)
+    assert other_commands(test) == other_commands(test)  # drawn per episode index
+    args = (test, tmp_path / "m.safetensors", tmp_path / "cae.safetensors", {0: 5})
+    control, standard = drive_tasks(*args, per_action=1, kind=OTHER_COMMAND), drive_tasks(*args, per_action=1)
+    assert [(t.seed, t.options) for t in control] == [(t.seed, t.options) for t in standard]  # judged as its own
+    assert all(a.text != b.text for a, b in zip(control, standard, strict=True))
