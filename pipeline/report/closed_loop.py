@@ -10,14 +10,9 @@ from pipeline.learn.execute import parse_closed_loop_label
 from pipeline.learn.variants import KINDS, TITLES
 from pipeline.report import paper
 from pipeline.report.study import Study
-from pipeline.report.tables import markdown_table, success
+from pipeline.report.tables import markdown_table, method_order, success
 
 Shift = tuple[float, float]  # every object moved (m), turned (degrees)
-
-
-def _ordered(study: Study, experiment: str, result: dict) -> list[str]:
-    order = study.experiments.get(experiment, {}).get("methods", list(result["methods"]))
-    return [m for m in order if m in result["methods"]]
 
 
 def by_kind(summary: dict) -> dict[str, dict]:
@@ -47,7 +42,7 @@ def kinds_table(study: Study) -> str:
     kinds = [k for k in KINDS if k in found]
     rows = []
     for experiment, result in study.execution.items():
-        for method in _ordered(study, experiment, result):
+        for method in method_order(study, experiment, result):
             cells = by_kind(result["methods"][method]["summary"])
             if cells:
                 rows.append([paper.EXPERIMENT_TITLES.get(experiment, experiment), paper.METHOD_TITLES.get(method, method),
@@ -59,7 +54,7 @@ def curves(study: Study) -> dict[str, dict[str, dict[Shift, dict]]]:
     """experiment -> method -> shift -> cell, for the experiments whose runs drove shifted scenes."""
     out: dict[str, dict[str, dict[Shift, dict]]] = {}
     for experiment, result in study.execution.items():
-        for method in _ordered(study, experiment, result):
+        for method in method_order(study, experiment, result):
             points = by_shift(result["methods"][method]["summary"])
             if len(points) > 1:
                 out.setdefault(experiment, {})[method] = points

@@ -358,8 +358,7 @@ def execution_table(study: Study) -> str:
         recorded = result["recorded"]
         rows.append([paper.EXPERIMENT_TITLES.get(experiment, experiment), "recorded motion (ceiling)", *["–"] * 4,
                      f"{100 * recorded['success']:.1f} % ({recorded['true']} – {recorded['false']})", "–"])
-        order = study.experiments.get(experiment, {}).get("methods", list(result["methods"]))
-        for method in [m for m in order if m in result["methods"]]:
+        for method in method_order(study, experiment, result):
             summary = result["methods"][method]["summary"]
             test = study.metrics.get(experiment, {}).get("methods", {}).get(method, {}).get("summary", {}).get("test", {})
             rows.append(["", paper.METHOD_TITLES.get(method, method), *(success(summary.get(k)) for k in
@@ -370,6 +369,12 @@ def execution_table(study: Study) -> str:
                            "closed loop, another action's command (the floor)",
                            "first frame only: executed (T – F)", "nRMSE",
                            "replay with the recorded frames: executed (T – F)", "nRMSE"], rows)
+
+
+def method_order(study: Study, experiment: str, result: dict) -> list[str]:
+    """The methods of an experiment's execution results, in the order its params list them."""
+    order = study.experiments.get(experiment, {}).get("methods", list(result["methods"]))
+    return [m for m in order if m in result["methods"]]
 
 
 def success(cell: dict | None) -> str:
