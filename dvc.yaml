@@ -19,7 +19,9 @@ stages:
         - pipeline/formats/mcap_episode.py
         - pipeline/episode.py
         - pipeline/language.py
+        - pipeline/outcome.py  # the check every episode must pass; its thresholds go into the manifest
         - pipeline/poses.py
+        - pipeline/schema.py
       params:
         - simulate
         - datasets.${key}
@@ -35,10 +37,13 @@ stages:
       cmd: pvae --timing convert-${key} convert ${key}
       deps:
         - data/raw/${key}
+        - pipeline/formats/card.py
         - pipeline/formats/convert.py
         - pipeline/formats/lerobot.py
         - pipeline/formats/stats.py
         - pipeline/formats/mcap_episode.py
+        - pipeline/outcome.py  # next.success per frame
+        - pipeline/schema.py
       params:
         - convert
       outs:
@@ -190,6 +195,7 @@ stages:
         - pipeline/learn/evaluate.py
         - pipeline/learn/variants.py
         - pipeline/nets
+        - pipeline/outcome.py  # the environment's check
         - pipeline/sim
         - pipeline/vision/cae.py
         - pipeline/vision/train.py

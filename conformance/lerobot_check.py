@@ -50,6 +50,8 @@ BIN = Path(sys.executable).parent
 ALLOWED = {
     ("files", "meta/pvae.json"): "our dataset-level facts (name, words, vocabulary, provenance)",
     ("data/*.parquet", "huggingface fingerprint"): "a random id of `datasets`; ours is left out for byte-identical output",
+    ("files", "README.md"): "the dataset card, so `datasets.load_dataset(<folder>)` reads the frames (LeRobot writes "
+                            "its card on push_to_hub only)",
 }
 
 
@@ -124,7 +126,7 @@ def compare_with_lerobot(root: Path, work: Path) -> None:
         theirs.save_episode()
     theirs.finalize()
     rows, differences = describe_differences(root, theirs_root)
-    unexpected = [d for d in differences if not d[3]]
+    unexpected = [d for d in differences if not d[4]]  # (file, field, theirs, ours, allowed)
     (work / "comparison.md").write_text(comparison_table(rows))
     assert not unexpected, "\n".join(f"{f} / {k}: LeRobot {t} | ours {o}" for f, k, t, o, _ in unexpected)
     # The statistics LeRobot computes for the same frames: equal, but for its histogram quantiles.

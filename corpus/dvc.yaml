@@ -19,6 +19,7 @@ stages:
         --named-by ${item.named_by} --params ../params.yaml
       deps:
         - ${corpus.root}/${item.folder}
+        - ../pipeline/formats/card.py
         - ../pipeline/formats/corpus.py
         - ../pipeline/formats/corpus_index
         - ../pipeline/formats/lerobot.py

@@ -21,13 +21,15 @@ from typing import Any
 
 import numpy as np
 
-from pipeline.config import ConvertConfig, Engine
+from pipeline.config import CheckConfig, ConvertConfig, Engine
 from pipeline.errors import PipelineError
 from pipeline.formats.lerobot import DatasetSpec, EpisodeRows, WriteSummary, encode_png, write_dataset
 from pipeline.formats.mcap_episode import EpisodeFileError, read_episode
 from pipeline.formats.shards import SHARD_KEY, Shard, ShardError, merge_shards, read_shard, shard_record, shards_folder
 from pipeline.formats.stats import sample_indices
 from pipeline.interrupts import ignoring_ctrl_c
+from pipeline.outcome import frame_successes, recorded_outcome
+from pipeline.schema import ActionSpec
 from pipeline.tracking import Tracker, silent
 
 
@@ -94,7 +96,7 @@ def convert_dataset(raw_dir: str | Path, out_dir: str | Path, config: ConvertCon
     )
     if shard:
         spec.extra[SHARD_KEY] = shard_record(shard, part.start, len(part), config)
-    episodes = _read_all(paths, config, workers, manifest["config_hash"], part.start)
+    episodes = _read_all(paths, config, workers, manifest["config_hash"], manifest_check(raw, manifest), part.start)
     return write_dataset(episodes, out_dir, spec, config, progress)
 
 
@@ -164,7 +166,7 @@ def load_manifest(raw: str | Path) -> dict[str, Any]:
 
 
 MANIFEST_KEYS = {"dataset": str, "named_by": str, "objects": list, "vocabulary": list, "config_hash": str,
-                 "num_episodes": int, "episodes": list}
+                 "num_episodes": int, "episodes": list, "check": dict}
 EPISODE_KEYS = {"file": str, "num_frames": int, "description": str, "action": str}
 
 
@@ -173,6 +175,9 @@ def _check_manifest_shape(path: Path, manifest: Any) -> None:
     if not isinstance(manifest, dict):
         raise ConversionError(f"{path}: not a manifest (a JSON {type(manifest).__name__}, expected an object)")
     for key, kind in MANIFEST_KEYS.items():
+        if key == "check" and key not in manifest:
+            raise ConversionError(f"{path}: has no 'check' (written by an older `pvae simulate`); run `pvae simulate` "
+                                  "for this folder again: its episodes are kept, the manifest is written anew")
         if not isinstance(manifest.get(key), kind):
             raise ConversionError(f"{path}: not a manifest of `pvae simulate`: {key!r} is missing or not a {kind.__name__}")
     for i, episode in enumerate(manifest["episodes"]):
@@ -184,6 +189,18 @@ def _check_manifest_shape(path: Path, manifest: Any) -> None:
                               "episodes are listed; run `pvae simulate` for this folder again")
 
 
+def manifest_check(raw: Path, manifest: dict[str, Any]) -> CheckConfig:
+    """The outcome check's thresholds the episodes were recorded with (the manifest's ``check``)."""
+    from pydantic import ValidationError
+
+    try:
+        return CheckConfig(**manifest["check"])
+    except (TypeError, ValidationError) as err:
+        first = err.errors()[0] if isinstance(err, ValidationError) else {"loc": (), "msg": str(err)}
+        where = ".".join(str(part) for part in first["loc"])
+        raise ConversionError(f"{raw / 'manifest.json'}: check{'.' + where if where else ''}: {first['msg']}") from None
+
+
 def _check_unlisted(raw: Path, manifest: dict[str, Any]) -> None:
     """An episode file in the folder that the manifest does not list: of another run, or of other settings."""
     listed = {e["file"] for e in manifest["episodes"]}
@@ -193,38 +210,40 @@ def _check_unlisted(raw: Path, manifest: dict[str, Any]) -> None:
                               "file(s)); run `pvae simulate` for this folder again, or remove them")
 
 
-def _read_all(paths: list[Path], config: ConvertConfig, workers: int, config_hash: str,
+def _read_all(paths: list[Path], config: ConvertConfig, workers: int, config_hash: str, check: CheckConfig,
               first: int = 0) -> Iterator[EpisodeRows]:
     """Episodes ``first, first + 1, ...`` in order, numbered from 0; with workers, a window of 2 per worker is
     read and encoded ahead."""
-    for rows in _read_ahead(paths, config, workers, config_hash, first):
+    for rows in _read_ahead(paths, config, workers, config_hash, check, first):
         rows.episode_index -= first
         yield rows
 
 
-def _read_ahead(paths: list[Path], config: ConvertConfig, workers: int, config_hash: str,
+def _read_ahead(paths: list[Path], config: ConvertConfig, workers: int, config_hash: str, check: CheckConfig,
                 first: int) -> Iterator[EpisodeRows]:
     if workers <= 1:
         for i, path in enumerate(paths):
-            yield episode_rows(path, config, config_hash, first + i)
+            yield episode_rows(path, config, check, config_hash, first + i)
         return
     window = 2 * workers
     with ignoring_ctrl_c():  # the processes start on the first submits
         # spawned, not forked: forking a process that runs threads (the progress bar's) can deadlock the child
         pool = ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("spawn"))
-        pending = [pool.submit(episode_rows, path, config, config_hash, first + i)
+        pending = [pool.submit(episode_rows, path, config, check, config_hash, first + i)
                    for i, path in enumerate(paths[:window])]
     with pool:
         for i in range(len(paths)):
             rows = pending.pop(0).result()
             if i + window < len(paths):
-                pending.append(pool.submit(episode_rows, paths[i + window], config, config_hash, first + i + window))
+                pending.append(pool.submit(episode_rows, paths[i + window], config, check, config_hash,
+                                           first + i + window))
             yield rows
 
 
-def episode_rows(path: Path, config: ConvertConfig, config_hash: str | None = None,
+def episode_rows(path: Path, config: ConvertConfig, check: CheckConfig, config_hash: str | None = None,
                  episode_index: int | None = None) -> EpisodeRows:
-    """One MCAP episode as rows to write: PNG frames, joint states and commands, object poses, metadata.
+    """One MCAP episode as rows to write: PNG frames, joint states and commands, object poses, each
+    frame's outcome by ``check`` (the thresholds it was recorded with), metadata.
 
     With ``config_hash`` and ``episode_index`` (the manifest's), a file made with other settings, or
     another episode's file, is an error naming it."""
@@ -240,6 +259,8 @@ def episode_rows(path: Path, config: ConvertConfig, config_hash: str | None = No
                               f"{config_hash}); run `pvae simulate` for this folder again")
     if episode_index is not None and record.episode_index != episode_index:
         raise ConversionError(f"{path}: holds episode {record.episode_index}, the manifest lists it as {episode_index}")
+    action = ActionSpec(record.verb, record.side, record.speed)
+    final = recorded_outcome(record.target_displacement, record.other_displacement, check)
     rows = EpisodeRows(
         episode_index=episode.record.episode_index,
         state=episode.joint_positions.astype(np.float32),
@@ -247,6 +268,7 @@ def episode_rows(path: Path, config: ConvertConfig, config_hash: str | None = No
         metadata=episode_metadata(episode.record.to_dict()),
         images=[encode_png(image, config.png_compress_level) for image in episode.images],
         environment=episode.object_poses.reshape(episode.num_frames, -1).astype(np.float32),
+        success=frame_successes(action, episode.object_poses, final, check),
         source_bytes=path.stat().st_size,
     )
     sampled = sample_indices(episode.num_frames)

@@ -91,7 +91,7 @@ def import_corpus(root: str | Path, out_dir: str | Path, features_path: str | Pa
     files = _discover(root, patterns)
     objects = list(dict.fromkeys(w for p in patterns for w in (p.left, p.right)))
     spec = DatasetSpec(name=name, named_by=named_by, objects=objects, vocabulary=vocabulary, fps=fps,
-                       image_shape=None, environment=False,
+                       image_shape=None, environment=False, outcome=False,
                        extra={"source": str(root), "imported_corpus": True,
                               "state_units": "min-max scaled to [0, 1] per joint",
                               "action_is": "the next time step's state"})

@@ -11,6 +11,7 @@ field-by-field comparison)::
     meta/episodes/chunk-CCC/file-FFF.parquet    one row per episode: length, offsets, stats/<feature>/<stat>
     meta/pvae.json                              ours: dataset name, words, vocabulary, provenance, checksums
     data/chunk-CCC/file-FFF.parquet             one row per frame; a new file past the size limit
+    README.md                                   the dataset card, so ``datasets.load_dataset(<folder>)`` reads the frames
 
 Each episode's own facts (arrangement, action, the 8 alternative descriptions, seed, ...) are
 per-frame ``pvae.*`` features, constant within the episode: LeRobot's edit tools keep every
@@ -54,10 +55,12 @@ ROBOT_TYPE = "nico_like_left_arm_sim"
 DATA_PATH = "data/chunk-{chunk_index:03d}/file-{file_index:03d}.parquet"
 EPISODES_PATH = "meta/episodes/chunk-{chunk_index:03d}/file-{file_index:03d}.parquet"
 PVAE_INFO_PATH = "meta/pvae.json"
+CARD_PATH = "README.md"  # the dataset card (pipeline/formats/card.py)
 IMAGE_KEY = "observation.images.head"
 STATE_KEY = "observation.state"
 ACTION_KEY = "action"
 ENV_KEY = "observation.environment_state"
+REWARD_KEY, DONE_KEY, SUCCESS_KEY = "next.reward", "next.done", "next.success"  # as LeRobot's simulated datasets
 INDEX_KEYS = ("timestamp", "frame_index", "episode_index", "index", "task_index")
 EPISODE_PREFIX = "pvae."  # per-frame features that hold an episode's own facts
 JSON_COLUMNS = ("alternatives",)  # episode facts that are lists, stored as JSON text
@@ -76,6 +79,7 @@ class DatasetSpec:
     fps: int
     image_shape: tuple[int, int, int] | None = (120, 160, 3)  # None: no camera (an imported corpus)
     environment: bool = True  # object poses per frame
+    outcome: bool = True  # next.reward / next.done / next.success per frame (the recorder's check)
     extra: dict[str, Any] = field(default_factory=dict)  # more keys for meta/pvae.json
 
     def features(self, episode_facts: dict[str, Any]) -> dict[str, dict[str, Any]]:
@@ -88,6 +92,10 @@ class DatasetSpec:
         out[ACTION_KEY] = {"dtype": "float32", "shape": [len(ARM_JOINTS)], "names": list(ARM_JOINTS)}
         if self.environment:
             out[ENV_KEY] = {"dtype": "float32", "shape": [len(OBJECT_POSE_NAMES)], "names": OBJECT_POSE_NAMES}
+        if self.outcome:
+            out[REWARD_KEY] = scalar("float32")
+            out[DONE_KEY] = scalar("bool")
+            out[SUCCESS_KEY] = scalar("bool")
         for key, value in episode_facts.items():
             if key != "description":  # the description is the episode's task
                 out[EPISODE_PREFIX + key] = scalar("int64" if isinstance(value, int) else "string")
@@ -107,6 +115,7 @@ class EpisodeRows:
     metadata: dict[str, Any]  # the episode's facts (ints, strings, the alternatives); "description" is the task
     images: list[bytes] | None = None  # PNG per frame
     environment: np.ndarray | None = None  # (T, 14) float32
+    success: np.ndarray | None = None  # (T,) bool: the check passes once the frame's command is carried out
     image_histogram: ImageHistogram = field(default_factory=ImageHistogram)  # of the frames LeRobot samples
     source_bytes: int = 0
 
@@ -235,6 +244,10 @@ def frame_columns(rows: EpisodeRows, task_index: int, start: int, fps: int) -> d
     columns = {STATE_KEY: rows.state, ACTION_KEY: rows.action}
     if rows.environment is not None:
         columns[ENV_KEY] = rows.environment
+    if rows.success is not None:  # reward 1 where the check passes, as the environment's step rewards
+        columns[REWARD_KEY] = rows.success.astype(np.float32)
+        columns[DONE_KEY] = frame_index == n - 1
+        columns[SUCCESS_KEY] = rows.success
     for key, value in rows.metadata.items():
         if isinstance(value, int):
             columns[EPISODE_PREFIX + key] = np.full(n, value, np.int64)
@@ -459,6 +472,9 @@ def _write_meta(root: Path, spec: DatasetSpec, features: dict, episodes: int, ta
     _write_json(meta / "info.json", info)
     record = {"dataset": spec.name, "named_by": spec.named_by, "objects": spec.objects, "vocabulary": spec.vocabulary,
               "data_files": writer.files, **spec.extra}
+    from pipeline.formats.card import dataset_card  # the card module reads this one's frame schema
+
+    (root / CARD_PATH).write_text(dataset_card(info, record))
     _write_json(root / PVAE_INFO_PATH, sealed(record, dataset_checksums(root)))
 
 
@@ -467,7 +483,8 @@ def _write_json(path: Path, data: Any) -> None:
 
 
 def checksummed_files(root: str | Path) -> list[Path]:
-    """The files of a dataset that ``meta/pvae.json`` records the checksums of: every one but itself."""
+    """The files of a dataset that ``meta/pvae.json`` records the checksums of: every one but itself and the
+    card, which describes the dataset (from ``info.json`` and this record) and which ``pvae publish`` rewrites."""
     root = Path(root)
     meta = [root / "meta" / name for name in ("info.json", "stats.json", "tasks.parquet")]
     return [*data_files(root), *episode_files(root), *(p for p in meta if p.is_file())]

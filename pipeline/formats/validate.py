@@ -27,9 +27,12 @@ from pipeline.formats.checksums import file_sha256, record_digest
 from pipeline.formats.convert import load_manifest
 from pipeline.formats.lerobot import (
     CODEBASE_VERSION,
+    DONE_KEY,
     EPISODE_PREFIX,
     IMAGE_KEY,
     PVAE_INFO_PATH,
+    REWARD_KEY,
+    SUCCESS_KEY,
     DatasetReadError,
     checksummed_files,
     data_files,
@@ -407,7 +410,8 @@ class _EpisodeFrames:
         for key in self.keys:
             column = batch[key].combine_chunks()
             n = batch.num_rows
-            values = column.flatten().to_numpy().reshape(n, -1) if pa.types.is_fixed_size_list(column.type) else column.to_numpy()
+            values = (column.flatten().to_numpy().reshape(n, -1) if pa.types.is_fixed_size_list(column.type)
+                      else column.to_numpy(zero_copy_only=False))  # bool columns are bit-packed: copied
             self.columns.setdefault(key, []).append(values)
         if self.histogram is not None:
             for image, f in zip(images, frame_index, strict=True):
@@ -520,7 +524,18 @@ class _Walk:
         for key in self.facts:
             if batch[key].unique().to_pylist() != [_stored(meta.get(key.removeprefix(EPISODE_PREFIX)))]:
                 self.problems.append(f"{name}: episode {episode_index} {key} is not one value throughout")
+        if SUCCESS_KEY in self.info["features"]:
+            self._outcome(name, episode_index, batch, frame_index, meta["length"])
         self.current.add(batch, images, frame_index)
+
+    def _outcome(self, name: Path, episode_index: int, batch: pa.Table, frame_index: np.ndarray, length: int) -> None:
+        """``next.done`` on the episode's last frame only; ``next.reward`` 1.0 exactly where ``next.success``."""
+        done = batch[DONE_KEY].to_numpy(zero_copy_only=False)
+        if not np.array_equal(done, frame_index == length - 1):
+            self.problems.append(f"{name}: episode {episode_index} {DONE_KEY} is not true on its last frame alone")
+        success = batch[SUCCESS_KEY].to_numpy(zero_copy_only=False)
+        if not np.array_equal(batch[REWARD_KEY].to_numpy(zero_copy_only=False), success.astype(np.float32)):
+            self.problems.append(f"{name}: episode {episode_index} {REWARD_KEY} is not 1.0 where {SUCCESS_KEY}, else 0.0")
 
     def _images(self, name: Path, batch: pa.Table, index: np.ndarray) -> list[np.ndarray | None]:
         if self.shape is None:

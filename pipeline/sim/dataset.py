@@ -24,6 +24,7 @@ from pipeline.errors import PipelineError
 from pipeline.files import atomic_text
 from pipeline.formats.mcap_episode import EpisodeFileError, read_record, verify_episode, write_episode
 from pipeline.interrupts import ignoring_ctrl_c
+from pipeline.outcome import check_record
 from pipeline.outputs import OutputRefused
 from pipeline.schema import ActionSpec, all_actions
 from pipeline.sim.objects import ObjectSpec
@@ -143,7 +144,7 @@ def simulate_dataset(name: str, dataset: DatasetConfig, sim: SimulateConfig, out
         with ignoring_ctrl_c():
             _remove_temporary(out)
         raise
-    manifest = _write_manifest(out, name, dataset, config_hash, [results[s.episode_index] for s in specs])
+    manifest = _write_manifest(out, name, dataset, sim, config_hash, [results[s.episode_index] for s in specs])
     return SimulationSummary(
         recorded=len(todo), skipped=len(done), redraws=sum(r["redraws"] for r in results.values()),
         frames=sum(r["num_frames"] for r in results.values()), manifest=manifest,
@@ -260,7 +261,7 @@ def _summary(record, filename: str) -> dict[str, Any]:
     }
 
 
-def _write_manifest(out: Path, name: str, dataset: DatasetConfig, config_hash: str,
+def _write_manifest(out: Path, name: str, dataset: DatasetConfig, sim: SimulateConfig, config_hash: str,
                     episodes: list[dict[str, Any]]) -> Path:
     manifest = {
         "dataset": name,
@@ -273,6 +274,7 @@ def _write_manifest(out: Path, name: str, dataset: DatasetConfig, config_hash: s
         "num_patterns": len({e["pattern_index"] for e in episodes}),
         "total_redraws": sum(e["redraws"] for e in episodes),
         "dataset_config": dataset.model_dump(mode="json"),
+        "check": check_record(sim.check),  # what the converter judges each frame's next.success by
         "episodes": episodes,
     }
     path = out / MANIFEST

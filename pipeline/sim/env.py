@@ -38,10 +38,10 @@ from pipeline import language
 from pipeline.config import SimulateConfig
 from pipeline.errors import PipelineError
 from pipeline.formats.lerobot import ENV_KEY, IMAGE_KEY, STATE_KEY
+from pipeline.outcome import CheckResult, check_outcome
 from pipeline.schema import ARM_JOINTS, ActionSpec, all_actions
 from pipeline.sim.bullet import pybullet as p
 from pipeline.sim.objects import ObjectSpec
-from pipeline.sim.recorder import CheckResult, check_outcome
 from pipeline.sim.scene import Arrangement, HeadCamera, Scene, build_scene
 
 ENV_ID = "pvae/Tabletop-v0"

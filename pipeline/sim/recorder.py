@@ -6,8 +6,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from pipeline.config import CheckConfig, SimulateConfig
+from pipeline.config import SimulateConfig
 from pipeline.episode import Episode, EpisodeRecord
+from pipeline.outcome import CheckResult, check_outcome
 from pipeline.schema import ARM_JOINTS, ActionSpec, urdf_text
 from pipeline.sim.actions import draw_stroke, fingertip_path
 from pipeline.sim.bullet import pybullet as p
@@ -30,26 +31,6 @@ class EpisodeSpec:
     action: ActionSpec
     description: str
     alternatives: tuple[str, ...]
-
-
-@dataclass(frozen=True)
-class CheckResult:
-    """The outcome check: did the target move as commanded while the other object stayed put?"""
-
-    target_displacement: float
-    other_displacement: float
-    passed: bool
-
-
-def check_outcome(action: ActionSpec, start: np.ndarray, end: np.ndarray, check: CheckConfig) -> CheckResult:
-    """Judge object poses (left, right) before and after: the target moved along the action's direction
-    by at least ``check.min_displacement`` and the other object by less than ``check.max_other_displacement``."""
-    target = 0 if action.side == "left" else 1
-    moved = end[:, :2] - start[:, :2]
-    along = float(moved[target] @ action.direction)
-    other = float(np.linalg.norm(end[1 - target, :3] - start[1 - target, :3]))
-    passed = along >= check.min_displacement and other <= check.max_other_displacement
-    return CheckResult(along, other, passed)
 
 
 class EpisodeRecorder:

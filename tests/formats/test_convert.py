@@ -11,7 +11,7 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 import pytest
 
-from pipeline.config import ConvertConfig
+from pipeline.config import CheckConfig, ConvertConfig
 from pipeline.formats.checksums import sealed
 from pipeline.formats.convert import ConversionError, convert_dataset
 from pipeline.formats.lerobot import (
@@ -23,6 +23,8 @@ from pipeline.formats.lerobot import (
 )
 from pipeline.formats.mcap_episode import read_episode
 from pipeline.formats.validate import validate_dataset
+from pipeline.outcome import check_outcome
+from pipeline.schema import ActionSpec
 
 pytestmark = pytest.mark.versions  # run again on Python 3.12 beside LeRobot (.ci/run)
 
@@ -67,6 +69,40 @@ def test_every_frame_equals_its_mcap_source(small_dataset, small_lerobot):
         np.testing.assert_array_equal(state, episode.joint_positions.astype(np.float32))
         np.testing.assert_array_equal(np.array(rows["action"].to_pylist()), episode.joint_commands.astype(np.float32))
         assert rows["frame_index"].to_pylist() == list(range(episode.num_frames))
+
+
+def test_outcome_columns_are_the_recorders_check_frame_by_frame(small_dataset, small_lerobot):
+    """next.success is the check on the poses after each frame's command: false at the start, true at the end."""
+    manifest = json.loads((small_dataset / "manifest.json").read_text())
+    check = CheckConfig(**manifest["check"])
+    frames = _frames(small_lerobot)
+    info = json.loads((small_lerobot / "meta" / "info.json").read_text())
+    assert info["features"]["next.success"] == {"dtype": "bool", "shape": [1], "names": None}
+    assert info["features"]["next.reward"]["dtype"] == "float32"
+    for path in sorted(small_dataset.glob("episode_*.mcap")):
+        episode = read_episode(path)
+        record = episode.record
+        rows = frames.filter(pa.compute.equal(frames["episode_index"], record.episode_index))
+        success = np.array(rows["next.success"].to_pylist())
+        poses = episode.object_poses
+        action = ActionSpec(record.verb, record.side, record.speed)
+        assert [check_outcome(action, poses[0], poses[t + 1], check).passed for t in range(len(poses) - 1)] \
+            == success[:-1].tolist()
+        assert not success[0] and success[-1]  # nothing has moved after one frame; every recording passes
+        assert rows["next.done"].to_pylist() == [False] * (len(success) - 1) + [True]
+        assert rows["next.reward"].to_pylist() == success.astype(float).tolist()
+
+
+def test_validate_catches_done_before_the_last_frame(small_lerobot, tmp_path):
+    broken = _broken(small_lerobot, tmp_path)
+    def done_at_frame_3(table):
+        values = table["next.done"].to_pylist()
+        values[3] = True
+        return _set_column(table, "next.done", values)
+
+    _rewrite(data_files(broken)[0], done_at_frame_3)
+    assert "data/chunk-000/file-000.parquet: episode 0 next.done is not true on its last frame alone" \
+        in validate_dataset(broken)
 
 
 def test_stats_match_the_data(small_lerobot):
@@ -163,6 +199,17 @@ def test_hugging_face_datasets_loads_it_with_features(small_lerobot):
     assert batch["observation.state"].dtype == torch.float32 and batch["observation.state"].shape == (4, 5)
     also = datasets.Dataset.from_parquet(files)
     assert also.features == ds.features
+
+
+def test_hugging_face_datasets_loads_the_folder_by_its_card(small_lerobot):
+    """The card's configuration names the frame files: meta/'s Parquet files are not read as frames."""
+    import datasets
+
+    card = (small_lerobot / "README.md").read_text()
+    assert card.startswith("---\n") and 'root="path/to/this/folder"' in card and "next.success" in card
+    ds = datasets.load_dataset(str(small_lerobot), split="train")
+    assert ds.num_rows == 300 and ds.features == datasets.Dataset.from_parquet(
+        [str(p) for p in data_files(small_lerobot)]).features
 
 
 def test_validate_reports_missing_metadata_keys(small_lerobot, tmp_path):
@@ -293,7 +340,7 @@ def test_validate_reads_row_groups_of_several_episodes(small_lerobot, tmp_path):
 @pytest.mark.parametrize(("content", "message"), [
     ("{}", "'dataset' is missing"), ("[]", "a JSON list, expected an object"),
     ('{"dataset": "x", "named_by": "colour", "objects": [], "vocabulary": [], "config_hash": "h", "num_episodes": 1,'
-     ' "episodes": [{"file": "e.mcap"}]}', "episodes[0] has no 'num_frames'"),
+     ' "check": {}, "episodes": [{"file": "e.mcap"}]}', "episodes[0] has no 'num_frames'"),
 ])
 def test_a_manifest_of_the_wrong_shape_is_one_clear_line(small_dataset, tmp_path, content, message):
     raw = tmp_path / "raw"
@@ -304,6 +351,22 @@ def test_a_manifest_of_the_wrong_shape_is_one_clear_line(small_dataset, tmp_path
                             capture_output=True, text=True)
     assert result.returncode == 2 and message in result.stderr and "manifest.json" in result.stderr, result.stderr
     assert "Traceback" not in result.stderr + result.stdout and not (tmp_path / "out").exists()
+
+
+@pytest.mark.parametrize(("check", "message"), [
+    (None, "has no 'check' (written by an older `pvae simulate`)"),
+    ({"min_displacement": -1, "max_other_displacement": 0.005}, "check.min_displacement: Input should be greater than 0"),
+    ({"min_displacement": 0.02, "max_other": 0.005}, "check.max_other: Extra inputs are not permitted"),
+])
+def test_a_manifest_without_its_check_thresholds_is_one_clear_line(small_dataset, tmp_path, check, message):
+    raw = tmp_path / "raw"
+    shutil.copytree(small_dataset, raw)
+    manifest = json.loads((raw / "manifest.json").read_text())
+    manifest.pop("check") if check is None else manifest.update(check=check)
+    (raw / "manifest.json").write_text(json.dumps(manifest))
+    with pytest.raises(ConversionError, match="manifest.json: ") as err:
+        convert_dataset(raw, tmp_path / "out", ConvertConfig())
+    assert message in str(err.value) and not (tmp_path / "out").exists()
 
 
 def test_validate_names_a_deleted_data_file_once(small_lerobot, tmp_path):

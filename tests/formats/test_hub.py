@@ -24,7 +24,7 @@ def test_dry_run_folder_holds_the_dataset_and_its_card(small_lerobot, tmp_path):
     assert result.returncode == 0, result.stderr
     names = sorted(str(p.relative_to(out)) for p in out.rglob("*") if p.is_file())
     expected = sorted(str(p.relative_to(small_lerobot)) for p in small_lerobot.rglob("*") if p.is_file())
-    assert names == sorted(expected + ["README.md", ".pvae-publish"])  # the marker is not uploaded
+    assert names == sorted(expected + [".pvae-publish"])  # the marker is not uploaded; the card is written anew
     header, body = _card(out)
     assert header["license"] and header["task_categories"] == ["robotics"]
     assert "LeRobot" in header["tags"]
