@@ -69,6 +69,7 @@ convert:
   data_file_size_mb: 100   # roll data/chunk-*/file-*.parquet over at this size
   chunks_size: 1000        # data files per chunk folder
   png_compress_level: 1    # zlib deflate level of the PNG frames, 0-9 (1: fast, files already small)
+  video: false             # true: the camera as AV1 video files, LeRobot's default codec and layout (docs/dataset.md)
 
 cae:
   iterations: 4000         # Adam steps per CAE, the largest budget of both kinds: the regular CAE's held-out object error still falls there (docs/vision.md)

@@ -12,7 +12,9 @@ and ``lerobot[training]==0.6.1``. It makes a small dataset with our pipeline (``
 3. a ``DataLoader`` with ``delta_timestamps`` gives chunks of the declared shapes;
 4. MEAN_STD and QUANTILES normalisation (LeRobot's ``NormalizerProcessorStep``) of a batch;
 5. ``TokenizerProcessorStep`` (the language step of SmolVLA / pi0 / pi05) tokenises the tasks;
-6. an ACT policy forward and backward on one batch, and ``lerobot-train`` (ACT, 2 steps);
+   the same for the dataset with the camera as video (``pvae convert --video``) against LeRobot's
+   ``use_videos=True``; its frames decode to the PNG dataset's within the codec's loss;
+6. an ACT policy forward and backward on one batch, and ``lerobot-train`` (ACT, 2 steps), on both;
    ``lerobot-train`` (ACT, 200 steps) then ``lerobot-eval --env.type=pvae`` in our simulator (4 episodes);
 7. ``lerobot-edit-dataset`` ``split``, ``delete_episodes`` and ``merge`` keep the statistics (with
    quantiles, equal to the aggregate of the kept episodes), the task strings and our ``pvae.*``
@@ -75,13 +77,15 @@ def sh(*args: str, cwd: Path | None = None) -> str:
 
 
 @step("our pipeline made a dataset (pvae simulate + convert + validate)")
-def make_dataset(work: Path) -> Path:
-    raw, root = work / "raw", work / "colours"
+def make_dataset(work: Path) -> tuple[Path, Path]:
+    """The dataset with PNG frames and the same episodes with the camera as video (``pvae convert --video``)."""
+    raw, root, video = work / "raw", work / "colours", work / "colours-video"
     sh(BIN / "pvae", "simulate", "colours", "--arrangement", "red+blue", "--arrangement", "green+red",
        "--speeds", "fast", "--repetitions", "1", "--workers", "2", "--out", raw)
-    sh(BIN / "pvae", "convert", "colours", "--raw", raw, "--out", root, "--workers", "2")
-    sh(BIN / "pvae", "validate", root, "--raw", raw)
-    return root
+    for out, option in ((root, "--no-video"), (video, "--video")):
+        sh(BIN / "pvae", "convert", "colours", "--raw", raw, "--out", out, "--workers", "2", option)
+        sh(BIN / "pvae", "validate", out, "--raw", raw)
+    return root, video
 
 
 @step("task strings per frame and get_task_index (LeRobotDataset)")
@@ -107,17 +111,17 @@ def check_tasks(root: Path):
     return dataset
 
 
-@step("LeRobot's own writing of the same frames compared field by field")
-def compare_with_lerobot(root: Path, work: Path) -> None:
+def compare_with_lerobot(root: Path, work: Path, videos: bool = False) -> None:
+    """LeRobot's own writing of our frames (as PNG or as video), compared with ours field by field."""
     from lerobot.datasets import LeRobotDataset
 
     ours = LeRobotDataset(REPO_ID, root=root)
     info = json.loads((root / "meta" / "info.json").read_text())
-    theirs_root = work / "lerobot-written"
+    theirs_root = work / ("lerobot-written-video" if videos else "lerobot-written")
     features = {k: v for k, v in info["features"].items()
                 if k not in ("timestamp", "frame_index", "episode_index", "index", "task_index")}
     theirs = LeRobotDataset.create(REPO_ID + "-theirs", fps=info["fps"], features=features, root=theirs_root,
-                                   robot_type=info["robot_type"], use_videos=False)
+                                   robot_type=info["robot_type"], use_videos=videos)
     for e in range(ours.meta.total_episodes):
         start, stop = ours.meta.episodes[e]["dataset_from_index"], ours.meta.episodes[e]["dataset_to_index"]
         for i in range(start, stop):
@@ -127,7 +131,7 @@ def compare_with_lerobot(root: Path, work: Path) -> None:
     theirs.finalize()
     rows, differences = describe_differences(root, theirs_root)
     unexpected = [d for d in differences if not d[4]]  # (file, field, theirs, ours, allowed)
-    (work / "comparison.md").write_text(comparison_table(rows))
+    (work / ("comparison-video.md" if videos else "comparison.md")).write_text(comparison_table(rows))
     assert not unexpected, "\n".join(f"{f} / {k}: LeRobot {t} | ours {o}" for f, k, t, o, _ in unexpected)
     # The statistics LeRobot computes for the same frames: equal, but for its histogram quantiles.
     mine, its = json.loads((root / "meta/stats.json").read_text()), json.loads((theirs_root / "meta/stats.json").read_text())
@@ -137,6 +141,8 @@ def compare_with_lerobot(root: Path, work: Path) -> None:
     # them from the frames above).
     for key in its:
         image = key == "observation.images.head"
+        if image and videos:  # theirs are of our decoded (lossy) frames, ours of the frames before encoding, as
+            continue          # LeRobot's own are: check_video finds them equal to the PNG dataset's
         for stat in ("min", "max", "count"):
             np.testing.assert_allclose(mine[key][stat], its[key][stat], rtol=1e-6, err_msg=f"{key} {stat}")
         np.testing.assert_allclose(mine[key]["mean"], its[key]["mean"], rtol=1e-2 if image else 1e-5, atol=1e-6,
@@ -149,10 +155,31 @@ def compare_with_lerobot(root: Path, work: Path) -> None:
             assert np.all(np.abs(np.asarray(mine[key][stat]) - its[key][stat]) <= 2e-3 * span + 1e-6), (key, stat)
 
 
+compare_png = step("LeRobot's own writing of the same frames compared field by field")(compare_with_lerobot)
+compare_video = step("the same with the camera as video (pvae convert --video) against LeRobot's use_videos=True")(
+    lambda root, work: compare_with_lerobot(root, work, videos=True))
+
+
+@step("the video dataset: frames as the PNG dataset's within the codec's loss, and lerobot-train ACT 2 steps on it")
+def check_video(root: Path, video: Path, work: Path) -> None:
+    from lerobot.datasets import LeRobotDataset
+
+    png, decoded = LeRobotDataset(REPO_ID, root=root), LeRobotDataset(REPO_ID + "-video", root=video)
+    assert decoded.meta.video_keys == ["observation.images.head"] and len(decoded) == len(png)
+    errors = [float((decoded[i]["observation.images.head"] - png[i]["observation.images.head"]).abs().mean())
+              for i in range(0, len(png), 7)]
+    assert max(errors) < 4 / 255, errors  # AV1 at CRF 30 (LeRobot's default) on these small frames
+    print(f"    video frames against the PNG frames: mean absolute error {np.mean(errors) * 255:.2f} levels of 255 "
+          f"(largest frame {max(errors) * 255:.2f})", flush=True)
+    assert decoded.meta.stats["observation.images.head"]["mean"].tolist() == \
+        png.meta.stats["observation.images.head"]["mean"].tolist()  # the statistics of the frames, kept
+    check_train(video, work, "act-video")
+
+
 def _frame_value(value, feature):
     import torch
 
-    if feature["dtype"] == "image":
+    if feature["dtype"] in ("image", "video"):
         return (value.permute(1, 2, 0).numpy() * 255).round().astype(np.uint8)
     if isinstance(value, torch.Tensor):
         return value.numpy().reshape(feature["shape"])
@@ -294,8 +321,8 @@ def check_act(dataset) -> None:
 
 
 @step("lerobot-train: ACT, 2 steps on CPU")
-def check_train(root: Path, work: Path) -> None:
-    out = work / "act"
+def check_train(root: Path, work: Path, name: str = "act") -> None:
+    out = work / name
     log = sh(BIN / "lerobot-train", f"--dataset.repo_id={REPO_ID}", f"--dataset.root={root}", "--policy.type=act",
              "--policy.device=cpu", "--policy.push_to_hub=false", "--policy.pretrained_backbone_weights=null",
              "--policy.chunk_size=10", "--policy.n_action_steps=10", "--steps=2", "--batch_size=4",
@@ -437,14 +464,16 @@ def main() -> None:
     shutil.rmtree(work, ignore_errors=True)
     work.mkdir(parents=True)
     start = time.perf_counter()
-    root = make_dataset(work)
+    root, video = make_dataset(work)
     dataset = check_tasks(root)
-    compare_with_lerobot(root, work)
+    compare_png(root, work)
+    compare_video(video, work)
     loader, batch = check_loader(root)
     check_normalisation(loader, batch)
     check_tokenizer(batch)
     check_act(dataset)
     check_train(root, work)
+    check_video(root, video, work)
     check_eval(root, work)
     check_edits(root, work)
     check_viz(root, work)

@@ -223,6 +223,15 @@ class ConvertConfig(_Strict):
     data_file_size_mb: float = Field(100, gt=0, description="start a new data file once one reaches this size (MB)")
     chunks_size: int = Field(1000, ge=1, description="data files per chunk folder")
     png_compress_level: int = Field(1, ge=0, le=9, description="zlib deflate level (0-9) of the PNG-encoded frames")
+    video: bool = Field(False, description="store the camera as AV1 video files (LeRobot's default codec and layout) "
+                        "instead of PNG in the frame rows; one pass on the local engine only")
+
+    @model_validator(mode="after")
+    def _video_in_one_pass(self) -> ConvertConfig:
+        if self.video and (self.shards > 1 or self.engine != "local"):
+            raise ValueError("video: a dataset of videos is written in one pass on the local engine (shards 0 or 1, "
+                             "engine local); its shards could not be merged into one stream")
+        return self
 
 
 class CAETrainConfig(_Strict):

@@ -52,8 +52,10 @@ class OutputKind:
 RAW = OutputKind("a recording of `pvae simulate`", ("manifest.json",),
                  ("manifest.json", "manifest.json.tmp", "episode_*.mcap", "episode_*.mcap.tmp"),
                  alternatives=("episode_*.mcap",))
-DATASET = OutputKind("a dataset of `pvae convert`", ("meta/info.json", "meta/pvae.json"), ("README.md", "data", "meta"))
-PUBLISH = OutputKind("a folder of `pvae publish`", (".pvae-publish",), (".pvae-publish", "README.md", "data", "meta"))
+DATASET = OutputKind("a dataset of `pvae convert`", ("meta/info.json", "meta/pvae.json"),
+                     ("README.md", "data", "meta", "videos"))
+PUBLISH = OutputKind("a folder of `pvae publish`", (".pvae-publish",),
+                     (".pvae-publish", "README.md", "data", "meta", "videos"))
 
 
 def resolved(path: str | Path) -> Path:

@@ -47,7 +47,8 @@ def dataset_card(info: dict, pvae: dict, repo_id: str | None = None, data_files:
     }
     objects = ", ".join(pvae["objects"])
     camera = info["features"].get("observation.images.head")
-    frame_columns = (f"`observation.images.head` (egocentric RGB, {'×'.join(map(str, camera['shape']))}), "
+    stored = " as AV1 video in `videos/`" if camera and camera["dtype"] == "video" else ""
+    frame_columns = (f"`observation.images.head` (egocentric RGB, {'×'.join(map(str, camera['shape']))}{stored}), "
                      if camera else "no camera frames (imported corpus: visual features ship separately), ")
     env_line = (",\n  `observation.environment_state` (poses of the left and right object)"
                 if "observation.environment_state" in info["features"] else "")

@@ -29,6 +29,8 @@ def convert(
                                                            "convert.shards)")] = None,
     shard: Annotated[str | None, typer.Option(help="only slice K/N, as a shard to merge later with "
                                                    "`pvae merge-shards` (one job of an array)")] = None,
+    video: Annotated[bool | None, typer.Option("--video/--no-video", help="the camera as AV1 video files "
+                                               "(default convert.video)")] = None,
     params: ParamsOption = Path("params.yaml"),
 ) -> None:
     """Convert MCAP episodes to a LeRobot v3.0 Parquet dataset."""
@@ -40,6 +42,8 @@ def convert(
     raw = raw or ws.raw(dataset)
     overrides = {f"convert.{key}": nonempty(f"--{key}", value) for key, value in
                  (("engine", engine), ("address", address), ("shards", shards)) if value is not None}
+    if video is not None:
+        overrides["convert.video"] = video
     config = ws.params(overrides).convert
     listed = load_manifest(raw)["episodes"][:limit]
     one = Shard.parse(nonempty("--shard", shard)) if shard is not None else None

@@ -27,6 +27,7 @@ from pipeline.formats.lerobot import DatasetSpec, EpisodeRows, WriteSummary, enc
 from pipeline.formats.mcap_episode import EpisodeFileError, read_episode
 from pipeline.formats.shards import SHARD_KEY, Shard, ShardError, merge_shards, read_shard, shard_record, shards_folder
 from pipeline.formats.stats import sample_indices
+from pipeline.formats.video import rgb_to_yuv420p
 from pipeline.interrupts import ignoring_ctrl_c
 from pipeline.outcome import frame_successes, recorded_outcome
 from pipeline.schema import ActionSpec
@@ -50,6 +51,8 @@ def convert(raw_dir: str | Path, out_dir: str | Path, config: ConvertConfig, *, 
     listed = load_manifest(raw)["episodes"][:limit]
     total = sum(e["num_frames"] for e in listed)
     name = raw.name
+    if shard is not None and config.video:
+        raise ConversionError("convert.video: a dataset of videos is written in one pass; --shard cannot be merged")
     if shard is not None:  # a finished shard of the same settings is kept: an array job may run again
         return convert_shard(raw, Path(out_dir), config, shard, limit, workers, track(f"convert {name} shard {shard}", None))
     count = config.shards or (0 if config.engine == "local" else -(-len(listed) // EPISODES_PER_SHARD))
@@ -90,7 +93,7 @@ def convert_dataset(raw_dir: str | Path, out_dir: str | Path, config: ConvertCon
     spec = DatasetSpec(
         name=manifest["dataset"], named_by=manifest["named_by"], objects=manifest["objects"],
         vocabulary=manifest["vocabulary"], fps=first.record.fps if first else 20,
-        image_shape=tuple(first.images.shape[1:]) if first else (120, 160, 3),
+        image_shape=tuple(first.images.shape[1:]) if first else (120, 160, 3), video=config.video,
         extra={"source": str(raw), "source_config_hash": manifest["config_hash"],
                "manifest_episodes": manifest["num_episodes"]},
     )
@@ -266,7 +269,8 @@ def episode_rows(path: Path, config: ConvertConfig, check: CheckConfig, config_h
         state=episode.joint_positions.astype(np.float32),
         action=episode.joint_commands.astype(np.float32),
         metadata=episode_metadata(episode.record.to_dict()),
-        images=[encode_png(image, config.png_compress_level) for image in episode.images],
+        images=None if config.video else [encode_png(image, config.png_compress_level) for image in episode.images],
+        video=rgb_to_yuv420p(episode.images) if config.video else None,
         environment=episode.object_poses.reshape(episode.num_frames, -1).astype(np.float32),
         success=frame_successes(action, episode.object_poses, final, check),
         source_bytes=path.stat().st_size,

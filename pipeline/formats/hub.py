@@ -45,6 +45,8 @@ def build_publish_folder(dataset_root: str | Path, out: str | Path, repo_id: str
         raise PublishError(f"{root}: no {PVAE_INFO_PATH}; publish a dataset written by `pvae convert`")
     with atomic_folder(out) as tmp:
         shutil.copytree(root / "meta", tmp / "meta")
+        if (root / "videos").is_dir():  # the camera as video (`pvae convert --video`)
+            shutil.copytree(root / "videos", tmp / "videos")
         if fmt == "parquet":
             shutil.copytree(root / "data", tmp / "data")
             data_files = DATA_FILES

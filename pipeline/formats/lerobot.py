@@ -48,6 +48,7 @@ from pipeline.errors import PipelineError
 from pipeline.files import atomic_folder
 from pipeline.formats.checksums import checksums_of, sealed
 from pipeline.formats.stats import ImageHistogram, Stats, StatsAggregate, stats_json, vector_stats
+from pipeline.formats.video import VIDEO_FILE_SIZE_MB, VIDEO_PATH, VideoWriter, video_files, video_info
 from pipeline.schema import ARM_JOINTS
 
 CODEBASE_VERSION = "v3.0"
@@ -80,6 +81,7 @@ class DatasetSpec:
     image_shape: tuple[int, int, int] | None = (120, 160, 3)  # None: no camera (an imported corpus)
     environment: bool = True  # object poses per frame
     outcome: bool = True  # next.reward / next.done / next.success per frame (the recorder's check)
+    video: bool = False  # the camera as AV1 video files (pipeline/formats/video.py), not PNG in the frame rows
     extra: dict[str, Any] = field(default_factory=dict)  # more keys for meta/pvae.json
 
     def features(self, episode_facts: dict[str, Any]) -> dict[str, dict[str, Any]]:
@@ -87,7 +89,10 @@ class DatasetSpec:
         scalar = lambda dtype: {"dtype": dtype, "shape": [1], "names": None}  # noqa: E731
         out: dict[str, dict[str, Any]] = {}
         if self.image_shape:
-            out[IMAGE_KEY] = {"dtype": "image", "shape": list(self.image_shape), "names": ["height", "width", "channel"]}
+            out[IMAGE_KEY] = {"dtype": "video" if self.video else "image", "shape": list(self.image_shape),
+                              "names": ["height", "width", "channel"]}
+            if self.video:
+                out[IMAGE_KEY]["info"] = video_info(*self.image_shape[:2], self.fps)
         out[STATE_KEY] = {"dtype": "float32", "shape": [len(ARM_JOINTS)], "names": list(ARM_JOINTS)}
         out[ACTION_KEY] = {"dtype": "float32", "shape": [len(ARM_JOINTS)], "names": list(ARM_JOINTS)}
         if self.environment:
@@ -114,6 +119,7 @@ class EpisodeRows:
     action: np.ndarray  # (T, 5) float32
     metadata: dict[str, Any]  # the episode's facts (ints, strings, the alternatives); "description" is the task
     images: list[bytes] | None = None  # PNG per frame
+    video: np.ndarray | None = None  # or the frames as yuv420p (T, H * 3 / 2, W), for a dataset of videos
     environment: np.ndarray | None = None  # (T, 14) float32
     success: np.ndarray | None = None  # (T,) bool: the check passes once the frame's command is carried out
     image_histogram: ImageHistogram = field(default_factory=ImageHistogram)  # of the frames LeRobot samples
@@ -144,6 +150,8 @@ def frame_schema(features: dict[str, dict[str, Any]]) -> pa.Schema:
 
     hf = {}
     for key, feature in features.items():
+        if feature["dtype"] == "video":  # in files of their own, not in the frame rows
+            continue
         if feature["dtype"] == "image":
             hf[key] = ImageFeature()
         elif list(feature["shape"]) == [1]:
@@ -165,7 +173,7 @@ def write_dataset(episodes: Iterable[EpisodeRows], out_dir: str | Path, spec: Da
             description = rows.metadata["description"]
             columns = frame_columns(rows, output.task_index(description), output.frames, spec.fps)
             output.add(rows.episode_index, description, _arrow_columns(columns, rows, output.features),
-                       episode_stats(columns, rows, output.features))
+                       episode_stats(columns, rows, output.features), rows.video)
             source_bytes += rows.source_bytes
             progress and progress(rows.length)
         if output is None:
@@ -183,6 +191,9 @@ class DatasetOutput:
         self.root, self.features, self.config = root, features, config
         self.data = _DataWriter(root, DATA_PATH, config, frame_schema(features))
         self.episodes = _EpisodesWriter(root, config)
+        camera = features.get(IMAGE_KEY, {})
+        self.video = (VideoWriter(root, IMAGE_KEY, camera["info"]["video.fps"], config.chunks_size)
+                      if camera.get("dtype") == "video" else None)
         self.aggregates = {key: StatsAggregate() for key in features if features[key]["dtype"] != "string"}
         self.tasks: dict[str, int] = {}
         self.count = 0
@@ -201,22 +212,29 @@ class DatasetOutput:
         """The index of a task, new ones numbered in order of first appearance."""
         return self.tasks.setdefault(description, len(self.tasks))
 
-    def add(self, episode_index: int, description: str, arrays: dict[str, pa.Array], stats: dict[str, Stats]) -> None:
-        """Append the next episode: its frame columns (``index`` from :attr:`frames`) and its statistics."""
+    def add(self, episode_index: int, description: str, arrays: dict[str, pa.Array], stats: dict[str, Stats],
+            video: np.ndarray | None = None) -> None:
+        """Append the next episode: its frame columns (``index`` from :attr:`frames`), its statistics and, in a
+        dataset of videos, its frames (yuv420p)."""
         if episode_index != self.count:
             raise ValueError(f"episode {episode_index} arrived as number {self.count}; episodes must come in order")
+        if (self.video is None) != (video is None):
+            raise DatasetWriteError(f"episode {episode_index}: frames {'without' if video is None else 'with'} video "
+                                    f"for a dataset {'of' if self.video else 'without'} videos")
         start = self.data.frames
         chunk, file = self.data.write(arrays)
+        location = self.video.write(video) if self.video else {}
         for key, aggregate in self.aggregates.items():
             aggregate.add(stats[key])
         self.episodes.write(_episode_row(episode_index, description, self.data.frames - start, start, chunk, file,
-                                         stats))
+                                         location, stats))
         self.count += 1
 
     def finish(self, spec: DatasetSpec) -> None:
         """Close the files and write ``meta/``."""
         self.data.close()
         self.episodes.close()
+        self.video and self.video.close()
         stats = {key: aggregate.stats() for key, aggregate in self.aggregates.items()}
         _write_meta(self.root, spec, self.features, self.count, self.tasks, stats, self.data, self.config)
 
@@ -224,6 +242,7 @@ class DatasetOutput:
         """Close the open files without finishing them (their folder is about to be removed)."""
         self.data.discard()
         self.episodes.discard()
+        self.video and self.video.discard()
 
 
 @contextmanager
@@ -286,7 +305,7 @@ def _arrow_columns(columns: dict[str, np.ndarray], rows: EpisodeRows, features: 
     if rows.images is not None:
         arrays[IMAGE_KEY] = pa.StructArray.from_arrays(
             [pa.array(rows.images, pa.binary()), pa.nulls(rows.length, pa.string())], names=["bytes", "path"])
-    missing = set(features) - set(arrays)
+    missing = {key for key, feature in features.items() if feature["dtype"] != "video"} - set(arrays)
     if missing:
         raise DatasetWriteError(f"episode {rows.episode_index} lacks {', '.join(sorted(missing))}, which the first episode has")
     return arrays
@@ -433,12 +452,12 @@ def _fixed_list(values: np.ndarray) -> pa.FixedSizeListArray:
 
 
 def _episode_row(episode_index: int, description: str, length: int, start: int, chunk: int, file: int,
-                 stats: dict[str, Stats]) -> dict[str, Any]:
+                 video: dict[str, Any], stats: dict[str, Stats]) -> dict[str, Any]:
     """LeRobot's columns of ``meta/episodes``, in its order (without the ``meta/episodes/*`` location)."""
     row = {
         "episode_index": episode_index, "tasks": [description], "length": length,
         "data/chunk_index": chunk, "data/file_index": file,
-        "dataset_from_index": start, "dataset_to_index": start + length,
+        "dataset_from_index": start, "dataset_to_index": start + length, **video,
     }
     for key, feature_stats in stats.items():
         row.update({f"stats/{key}/{name}": value for name, value in stats_json(feature_stats).items()})
@@ -463,9 +482,9 @@ def _write_meta(root: Path, spec: DatasetSpec, features: dict, episodes: int, ta
         "total_tasks": len(tasks),
         "chunks_size": config.chunks_size,
         "data_files_size_in_mb": int(size) if float(size).is_integer() else size,
-        "video_files_size_in_mb": 200,
+        "video_files_size_in_mb": VIDEO_FILE_SIZE_MB,
         "data_path": DATA_PATH,
-        "video_path": None,
+        "video_path": VIDEO_PATH if any(f["dtype"] == "video" for f in features.values()) else None,
         "robot_type": ROBOT_TYPE,
         "splits": {"train": f"0:{episodes}"},
     }
@@ -487,7 +506,7 @@ def checksummed_files(root: str | Path) -> list[Path]:
     card, which describes the dataset (from ``info.json`` and this record) and which ``pvae publish`` rewrites."""
     root = Path(root)
     meta = [root / "meta" / name for name in ("info.json", "stats.json", "tasks.parquet")]
-    return [*data_files(root), *episode_files(root), *(p for p in meta if p.is_file())]
+    return [*data_files(root), *video_files(root), *episode_files(root), *(p for p in meta if p.is_file())]
 
 
 def dataset_checksums(root: str | Path) -> dict[str, str]:

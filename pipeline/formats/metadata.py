@@ -36,7 +36,7 @@ DTYPES = frozenset({"image", "video", "string", "bool", "int8", "int16", "int32"
                     "uint32", "uint64", "float16", "float32", "float64"})
 _HEX16 = re.compile(r"[0-9a-f]{16}")
 _SHA256 = re.compile(r"[0-9a-f]{64}")
-_RELATIVE = re.compile(r"(?:data|meta)/[A-Za-z0-9._-]+(?:/[A-Za-z0-9._-]+)*")
+_RELATIVE = re.compile(r"(?:data|meta|videos)/[A-Za-z0-9._-]+(?:/[A-Za-z0-9._-]+)*")
 
 
 def _got(value: Any) -> str:
@@ -106,7 +106,7 @@ Sha256 = Annotated[str, _rule("a sha256 (64 lowercase hex digits)",
 Template = Annotated[str, _rule("a path template with {chunk_index} and {file_index}", _is_template)]
 Split = Annotated[str, _rule("a range 'start:stop' of episodes", lambda v: isinstance(v, str) and bool(
     re.fullmatch(r"\d+:\d+", v)))]
-RelativePath = Annotated[str, _rule(f"a relative path under data/ or meta/ (not {PVAE_INFO_PATH})", lambda v: isinstance(
+RelativePath = Annotated[str, _rule(f"a relative path under data/, meta/ or videos/ (not {PVAE_INFO_PATH})", lambda v: isinstance(
     v, str) and bool(_RELATIVE.fullmatch(v)) and ".." not in v.split("/") and v != PVAE_INFO_PATH)]
 
 
@@ -148,9 +148,16 @@ class Info(_Schema):
             raise PydanticCustomError("pvae", "lacks {missing} (every frame's {keys})",
                                       {"missing": repr(missing[0]), "keys": ", ".join(INDEX_KEYS)})
         image = features.get(IMAGE_KEY)
-        if image is not None and (image.dtype != "image" or len(image.shape) != 3):
-            raise PydanticCustomError("pvae", "{key} is not an image of shape [height, width, 3]", {"key": IMAGE_KEY})
+        if image is not None and (image.dtype not in ("image", "video") or len(image.shape) != 3):
+            raise PydanticCustomError("pvae", "{key} is not an image or video of shape [height, width, 3]",
+                                      {"key": IMAGE_KEY})
         return features
+
+    @model_validator(mode="after")
+    def _video_path(self) -> Info:
+        if any(f.dtype == "video" for f in self.features.values()) and not self.video_path:
+            raise PydanticCustomError("pvae", "video_path: null, but a feature is a video", {})
+        return self
 
 
 class Stats(RootModel[dict[str, dict[str, Numbers]]]):

@@ -54,6 +54,7 @@ from pipeline.formats.metadata import (
 )
 from pipeline.formats.metadata import Stats as StatsSchema
 from pipeline.formats.stats import STAT_KEYS, ImageHistogram, Stats, StatsAggregate, sample_indices, vector_stats
+from pipeline.formats.video import video_problems
 
 EPISODE_COLUMNS = ("episode_index", "tasks", "length", "data/chunk_index", "data/file_index", "dataset_from_index",
                    "dataset_to_index", "meta/episodes/chunk_index", "meta/episodes/file_index")
@@ -187,6 +188,8 @@ def _check_dataset(root: Path, raw_dir: str | Path | None, info: dict, stats: di
         if episodes is None:
             return
         _check_listed_files(root, info, episodes, problems)
+        if info.get("video_path"):
+            problems.extend(video_problems(root, info, _video_columns(root, episodes)))
         tasks = _check_tasks(root, episodes, problems)
         _check_counts(info, raw_record or {}, episodes, manifest, problems)
         recomputed = _check_frames(root, info, expected_schema, episodes, tasks, problems)
@@ -402,9 +405,9 @@ class _EpisodeFrames:
     def __init__(self, info: dict, episode: dict) -> None:
         self.episode = episode
         self.columns: dict[str, list[np.ndarray]] = {}
-        self.histogram = ImageHistogram() if IMAGE_KEY in info["features"] else None
+        self.histogram = ImageHistogram() if info["features"].get(IMAGE_KEY, {}).get("dtype") == "image" else None
         self.sampled = set(sample_indices(episode["length"]))
-        self.keys = [k for k, f in info["features"].items() if f["dtype"] not in ("string", "image")]
+        self.keys = [k for k, f in info["features"].items() if f["dtype"] not in ("string", "image", "video")]
 
     def add(self, batch: pa.Table, images: list[np.ndarray], frame_index: np.ndarray) -> None:
         for key in self.keys:
@@ -433,7 +436,7 @@ def _check_frames(root: Path, info: dict, expected_schema: pa.Schema, episodes: 
     if not files:
         problems.append("data/: no data files")
         return None
-    shape = tuple(features[IMAGE_KEY]["shape"][:2]) if IMAGE_KEY in features else None
+    shape = tuple(features[IMAGE_KEY]["shape"][:2]) if features.get(IMAGE_KEY, {}).get("dtype") == "image" else None
     by_index = {e["episode_index"]: e for e in episodes}
     walk = _Walk(info, by_index, tasks, shape, problems)
     for path in files:
@@ -460,6 +463,14 @@ def _check_frames(root: Path, info: dict, expected_schema: pa.Schema, episodes: 
     if walk.index != info["total_frames"]:
         problems.append(f"data/: {walk.index} frames, info.json says {info['total_frames']}")
     return walk.recomputed
+
+
+def _video_columns(root: Path, episodes: list[dict]) -> list[dict]:
+    """The episodes with their ``videos/*`` columns of ``meta/episodes``."""
+    table = pa.concat_tables([pq.read_table(path) for path in episode_files(root)])
+    columns = [c for c in table.column_names if c.startswith("videos/")]
+    videos = {row["episode_index"]: row for row in table.select(["episode_index", *columns]).to_pylist()}
+    return [{**e, **videos[e["episode_index"]]} for e in episodes]
 
 
 def _check_listed_files(root: Path, info: dict, episodes: list[dict], problems: _Problems) -> None:
