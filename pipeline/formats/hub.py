@@ -17,7 +17,8 @@ from pipeline import __version__
 from pipeline.errors import PipelineError
 from pipeline.files import atomic_folder
 from pipeline.formats.card import DATA_FILES, PublishFormat, dataset_card
-from pipeline.formats.lerobot import CARD_PATH, CODEBASE_VERSION, PVAE_INFO_PATH, read_pvae_info
+from pipeline.formats.checksums import sealed
+from pipeline.formats.lerobot import CARD_PATH, CODEBASE_VERSION, PVAE_INFO_PATH, dataset_checksums, read_pvae_info
 from pipeline.outputs import PUBLISH, check_owned, check_place
 
 
@@ -54,6 +55,8 @@ def build_publish_folder(dataset_root: str | Path, out: str | Path, repo_id: str
             _save_arrow(root, tmp / "data")
             data_files = "data/*.arrow"
         (tmp / CARD_PATH).write_text(dataset_card(info, pvae, repo_id, data_files, fmt))
+        # the Hub's card replaces the folder's: the copy's record is sealed again over the files it holds
+        (tmp / PVAE_INFO_PATH).write_text(json.dumps(sealed(pvae, dataset_checksums(tmp)), indent=4) + "\n")
         (tmp / MARKER).write_text("made by `pvae publish`; this folder is replaced whole by the next publish\n")
     return sorted(p for p in out.rglob("*") if p.is_file() and p.name != MARKER)
 

@@ -502,10 +502,10 @@ def _write_json(path: Path, data: Any) -> None:
 
 
 def checksummed_files(root: str | Path) -> list[Path]:
-    """The files of a dataset that ``meta/pvae.json`` records the checksums of: every one but itself and the
-    card, which describes the dataset (from ``info.json`` and this record) and which ``pvae publish`` rewrites."""
+    """The files of a dataset that ``meta/pvae.json`` records the checksums of: every one but itself (the card
+    too: ``datasets`` reads its configuration)."""
     root = Path(root)
-    meta = [root / "meta" / name for name in ("info.json", "stats.json", "tasks.parquet")]
+    meta = [root / CARD_PATH, *(root / "meta" / name for name in ("info.json", "stats.json", "tasks.parquet"))]
     return [*data_files(root), *video_files(root), *episode_files(root), *(p for p in meta if p.is_file())]
 
 

@@ -36,7 +36,7 @@ DTYPES = frozenset({"image", "video", "string", "bool", "int8", "int16", "int32"
                     "uint32", "uint64", "float16", "float32", "float64"})
 _HEX16 = re.compile(r"[0-9a-f]{16}")
 _SHA256 = re.compile(r"[0-9a-f]{64}")
-_RELATIVE = re.compile(r"(?:data|meta|videos)/[A-Za-z0-9._-]+(?:/[A-Za-z0-9._-]+)*")
+_RELATIVE = re.compile(r"README\.md|(?:data|meta|videos)/[A-Za-z0-9._-]+(?:/[A-Za-z0-9._-]+)*")
 
 
 def _got(value: Any) -> str:
@@ -106,7 +106,7 @@ Sha256 = Annotated[str, _rule("a sha256 (64 lowercase hex digits)",
 Template = Annotated[str, _rule("a path template with {chunk_index} and {file_index}", _is_template)]
 Split = Annotated[str, _rule("a range 'start:stop' of episodes", lambda v: isinstance(v, str) and bool(
     re.fullmatch(r"\d+:\d+", v)))]
-RelativePath = Annotated[str, _rule(f"a relative path under data/, meta/ or videos/ (not {PVAE_INFO_PATH})", lambda v: isinstance(
+RelativePath = Annotated[str, _rule(f"README.md or a relative path under data/, meta/ or videos/ (not {PVAE_INFO_PATH})", lambda v: isinstance(
     v, str) and bool(_RELATIVE.fullmatch(v)) and ".." not in v.split("/") and v != PVAE_INFO_PATH)]
 
 

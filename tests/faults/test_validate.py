@@ -193,7 +193,7 @@ def test_every_writer_records_the_checksums_of_every_other_file_in_path_order(sm
     for root in (small_lerobot, corpus):  # a merge of shards is byte for byte small_lerobot (tests/formats/test_shards.py)
         record = read_pvae_info(root)
         files = sorted(p.relative_to(root).as_posix() for p in root.rglob("*") if p.is_file())
-        assert list(record["checksums"]) == sorted(set(files) - {"meta/pvae.json", "README.md"}), root
+        assert list(record["checksums"]) == sorted(set(files) - {"meta/pvae.json"}), root
         assert record["checksums"] == dataset_checksums(root) and list(record)[-2:] == ["checksums", "record_sha256"]
         assert "shard" not in record and validate_dataset(root) == []
 

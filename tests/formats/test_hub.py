@@ -33,6 +33,10 @@ def test_dry_run_folder_holds_the_dataset_and_its_card(small_lerobot, tmp_path):
     assert features["observation.images.head"]["dtype"] == "image"
     assert features["observation.state"]["length"] == 5
     assert "@article{" in body and "someone/pvae-small" in body
+    from pipeline.formats.validate import validate_dataset
+
+    (out / ".pvae-publish").unlink()  # as uploaded: the marker stays behind
+    assert validate_dataset(out) == []  # the copy is sealed again over its own card
 
 
 def test_arrow_format_is_loadable_with_load_from_disk(small_lerobot, tmp_path):
