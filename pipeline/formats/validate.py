@@ -27,9 +27,12 @@ from pipeline.formats.checksums import file_sha256, record_digest
 from pipeline.formats.convert import load_manifest
 from pipeline.formats.lerobot import (
     CODEBASE_VERSION,
+    DONE_KEY,
     EPISODE_PREFIX,
     IMAGE_KEY,
     PVAE_INFO_PATH,
+    REWARD_KEY,
+    SUCCESS_KEY,
     DatasetReadError,
     checksummed_files,
     data_files,
@@ -51,6 +54,7 @@ from pipeline.formats.metadata import (
 )
 from pipeline.formats.metadata import Stats as StatsSchema
 from pipeline.formats.stats import STAT_KEYS, ImageHistogram, Stats, StatsAggregate, sample_indices, vector_stats
+from pipeline.formats.video import video_problems
 
 EPISODE_COLUMNS = ("episode_index", "tasks", "length", "data/chunk_index", "data/file_index", "dataset_from_index",
                    "dataset_to_index", "meta/episodes/chunk_index", "meta/episodes/file_index")
@@ -184,6 +188,8 @@ def _check_dataset(root: Path, raw_dir: str | Path | None, info: dict, stats: di
         if episodes is None:
             return
         _check_listed_files(root, info, episodes, problems)
+        if info.get("video_path"):
+            problems.extend(video_problems(root, info, _video_columns(root, episodes)))
         tasks = _check_tasks(root, episodes, problems)
         _check_counts(info, raw_record or {}, episodes, manifest, problems)
         recomputed = _check_frames(root, info, expected_schema, episodes, tasks, problems)
@@ -399,15 +405,16 @@ class _EpisodeFrames:
     def __init__(self, info: dict, episode: dict) -> None:
         self.episode = episode
         self.columns: dict[str, list[np.ndarray]] = {}
-        self.histogram = ImageHistogram() if IMAGE_KEY in info["features"] else None
+        self.histogram = ImageHistogram() if info["features"].get(IMAGE_KEY, {}).get("dtype") == "image" else None
         self.sampled = set(sample_indices(episode["length"]))
-        self.keys = [k for k, f in info["features"].items() if f["dtype"] not in ("string", "image")]
+        self.keys = [k for k, f in info["features"].items() if f["dtype"] not in ("string", "image", "video")]
 
     def add(self, batch: pa.Table, images: list[np.ndarray], frame_index: np.ndarray) -> None:
         for key in self.keys:
             column = batch[key].combine_chunks()
             n = batch.num_rows
-            values = column.flatten().to_numpy().reshape(n, -1) if pa.types.is_fixed_size_list(column.type) else column.to_numpy()
+            values = (column.flatten().to_numpy().reshape(n, -1) if pa.types.is_fixed_size_list(column.type)
+                      else column.to_numpy(zero_copy_only=False))  # bool columns are bit-packed: copied
             self.columns.setdefault(key, []).append(values)
         if self.histogram is not None:
             for image, f in zip(images, frame_index, strict=True):
@@ -429,7 +436,7 @@ def _check_frames(root: Path, info: dict, expected_schema: pa.Schema, episodes: 
     if not files:
         problems.append("data/: no data files")
         return None
-    shape = tuple(features[IMAGE_KEY]["shape"][:2]) if IMAGE_KEY in features else None
+    shape = tuple(features[IMAGE_KEY]["shape"][:2]) if features.get(IMAGE_KEY, {}).get("dtype") == "image" else None
     by_index = {e["episode_index"]: e for e in episodes}
     walk = _Walk(info, by_index, tasks, shape, problems)
     for path in files:
@@ -456,6 +463,14 @@ def _check_frames(root: Path, info: dict, expected_schema: pa.Schema, episodes: 
     if walk.index != info["total_frames"]:
         problems.append(f"data/: {walk.index} frames, info.json says {info['total_frames']}")
     return walk.recomputed
+
+
+def _video_columns(root: Path, episodes: list[dict]) -> list[dict]:
+    """The episodes with their ``videos/*`` columns of ``meta/episodes``."""
+    table = pa.concat_tables([pq.read_table(path) for path in episode_files(root)])
+    columns = [c for c in table.column_names if c.startswith("videos/")]
+    videos = {row["episode_index"]: row for row in table.select(["episode_index", *columns]).to_pylist()}
+    return [{**e, **videos[e["episode_index"]]} for e in episodes]
 
 
 def _check_listed_files(root: Path, info: dict, episodes: list[dict], problems: _Problems) -> None:
@@ -520,7 +535,18 @@ class _Walk:
         for key in self.facts:
             if batch[key].unique().to_pylist() != [_stored(meta.get(key.removeprefix(EPISODE_PREFIX)))]:
                 self.problems.append(f"{name}: episode {episode_index} {key} is not one value throughout")
+        if SUCCESS_KEY in self.info["features"]:
+            self._outcome(name, episode_index, batch, frame_index, meta["length"])
         self.current.add(batch, images, frame_index)
+
+    def _outcome(self, name: Path, episode_index: int, batch: pa.Table, frame_index: np.ndarray, length: int) -> None:
+        """``next.done`` on the episode's last frame only; ``next.reward`` 1.0 exactly where ``next.success``."""
+        done = batch[DONE_KEY].to_numpy(zero_copy_only=False)
+        if not np.array_equal(done, frame_index == length - 1):
+            self.problems.append(f"{name}: episode {episode_index} {DONE_KEY} is not true on its last frame alone")
+        success = batch[SUCCESS_KEY].to_numpy(zero_copy_only=False)
+        if not np.array_equal(batch[REWARD_KEY].to_numpy(zero_copy_only=False), success.astype(np.float32)):
+            self.problems.append(f"{name}: episode {episode_index} {REWARD_KEY} is not 1.0 where {SUCCESS_KEY}, else 0.0")
 
     def _images(self, name: Path, batch: pa.Table, index: np.ndarray) -> list[np.ndarray | None]:
         if self.shape is None:

@@ -24,7 +24,7 @@ def test_dry_run_folder_holds_the_dataset_and_its_card(small_lerobot, tmp_path):
     assert result.returncode == 0, result.stderr
     names = sorted(str(p.relative_to(out)) for p in out.rglob("*") if p.is_file())
     expected = sorted(str(p.relative_to(small_lerobot)) for p in small_lerobot.rglob("*") if p.is_file())
-    assert names == sorted(expected + ["README.md", ".pvae-publish"])  # the marker is not uploaded
+    assert names == sorted(expected + [".pvae-publish"])  # the marker is not uploaded; the card is written anew
     header, body = _card(out)
     assert header["license"] and header["task_categories"] == ["robotics"]
     assert "LeRobot" in header["tags"]
@@ -33,6 +33,10 @@ def test_dry_run_folder_holds_the_dataset_and_its_card(small_lerobot, tmp_path):
     assert features["observation.images.head"]["dtype"] == "image"
     assert features["observation.state"]["length"] == 5
     assert "@article{" in body and "someone/pvae-small" in body
+    from pipeline.formats.validate import validate_dataset
+
+    (out / ".pvae-publish").unlink()  # as uploaded: the marker stays behind
+    assert validate_dataset(out) == []  # the copy is sealed again over its own card
 
 
 def test_arrow_format_is_loadable_with_load_from_disk(small_lerobot, tmp_path):
