@@ -77,3 +77,14 @@ def test_the_same_seed_gives_the_same_sets_and_another_seed_others(sets):
 def test_more_negatives_than_the_scenes_hold_is_one_clear_error():
     with pytest.raises(ValueError, match="absent_object: 24 distinct commands in these scenes, 30 asked for"):
         freeform.negatives(["red+blue"], OBJECTS, 30)
+
+
+def test_the_validation_commands_that_choose_the_refusal_share_no_word_with_the_benchmark():
+    from pipeline.learn import understanding as u
+
+    own = _words([*u.VALIDATION_FRAMES, *u.VALIDATION_UNKNOWN, *u.VALIDATION_TASKS, *u.VALIDATION_NEGATIONS,
+                  *u.VALIDATION_SYLLABLES]) - freeform.FUNCTION_WORDS
+    assert own & freeform.benchmark_words() == set()
+    positives, negatives = u.validation_commands(["push red slowly", "pull blue fast"], ["green"], 20)
+    assert len(positives) == len(negatives) == 20
+    assert all(("push red slowly" in p.lower()) or ("pull blue fast" in p.lower()) for p in positives)
