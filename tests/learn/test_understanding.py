@@ -1,0 +1,45 @@
+"""Readings of commands by a trained model, and the refusal rule chosen on validation commands."""
+
+import math
+
+import pytest
+
+from pipeline.learn import understanding as u
+from pipeline.learn.checkpoint import load_member
+
+
+@pytest.fixture(scope="module")
+def model(trained):
+    run = trained.run("pvae", 0)
+    model, sidecar = load_member(run.weights_path(trained.models))
+    texts = sorted({t for i in run.split.train for t in trained.episodes.texts[i]})
+    return model, sidecar["vocabulary"], u.latents(model, sidecar["vocabulary"], texts), texts
+
+
+def test_a_training_description_lies_on_its_own_latent_and_reads_back_close(model):
+    net, vocabulary, reference, texts = model
+    reading = u.read(net, vocabulary, [texts[0]], reference)[0]
+    assert reading.unreadable is None and reading.distance == pytest.approx(0.0, abs=1e-5)
+    assert 0.0 <= reading.doubt <= 1.0 and math.isfinite(reading.drift)
+
+
+def test_the_word_encoder_names_what_it_cannot_read(model):
+    net, vocabulary, reference, _ = model
+    unknown, short = u.read(net, vocabulary, ["push the banana fast", "push red"], reference)
+    assert unknown.unreadable == "the word 'the'" and unknown.measure("distance") == math.inf
+    assert short.unreadable == "a command of 2 words (not verb, object, speed)"
+    assert u.Rule("distance", 1.0).refuses(unknown) == "the word 'the' is not what the model can read"
+
+
+def test_the_rule_is_the_measure_and_threshold_that_best_split_validation_commands():
+    def reading(distance, drift, doubt):
+        return u.Reading("x", "push red fast", None, distance, drift, doubt)
+
+    positives = [reading(0.1, 5.0, 0.5), reading(0.2, 0.1, 0.5), reading(0.3, 9.0, 0.5)]
+    negatives = [reading(0.9, 0.2, 0.5), reading(1.5, 4.0, 0.5)]
+    rule, balanced = u.choose_rule(positives, negatives)
+    assert rule == u.Rule("distance", 0.3) and balanced == 1.0
+    assert rule.refuses(negatives[0]).startswith("not understood: distance 0.900 above the threshold 0.300")
+    assert rule.refuses(positives[2]) is None
+    with pytest.raises(ValueError, match="no readable validation command"):
+        u.choose_rule([u.Reading("x", "", "the word 'x'", math.inf, math.inf, 1.0)], [])
