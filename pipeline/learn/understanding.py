@@ -16,6 +16,7 @@ benchmark (pipeline/learn/freeform.py), which is read once, for the report.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -62,25 +63,33 @@ class Rule:
 
 def read(model: PairedAutoencoders, vocabulary: list[str], texts: list[str], reference: np.ndarray) -> list[Reading]:
     """Read ``texts`` with ``model``; ``reference``: latents of the training descriptions (:func:`latents`)."""
-    out: list[Reading] = []
-    for text in texts:
-        unreadable = _unreadable(model, text, vocabulary)
-        if unreadable:
-            out.append(Reading(text, "", unreadable, float("inf"), float("inf"), 1.0))
-            continue
-        with torch.no_grad():
-            mean, _ = model.language_encoder(_tokens(model, [text], vocabulary))
-            probs = model.language_decoder(mean).softmax(-1)[0, 0]
-            words = probs.argmax(-1).numpy()
-            understood = decode(words, vocabulary)
-            length = min(len(understood.split()) + 1, len(words))  # the words and the end of sentence
-            doubt = 1.0 - float(probs.max(-1).values[:length].mean())
-            # words that are no description (not verb object speed) cannot be read back: no place to return to
-            well_formed = _unreadable(model, understood, vocabulary) is None if understood else False
-            back = latents(model, vocabulary, [understood])[0] if well_formed else np.full(mean.shape[-1], np.inf)
-        z = mean[0, 0].numpy()
-        distance = float(np.sqrt(((reference - z) ** 2).sum(1)).min())
-        out.append(Reading(text, understood, None, distance, float(np.linalg.norm(back - z)), doubt))
+    why = [_unreadable(model, text, vocabulary) for text in texts]
+    readable = [t for t, w in zip(texts, why, strict=True) if w is None]
+    readings = dict(zip(readable, _read_readable(model, vocabulary, readable, reference), strict=True))
+    return [Reading(t, "", w, math.inf, math.inf, 1.0) if w else readings[t] for t, w in zip(texts, why, strict=True)]
+
+
+def _read_readable(model: PairedAutoencoders, vocabulary: list[str], texts: list[str],
+                   reference: np.ndarray) -> list[Reading]:
+    if not texts:
+        return []
+    with torch.no_grad():
+        mean, _ = model.language_encoder(_tokens(model, texts, vocabulary))
+        probs = model.language_decoder(mean).softmax(-1)[0]
+    z = mean[0].numpy()
+    top = probs.max(-1).values.numpy()
+    understood = [decode(words, vocabulary) for words in probs.argmax(-1).numpy()]
+    # words that are no description (not verb object speed) cannot be read back: no place to return to
+    back = np.full_like(z, np.inf)
+    well_formed = [i for i, u in enumerate(understood) if u and _unreadable(model, u, vocabulary) is None]
+    if well_formed:
+        back[well_formed] = latents(model, vocabulary, [understood[i] for i in well_formed])
+    distance = np.sqrt(((z[:, None] - reference[None]) ** 2).sum(-1)).min(1)
+    out = []
+    for i, text in enumerate(texts):
+        length = min(len(understood[i].split()) + 1, top.shape[1])  # the words and the end of sentence
+        out.append(Reading(text, understood[i], None, float(distance[i]), float(np.linalg.norm(back[i] - z[i])),
+                           1.0 - float(top[i, :length].mean())))
     return out
 
 
