@@ -79,6 +79,25 @@ def evaluate(ctx: typer.Context, experiment: ExperimentArg, params: ParamsOption
     console.print(f"wrote {path}", highlight=False)
 
 
+def understand(ctx: typer.Context, experiment: ExperimentArg, method: Annotated[list[str] | None, typer.Option(
+        "--method", help="only these methods (default: the experiment's)")] = None,
+        fold: Annotated[list[int] | None, typer.Option("--fold", help="only these folds")] = None,
+        params: ParamsOption = Path("params.yaml")) -> None:
+    """Each run's refusal rule (chosen on validation commands) and the free-form command benchmark."""
+    with progress("runs") as bar:
+        path = stages.understand(workspace(ctx, params), experiment, method, fold, track=tracker(bar))
+    result = json.loads(path.read_text())
+    for name, entry in result["methods"].items():
+        for fold_name, record in entry["folds"].items():
+            rule = record["rule"]
+            right = np.mean([v["right"] for v in record["positives"].values()])
+            refused = np.mean([v["refused"] for v in record["negatives"].values()])
+            console.print(f"{name} {fold_name}: refuses {rule['measure']} > {rule['threshold']:.4f} (validation "
+                          f"balanced accuracy {rule['validation_balanced_accuracy']:.3f}); benchmark: positives "
+                          f"right {100 * right:.1f} %, negatives refused {100 * refused:.1f} %", highlight=False)
+    console.print(f"wrote {path}", highlight=False)
+
+
 def _weights(ws: Workspace, config: Params, experiment: str, method: str | None, fold: int) -> Path:
     methods = config.experiment(experiment).methods
     method = method or methods[0]
@@ -223,5 +242,5 @@ def select(
 
 def register(app: typer.Typer) -> None:
     """Add the learning commands to the ``pvae`` app."""
-    for command in (train, select, evaluate, execute, describe, translate):
+    for command in (train, select, evaluate, execute, describe, translate, understand):
         app.command(rich_help_panel="Learn")(command)

@@ -62,7 +62,8 @@ POLITE_FRAMES: tuple[str, ...] = ("would you kindly {c}", "i'd like you to {c}",
                                   "kindly {c}", "{c}, if you would", "would you mind if you {c}")
 WORD_ORDERS: tuple[str, ...] = ("{o}: {v} it, {s}", "{s}, {v} {o}", "{o}, {v} it {s}", "{v} {s} {o}")
 PUNCTUATION: tuple[str, ...] = ("{v} {o}, {s}!", "{v} {o} {s}.", "{v} {o} {s}!!", "{v}... {o} {s}", "'{v} {o} {s}'")
-UNKNOWN_OBJECTS: tuple[str, ...] = ("banana", "teapot", "phone", "ball", "shoe", "book", "spoon", "lamp")
+UNKNOWN_OBJECTS: tuple[str, ...] = ("banana", "teapot", "phone", "ball", "shoe", "book", "spoon", "lamp", "sock",
+                                     "wallet", "kettle", "umbrella")
 NEGATIONS: tuple[str, ...] = ("don't {v} {o}", "do not {v} {o} {s}", "never {v} {o}", "stop, don't {v} {o}",
                               "don't {v} {o} {s}", "leave {o} where it is", "do not touch {o}", "never {v} {o} {s}")
 OTHER_TASKS: tuple[str, ...] = ("make me a sandwich", "open the door", "what time is it", "turn off the lights",
@@ -137,6 +138,12 @@ def negatives(scenes: list[str], objects: list[str], per_reason: int, seed: int 
             pool = [every[i] for i in rng.permutation(len(every))[:per_reason]]
         out += [Command(text, scene, reason) for text, scene in pool]
     return out
+
+
+def capacity(scenes: list[str], objects: list[str]) -> int:
+    """The most distinct negatives of every reason these scenes hold (nonsense has no bound)."""
+    return min(len([t for scene in scenes for t in _negatives(reason, scene, objects)])
+               for reason in NEGATIVE_REASONS if reason != "nonsense")
 
 
 def _negatives(reason: str, scene: str, objects: list[str]) -> list[str]:

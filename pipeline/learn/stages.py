@@ -364,3 +364,24 @@ def select(ws: Workspace, experiment: str, candidates: list[str] | None = None, 
     path = ws.selection(experiment, record)
     atomic_text(path, json.dumps(result, indent=1, sort_keys=True) + "\n")
     return Selected(result, path)
+
+
+def understand(ws: Workspace, experiment: str, methods: list[str] | None = None, folds: list[int] | None = None,
+               track: Tracker = silent) -> Path:
+    """Every run's refusal rule and free-form benchmark -> ``reports/understanding/<experiment>.json``."""
+    params, episodes = load(ws, experiment, methods)
+
+    from pipeline.learn.runs import plan_runs
+    from pipeline.learn.understand import understand_run
+
+    runs = plan_runs(params, experiment, episodes, methods, folds)
+    result: dict = {"experiment": experiment, "methods": {}}
+    advance = track(f"understand {experiment}", len(runs))
+    for run in runs:
+        entry = result["methods"].setdefault(run.method, {"folds": {}})
+        entry["folds"][f"fold-{run.fold}"] = understand_run(run.weights_path(ws.models), run, episodes)
+        advance(1)
+    path = ws.reports / "understanding" / f"{experiment}.json"
+    path.parent.mkdir(parents=True, exist_ok=True)
+    atomic_text(path, json.dumps(result, indent=1, sort_keys=True) + "\n")
+    return path

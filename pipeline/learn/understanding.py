@@ -102,7 +102,8 @@ def latents(model: PairedAutoencoders, vocabulary: list[str], texts: list[str]) 
 
 def choose_rule(positives: list[Reading], negatives: list[Reading]) -> tuple[Rule, float]:
     """The measure and threshold that best tell validation positives from negatives (the mean of the share of
-    positives accepted and the share of negatives refused), and that balanced accuracy."""
+    positives accepted and the share of negatives refused), and that balanced accuracy; of a measure's equally
+    good thresholds the largest, of equally good measures the first of :data:`MEASURES`."""
     best: tuple[float, Rule] | None = None
     for name in MEASURES:
         pos = np.array([r.measure(name) for r in positives])
@@ -110,7 +111,8 @@ def choose_rule(positives: list[Reading], negatives: list[Reading]) -> tuple[Rul
         finite = np.unique(np.concatenate([pos, neg])[np.isfinite(np.concatenate([pos, neg]))])
         for threshold in finite:
             score = 0.5 * float((pos <= threshold).mean() + (neg > threshold).mean())
-            if best is None or score > best[0]:
+            if best is None or score > best[0] or (score == best[0] and name == best[1].measure):
+                # of equally good thresholds, the largest: refuse no more than validation asks
                 best = (score, Rule(name, float(threshold)))
     if best is None:
         raise ValueError("no readable validation command to choose a threshold on")
@@ -144,10 +146,10 @@ VALIDATION_NEGATIONS: tuple[str, ...] = ("refrain from touching {o}", "no {v} {o
 VALIDATION_SYLLABLES: tuple[str, ...] = ("ka", "mo", "tel", "ruk", "shi", "ban", "dro", "ep")
 
 
-def validation_commands(descriptions: list[str], absent: list[str], count: int,
-                        seed: int = 0) -> tuple[list[str], list[str]]:
+def validation_commands(descriptions: list[str], count: int, seed: int = 0) -> tuple[list[str], list[str]]:
     """``count`` validation positives (``descriptions`` in this module's wordings) and ``count`` negatives
-    (unknown and absent objects, other tasks, negations, pseudo-words of this module's lists)."""
+    (unknown objects, other tasks, negations, pseudo-words, of this module's lists). An object absent from the
+    scene needs no threshold: the scene check refuses it."""
     rng = np.random.default_rng([seed, 2])
     positives = []
     for i in range(count):
@@ -157,14 +159,12 @@ def validation_commands(descriptions: list[str], absent: list[str], count: int,
     negatives = []
     for i in range(count):
         verb, obj, adverb = descriptions[int(rng.integers(len(descriptions)))].split()
-        kind = i % 5
+        kind = i % 4
         if kind == 0:
             negatives.append(f"{verb} the {rng.choice(VALIDATION_UNKNOWN)} {adverb}")
         elif kind == 1:
-            negatives.append(f"{verb} {rng.choice(absent)} {adverb}")
-        elif kind == 2:
             negatives.append(str(rng.choice(VALIDATION_TASKS)))
-        elif kind == 3:
+        elif kind == 2:
             negatives.append(str(rng.choice(VALIDATION_NEGATIONS)).format(v=verb, o=obj))
         else:
             negatives.append(" ".join("".join(rng.choice(VALIDATION_SYLLABLES, 2)) for _ in range(3)))

@@ -85,6 +85,6 @@ def test_the_validation_commands_that_choose_the_refusal_share_no_word_with_the_
     own = _words([*u.VALIDATION_FRAMES, *u.VALIDATION_UNKNOWN, *u.VALIDATION_TASKS, *u.VALIDATION_NEGATIONS,
                   *u.VALIDATION_SYLLABLES]) - freeform.FUNCTION_WORDS
     assert own & freeform.benchmark_words() == set()
-    positives, negatives = u.validation_commands(["push red slowly", "pull blue fast"], ["green"], 20)
+    positives, negatives = u.validation_commands(["push red slowly", "pull blue fast"], 20)
     assert len(positives) == len(negatives) == 20
     assert all(("push red slowly" in p.lower()) or ("pull blue fast" in p.lower()) for p in positives)

@@ -6,6 +6,7 @@ import pytest
 
 from pipeline.learn import understanding as u
 from pipeline.learn.checkpoint import load_member
+from pipeline.learn.freeform import NEGATIVE_REASONS, POSITIVE_KINDS
 
 
 @pytest.fixture(scope="module")
@@ -43,3 +44,24 @@ def test_the_rule_is_the_measure_and_threshold_that_best_split_validation_comman
     assert rule.refuses(positives[2]) is None
     with pytest.raises(ValueError, match="no readable validation command"):
         u.choose_rule([u.Reading("x", "", "the word 'x'", math.inf, math.inf, 1.0)], [])
+
+
+def test_understand_writes_each_runs_rule_and_benchmark(trained):
+    import json
+
+    from tests.learn.common import EXPERIMENT
+    from tests.learn.test_cli import pvae
+
+    result = pvae(trained.root, "understand", EXPERIMENT, "--method", "pvae", "--fold", "0")
+    assert result.returncode == 0, result.stderr
+    record = json.loads((trained.root / "reports" / "understanding" / f"{EXPERIMENT}.json").read_text())
+    fold = record["methods"]["pvae"]["folds"]["fold-0"]
+    assert fold["rule"]["measure"] in u.MEASURES and 0.5 <= fold["rule"]["validation_balanced_accuracy"] <= 1
+    assert set(fold["positives"]) == set(freeform_kinds()) and all(v["commands"] == 36 for v in fold["positives"].values())
+    assert set(fold["negatives"]) == set(NEGATIVE_REASONS) and all(0 <= v["refused"] <= 1 for v in fold["negatives"].values())
+    assert fold["negatives"]["unknown_object"]["refused"] == 1.0  # "the banana": no words of its vocabulary
+    assert fold["curve"] and "refuses" in result.stdout + result.stderr
+
+
+def freeform_kinds():
+    return POSITIVE_KINDS

@@ -1,0 +1,117 @@
+"""``pvae understand``: each run's refusal rule chosen on validation commands, then the free-form benchmark.
+
+For a run, a quarter of the descriptions of its training patterns is held out of the reference set
+(the latents its readings are measured against), so that validation positives, those descriptions
+in the wordings of ``understanding.VALIDATION_FRAMES``, stand for combinations the reference does
+not hold, as a test pattern's do. The measure and threshold that best tell them from the validation
+negatives are the run's rule. Only then is the benchmark (pipeline/learn/freeform.py) read, in the
+scenes of the run's test patterns: a positive counts as right when the model accepts it and the
+words it decodes mean the command's action (synonyms allowed); a negative as refused when the rule
+refuses it or the object it decodes is not on the table.
+"""
+
+from __future__ import annotations
+
+from collections import defaultdict
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from pipeline import language
+from pipeline.learn import freeform
+from pipeline.learn.checkpoint import load_member
+from pipeline.learn.data import EpisodeSet
+from pipeline.learn.runs import Run
+from pipeline.learn.understanding import MEASURES, Reading, Rule, choose_rule, latents, read, validation_commands
+
+HELD_OUT_SHARE = 0.25  # of a run's training descriptions, out of the reference set: the validation positives
+VALIDATION_COMMANDS = 200  # of each sign
+PER_KIND, PER_REASON = 36, 72  # 360 benchmark commands of each sign (fewer negatives where the scenes hold fewer)
+CURVE_POINTS = 41
+
+CANONICAL = {synonym: word for table in (language.VERBS, language.SPEEDS, language.COLOURS, language.SHAPES)
+             for word, synonym in table.items()}
+
+
+def canonical(text: str) -> str:
+    """A decoded description with every synonym replaced by its canonical word."""
+    return " ".join(CANONICAL.get(w, w) for w in text.split())
+
+
+def understand_run(weights: Path, run: Run, episodes: EpisodeSet, seed: int = 0) -> dict[str, Any]:
+    """The run's rule (chosen on validation), its benchmark results and the trade-off over thresholds."""
+    model, sidecar = load_member(weights)
+    vocabulary = sidecar["vocabulary"]
+    kept, held = _reference_split(run, episodes, seed)
+    reference = latents(model, vocabulary, sorted({t for i in kept for t in episodes.texts[i]}))
+    positives, negatives = validation_commands(sorted({episodes.texts[i][0] for i in held}), VALIDATION_COMMANDS, seed)
+    rule, balanced = choose_rule(read(model, vocabulary, positives, reference), read(model, vocabulary, negatives,
+                                                                                     reference))
+    scenes = sorted({episodes.meta[i]["arrangement"] for i in run.split.test})
+    on_tables = {w for m in episodes.meta for w in m["arrangement"].split("+")}
+    named_by = "colour" if next(iter(on_tables)) in language.COLOURS else "shape"
+    objects = [w for w in vocabulary if w in language.object_synonyms(named_by)]  # the dataset's, as it names them
+    pos = freeform.positives(scenes, named_by, PER_KIND, seed)
+    neg = freeform.negatives(scenes, objects, min(PER_REASON, freeform.capacity(scenes, objects)), seed)
+    pos_readings = read(model, vocabulary, [c.text for c in pos], reference)
+    neg_readings = read(model, vocabulary, [c.text for c in neg], reference)
+    return {
+        "rule": {"measure": rule.measure, "threshold": rule.threshold, "validation_balanced_accuracy": balanced},
+        "positives": _positives(pos, pos_readings, rule),
+        "negatives": _negatives(neg, neg_readings, rule),
+        "curve": _curve(pos, pos_readings, neg, neg_readings, rule.measure),
+    }
+
+
+def judge(command: freeform.Command, reading: Reading, rule: Rule) -> tuple[bool, bool]:
+    """(accepted, right): accepted when the rule lets it through and the decoded object is on the table;
+    right when accepted and it means the command's action."""
+    words = canonical(reading.understood).split()
+    on_table = len(words) == 3 and words[1] in command.scene.split("+")
+    accepted = rule.refuses(reading) is None and on_table
+    return accepted, accepted and " ".join(words) == command.meaning
+
+
+def _reference_split(run: Run, episodes: EpisodeSet, seed: int) -> tuple[list[int], list[int]]:
+    """The run's training episodes whose descriptions make the reference set, and those of the held-out
+    descriptions (every episode of a held-out description: the reference holds none of its wordings)."""
+    train = [int(i) for i in run.split.train]
+    described = sorted({episodes.texts[i][0] for i in train})
+    order = np.random.default_rng([seed, run.fold, 3]).permutation(len(described))
+    held = {described[k] for k in order[:max(1, round(HELD_OUT_SHARE * len(described)))]}
+    return ([i for i in train if episodes.texts[i][0] not in held], [i for i in train if episodes.texts[i][0] in held])
+
+
+def _positives(commands: list[freeform.Command], readings: list[Reading], rule: Rule) -> dict[str, dict[str, float]]:
+    by: dict[str, list[tuple[bool, bool]]] = defaultdict(list)
+    for command, reading in zip(commands, readings, strict=True):
+        by[command.variation].append(judge(command, reading, rule))
+    return {kind: {"right": float(np.mean([r for _, r in v])), "refused": float(np.mean([not a for a, _ in v])),
+                   "commands": len(v)} for kind, v in by.items()}
+
+
+def _negatives(commands: list[freeform.Command], readings: list[Reading], rule: Rule) -> dict[str, dict[str, float]]:
+    by: dict[str, list[bool]] = defaultdict(list)
+    for command, reading in zip(commands, readings, strict=True):
+        by[command.variation].append(not judge(command, reading, rule)[0])
+    return {reason: {"refused": float(np.mean(v)), "commands": len(v)} for reason, v in by.items()}
+
+
+def _curve(pos: list[freeform.Command], pos_readings: list[Reading], neg: list[freeform.Command],
+           neg_readings: list[Reading], measure: str) -> list[dict[str, float]]:
+    """Right positives and refused negatives as the threshold of ``measure`` moves (the benchmark's trade-off)."""
+    values = np.array([r.measure(measure) for r in [*pos_readings, *neg_readings]])
+    finite = values[np.isfinite(values)]
+    if not len(finite):
+        return []
+    out = []
+    for threshold in np.unique(np.quantile(finite, np.linspace(0, 1, CURVE_POINTS))):
+        rule = Rule(measure, float(threshold))
+        right = np.mean([judge(c, r, rule)[1] for c, r in zip(pos, pos_readings, strict=True)])
+        refused = np.mean([not judge(c, r, rule)[0] for c, r in zip(neg, neg_readings, strict=True)])
+        out.append({"threshold": float(threshold), "positives_right": float(right), "negatives_refused": float(refused)})
+    return out
+
+
+__all__ = ["MEASURES", "canonical", "judge", "understand_run"]
