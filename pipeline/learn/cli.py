@@ -143,18 +143,40 @@ def translate(
     execute: Annotated[bool, typer.Option("--execute", help="run the motion in the simulated scene and judge it")] = False,
     view: Annotated[bool, typer.Option("--view", help="show the executed motion in Rerun beside the recorded one")] = False,
     save: Annotated[Path | None, typer.Option(help="write that Rerun recording to an .rrd file")] = None,
+    refuse: Annotated[bool, typer.Option("--refuse/--no-refuse", help="refuse a command the model has not "
+                                         "understood (its rule: `pvae understand`)")] = True,
+    as_json: Annotated[bool, typer.Option("--json", help="print what it understood, how sure and why it refuses, "
+                                          "as JSON")] = False,
     params: ParamsOption = Path("params.yaml"),
 ) -> None:
-    """Language→action: a typed command to a joint trajectory in a scene (--execute: run it; --view: see it)."""
+    """Language→action: a typed command to a joint trajectory in a scene (--execute: run it; --view: see it).
+
+    A command the model has not understood is refused with one line naming why, and nothing moves."""
     from pipeline.files import atomic_text
 
     ws = workspace(ctx, params)
     config, episodes = stages.load(ws, experiment)
     from pipeline.learn.translate import translate_text  # loads torch: after the params set its numerics
 
-    generated = translate_text(_weights(ws, config, experiment, method, fold), text, episodes, scene)
-    console.print(f"'{text}' understood as '{generated.understood}' in {scene}; {len(generated.joints)} steps, "
-                  f"vision from {generated.vision_from}", highlight=False)
+    weights = _weights(ws, config, experiment, method, fold)
+    verdict = stages.judge_command(ws, config, episodes, experiment, method or config.experiment(experiment).methods[0],
+                                   fold, text, scene)
+    if as_json:
+        typer.echo(json.dumps({**verdict.to_dict(), "scene": scene}))
+    if verdict.refused and refuse:
+        from pipeline.learn.checkpoint import sidecar_path
+
+        vocabulary = json.loads(sidecar_path(weights).read_text())["vocabulary"]
+        listed = (f"; the vocabulary is: {', '.join(vocabulary[1:])}" if verdict.reading.unreadable
+                  and verdict.reading.unreadable.startswith("the word") else "")
+        raise fail(f"refused '{text}': {verdict.refused}{listed}; nothing moved", code=1)
+    if verdict.refused:
+        console.print(f"(--no-refuse: the model would refuse it: {verdict.refused})", highlight=False)
+    generated = translate_text(weights, text, episodes, scene)
+    reading, rule = verdict.reading, verdict.rule
+    console.print(f"'{text}' understood as '{generated.understood}' in {scene} ({rule.measure} "
+                  f"{reading.measure(rule.measure):.4f}, refused above {rule.threshold:.4f}); "
+                  f"{len(generated.joints)} steps, vision from {generated.vision_from}", highlight=False)
     if out:
         atomic_text(out, json.dumps({"text": text, "understood": generated.understood, "scene": scene,
                                    "joint_names": generated.joint_names, "joints": generated.joints.tolist()}))

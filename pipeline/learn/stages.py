@@ -385,3 +385,14 @@ def understand(ws: Workspace, experiment: str, methods: list[str] | None = None,
     path.parent.mkdir(parents=True, exist_ok=True)
     atomic_text(path, json.dumps(result, indent=1, sort_keys=True) + "\n")
     return path
+
+
+def judge_command(ws: Workspace, params: Params, episodes, experiment: str, method: str, fold: int, text: str,
+                  scene: str):
+    """How run (``method``, ``fold``) reads ``text`` in ``scene``, and whether it refuses it (pipeline/learn/understand.py)."""
+    from pipeline.learn.runs import plan_runs
+    from pipeline.learn.understand import command_verdict
+
+    run = plan_runs(params, experiment, episodes, [method], [fold])[0]
+    return command_verdict(run.weights_path(ws.models), run, episodes, text, scene,
+                           ws.reports / "understanding" / f"{experiment}.json")

@@ -12,7 +12,10 @@ refuses it or the object it decodes is not on the table.
 
 from __future__ import annotations
 
+import json
+import math
 from collections import defaultdict
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -23,7 +26,7 @@ from pipeline.learn import freeform
 from pipeline.learn.checkpoint import load_member
 from pipeline.learn.data import EpisodeSet
 from pipeline.learn.runs import Run
-from pipeline.learn.understanding import MEASURES, Reading, Rule, choose_rule, latents, read, validation_commands
+from pipeline.learn.understanding import Reading, Rule, choose_rule, latents, read, validation_commands
 
 HELD_OUT_SHARE = 0.25  # of a run's training descriptions, out of the reference set: the validation positives
 VALIDATION_COMMANDS = 200  # of each sign
@@ -43,11 +46,7 @@ def understand_run(weights: Path, run: Run, episodes: EpisodeSet, seed: int = 0)
     """The run's rule (chosen on validation), its benchmark results and the trade-off over thresholds."""
     model, sidecar = load_member(weights)
     vocabulary = sidecar["vocabulary"]
-    kept, held = _reference_split(run, episodes, seed)
-    reference = latents(model, vocabulary, sorted({t for i in kept for t in episodes.texts[i]}))
-    positives, negatives = validation_commands(sorted({episodes.texts[i][0] for i in held}), VALIDATION_COMMANDS, seed)
-    rule, balanced = choose_rule(read(model, vocabulary, positives, reference), read(model, vocabulary, negatives,
-                                                                                     reference))
+    reference, rule, balanced = choose_run_rule(model, vocabulary, run, episodes, seed)
     scenes = sorted({episodes.meta[i]["arrangement"] for i in run.split.test})
     on_tables = {w for m in episodes.meta for w in m["arrangement"].split("+")}
     named_by = "colour" if next(iter(on_tables)) in language.COLOURS else "shape"
@@ -62,6 +61,17 @@ def understand_run(weights: Path, run: Run, episodes: EpisodeSet, seed: int = 0)
         "negatives": _negatives(neg, neg_readings, rule),
         "curve": _curve(pos, pos_readings, neg, neg_readings, rule.measure),
     }
+
+
+def choose_run_rule(model, vocabulary: list[str], run: Run, episodes: EpisodeSet,
+                    seed: int = 0) -> tuple[np.ndarray, Rule, float]:
+    """The run's reference latents, and the rule chosen on its validation commands with its balanced accuracy."""
+    kept, held = _reference_split(run, episodes, seed)
+    reference = latents(model, vocabulary, sorted({t for i in kept for t in episodes.texts[i]}))
+    positives, negatives = validation_commands(sorted({episodes.texts[i][0] for i in held}), VALIDATION_COMMANDS, seed)
+    rule, balanced = choose_rule(read(model, vocabulary, positives, reference),
+                                 read(model, vocabulary, negatives, reference))
+    return reference, rule, balanced
 
 
 def judge(command: freeform.Command, reading: Reading, rule: Rule) -> tuple[bool, bool]:
@@ -114,4 +124,51 @@ def _curve(pos: list[freeform.Command], pos_readings: list[Reading], neg: list[f
     return out
 
 
-__all__ = ["MEASURES", "canonical", "judge", "understand_run"]
+@dataclass(frozen=True)
+class Verdict:
+    """A typed command as a run reads it, and whether it refuses it (why)."""
+
+    reading: Reading
+    rule: Rule
+    rule_from: str  # where the rule came from: the stored record, or chosen now on validation commands
+    refused: str | None
+
+    def to_dict(self) -> dict[str, Any]:
+        """A JSON-ready dict (``pvae translate --json``)."""
+        r = self.reading
+        finite = lambda v: v if math.isfinite(v) else None  # noqa: E731
+        return {"text": r.text, "understood": r.understood, "accepted": self.refused is None, "refused": self.refused,
+                "rule": {"measure": self.rule.measure, "threshold": self.rule.threshold, "from": self.rule_from},
+                "distance": finite(r.distance), "drift": finite(r.drift), "doubt": finite(r.doubt)}
+
+
+def command_verdict(weights: Path, run: Run, episodes: EpisodeSet, text: str, scene: str,
+                    record: Path | None = None) -> Verdict:
+    """Read ``text`` with the run and judge it by the run's rule (from ``record``, ``pvae understand``'s output,
+    when it holds this run; else chosen now, as that stage chooses it) and by the scene."""
+    model, sidecar = load_member(weights)
+    vocabulary = sidecar["vocabulary"]
+    stored = _stored_rule(record, run)
+    if stored:
+        kept, _ = _reference_split(run, episodes, 0)
+        reference = latents(model, vocabulary, sorted({t for i in kept for t in episodes.texts[i]}))
+        rule, source = stored, str(record)
+    else:
+        reference, rule, _ = choose_run_rule(model, vocabulary, run, episodes)
+        source = "chosen now on validation commands (run `pvae understand` to keep it)"
+    reading = read(model, vocabulary, [text], reference)[0]
+    refused = rule.refuses(reading)
+    words = canonical(reading.understood).split()
+    if refused is None and (len(words) != 3 or words[1] not in scene.split("+")):
+        refused = f"'{reading.understood}' is not an action in scene {scene}"
+    return Verdict(reading, rule, source, refused)
+
+
+def _stored_rule(record: Path | None, run: Run) -> Rule | None:
+    if record is None or not record.is_file():
+        return None
+    try:
+        entry = json.loads(record.read_text())["methods"][run.method]["folds"][f"fold-{run.fold}"]["rule"]
+        return Rule(entry["measure"], float(entry["threshold"]))
+    except (KeyError, TypeError, ValueError):
+        return None

@@ -60,16 +60,29 @@ def test_train_writes_weights_and_loss_curves(learn_data, tmp_path):
 
 def test_translate_lists_the_vocabulary_for_an_unknown_word(trained):
     result = pvae(trained.root, "translate", "push purpel slowly", "--experiment", EXPERIMENT, "--method", "pvae")
-    _clean_error(result)
-    assert "unknown word 'purpel'" in result.stderr
-    vocabulary = result.stderr.split("the vocabulary is:", 1)[1].split(", ")
+    assert result.returncode == 1 and "Traceback" not in result.stderr  # a refusal, not a usage error
+    assert "refused 'push purpel slowly': the word 'purpel' is not what the model can read" in result.stderr
+    vocabulary = result.stderr.split("the vocabulary is:", 1)[1].split("; nothing moved")[0].split(", ")
     assert {"push", "red", "slowly", "scarlet"} <= {w.strip() for w in vocabulary}
+
+
+@pytest.mark.parametrize("text", ["make me a sandwich", "push banana fast"])
+def test_translate_refuses_what_the_model_cannot_have_understood_and_moves_nothing(trained, tmp_path, text):
+    out = tmp_path / "motion.json"
+    result = pvae(trained.root, "translate", text, "--experiment", EXPERIMENT, "--method", "pvae", "--scene",
+                  "red+blue", "--out", str(out), "--execute", "--json")
+    assert result.returncode == 1 and not out.exists(), result.stderr
+    assert f"refused '{text}': the word " in result.stderr and "nothing moved" in result.stderr
+    assert "Traceback" not in result.stderr and "executed" not in result.stderr
+    verdict = json.loads(result.stdout.strip().splitlines()[-1])
+    assert verdict["accepted"] is False and verdict["refused"].startswith("the word ")
+    assert verdict["rule"]["measure"] in ("distance", "drift", "doubt") and verdict["scene"] == "red+blue"
 
 
 def test_translate_turns_a_command_into_joints(trained, tmp_path):
     out = tmp_path / "push.json"
     result = pvae(trained.root, "translate", "push red fast", "--experiment", EXPERIMENT, "--method", "prae",
-                  "--fold", "1", "--scene", "red+blue", "--out", str(out))
+                  "--fold", "1", "--scene", "red+blue", "--out", str(out), "--no-refuse")
     assert result.returncode == 0, result.stderr
     assert "'push red fast' understood as '" in result.stderr
     written = json.loads(out.read_text())
@@ -175,7 +188,7 @@ def test_translate_executes_a_command_and_saves_it_beside_the_recording(trained,
 
     out = tmp_path / "executed.rrd"
     result = pvae(trained.root, "translate", "push red fast", "--experiment", EXPERIMENT, "--method", "pvae",
-                  "--scene", "red+blue", "--execute", "--save", str(out), timeout=300)
+                  "--scene", "red+blue", "--execute", "--save", str(out), "--no-refuse", timeout=300)
     assert result.returncode == 0, result.stderr
     assert "executed in the scene of episode" in result.stderr and ("success" in result.stderr
                                                                     or "failure" in result.stderr)
