@@ -38,6 +38,7 @@ TRAIN_CURVES = "train/{experiment}.csv"
 METRICS = "metrics/{experiment}.json"
 LATENTS = "latents/{experiment}"
 EXECUTION = "execution/{experiment}.json"
+UNDERSTANDING = "understanding/{experiment}.json"  # each run's refusal rule and free-form benchmark (pvae understand)
 RESULTS = "results/{experiment}.json"  # the headline numbers of evaluate: the DVC metrics
 EXECUTION_RESULTS = "results/{experiment}-execution.json"  # and of execute
 TIMINGS = "timings"  # one {name}.json per step (`pvae --timing NAME`)
@@ -97,6 +98,10 @@ def latents(experiment: str, reports: Path | None = None) -> Path:
 
 def execution(experiment: str, reports: Path | None = None) -> Path:
     return (reports or REPORTS) / EXECUTION.format(experiment=experiment)
+
+
+def understanding(experiment: str, reports: Path | None = None) -> Path:
+    return (reports or REPORTS) / UNDERSTANDING.format(experiment=experiment)
 
 
 def results(experiment: str, reports: Path | None = None) -> Path:

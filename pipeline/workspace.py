@@ -95,6 +95,9 @@ class Workspace:
     def execution(self, experiment: str) -> Path:
         return paths.execution(experiment, self.reports)
 
+    def understanding(self, experiment: str) -> Path:
+        return paths.understanding(experiment, self.reports)
+
     def results(self, experiment: str) -> Path:
         return paths.results(experiment, self.reports)
 

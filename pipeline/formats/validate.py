@@ -189,7 +189,7 @@ def _check_dataset(root: Path, raw_dir: str | Path | None, info: dict, stats: di
             return
         _check_listed_files(root, info, episodes, problems)
         if info.get("video_path"):
-            problems.extend(video_problems(root, info, _video_columns(root, episodes)))
+            problems.extend(video_problems(root, info, episodes))
         tasks = _check_tasks(root, episodes, problems)
         _check_counts(info, raw_record or {}, episodes, manifest, problems)
         recomputed = _check_frames(root, info, expected_schema, episodes, tasks, problems)
@@ -300,13 +300,16 @@ def _read_episodes(root: Path, info: dict, problems: _Problems) -> list[dict[str
     except DatasetReadError as err:
         problems.append(f"{_relative(root, err.path)}: {err.reason}")
         return None
-    stored = {row["episode_index"]: row for row in table.select(["episode_index", *wanted]).to_pylist()}
+    videos = [c for c in table.column_names if c.startswith("videos/")]  # a dataset of videos: where each episode is
+    stored = {row["episode_index"]: row for row in table.select(["episode_index", *wanted, *videos]).to_pylist()}
     if len(stored) != table.num_rows:
         problems.append("meta/episodes: an episode_index is listed twice")
         return None
     for episode in episodes:
         try:
-            episode["stats"] = {c: np.asarray(stored[episode["episode_index"]][c], np.float64) for c in wanted}
+            row = stored[episode["episode_index"]]
+            episode["stats"] = {c: np.asarray(row[c], np.float64) for c in wanted}
+            episode.update({c: row[c] for c in videos})
         except ValueError:
             problems.append(f"meta/episodes: episode {episode['episode_index']} has statistics of ragged shapes")
             return None
@@ -463,14 +466,6 @@ def _check_frames(root: Path, info: dict, expected_schema: pa.Schema, episodes: 
     if walk.index != info["total_frames"]:
         problems.append(f"data/: {walk.index} frames, info.json says {info['total_frames']}")
     return walk.recomputed
-
-
-def _video_columns(root: Path, episodes: list[dict]) -> list[dict]:
-    """The episodes with their ``videos/*`` columns of ``meta/episodes``."""
-    table = pa.concat_tables([pq.read_table(path) for path in episode_files(root)])
-    columns = [c for c in table.column_names if c.startswith("videos/")]
-    videos = {row["episode_index"]: row for row in table.select(["episode_index", *columns]).to_pylist()}
-    return [{**e, **videos[e["episode_index"]]} for e in episodes]
 
 
 def _check_listed_files(root: Path, info: dict, episodes: list[dict], problems: _Problems) -> None:

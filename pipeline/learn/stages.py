@@ -381,7 +381,7 @@ def understand(ws: Workspace, experiment: str, methods: list[str] | None = None,
         entry = result["methods"].setdefault(run.method, {"folds": {}})
         entry["folds"][f"fold-{run.fold}"] = understand_run(run.weights_path(ws.models), run, episodes)
         advance(1)
-    path = ws.reports / "understanding" / f"{experiment}.json"
+    path = ws.understanding(experiment)
     path.parent.mkdir(parents=True, exist_ok=True)
     atomic_text(path, json.dumps(result, indent=1, sort_keys=True) + "\n")
     return path
@@ -394,5 +394,4 @@ def judge_command(ws: Workspace, params: Params, episodes, experiment: str, meth
     from pipeline.learn.understand import command_verdict
 
     run = plan_runs(params, experiment, episodes, [method], [fold])[0]
-    return command_verdict(run.weights_path(ws.models), run, episodes, text, scene,
-                           ws.reports / "understanding" / f"{experiment}.json")
+    return command_verdict(run.weights_path(ws.models), run, episodes, text, scene, ws.understanding(experiment))

@@ -15,8 +15,8 @@ import numpy as np
 import torch
 
 from pipeline.learn.checkpoint import load_member, normaliser_of
-from pipeline.learn.data import DataError, EpisodeSet, decode, encode
-from pipeline.nets.pvae import PairedAutoencoders
+from pipeline.learn.data import DataError, EpisodeSet, decode
+from pipeline.learn.understanding import tokens
 
 
 @dataclass
@@ -57,7 +57,7 @@ def translate_text(weights, text: str, episodes: EpisodeSet, scene: str) -> Gene
         raise DataError(f"--scene {scene!r}: not an arrangement of dataset '{episodes.dataset}' "
                         f"(its scenes: {', '.join(scenes)})")
     with torch.no_grad():
-        mean, _ = model.language_encoder(_language_input(model, text, sidecar["vocabulary"]))
+        mean, _ = model.language_encoder(tokens(model, [text], sidecar["vocabulary"]))
         understood = decode(model.language_decoder(mean).argmax(-1)[0, 0].numpy(), sidecar["vocabulary"])
         row, source = _vision_source(episodes, scene_rows, understood)
         steps = _length(understood, episodes)
@@ -70,12 +70,6 @@ def translate_text(weights, text: str, episodes: EpisodeSet, scene: str) -> Gene
         scaled = model.action_decoder(mean, torch.from_numpy(vision)[None, None], first)[0, 0].numpy()
     return Generated(text, understood, scene, source, normaliser.joints_back(scaled), episodes.joint_names,
                      int(episodes.episode_index[row]))
-
-
-def _language_input(model: PairedAutoencoders, text: str, vocabulary: list[str]):
-    if hasattr(model.language_encoder, "tokenize"):
-        return model.language_encoder.tokenize([text])
-    return torch.tensor([[encode(text.lower().strip(), vocabulary, "the command")]])
 
 
 def _vision_source(episodes: EpisodeSet, scene_rows: list[int], understood: str) -> tuple[int, str]:

@@ -74,7 +74,7 @@ def _read_readable(model: PairedAutoencoders, vocabulary: list[str], texts: list
     if not texts:
         return []
     with torch.no_grad():
-        mean, _ = model.language_encoder(_tokens(model, texts, vocabulary))
+        mean, _ = model.language_encoder(tokens(model, texts, vocabulary))
         probs = model.language_decoder(mean).softmax(-1)[0]
     z = mean[0].numpy()
     top = probs.max(-1).values.numpy()
@@ -96,7 +96,7 @@ def _read_readable(model: PairedAutoencoders, vocabulary: list[str], texts: list
 def latents(model: PairedAutoencoders, vocabulary: list[str], texts: list[str]) -> np.ndarray:
     """Language latent means (N, Z) of readable ``texts``."""
     with torch.no_grad():
-        mean, _ = model.language_encoder(_tokens(model, texts, vocabulary))
+        mean, _ = model.language_encoder(tokens(model, texts, vocabulary))
     return mean[0].numpy()
 
 
@@ -130,7 +130,8 @@ def _unreadable(model: PairedAutoencoders, text: str, vocabulary: list[str]) -> 
     return None if len(words) == 3 else f"a command of {len(words)} words (not verb, object, speed)"
 
 
-def _tokens(model: PairedAutoencoders, texts: list[str], vocabulary: list[str]):
+def tokens(model: PairedAutoencoders, texts: list[str], vocabulary: list[str]):
+    """The language encoder's input for ``texts``: BERT's word pieces, or the word indices of the vocabulary."""
     if hasattr(model.language_encoder, "tokenize"):
         return model.language_encoder.tokenize(texts)
     rows = [encode(t.lower().strip(), vocabulary, "the command") for t in texts]
