@@ -181,6 +181,34 @@ stages:
         - reports/timings/evaluate-${key}.json:
             cache: false
 
+  understand:
+    foreach: ${experiments}
+    do:
+      cmd: pvae --timing understand-${key} understand ${key}
+      deps:
+        - models/${key}
+        - data/lerobot/${item.dataset}
+        - data/features/${item.dataset}
+        - pipeline/learn/understand.py
+        - pipeline/learn/understanding.py
+        - pipeline/learn/freeform.py
+        - pipeline/language.py
+        - pipeline/learn/runs.py
+        - pipeline/learn/data.py
+        - pipeline/learn/checkpoint.py
+        - pipeline/nets
+        - pipeline/threads.py
+        - pipeline/numerics.py
+        - pipeline/kernels.py
+      params:
+        - numerics
+      outs:
+        - reports/understanding/${key}.json:  # each run's refusal rule, its free-form benchmark and trade-off curve
+            cache: false
+      metrics:
+        - reports/timings/understand-${key}.json:
+            cache: false
+
   execute:
     foreach: ${experiments}
     do:
@@ -190,6 +218,9 @@ stages:
         - models/cae/${item.dataset}  # the closed loop sees through the run's CAE
         - data/lerobot/${item.dataset}
         - data/features/${item.dataset}
+        - reports/understanding/${key}.json  # each run's refusal rule: a refused command moves nothing
+        - pipeline/learn/understand.py
+        - pipeline/learn/understanding.py
         - pipeline/learn/execute.py
         - pipeline/learn/closed_loop.py
         - pipeline/learn/evaluate.py
@@ -223,6 +254,7 @@ stages:
       - params.yaml
       - reports/metrics
       - reports/execution
+      - reports/understanding
       - reports/latents
       - reports/timings
       - reports/train

@@ -19,7 +19,7 @@ import yaml
 
 REPO = Path(__file__).resolve().parents[1]
 SECTIONS = ("## Targets", "## Choices made on validation data", "Table 3", "## The authors' corpus", "Which word is wrong", "Table 4", "Table 5", "executed in the simulator",
-            "Figure 4", "Figure 5", "Wall time of each stage", "Datasets", "object probe", "## Params")
+            "Figure 4", "Figure 5", "Free-form commands and the right to refuse", "Wall time of each stage", "Datasets", "object probe", "## Params")
 
 
 def _copy_repository(target: Path) -> None:

@@ -232,7 +232,9 @@ def execute(
                   "test episodes pass the check", highlight=False)
     for name, entry in result["methods"].items():
         kinds = ", ".join(f"{kind} {100 * v['success_mean']:.1f} %" for kind, v in entry["summary"].items())
-        console.print(f"{name}: executed successfully: {kinds}", highlight=False)
+        refused = sum(v["refused"] for v in entry["summary"].values())
+        console.print(f"{name}: executed successfully: {kinds}" + (f" ({refused} commands refused, counted as "
+                                                                     "failures)" if refused else ""), highlight=False)
     console.print(f"wrote {path}", highlight=False)
 
 

@@ -23,6 +23,10 @@ least ``simulate.check.min_displacement``, the other stayed put. Two protocols:
   closed loop against.
 
 The recorded joint states executed the same way give the ceiling of the check ("recorded").
+
+Every command is first judged as ``pvae translate`` judges it: by the run's refusal rule (``pvae
+understand``, pipeline/learn/understand.py) and by its scene. A refused command moves nothing and
+counts as a failure (``refused`` says how many failures were refusals), never as a success.
 """
 
 from __future__ import annotations
@@ -30,6 +34,7 @@ from __future__ import annotations
 import multiprocessing as mp
 import re
 from collections.abc import Callable, Iterable, Iterator
+from contextlib import closing
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -53,6 +58,14 @@ class Outcome:
     passed: bool
     target_displacement: float  # along the commanded direction (m)
     other_displacement: float  # of the other object (m)
+    refused: str | None = None  # why the run refused the command (then nothing moved)
+
+
+@dataclass(frozen=True)
+class Refusal:
+    """A command the run refused (its rule, ``pvae understand``): nothing moves, and it is no success."""
+
+    reason: str
 
 
 @dataclass(frozen=True)
@@ -97,14 +110,18 @@ def execute_all(tasks: Iterable[tuple], config: SimulateConfig, workers: int = 1
                 on_done: Callable[[], None] | None = None, engine: Engine = "local",
                 address: str | None = None) -> list[Outcome]:
     """Execute every task (from :func:`scene_task`), in order; ``workers`` simulator processes, or Ray
-    tasks (``engine``, ``address``: ``pipeline.engines``)."""
+    tasks (``engine``, ``address``: ``pipeline.engines``). A :class:`Refusal` moves nothing: its outcome is
+    refused, not passed."""
     tasks = list(tasks)
+    runnable = [t for t in tasks if not isinstance(t, Refusal)]
+    runs = _run(runnable, config, workers) if engine == "local" else _run_on(engine, address, runnable, config,
+                                                                              workers)
     results = []
-    runs = _run(tasks, config, workers) if engine == "local" else _run_on(engine, address, tasks, config, workers)
-    for outcome in runs:
-        results.append(outcome)
-        if on_done:
-            on_done()
+    with closing(runs):  # the pool ends with the last outcome
+        for task in tasks:
+            results.append(Outcome(False, 0.0, 0.0, task.reason) if isinstance(task, Refusal) else next(runs))
+            if on_done:
+                on_done()
     return results
 
 
@@ -208,70 +225,90 @@ def recorded_joints(episodes: EpisodeSet) -> list[np.ndarray]:
 
 
 def tally(outcomes: list[Outcome]) -> dict:
-    """Success rate and counts of a list of outcomes."""
+    """Success rate and counts of a list of outcomes (a refused command is one that failed: ``false`` counts it,
+    ``refused`` says how many of those were refusals); the mean displacement of the motions made."""
     passed = np.array([o.passed for o in outcomes], bool)
+    moved = [o.target_displacement for o in outcomes if o.refused is None]
     return {"success": float(passed.mean()) if len(passed) else 0.0, "true": int(passed.sum()),
-            "false": int((~passed).sum()),
-            "target_displacement_mean": round(float(np.mean([o.target_displacement for o in outcomes] or [0])), 6)}
+            "false": int((~passed).sum()), "refused": sum(o.refused is not None for o in outcomes),
+            "target_displacement_mean": round(float(np.mean(moved or [0])), 6)}
 
 
 @dataclass
 class ExecutionPlan:
     """Every trajectory to execute, and which (method, fold, kind) or recorded item each one is."""
 
-    tasks: list[tuple]
+    tasks: list[tuple | DriveTask | Refusal]
     labels: list[tuple[str, int, str]]  # (method, fold, kind); method "" = the recorded motion
     recorded: list[int]  # episode indices of the test items
 
+    def add(self, task: tuple | DriveTask, label: tuple[str, int, str], refused: str | None = None) -> None:
+        """One trajectory to execute, or the :class:`Refusal` of its command."""
+        self.tasks.append(Refusal(refused) if refused else task)
+        self.labels.append(label)
+
 
 def execution_plan(params: Params, experiment: str, episodes: EpisodeSet, models: Path,
-                   cae_weights: Callable[[str, str], Path] | None = None) -> ExecutionPlan:
+                   cae_weights: Callable[[str, str], Path] | None = None,
+                   understanding: Path | None = None) -> ExecutionPlan:
     """Generate every trained run's test trajectories (each readable description kind) and the recorded ones;
-    with ``cae_weights`` ((dataset, feature kind) -> the CAE), the closed-loop episodes of each run too."""
+    with ``cae_weights`` ((dataset, feature kind) -> the CAE), the closed-loop episodes of each run too. Each
+    command is first judged by the run's refusal rule (from ``understanding``, ``pvae understand``'s record, else
+    chosen now) and its scene: a refused one is a :class:`Refusal`, executed as nothing."""
     from pipeline.learn.checkpoint import load_member, normaliser_of
     from pipeline.learn.evaluate import description_kinds, episode_descriptions, speed_lengths, translate
     from pipeline.learn.runs import plan_runs
+    from pipeline.learn.understand import Judge
 
     plan = ExecutionPlan([], [], [])
     seen: set[int] = set()
     for run in plan_runs(params, experiment, episodes):
         model, sidecar = load_member(run.weights_path(models))
+        judge = Judge.load(run.weights_path(models), run, episodes, understanding)
         normaliser = normaliser_of(sidecar)
         test = episodes.subset(np.array(sidecar["test_episodes"], np.int64))
+        scenes = [m["arrangement"] for m in test.meta]
         lengths = speed_lengths(episodes.subset(np.array(sidecar["train_episodes"], np.int64)))
         for kind in description_kinds(model):
-            scaled = translate(model, test, normaliser, sidecar["features"], episode_descriptions(test, kind), lengths)
+            texts = episode_descriptions(test, kind)
+            refused = [v.refused for v in judge.verdicts(texts, scenes)]
+            scaled = translate(model, test, normaliser, sidecar["features"], texts, lengths)
             trajectories = {kind: generated_joints(scaled.joints_from_language, test.lengths, normaliser)}
             if kind == "standard":
                 trajectories[FIRST_FRAME] = generated_joints(scaled.joints_first_frame, scaled.lengths_first_frame,
                                                              normaliser)
             for label, generated in trajectories.items():
-                for meta, joints in zip(test.meta, generated, strict=True):
-                    plan.tasks.append(scene_task(meta, joints))
-                    plan.labels.append((run.method, run.fold, label))
+                for meta, joints, why in zip(test.meta, generated, refused, strict=True):
+                    plan.add(scene_task(meta, joints), (run.method, run.fold, label), why)
         if cae_weights is not None and params.execute.closed_loop_per_action:
-            weights, cae = run.weights_path(models), cae_weights(sidecar["dataset"], sidecar["features"])
-            if not cae.exists():
-                raise DataError(f"{cae}: missing; the closed loop sees the live camera through the CAE of the "
-                                f"run's features ({sidecar['features']}): run `pvae cae train`, or set "
-                                "execute.closed_loop_per_action: 0")
-            kinds = description_kinds(model) if params.execute.closed_loop_kinds == "every" else ["standard"]
-            shifts = [(s.position_m, s.yaw_deg) for s in params.execute.robustness.shifts
-                      if experiment in params.execute.robustness.experiments]
-            control = [OTHER_COMMAND] if params.execute.closed_loop_control else []
-            drives = [(kind, (0.0, 0.0)) for kind in kinds + control] + [("standard", shift) for shift in shifts
-                                                                          if any(shift)]
-            for kind, shift in drives:
-                for task in drive_tasks(test, weights, cae, lengths, params.execute.closed_loop_per_action, kind, shift):
-                    plan.tasks.append(task)
-                    plan.labels.append((run.method, run.fold, closed_loop_label(kind, shift)))
+            _add_drives(plan, params, experiment, run, test, lengths, judge, cae_weights(sidecar["dataset"],
+                                                                                         sidecar["features"]),
+                        description_kinds(model), models)
         for meta, joints in zip(test.meta, recorded_joints(test), strict=True):
             if meta["episode_index"] not in seen:  # each test episode once, whichever run holds it out
                 seen.add(meta["episode_index"])
-                plan.tasks.append(scene_task(meta, joints))
-                plan.labels.append(("", -1, "recorded"))
+                plan.add(scene_task(meta, joints), ("", -1, "recorded"))
                 plan.recorded.append(int(meta["episode_index"]))
     return plan
+
+
+def _add_drives(plan: ExecutionPlan, params: Params, experiment: str, run, test: EpisodeSet, lengths: dict[int, int],
+                judge, cae: Path, readable: list[str], models: Path) -> None:
+    """The run's closed-loop episodes: each kind it reads (or the standard alone), the control, the shifts."""
+    if not cae.exists():
+        raise DataError(f"{cae}: missing; the closed loop sees the live camera through the CAE of the run's "
+                        f"features ({cae.stem}): run `pvae cae train`, or set execute.closed_loop_per_action: 0")
+    kinds = readable if params.execute.closed_loop_kinds == "every" else ["standard"]
+    shifts = [(s.position_m, s.yaw_deg) for s in params.execute.robustness.shifts
+              if experiment in params.execute.robustness.experiments]
+    control = [OTHER_COMMAND] if params.execute.closed_loop_control else []
+    drives = [(kind, (0.0, 0.0)) for kind in kinds + control] + [("standard", s) for s in shifts if any(s)]
+    for kind, shift in drives:
+        tasks = drive_tasks(test, run.weights_path(models), cae, lengths, params.execute.closed_loop_per_action,
+                            kind, shift)
+        verdicts = judge.verdicts([t.text for t in tasks], [t.options["arrangement"] for t in tasks])
+        for task, verdict in zip(tasks, verdicts, strict=True):
+            plan.add(task, (run.method, run.fold, closed_loop_label(kind, shift)), verdict.refused)
 
 
 def drive_tasks(test: EpisodeSet, weights: Path, cae: Path, lengths: dict[int, int], per_action: int,
@@ -338,5 +375,6 @@ def summarise_execution(experiment: str, plan: ExecutionPlan, outcomes: list[Out
             rates = np.array([f[kind]["success"] for f in entry["folds"].values()])
             entry["summary"][kind] = {"success_mean": float(rates.mean()), "success_std": float(rates.std()),
                                       "true": sum(f[kind]["true"] for f in entry["folds"].values()),
-                                      "false": sum(f[kind]["false"] for f in entry["folds"].values())}
+                                      **{n: sum(f[kind][n] for f in entry["folds"].values())
+                                         for n in ("true", "false", "refused")}}
     return result

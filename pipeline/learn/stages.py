@@ -245,7 +245,7 @@ def execute(ws: Workspace, experiment: str, workers: int | None = None, engine: 
 
     path = ws.execution(experiment)
     with output_lock(path.with_suffix("")):
-        plan = execution_plan(params, experiment, episodes, ws.models, ws.cae_weights)
+        plan = execution_plan(params, experiment, episodes, ws.models, ws.cae_weights, ws.understanding(experiment))
         advance = track(f"execute {experiment}", len(plan.tasks))
         outcomes = execute_all(plan.tasks, params.simulate, worker_count(workers, params.execute.workers),
                                on_done=lambda: advance(1), engine=engine or params.execute.engine,

@@ -77,10 +77,18 @@ def choose_run_rule(model, vocabulary: list[str], run: Run, episodes: EpisodeSet
 def judge(command: freeform.Command, reading: Reading, rule: Rule) -> tuple[bool, bool]:
     """(accepted, right): accepted when the rule lets it through and the decoded object is on the table;
     right when accepted and it means the command's action."""
+    accepted = refusal(reading, rule, command.scene) is None
+    return accepted, accepted and canonical(reading.understood) == command.meaning
+
+
+def refusal(reading: Reading, rule: Rule, scene: str) -> str | None:
+    """Why a reading is refused in ``scene`` ('left+right'): by the rule, or because the object it decoded is
+    not on the table; None when it is accepted."""
+    refused = rule.refuses(reading)
     words = canonical(reading.understood).split()
-    on_table = len(words) == 3 and words[1] in command.scene.split("+")
-    accepted = rule.refuses(reading) is None and on_table
-    return accepted, accepted and " ".join(words) == command.meaning
+    if refused is None and (len(words) != 3 or words[1] not in scene.split("+")):
+        refused = f"'{reading.understood}' is not an action in scene {scene}"
+    return refused
 
 
 def _reference_split(run: Run, episodes: EpisodeSet, seed: int) -> tuple[list[int], list[int]]:
@@ -142,26 +150,43 @@ class Verdict:
                 "distance": finite(r.distance), "drift": finite(r.drift), "doubt": finite(r.doubt)}
 
 
-def command_verdict(weights: Path, run: Run, episodes: EpisodeSet, text: str, scene: str,
-                    record: Path | None = None) -> Verdict:
-    """Read ``text`` with the run and judge it by the run's rule (from ``record``, ``pvae understand``'s output,
-    when it holds this run; else chosen now, as that stage chooses it) and by the scene."""
-    model, sidecar = load_member(weights)
-    vocabulary = sidecar["vocabulary"]
-    stored = _stored_rule(record, run)
-    if stored:
+@dataclass(frozen=True)
+class Judge:
+    """A run's model with its reference latents and refusal rule: what judges any command it is given."""
+
+    model: Any
+    vocabulary: list[str]
+    reference: np.ndarray
+    rule: Rule
+    rule_from: str  # the stored record, or chosen now on validation commands
+
+    @classmethod
+    def load(cls, weights: Path, run: Run, episodes: EpisodeSet, record: Path | None = None) -> Judge:
+        """The run's judge: its rule from ``record`` (``pvae understand``'s output) when it holds this run, else
+        chosen now, as that stage chooses it."""
+        model, sidecar = load_member(weights)
+        vocabulary = sidecar["vocabulary"]
+        stored = _stored_rule(record, run)
+        if stored is None:
+            reference, rule, _ = choose_run_rule(model, vocabulary, run, episodes)
+            return cls(model, vocabulary, reference, rule, "chosen now on validation commands "
+                                                           "(run `pvae understand` to keep it)")
         kept, _ = _reference_split(run, episodes, 0)
         reference = latents(model, vocabulary, sorted({t for i in kept for t in episodes.texts[i]}))
-        rule, source = stored, str(record)
-    else:
-        reference, rule, _ = choose_run_rule(model, vocabulary, run, episodes)
-        source = "chosen now on validation commands (run `pvae understand` to keep it)"
-    reading = read(model, vocabulary, [text], reference)[0]
-    refused = rule.refuses(reading)
-    words = canonical(reading.understood).split()
-    if refused is None and (len(words) != 3 or words[1] not in scene.split("+")):
-        refused = f"'{reading.understood}' is not an action in scene {scene}"
-    return Verdict(reading, rule, source, refused)
+        return cls(model, vocabulary, reference, stored, str(record))
+
+    def verdicts(self, texts: list[str], scenes: list[str]) -> list[Verdict]:
+        """Each command read and judged by the rule and by its scene ('left+right'): a command whose decoded
+        object is not on the table is refused too."""
+        readings = read(self.model, self.vocabulary, texts, self.reference)
+        return [Verdict(r, self.rule, self.rule_from, refusal(r, self.rule, scene))
+                for r, scene in zip(readings, scenes, strict=True)]
+
+
+def command_verdict(weights: Path, run: Run, episodes: EpisodeSet, text: str, scene: str,
+                    record: Path | None = None) -> Verdict:
+    """Read ``text`` with the run and judge it by the run's rule and by the scene (:class:`Judge`)."""
+    return Judge.load(weights, run, episodes, record).verdicts([text], [scene])[0]
 
 
 def _stored_rule(record: Path | None, run: Run) -> Rule | None:

@@ -12,7 +12,7 @@ import numpy as np
 from pipeline import paths
 from pipeline.config import Params, SceneConfig
 from pipeline.files import atomic_text
-from pipeline.report import closed_loop, figures, summary, tables
+from pipeline.report import closed_loop, figures, summary, tables, understanding
 from pipeline.report.paper import METHOD_TITLES
 from pipeline.report.study import FOLD_CAE, ReportError, Study, cae_draws
 from pipeline.workspace import Workspace
@@ -106,6 +106,7 @@ def render_markdown(study: Study, images: dict[str, str]) -> str:
         "ceiling rather than a measure. The recorded joint angles, executed the same way, are the check's ceiling.",
         tables.execution_table(study),
         *_closed_loop_sections(study, images),
+        *_understanding_sections(study, images),
         "## The authors' corpus",
         _corpus_section(study),
         "## Figure 4: language→action (PVAE-BERT and PVAE, Experiment 2, fold 0)",
@@ -306,6 +307,25 @@ def _closed_loop_sections(study: Study, images: dict[str, str]) -> list[str]:
     return sections
 
 
+def _understanding_sections(study: Study, images: dict[str, str]) -> list[str]:
+    """The free-form benchmark and refusal, where ``pvae understand`` has run."""
+    overview, kinds = understanding.overview_table(study), understanding.kinds_table(study)
+    if not overview:
+        return []
+    return ["## Free-form commands and the right to refuse",
+            "Each run reads the project's free-form benchmark: positives, commands of the test scenes in words and "
+            "forms no training or selection saw (new verbs and adverbs, objects by position, politeness, word "
+            "order, case, punctuation, typos), and negatives, commands it should refuse (unknown or absent objects, "
+            "negations, other tasks, nonsense). A positive is right when the run accepts it and decodes its "
+            "action; a negative is refused when the run's rule refuses it or the object it decodes is not on the "
+            "table. The rule (a measure of the reading and a threshold) is chosen on validation commands of the "
+            "run's own training patterns, in other words than the benchmark's, before the benchmark is read. "
+            "Mean over folds.", overview,
+            *(["### Experiment 2 by kind of variation and reason to refuse", kinds] if kinds else []),
+            "The trade-off as the threshold moves (fold 0; the dot: the threshold chosen on validation).",
+            _image(images, "refusal")]
+
+
 def _jitter(study: Study) -> str:
     import yaml
 
@@ -389,6 +409,9 @@ def make_figures(params, ws: Workspace, study: Study | None = None) -> dict[str,
     drawn = figures.robustness_curves(closed_loop.curves(study), folder / "robustness.png") if study else None
     if drawn is not None:
         images["robustness"] = str(drawn.relative_to(reports))
+    drawn = figures.refusal_curves(understanding.curves(study), folder / "refusal.png") if study else None
+    if drawn is not None:
+        images["refusal"] = str(drawn.relative_to(reports))
     for png in sorted(reports.glob(paths.CAE_REPORTS.format(dataset="*", kind="*") + "/reconstructions.png")):
         images[f"cae/{png.parent.parent.name}/{png.parent.name}"] = str(png.relative_to(reports))
     return images

@@ -159,3 +159,25 @@ def robustness_curves(curves: dict[str, dict[str, dict[tuple[float, float], dict
     axes[0, 0].legend(fontsize=7)
     fig.tight_layout()
     return save(fig, path)
+
+
+def refusal_curves(curves: dict[str, dict[str, dict]], path: Path) -> Path | None:
+    """The free-form benchmark's trade-off: positives right against negatives refused as each method's threshold
+    moves (fold 0), the chosen rule marked; one panel per experiment. None when no record holds a curve."""
+    if not curves:
+        return None
+    fig, axes = plt.subplots(1, len(curves), figsize=(4.6 * len(curves), 3.4), squeeze=False)
+    for ax, (experiment, methods) in zip(axes[0], curves.items(), strict=True):
+        for method, found in methods.items():
+            points = found["curve"]
+            line, = ax.plot([100 * p["negatives_refused"] for p in points], [100 * p["positives_right"] for p in points],
+                            label=f"{METHOD_TITLES.get(method, method)} ({found['measure']})")
+            ax.plot(100 * found["chosen"][0], 100 * found["chosen"][1], "o", color=line.get_color())
+        ax.set_xlim(0, 100)
+        ax.set_ylim(0, 100)
+        ax.set_title(experiment)
+        ax.set_xlabel("negatives refused (%)")
+    axes[0, 0].set_ylabel("positives right (%)")
+    axes[0, 0].legend(fontsize=7)
+    fig.tight_layout()
+    return save(fig, path)

@@ -61,6 +61,7 @@ class Study:
     fold_cae: FoldCAE | None = None  # the ablation, where studies/dvc.yaml has run it
     left_out: dict[str, str] = field(default_factory=dict)  # study -> why the report leaves it out
     corpus_left_out: dict[str, str] = field(default_factory=dict)  # corpus experiment -> why it is left out
+    understanding: dict[str, dict] = field(default_factory=dict)  # experiment -> reports/understanding/<exp>.json
 
 
 def load_study(params: dict, params_text: str, root: Path = Path("."), reports: Path | None = None,
@@ -85,7 +86,9 @@ def load_study(params: dict, params_text: str, root: Path = Path("."), reports: 
     return Study(metrics, execution, probes, datasets, read_timings(paths.timings(reports)), params_text,
                  code_version(root), experiments, steps, precision, params.get("numerics", "portable"),
                  corpus_metrics(params, root), selection_records(experiments, reports),
-                 *variant_metrics(params, root), fold_cae=ablation, left_out={FOLD_CAE: why} if why else {})
+                 *variant_metrics(params, root), fold_cae=ablation, left_out={FOLD_CAE: why} if why else {},
+                 understanding={name: _json(paths.understanding(name, reports), f"pvae understand {name}")
+                                for name in experiments if paths.understanding(name, reports).exists()})
 
 
 def selection_records(experiments: dict, reports: Path) -> dict[str, dict]:

@@ -25,7 +25,7 @@ BASELINES = ("pvae-regular", "prae-regular", "prae-cs")
 def render(study: Study) -> str:
     """The headline results as Markdown (no trailing newline)."""
     parts = [_scope(study), _table3(study), _language(study), _paired(study), _fold_cae(study), _exp2(study),
-             _executed(study), _shifted(study), _corpus(study)]
+             _executed(study), _shifted(study), _understood(study), _corpus(study)]
     return "\n\n".join(p for p in parts if p)
 
 
@@ -166,6 +166,20 @@ def _shifted(study: Study) -> str:
         return ""
     return (f"In closed loop with every object moved and turned beyond the training jitter (up to {largest}), "
             "success as trained → at the largest shift: " + "; ".join(cells) + ".")
+
+
+def _understood(study: Study) -> str:
+    """The free-form benchmark in one sentence: per method of Experiment 2, right, wrongly refused, refused."""
+    from pipeline.report.understanding import runs, shares
+
+    cells = [f"{paper.METHOD_TITLES.get(m, m)} right {100 * right:.1f} %, wrongly refused {100 * wrong:.1f} %, "
+             f"negatives refused {100 * refused:.1f} %" for e, m, folds in runs(study) if e == "exp2"
+             for right, wrong, refused in [shares(folds)]]
+    if not cells:
+        return ""
+    return ("On the project's free-form benchmark (Experiment 2's test scenes; commands in words no training or "
+            "selection saw, and commands to refuse), with the refusal rule chosen on validation commands: "
+            + "; ".join(cells) + ".")
 
 
 def _range(values: list[float]) -> str:

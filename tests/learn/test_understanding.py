@@ -65,3 +65,27 @@ def test_understand_writes_each_runs_rule_and_benchmark(trained):
 
 def freeform_kinds():
     return POSITIVE_KINDS
+
+
+def test_execute_counts_a_refused_command_as_a_refusal_and_moves_nothing(trained, tmp_path):
+    import json
+
+    from pipeline.learn.execute import Refusal, execute_all, execution_plan, summarise_execution
+    from tests.learn.common import EXPERIMENT
+
+    record = tmp_path / "understanding.json"  # pvae fold 0 refuses everything; the other runs choose their rule now
+    record.write_text(json.dumps({"methods": {"pvae": {"folds": {"fold-0": {"rule": {"measure": "distance",
+                                                                                       "threshold": -1.0}}}}}}))
+    plan = execution_plan(trained.params, EXPERIMENT, trained.episodes, trained.models, understanding=record)
+    refused = [label for task, label in zip(plan.tasks, plan.labels, strict=True) if isinstance(task, Refusal)]
+    assert refused and {label[:2] for label in refused} == {("pvae", 0)}
+    assert all(isinstance(t, Refusal) for t, label in zip(plan.tasks, plan.labels, strict=True)
+               if label[:2] == ("pvae", 0))
+    outcomes = execute_all(plan.tasks, trained.params.simulate, workers=1)
+    result = summarise_execution(EXPERIMENT, plan, outcomes)
+    fold = result["methods"]["pvae"]["folds"]["fold-0"]["standard"]
+    assert fold["success"] == 0.0 and fold["refused"] == fold["false"] == 3 and fold["true"] == 0
+    assert result["methods"]["pvae"]["summary"]["standard"]["refused"] == 3
+    assert result["recorded"]["success"] == 1.0 and result["recorded"]["refused"] == 0
+    assert all(o.refused.startswith("not understood: distance") for o, t in zip(outcomes, plan.tasks, strict=True)
+               if isinstance(t, Refusal))
