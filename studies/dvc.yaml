@@ -218,6 +218,38 @@ stages:
       - studies/${item.study}/reports/timings/evaluate-${item.experiment}.json:
           cache: false
 
+  # each run's refusal rule and free-form benchmark, for the other configurations (the paper's among them)
+  understand:
+    matrix:
+      study: ${studies}
+      experiment: ${experiments}
+    wdir: ..
+    cmd: pvae --study ${item.study} --timing understand-${item.experiment} understand ${item.experiment}
+    deps:
+      - profiles/${item.study}.yaml
+      - studies/${item.study}/models/${item.experiment}
+      - data/lerobot  # both datasets: DVC cannot look up the experiment's own here
+      - data/features
+      - pipeline/learn/understand.py
+      - pipeline/learn/understanding.py
+      - pipeline/learn/freeform.py
+      - pipeline/language.py
+      - pipeline/learn/runs.py
+      - pipeline/learn/data.py
+      - pipeline/learn/checkpoint.py
+      - pipeline/nets
+      - pipeline/threads.py
+      - pipeline/numerics.py
+      - pipeline/kernels.py
+    params:
+      - numerics
+    outs:
+      - studies/${item.study}/reports/understanding/${item.experiment}.json:
+          cache: false
+    metrics:
+      - studies/${item.study}/reports/timings/understand-${item.experiment}.json:
+          cache: false
+
   fold_cae_train:
     matrix:
       fold: ${fold_cae.folds}

@@ -87,8 +87,7 @@ def load_study(params: dict, params_text: str, root: Path = Path("."), reports: 
                  code_version(root), experiments, steps, precision, params.get("numerics", "portable"),
                  corpus_metrics(params, root), selection_records(experiments, reports),
                  *variant_metrics(params, root), fold_cae=ablation, left_out={FOLD_CAE: why} if why else {},
-                 understanding={name: _json(paths.understanding(name, reports), f"pvae understand {name}")
-                                for name in experiments if paths.understanding(name, reports).exists()})
+                 understanding=understanding_records(params, root, reports))
 
 
 def selection_records(experiments: dict, reports: Path) -> dict[str, dict]:
@@ -122,6 +121,20 @@ def variant_metrics(params: dict, root: Path = Path(".")) -> tuple[dict[str, dic
                 replicates.append(name)
                 cae_seeds[name] = load_profile(name, root / "profiles").get("cae", {}).get("seed", cae_seeds[None])
     return found, replicates, cae_seeds
+
+
+def understanding_records(params: dict, root: Path, reports: Path) -> dict[str, dict]:
+    """``pvae understand``'s records: the main study's by experiment, then the other configurations' (params.yaml:
+    studies) as '<experiment> (<study>)', each with its study's name under "study"."""
+    found = {}
+    for study, folder in [(None, reports)] + [(s, root / paths.study_outputs(s) / "reports")
+                                              for s in params.get("studies", [])]:
+        for experiment in params.get("experiments", {}):
+            path = paths.understanding(experiment, folder)
+            if path.exists():
+                record = _json(path, f"pvae understand {experiment}")
+                found[experiment if study is None else f"{experiment} ({study})"] = {**record, "study": study}
+    return found
 
 
 def fold_cae_ablation(params: dict, root: Path = Path(".")) -> tuple[FoldCAE | None, str | None]:

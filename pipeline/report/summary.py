@@ -172,9 +172,9 @@ def _understood(study: Study) -> str:
     """The free-form benchmark in one sentence: per method of Experiment 2, right, wrongly refused, refused."""
     from pipeline.report.understanding import runs, shares
 
-    cells = [f"{paper.METHOD_TITLES.get(m, m)} right {100 * right:.1f} %, wrongly refused {100 * wrong:.1f} %, "
-             f"negatives refused {100 * refused:.1f} %" for e, m, folds in runs(study) if e == "exp2"
-             for right, wrong, refused in [shares(folds)]]
+    cells = [f"{paper.METHOD_TITLES.get(m, m)}{e[len('exp2'):]} right {100 * right:.1f} %, wrongly refused "
+             f"{100 * wrong:.1f} %, negatives refused {100 * refused:.1f} %"
+             for e, m, folds in runs(study) if e.split(" ")[0] == "exp2" for right, wrong, refused in [shares(folds)]]
     if not cells:
         return ""
     return ("On the project's free-form benchmark (Experiment 2's test scenes; commands in words no training or "

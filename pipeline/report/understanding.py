@@ -19,11 +19,14 @@ TITLES = {"colour_shape": "colour and shape"}  # the others: their name, spaced
 
 
 def runs(study: Study) -> list[tuple[str, str, list[dict]]]:
-    """(experiment, method, its folds' records), in the report's order."""
+    """(experiment, method, its folds' records), in the report's order: the main study's experiments, then the
+    other configurations' ('exp2 (paper)'), but those the report leaves out (trained with other settings)."""
     out = []
-    for experiment, record in study.understanding.items():
-        for method in method_order(study, experiment, record):
-            out.append((experiment, method, list(record["methods"][method]["folds"].values())))
+    for label, record in study.understanding.items():
+        if record.get("study") in study.left_out:
+            continue
+        for method in method_order(study, label.split(" ")[0], record):
+            out.append((label, method, list(record["methods"][method]["folds"].values())))
     return out
 
 
@@ -60,11 +63,13 @@ def overview_table(study: Study) -> str:
 
 
 def kinds_table(study: Study, experiment: str = "exp2") -> str:
-    """One experiment's positives right per kind of variation and negatives refused per reason."""
-    found = [(m, folds) for e, m, folds in runs(study) if e == experiment]
+    """One experiment's positives right per kind of variation and negatives refused per reason (its other
+    configurations' columns after the main study's)."""
+    found = [(e, m, folds) for e, m, folds in runs(study) if e.split(" ")[0] == experiment]
     if not found:
         return ""
-    headers = ["", *(paper.METHOD_TITLES.get(m, m) for m, _ in found)]
+    headers = ["", *(paper.METHOD_TITLES.get(m, m) + e[len(experiment):] for e, m, _ in found)]
+    found = [(m, folds) for _, m, folds in found]
     rows = [[f"right: {_title(k)}", *(_pct(_mean(f, "positives", k, "right")) for _, f in found)]
             for k in POSITIVE_KINDS if k in found[0][1][0]["positives"]]
     rows += [[f"refused: {_title(k)}", *(_pct(_mean(f, "negatives", k, "refused")) for _, f in found)]
