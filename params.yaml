@@ -112,6 +112,7 @@ bert:
   freeze_layers: 6         # all 6 MiniLM layers and the embeddings frozen (chosen on validation over 3 seeds, pvae select exp2); 0: fine-tuned whole
   lr: 0.0001               # peak lr of the pretrained weights; the rest of PVAE-BERT trains at the method's lr
   fillers: true            # train with filler words around the descriptions ("now", "go ahead and"; none of Table 5's); docs/models.md
+  paraphrases: false       # train with the verb, speed and frame said in other phrases ("haul red inward calmly"; pipeline/learn/paraphrases.py, no word of Table 5 or the free-form benchmark): candidate `paraphrases`
 
 train:
   iterations: 1000         # every method, one budget: on validation each scored best at the largest step count tried (pvae select; the paper: 20,000 / 40,000)
@@ -198,6 +199,7 @@ select:                    # choices made on validation patterns carved from eac
     lr-1e-3: {train.lr: 0.001}
     bert-finetuned: {bert.freeze_layers: 0}
     no-fillers: {bert.fillers: false}
+    paraphrases: {bert.paraphrases: true}  # trained on paraphrases of their own words: the free-form benchmark never chooses
 
 fold_cae:                  # the ablation of CAEs that never saw a test frame: dvc repro studies/dvc.yaml (docs/experiments.md)
   experiment: exp1c        # profiles/fold-cae.yaml trains pvae-cs-fold there, into studies/fold-cae/

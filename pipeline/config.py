@@ -297,6 +297,9 @@ class BertConfig(_Strict):
                                                "uses the method's lr), following the same schedule")
     fillers: bool = Field(True, description="train on descriptions with random filler words around them "
                                              "(pipeline/learn/variants.py; none is a word of Table 5)")
+    paraphrases: bool = Field(False, description="train on descriptions whose verb, speed and frame are said in "
+                                                 "random phrases of pipeline/learn/paraphrases.py (no word of Table "
+                                                 "5 or the free-form benchmark)")
 
 
 class TrainConfig(_Strict):
@@ -436,7 +439,8 @@ class SelectConfig(_Strict):
          "prae-alpha-5": {"methods.prae-regular.alpha": 5.0, "methods.prae-cs.alpha": 5.0},
          "last-output": {"model.encoder_state": "last_output"},
          "decoder-first-frame": {"model.decoder_vision": "first_frame"}, "lr-1e-3": {"train.lr": 0.001},
-         "bert-finetuned": {"bert.freeze_layers": 0}, "no-fillers": {"bert.fillers": False}}, min_length=1,
+         "bert-finetuned": {"bert.freeze_layers": 0}, "no-fillers": {"bert.fillers": False},
+         "paraphrases": {"bert.paraphrases": True}}, min_length=1,
         description="named settings tried, each a mapping of dotted params keys to values")
 
     @field_validator("steps")

@@ -88,7 +88,8 @@ def method_settings(params: Params, method: str) -> dict[str, Any]:
     out = {"alpha": model.alpha, "lr": config.lr or params.train.lr, "reverse_input": model.reverse_input,
            "encoder_state": model.encoder_state}
     if config.model == "pvae-bert":
-        out |= {"bert.freeze_layers": params.bert.freeze_layers, "bert.fillers": params.bert.fillers}
+        out |= {"bert.freeze_layers": params.bert.freeze_layers, "bert.fillers": params.bert.fillers,
+                "bert.paraphrases": params.bert.paraphrases}
     return out
 
 

@@ -31,6 +31,7 @@ from pipeline import kernels, numerics, paths
 from pipeline.config import ConfigError, MethodConfig, Params, fingerprint
 from pipeline.learn.checkpoint import build_model, load_checkpoint, save_checkpoint, save_member, sidecar_for
 from pipeline.learn.data import EpisodeSet
+from pipeline.learn.paraphrases import CHOICES, FRAMES, paraphrase
 from pipeline.learn.runs import Run, run_arrays
 from pipeline.learn.variants import FILLER_PREFIXES, FILLER_SUFFIXES, with_fillers
 from pipeline.nets import fused
@@ -110,8 +111,9 @@ class EnsembleTrainer:
         self.joints = torch.from_numpy(np.stack([a["joints"] for a in arrays]))
         self.mask = torch.from_numpy(np.stack([a["mask"] for a in arrays]))
         self.tokens = torch.from_numpy(episodes.tokens)
-        # with fillers each batch is tokenised as it is drawn; without, every alternative once here
-        self.bert_tokens = self._bert_tokens() if self.bert and not params.bert.fillers else None
+        # with fillers or paraphrases each batch is tokenised as it is drawn; without, every alternative once here
+        self.augmented = bool(self.bert) and (params.bert.fillers or params.bert.paraphrases)
+        self.bert_tokens = self._bert_tokens() if self.bert and not self.augmented else None
         self.order = [np.empty(0, np.int64) for _ in runs]  # current epoch's remaining episodes per member
 
     def _initial_model(self) -> PairedAutoencoders:
@@ -180,8 +182,8 @@ class EnsembleTrainer:
         language = targets = self.tokens[index, choice]  # (E, B, 5)
         if other is not None:
             targets = self.tokens[index, other.gather(1, order)]
-        if self.bert is not None and self.params.bert.fillers:
-            language = self._filled_tokens(index, choice, order)
+        if self.augmented:
+            language = self._augmented_tokens(index, choice, order)
         elif self.bert_tokens is not None:
             flat = index * 8 + choice
             language = {k: v[flat] for k, v in self.bert_tokens.items()}
@@ -191,22 +193,44 @@ class EnsembleTrainer:
         return {"language": language, "targets": on(targets), "vision": on(self.vision[members, index, :steps]),
                 "joints": on(self.joints[members, index, :steps]), "mask": on(mask[..., :steps])}
 
-    def _filled_tokens(self, index: torch.Tensor, choice: torch.Tensor, order: torch.Tensor) -> dict[str, torch.Tensor]:
-        """Token ids of each row's description; three in four get a random filler after, before or on both sides."""
-        draws = torch.stack([torch.stack([torch.randint(0, 4, (index.shape[1],), generator=g),
-                                          torch.randint(0, len(FILLER_PREFIXES), (index.shape[1],), generator=g),
-                                          torch.randint(0, len(FILLER_SUFFIXES), (index.shape[1],), generator=g)])
-                             for g in self.generators])  # (E, 3, B): mode (0 none, 1 after, 2 before, 3 both), words
-        draws = draws.gather(2, order.unsqueeze(1).expand_as(draws))
+    def _augmented_tokens(self, index: torch.Tensor, choice: torch.Tensor, order: torch.Tensor
+                          ) -> dict[str, torch.Tensor]:
+        """Token ids of each row's description as the encoder reads it in training: with ``bert.fillers``, three
+        in four get a random filler after, before or on both sides; with ``bert.paraphrases``, each part (verb,
+        speed, frame) is said in a random phrase of pipeline/learn/paraphrases.py half the time."""
+        rows = index.shape[1]
+        fill = self.params.bert.fillers
+        draws = [self._draws(g, rows, fill, self.params.bert.paraphrases) for g in self.generators]  # (parts, B) each
+        draws = torch.stack(draws).gather(2, order.unsqueeze(1).expand(-1, draws[0].shape[0], -1))
         texts = []
         for e in range(index.shape[0]):
-            for b in range(index.shape[1]):
-                mode, before, after = draws[e, :, b].tolist()
+            for b in range(rows):
                 text = self.episodes.texts[int(index[e, b])][int(choice[e, b])]
-                texts.append(with_fillers(text, FILLER_PREFIXES[before] if mode >= 2 else None,
-                                          FILLER_SUFFIXES[after] if mode in (1, 3) else None))
+                drawn = draws[e, :, b].tolist()
+                if self.params.bert.paraphrases:
+                    on, verb, speed, frame = drawn[-4:]
+                    text = paraphrase(text, verb if on & 1 else None, speed if on & 2 else None,
+                                      frame % len(FRAMES) if on & 4 else None)
+                if fill:
+                    mode, before, after = drawn[:3]
+                    text = with_fillers(text, FILLER_PREFIXES[before] if mode >= 2 else None,
+                                        FILLER_SUFFIXES[after] if mode in (1, 3) else None)
+                texts.append(text)
         tokens = self.model.language_encoder.tokenize(texts)
         return {k: v.view(*index.shape, -1) for k, v in tokens.items()}
+
+    @staticmethod
+    def _draws(g: torch.Generator, rows: int, fillers: bool, paraphrases: bool) -> torch.Tensor:
+        """One member's random choices for a batch: the fillers' (mode 0 none, 1 after, 2 before, 3 both; the
+        words), then the paraphrases' (a bit per part, the phrases), drawn in that order from its generator."""
+        parts = []
+        if fillers:
+            parts += [torch.randint(0, 4, (rows,), generator=g), torch.randint(0, len(FILLER_PREFIXES), (rows,), generator=g),
+                      torch.randint(0, len(FILLER_SUFFIXES), (rows,), generator=g)]
+        if paraphrases:
+            parts += [torch.randint(0, 8, (rows,), generator=g), torch.randint(0, CHOICES, (rows,), generator=g),
+                      torch.randint(0, CHOICES, (rows,), generator=g), torch.randint(0, len(FRAMES), (rows,), generator=g)]
+        return torch.stack(parts)
 
     def schedule_length(self) -> int:
         """Steps the cosine / wsd schedule is laid over: ``train.schedule_steps``, at least the run's iterations."""

@@ -29,6 +29,19 @@ def test_the_benchmark_words_are_none_that_training_or_selection_reads():
     assert not set(freeform.UNKNOWN_OBJECTS) & trained  # an unknown object is unknown to every dataset
 
 
+def test_the_training_paraphrases_share_no_word_with_the_benchmark_its_validation_or_table_5():
+    from pipeline.learn import paraphrases
+    from pipeline.learn import understanding as u
+
+    said = paraphrases.words() - freeform.FUNCTION_WORDS
+    validation = _words([*u.VALIDATION_FRAMES, *u.VALIDATION_UNKNOWN, *u.VALIDATION_TASKS, *u.VALIDATION_NEGATIONS])
+    assert said & freeform.benchmark_words() == set()
+    assert said & validation == set()
+    assert said & _words(KINDS.values()) == set()
+    assert all(len(p) == paraphrases.CHOICES for t in (paraphrases.VERB_PHRASES, paraphrases.SPEED_PHRASES)
+               for p in t.values())
+
+
 def test_no_module_that_trains_or_selects_imports_the_benchmark():
     code = ("import sys; import pipeline.learn.train, pipeline.learn.select, pipeline.learn.data, pipeline.learn.runs; "
             "print('pipeline.learn.freeform' in sys.modules)")

@@ -389,3 +389,34 @@ def test_a_random_language_target_keeps_the_meaning_and_leaves_the_input_alone(l
     for said, asked in zip(inputs.flatten(0, 1).tolist(), targets.flatten(0, 1).tolist(), strict=True):
         for a, b in zip(said, asked, strict=True):  # ... of the same meaning: each word or its synonym
             assert a == b or frozenset({a, b}) in synonyms
+
+
+def test_pvae_bert_with_paraphrases_reads_its_descriptions_in_other_words_and_fillers_keep_their_draws(learn_data):
+    from pipeline.learn import paraphrases
+
+    def said(overrides: dict) -> tuple[list[str], torch.Tensor]:
+        params = make_params({"bert.freeze_layers": 6, "train.batch_size": 40, **overrides})
+        episodes = load_experiment_data(params, "bert", learn_data)
+        trainer = EnsembleTrainer(plan_runs(params, "bert", episodes, folds=[0]), episodes, params, torch.device("cpu"))
+        batch = trainer.batch()
+        tokenizer = trainer.model.language_encoder.tokenizer
+        return [tokenizer.decode(ids, skip_special_tokens=True) for ids in batch["language"]["input_ids"][0]], \
+            batch["targets"]
+
+    fillers, targets = said({"bert.fillers": True})
+    both, both_targets = said({"bert.fillers": True, "bert.paraphrases": True})
+    alone, _ = said({"bert.fillers": False, "bert.paraphrases": True})
+    assert torch.equal(targets, both_targets)  # the decoder still reconstructs the study's words
+    assert fillers == said({"bert.fillers": True, "bert.paraphrases": False})[0]  # the same draws as before
+    phrases = paraphrases.words()
+    rephrased = [t for t in alone if set(t.replace(",", " ").replace(":", " ").split()) & phrases]
+    assert len(alone) / 2 < len(rephrased) < len(alone)  # 7 in 8 rows say at least one part in other words
+    assert both != fillers and any(set(t.split()) & phrases for t in both)
+
+
+def test_a_paraphrase_says_each_part_in_its_own_phrase():
+    from pipeline.learn.paraphrases import paraphrase
+
+    assert paraphrase("pull red slowly", 0, None, None) == "haul red inward slowly"
+    assert paraphrase("move-down scarlet quickly", 0, 3, 0) == "proceed to haul scarlet inward at a gallop"
+    assert paraphrase("push red fast", None, None, 5) == "push red fast as asked"
