@@ -150,6 +150,10 @@ def training_settings(params: Params, method: str) -> dict[str, Any]:
         "numerics": params.numerics, "cae_seed": params.cae.seed, "cae": config.cae})
 
 
+BERT_ADDED: dict[str, Any] = {"paraphrases": False}
+"""BERT settings added after models recorded theirs, each with the value that trains as those models did."""
+
+
 def _model_defaults() -> dict[str, Any]:
     """Each model setting's default: what a run recorded before the setting existed was trained with."""
     return {k: field.default for k, field in ModelConfig.model_fields.items()}
@@ -172,7 +176,7 @@ def settings_differences(recorded: dict[str, Any], expected: dict[str, Any]) -> 
     for key in [*expected, *(k for k in UNRECORDED if k in recorded and k not in expected)]:
         got, want = recorded.get(key, UNRECORDED.get(key)), expected.get(key, UNRECORDED.get(key))
         if isinstance(want, dict) and isinstance(got, dict):
-            got = {**_model_defaults(), **got} if key == "model" else got
+            got = {**_model_defaults(), **got} if key == "model" else {**BERT_ADDED, **got} if key == "bert" else got
             out += [f"{key}.{k} {got.get(k)!r} -> {v!r}" for k, v in want.items() if got.get(k) != v]
         elif got != want:
             out.append(f"{key} {got!r} -> {want!r}")

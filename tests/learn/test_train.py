@@ -420,3 +420,13 @@ def test_a_paraphrase_says_each_part_in_its_own_phrase():
     assert paraphrase("pull red slowly", 0, None, None) == "haul red inward slowly"
     assert paraphrase("move-down scarlet quickly", 0, 3, 0) == "proceed to haul scarlet inward at a gallop"
     assert paraphrase("push red fast", None, None, 5) == "push red fast as asked"
+
+
+def test_models_recorded_before_paraphrases_existed_count_as_trained_without_them():
+    from pipeline.learn.runs import settings_differences, training_settings
+
+    expected = training_settings(make_params({"bert.fillers": True}), "pvae-bert")
+    before = {**expected, "bert": {k: v for k, v in expected["bert"].items() if k != "paraphrases"}}
+    assert settings_differences(before, expected) == []
+    with_them = training_settings(make_params({"bert.fillers": True, "bert.paraphrases": True}), "pvae-bert")
+    assert settings_differences(before, with_them) == ["bert.paraphrases False -> True"]

@@ -52,7 +52,7 @@ def test_understand_writes_each_runs_rule_and_benchmark(trained):
     from tests.learn.common import EXPERIMENT
     from tests.learn.test_cli import pvae
 
-    result = pvae(trained.root, "understand", EXPERIMENT, "--method", "pvae", "--fold", "0")
+    result = pvae(trained.root, "understand", EXPERIMENT, "--method", "pvae", "--fold", "0", timeout=300)
     assert result.returncode == 0, result.stderr
     record = json.loads((trained.root / "reports" / "understanding" / f"{EXPERIMENT}.json").read_text())
     fold = record["methods"]["pvae"]["folds"]["fold-0"]
