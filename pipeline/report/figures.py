@@ -152,13 +152,8 @@ def robustness_curves(curves: dict[str, dict[str, dict[tuple[float, float], dict
                         label=METHOD_TITLES.get(method, method))
         ticks = sorted({s for points in methods.values() for s in points})
         ax.set_xticks([100 * s[0] for s in ticks], [f"{100 * s[0]:g} cm\n{s[1]:g}°" for s in ticks], fontsize=8)
-        ax.set_ylim(0, 100)
-        ax.set_title(experiment)
-        ax.set_xlabel("objects moved, turned")
-    axes[0, 0].set_ylabel("closed-loop success (%)")
-    axes[0, 0].legend(fontsize=7)
-    fig.tight_layout()
-    return save(fig, path)
+        _label(ax, experiment, "objects moved, turned")
+    return _finish(fig, axes, "closed-loop success (%)", path)
 
 
 def refusal_curves(curves: dict[str, dict[str, dict]], path: Path) -> Path | None:
@@ -174,10 +169,20 @@ def refusal_curves(curves: dict[str, dict[str, dict]], path: Path) -> Path | Non
                             label=f"{METHOD_TITLES.get(method, method)} ({found['measure']})")
             ax.plot(100 * found["chosen"][0], 100 * found["chosen"][1], "o", color=line.get_color())
         ax.set_xlim(0, 100)
-        ax.set_ylim(0, 100)
-        ax.set_title(experiment)
-        ax.set_xlabel("negatives refused (%)")
-    axes[0, 0].set_ylabel("positives right (%)")
+        _label(ax, experiment, "negatives refused (%)")
+    return _finish(fig, axes, "positives right (%)", path)
+
+
+def _label(ax, title: str, xlabel: str) -> None:
+    """A percentage panel's y range, title and x label."""
+    ax.set_ylim(0, 100)
+    ax.set_title(title)
+    ax.set_xlabel(xlabel)
+
+
+def _finish(fig, axes, ylabel: str, path: Path) -> Path:
+    """The first panel's y label and legend, then the figure saved."""
+    axes[0, 0].set_ylabel(ylabel)
     axes[0, 0].legend(fontsize=7)
     fig.tight_layout()
     return save(fig, path)
