@@ -19,6 +19,18 @@ os.environ.setdefault("HF_HUB_OFFLINE", "1")
 os.environ.setdefault("HF_DATASETS_OFFLINE", "1")
 
 
+@pytest.fixture(autouse=True)
+def _scheduling_kept():
+    """No test may leave the test process real-time: every process started after would inherit it (a library
+    that raised it once made a later single-core test wait past its limit)."""
+    before = (os.sched_getscheduler(0), os.sched_getparam(0).sched_priority)
+    yield
+    after = (os.sched_getscheduler(0), os.sched_getparam(0).sched_priority)
+    if after != before:
+        os.sched_setscheduler(0, before[0], os.sched_param(before[1]))
+        pytest.fail(f"the test changed the process's scheduling from {before} to {after} (policy, priority)")
+
+
 
 def small_dataset_config(**overrides) -> DatasetConfig:
     """One arrangement (red left, blue right) x the 6 fast actions x 1 repetition."""

@@ -42,8 +42,6 @@ def probe(dataset: Path, work: Path, mode: str, env: dict[str, str] | None = Non
           prefix: list[str] | None = None, python: str = sys.executable) -> dict[str, str]:
     """The digests of tests/numerics_probe.py run with ``mode`` in a fresh process (``prefix``: e.g. taskset)."""
     clean = {k: v for k, v in os.environ.items() if k not in numerics.PORTABLE_ENV}  # the shell of a new machine
-    if prefix:  # fewer cores than threads (taskset): a waiting thread sleeps rather than spin on the core the
-        clean["OMP_WAIT_POLICY"] = "PASSIVE"  # other needs; the waiting changes no byte, only the time
     out = work / f"run{len(list(work.glob('run*')))}"
     done = subprocess.run([*(prefix or []), python, "-m", "tests.numerics_probe", str(dataset), str(out)],
                           env={**clean, "PVAE_NUMERICS": mode, **(env or {})}, cwd=REPO, capture_output=True,

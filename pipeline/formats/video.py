@@ -14,6 +14,9 @@ and with every instruction set, which a test checks) and so is its output whatev
 
 from __future__ import annotations
 
+import os
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
@@ -55,6 +58,22 @@ def rgb_to_yuv420p(frames: np.ndarray) -> np.ndarray:
     return np.concatenate([y, chroma], axis=1).astype(np.uint8)
 
 
+@contextmanager
+def keeping_scheduling() -> Iterator[None]:
+    """Run the encoder and put the calling thread's scheduling back as it was. SVT-AV1 makes the thread that
+    starts it real-time (SCHED_FIFO, priority 99) wherever it may, as root; the rest of the process, and every
+    process it starts after, would run so (two threads on one core then wait on each other for minutes)."""
+    if not hasattr(os, "sched_getscheduler"):  # not Linux: nothing to keep
+        yield
+        return
+    policy, priority = os.sched_getscheduler(0), os.sched_getparam(0).sched_priority
+    try:
+        yield
+    finally:
+        if (os.sched_getscheduler(0), os.sched_getparam(0).sched_priority) != (policy, priority):
+            os.sched_setscheduler(0, policy, os.sched_param(priority))
+
+
 class VideoWriter:
     """Episodes' frames appended to ``videos/<key>/chunk-CCC/file-FFF.mp4``, one continuous stream per file."""
 
@@ -69,6 +88,10 @@ class VideoWriter:
 
     def write(self, yuv: np.ndarray) -> dict[str, Any]:
         """Append one episode's frames (T, H * 3 / 2, W) yuv420p; returns its ``meta/episodes`` video columns."""
+        with keeping_scheduling():
+            return self._write(yuv)
+
+    def _write(self, yuv: np.ndarray) -> dict[str, Any]:
         import av
 
         if self._container is not None and self._bytes >= self.limit:
@@ -109,8 +132,9 @@ class VideoWriter:
     def close(self) -> None:
         """Flush the encoder and finish the current file."""
         if self._container is not None:
-            self._mux(self._stream.encode())
-            self._container.close()
+            with keeping_scheduling():
+                self._mux(self._stream.encode())
+                self._container.close()
             self._container = self._stream = None
 
     def discard(self) -> None:

@@ -64,6 +64,19 @@ def test_the_encoder_gives_the_same_bytes_with_its_c_code_and_one_thread(tmp_pat
     assert files[0].read_bytes() == files[1].read_bytes()
 
 
+def test_the_encoder_leaves_the_writing_threads_scheduling_as_it_was(tmp_path):
+    """SVT-AV1 makes the thread that starts it real-time where it may (as root, as here and in CI)."""
+    import os
+
+    before = (os.sched_getscheduler(0), os.sched_getparam(0).sched_priority)
+    frames = rgb_to_yuv420p(np.zeros((3, 64, 64, 3), np.uint8))
+    writer = VideoWriter(tmp_path, IMAGE_KEY, 20, 1000)
+    writer.write(frames)
+    assert (os.sched_getscheduler(0), os.sched_getparam(0).sched_priority) == before
+    writer.close()
+    assert (os.sched_getscheduler(0), os.sched_getparam(0).sched_priority) == before == (os.SCHED_OTHER, 0)
+
+
 def test_a_video_dataset_is_lerobots_layout_and_validates(small_dataset, small_video, small_lerobot):
     info = json.loads((small_video / "meta" / "info.json").read_text())
     camera = info["features"][IMAGE_KEY]
