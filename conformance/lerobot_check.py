@@ -42,6 +42,8 @@ from pathlib import Path
 import numpy as np
 import pyarrow.parquet as pq
 
+from pipeline.formats.video import keeping_scheduling
+
 os.environ.setdefault("HF_HUB_OFFLINE", "1")
 os.environ.setdefault("HF_DATASETS_OFFLINE", "1")
 logging.getLogger("lerobot.utils.import_utils").setLevel(logging.ERROR)  # torchcodec without FFmpeg: pyav decodes
@@ -111,6 +113,7 @@ def check_tasks(root: Path):
     return dataset
 
 
+@keeping_scheduling()  # LeRobot encodes with SVT-AV1 too: the training and evaluation after must not run real-time
 def compare_with_lerobot(root: Path, work: Path, videos: bool = False) -> None:
     """LeRobot's own writing of our frames (as PNG or as video), compared with ours field by field."""
     from lerobot.datasets import LeRobotDataset
