@@ -191,7 +191,7 @@ def test_pvae_bert_trains_one_run_and_round_trips(learn_data, tmp_path):
     model, sidecar = load_member(runs[0].weights_path(tmp_path))
     assert sidecar["model_kind"] == "pvae-bert" and sidecar["bert"] == {"model": "", "pooling": "mean",
                                                                        "freeze_layers": 4, "lr": 5e-5,
-                                                                       "fillers": False}
+                                                                       "fillers": False, "paraphrases": False}
     assert type(model.language_encoder).__name__ == "BertLanguageEncoder"
     saved = load_file(runs[0].weights_path(tmp_path))
     assert _tensors_equal(model.state_dict(), saved)
