@@ -264,7 +264,7 @@ def execution_plan(params: Params, experiment: str, episodes: EpisodeSet, models
     seen: set[int] = set()
     for run in plan_runs(params, experiment, episodes):
         model, sidecar = load_member(run.weights_path(models))
-        judge = Judge.load(run.weights_path(models), run, episodes, understanding)
+        judge = Judge.of(model, sidecar["vocabulary"], run, episodes, understanding)
         normaliser = normaliser_of(sidecar)
         test = episodes.subset(np.array(sidecar["test_episodes"], np.int64))
         scenes = [m["arrangement"] for m in test.meta]
@@ -374,7 +374,6 @@ def summarise_execution(experiment: str, plan: ExecutionPlan, outcomes: list[Out
         for kind in kinds:
             rates = np.array([f[kind]["success"] for f in entry["folds"].values()])
             entry["summary"][kind] = {"success_mean": float(rates.mean()), "success_std": float(rates.std()),
-                                      "true": sum(f[kind]["true"] for f in entry["folds"].values()),
                                       **{n: sum(f[kind][n] for f in entry["folds"].values())
                                          for n in ("true", "false", "refused")}}
     return result

@@ -165,7 +165,11 @@ class Judge:
         """The run's judge: its rule from ``record`` (``pvae understand``'s output) when it holds this run, else
         chosen now, as that stage chooses it."""
         model, sidecar = load_member(weights)
-        vocabulary = sidecar["vocabulary"]
+        return cls.of(model, sidecar["vocabulary"], run, episodes, record)
+
+    @classmethod
+    def of(cls, model, vocabulary: list[str], run: Run, episodes: EpisodeSet, record: Path | None = None) -> Judge:
+        """:meth:`load` for a model already loaded."""
         stored = _stored_rule(record, run)
         if stored is None:
             reference, rule, _ = choose_run_rule(model, vocabulary, run, episodes)
