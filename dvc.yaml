@@ -13,6 +13,7 @@ stages:
         - pipeline/sim/cli.py
         - pipeline/sim/dataset.py
         - pipeline/sim/objects.py
+        - pipeline/sim/randomise.py
         - pipeline/sim/recorder.py
         - pipeline/sim/robot.py
         - pipeline/sim/scene.py
@@ -66,6 +67,7 @@ stages:
       - pipeline/vision/held_out.py
       - pipeline/vision/probe.py
       - pipeline/sim/masks.py
+      - pipeline/sim/randomise.py  # a randomised dataset's masks: the recording's drawn scene
       - pipeline/sim/scene.py
       - pipeline/threads.py
       - pipeline/numerics.py

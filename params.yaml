@@ -61,6 +61,24 @@ datasets:
     speeds: [slow, fast]
     repetitions: 6
     seed: 2
+  # A dataset of your own (docs/simulation.md, "Make your own dataset"): uncomment and rename, then
+  # `pvae simulate mine`. Every dataset here is also a stage of `dvc repro`.
+  # mine:
+  #   named_by: colour
+  #   groups: [[red, green, blue, yellow]]
+  #   repetitions: 2
+  #   seed: 7
+  #   randomise:                      # domain randomisation, each drawn per episode (left out: fixed)
+  #     light_direction_deg: 30.0     # the light turned up to this far in azimuth and in elevation
+  #     light_intensity: [0.8, 1.2]   # factor on the light's ambient, diffuse and specular parts
+  #     light_colour: 0.15            # each channel of the white light lowered by up to this
+  #     table_colour: 0.1             # each channel of the table's colour shifted by up to this either way
+  #     table_texture: true           # a wood grain of its own in every episode
+  #     camera_position_m: 0.005      # the head camera moved by up to this along each axis (m)
+  #     camera_rotation_deg: 1.5      # ... and turned by up to this about each of its axes
+  #     object_scale: [0.9, 1.1]      # each object's size factor
+  #     object_mass: [0.04, 0.06]     # each object's mass (kg)
+  #     object_friction: [0.45, 0.55] # each object's lateral friction
 
 convert:
   engine: local            # where the episodes are converted: local processes, or ray (docs/scale.md)

@@ -5,6 +5,10 @@
 2. a dataset recorded with 2 workers vs 1 worker (wall time)              target >= 1.7x
 3. the full ``colours`` dataset's time, extrapolated from the 2-worker rate (target <= 10 min),
    or measured with ``--full``.
+4. the recorder with every part of the scene randomised (``RandomiseConfig.standard()``) vs without,
+   on the same episodes                                                     target >= 0.90
+5. pybullet's EGL renderer (Mesa's llvmpipe, software) vs TinyRenderer at the camera's size: frames/s,
+   and whether it renders the same bytes again, in this process and in a second one.
 
 Usage: python bench/simulate.py [--episodes 48] [--full]
 """
@@ -16,7 +20,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from pipeline.config import DatasetConfig, SimulateConfig, load_params
+from pipeline.config import DatasetConfig, RandomiseConfig, SimulateConfig, load_params
 from pipeline.formats.mcap_episode import write_episode
 from pipeline.sim.dataset import episode_seed, plan, simulate_dataset
 from pipeline.sim.recorder import EpisodeRecorder
@@ -25,22 +29,56 @@ from pipeline.sim.scene import HeadCamera, build_scene
 REPO = Path(__file__).resolve().parents[1]
 
 
-def renderer_fps(sim: SimulateConfig, specs, frames: int) -> float:
-    """getCameraImage alone, in the scene of the first episode."""
+def renderer_fps(sim: SimulateConfig, specs, frames: int, egl: bool = False) -> tuple[float, set[str]]:
+    """getCameraImage alone, in the scene of the first episode: frames/s, and the sha256 of every frame rendered
+    (one value when it renders the same bytes every time). ``egl``: pybullet's EGL renderer instead of TinyRenderer."""
+    import hashlib
+    import pkgutil
+
     import numpy as np
     import pybullet as p
 
     client = p.connect(p.DIRECT)
+    if egl:
+        p.loadPlugin(pkgutil.get_loader("eglRenderer").get_filename(), "_eglRendererPlugin", physicsClientId=client)
     scene = build_scene(client, specs[0].arrangement, sim.scene, np.random.default_rng(0), sim.physics.physics_hz)
     scene.robot.reset(np.array(sim.trajectory.home))
     camera = HeadCamera(scene, sim.camera)
-    camera.render()
+    cam = sim.camera
+    renderer = p.ER_BULLET_HARDWARE_OPENGL if egl else p.ER_TINY_RENDERER
+
+    def render() -> bytes:
+        rgba = p.getCameraImage(cam.width, cam.height, camera.view, camera.projection, shadow=int(cam.shadows),
+                                renderer=renderer, flags=p.ER_NO_SEGMENTATION_MASK, physicsClientId=client,
+                                **camera.light)[2]
+        return np.asarray(rgba, np.uint8).tobytes()
+
+    render()
+    digests = set()
     start = time.perf_counter()
     for _ in range(frames):
-        camera.render()
+        digests.add(hashlib.sha256(render()).hexdigest())
     elapsed = time.perf_counter() - start
     p.disconnect(client)
-    return frames / elapsed
+    return frames / elapsed, digests
+
+
+def _egl_in_a_new_process(frames: int) -> set[str]:
+    """The EGL renderer's frame digests, rendered by a second Python process (its own llvmpipe JIT)."""
+    import json
+    import subprocess
+    import sys
+
+    code = ("import json, sys; sys.path.insert(0, sys.argv[1]); from bench.simulate import _egl_digests; "
+            "print(json.dumps(sorted(_egl_digests(int(sys.argv[2])))))")
+    out = subprocess.run([sys.executable, "-c", code, str(REPO), str(frames)], capture_output=True, text=True,
+                         check=True).stdout
+    return set(json.loads(out.strip().splitlines()[-1]))
+
+
+def _egl_digests(frames: int) -> set[str]:
+    params = load_params(REPO / "params.yaml")
+    return renderer_fps(params.simulate, plan("colours", params.dataset("colours")), frames, egl=True)[1]
 
 
 def recorder_fps(sim: SimulateConfig, specs, seed: int, out: Path) -> float:
@@ -74,7 +112,7 @@ def main() -> None:
     mixed = specs[:6] + specs[72:78]  # 6 slow + 6 fast episodes of the first arrangement
     with tempfile.TemporaryDirectory() as tmp:
         rec = recorder_fps(sim, mixed, colours.seed, Path(tmp))
-    ren = renderer_fps(sim, specs, 600)
+    ren = renderer_fps(sim, specs, 600)[0]
     print(f"renderer alone   : {ren:8.1f} frames/s")
     print(f"whole recorder   : {rec:8.1f} frames/s")
     print(f"recorder/renderer: {rec / ren:8.2f}   (target >= 0.80)")
@@ -90,6 +128,19 @@ def main() -> None:
     total = sum(sim.trajectory.steps(s.action.speed) for s in specs)
     print(f"colours dataset  : {len(specs)} episodes, {total} frames; at the 2-worker rate "
           f"{total / (frames / two) / 60:.1f} min (target <= 10 min, re-draws excluded)")
+    randomised = colours.model_copy(update={"randomise": RandomiseConfig.standard()})
+    with tempfile.TemporaryDirectory() as tmp:
+        plain = recorder_fps(sim, mixed, colours.seed, Path(tmp))
+        varied = recorder_fps(sim, [s.__class__(**{**s.__dict__, "randomise": randomised.randomise}) for s in mixed],
+                              colours.seed, Path(tmp))
+    print(f"randomised       : {varied:8.1f} frames/s, without {plain:.1f} ({varied / plain:.2f}; target >= 0.90)")
+
+    tiny, tiny_digests = renderer_fps(sim, specs, 300)
+    egl, egl_digests = renderer_fps(sim, specs, 300, egl=True)
+    again = _egl_in_a_new_process(20)
+    print(f"EGL (llvmpipe)   : {egl:8.1f} frames/s, TinyRenderer {tiny:.1f} ({egl / tiny:.2f}x); the same bytes every "
+          f"frame: EGL {len(egl_digests) == 1}, TinyRenderer {len(tiny_digests) == 1}; EGL in a second process: "
+          f"{again == egl_digests}; EGL's image is TinyRenderer's: {egl_digests == tiny_digests}")
     if args.full:
         seconds, _ = dataset_seconds("colours", colours, sim, workers=2)
         print(f"colours, measured: {seconds / 60:8.1f} min with 2 workers")

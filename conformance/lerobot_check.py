@@ -80,10 +80,11 @@ def sh(*args: str, cwd: Path | None = None) -> str:
 
 @step("our pipeline made a dataset (pvae simulate + convert + validate)")
 def make_dataset(work: Path) -> tuple[Path, Path]:
-    """The dataset with PNG frames and the same episodes with the camera as video (``pvae convert --video``)."""
+    """The dataset with PNG frames and the same episodes with the camera as video (``pvae convert --video``);
+    randomised, so LeRobot reads, writes and edits the drawn settings' float columns too."""
     raw, root, video = work / "raw", work / "colours", work / "colours-video"
     sh(BIN / "pvae", "simulate", "colours", "--arrangement", "red+blue", "--arrangement", "green+red",
-       "--speeds", "fast", "--repetitions", "1", "--workers", "2", "--out", raw)
+       "--speeds", "fast", "--repetitions", "1", "--workers", "2", "--randomise", "--out", raw)
     for out, option in ((root, "--no-video"), (video, "--video")):
         sh(BIN / "pvae", "convert", "colours", "--raw", raw, "--out", out, "--workers", "2", option)
         sh(BIN / "pvae", "validate", out, "--raw", raw)

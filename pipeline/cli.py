@@ -107,6 +107,18 @@ def profile(
     typer.echo(arguments if flags_only else f"dvc exp run {arguments}")
 
 
+def init(
+    folder: Annotated[Path, typer.Argument(help="the project's folder (made if needed)")] = Path("."),
+) -> None:
+    """Start a project of your own: write FOLDER/params.yaml, the study's settings with a comment on each."""
+    from pipeline.starter import write_starter
+
+    path = write_starter(folder)
+    console.print(f"wrote {path}: every setting of the study, commented; add a dataset under datasets: and "
+                  "`pvae simulate` it (docs/simulation.md, \"Make your own dataset\")", highlight=False)
+
+
+app.command(rich_help_panel="Record")(init)
 for stage in (sim_cli, formats_cli, viz_cli, vision_cli, learn_cli, report_cli):  # in the order of the study
     stage.register(app)
 app.command(rich_help_panel="Report")(profile)

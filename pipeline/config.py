@@ -11,10 +11,19 @@ from __future__ import annotations
 import hashlib
 import json
 from pathlib import Path
-from typing import Any, ClassVar, Literal
+from typing import Annotated, Any, ClassVar, Literal
 
 import yaml
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, ValidationInfo, field_validator, model_validator
+from pydantic import (
+    BaseModel,
+    ConfigDict,
+    Field,
+    ValidationError,
+    ValidationInfo,
+    field_validator,
+    model_serializer,
+    model_validator,
+)
 
 from pipeline import language
 from pipeline.errors import PipelineError
@@ -160,6 +169,52 @@ class SimulateConfig(_Strict):
     check: CheckConfig = CheckConfig()
 
 
+Range = Annotated[list[float], Field(min_length=2, max_length=2)]  # [low, high]
+
+
+class RandomiseConfig(_Strict):
+    """Domain randomisation of a dataset's scenes: each setting a range an episode draws from uniformly (by its seed,
+    pipeline/sim/randomise.py); left out (null), that part of the scene is the same in every episode."""
+
+    light_direction_deg: float | None = Field(None, ge=0, le=80, description="the light turned from its default "
+                                              "direction by up to this in azimuth and in elevation (degrees)")
+    light_intensity: Range | None = Field(None, description="factor on the light's ambient, diffuse and specular parts")
+    light_colour: float | None = Field(None, ge=0, le=1, description="each channel of the white light lowered by up "
+                                       "to this")
+    table_colour: float | None = Field(None, ge=0, le=1, description="each channel of the table's colour shifted by "
+                                       "up to this either way")
+    table_texture: bool = Field(False, description="a wood grain of its own on the table in every episode")
+    camera_position_m: float | None = Field(None, ge=0, le=0.05, description="the head camera moved by up to this "
+                                            "along each axis (m)")
+    camera_rotation_deg: float | None = Field(None, ge=0, le=10, description="the head camera turned by up to this "
+                                              "about each of its axes (degrees)")
+    object_scale: Range | None = Field(None, description="each object's size multiplied by a factor in this range")
+    object_mass: Range | None = Field(None, description="each object's mass (kg), for simulate.scene.object_mass")
+    object_friction: Range | None = Field(None, description="each object's lateral friction, for "
+                                          "simulate.scene.friction")
+
+    @field_validator("light_intensity", "object_scale", "object_mass", "object_friction")
+    @classmethod
+    def _range(cls, value: Range | None, info: ValidationInfo) -> Range | None:
+        if value is not None and not 0 < value[0] <= value[1]:
+            raise ValueError(f"must be [low, high] with 0 < low <= high (got {list(value)})")
+        if info.field_name == "object_scale" and value is not None and not 0.5 <= value[0] <= value[1] <= 2.0:
+            raise ValueError(f"must lie within [0.5, 2] (got {list(value)})")
+        return value
+
+    @classmethod
+    def standard(cls) -> RandomiseConfig:
+        """Every part of the scene randomised over moderate ranges (``pvae simulate --randomise``)."""
+        return cls(light_direction_deg=30.0, light_intensity=[0.8, 1.2], light_colour=0.15, table_colour=0.1,
+                   table_texture=True, camera_position_m=0.005, camera_rotation_deg=1.5, object_scale=[0.9, 1.1],
+                   object_mass=[0.04, 0.06], object_friction=[0.45, 0.55])
+
+    @property
+    def active(self) -> bool:
+        """Whether any part of the scene is randomised."""
+        return any(getattr(self, name) not in (None, False) for name in type(self).model_fields)
+
+
 class DatasetConfig(_Strict):
     """One dataset: which objects, how they are grouped and arranged, and how often each pattern is recorded."""
 
@@ -173,6 +228,16 @@ class DatasetConfig(_Strict):
     speeds: list[Speed] = Field(["slow", "fast"], min_length=1, description="speeds to record")
     repetitions: int = Field(6, ge=1, description="recordings of each pattern")
     seed: int = Field(0, ge=0, description="base seed of the dataset's random draws")
+    randomise: RandomiseConfig | None = Field(None, description="domain randomisation of the scenes (null: none)")
+
+    @model_serializer(mode="wrap")
+    def _without_randomise_off(self, handler: Any) -> dict[str, Any]:
+        # randomise came after the first recordings: left out while it is off, a dataset's manifest and config hash
+        # stay those of the recordings made before it existed
+        data = handler(self)
+        if data.get("randomise") is None:
+            data.pop("randomise", None)
+        return data
 
     @field_validator("groups")
     @classmethod
@@ -613,8 +678,8 @@ def load_params(path: str | Path = "params.yaml", overrides: dict[str, Any] | No
     try:
         raw = read_yaml(path)
     except FileNotFoundError:
-        raise ConfigError(f"--params {path}: no such file (run from the project folder, or give --params PATH); "
-                          "no stage runs on built-in defaults") from None
+        raise ConfigError(f"--params {path}: no such file (run from the project folder, give --params PATH, or "
+                          "write one to start from with `pvae init`); no stage runs on built-in defaults") from None
     except (OSError, UnicodeDecodeError) as err:
         raise ConfigError(f"--params {path}: cannot be read ({err})") from None
     if raw is None:

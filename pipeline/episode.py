@@ -33,6 +33,7 @@ class EpisodeRecord:
     target_displacement: float  # along the commanded direction (m)
     other_displacement: float  # norm (m)
     config_hash: str
+    randomisation: dict[str, Any] | None = None  # the drawn light, table, camera and objects (pipeline/sim/randomise.py)
 
     @property
     def arrangement(self) -> str:
@@ -40,8 +41,12 @@ class EpisodeRecord:
         return f"{self.left}+{self.right}"
 
     def to_dict(self) -> dict[str, Any]:
-        """A JSON-ready dict (the field order is stable)."""
-        return dict(self.__dict__)
+        """A JSON-ready dict (the field order is stable); ``randomisation`` only where the episode has one, so an
+        episode without it is stored as it was before randomisation existed."""
+        out = dict(self.__dict__)
+        if out["randomisation"] is None:
+            del out["randomisation"]
+        return out
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> EpisodeRecord:

@@ -294,4 +294,5 @@ def episode_metadata(record: dict[str, Any]) -> dict[str, Any]:
         "right_colour": objects["right"]["colour"], "action": record["action"], "verb": record["verb"],
         "side": record["side"], "speed": record["speed"], "description": record["description"],
         "alternatives": list(record["alternatives"]), "seed": record["seed"],
+        **(record.get("randomisation") or {}),  # the drawn light, table, camera and objects (pipeline/sim/randomise.py)
     }

@@ -103,7 +103,8 @@ class DatasetSpec:
             out[SUCCESS_KEY] = scalar("bool")
         for key, value in episode_facts.items():
             if key != "description":  # the description is the episode's task
-                out[EPISODE_PREFIX + key] = scalar("int64" if isinstance(value, int) else "string")
+                out[EPISODE_PREFIX + key] = {**scalar(_FACT_DTYPE[fact_kind(key, value)]),
+                                             **({"shape": [len(value)]} if fact_kind(key, value) == "vector" else {})}
         out["timestamp"] = scalar("float32")
         for key in INDEX_KEYS[1:]:
             out[key] = scalar("int64")
@@ -268,8 +269,9 @@ def frame_columns(rows: EpisodeRows, task_index: int, start: int, fps: int) -> d
         columns[DONE_KEY] = frame_index == n - 1
         columns[SUCCESS_KEY] = rows.success
     for key, value in rows.metadata.items():
-        if isinstance(value, int):
-            columns[EPISODE_PREFIX + key] = np.full(n, value, np.int64)
+        kind = fact_kind(key, value)
+        if kind != "string":
+            columns[EPISODE_PREFIX + key] = np.tile(np.asarray(value, _FACT_DTYPE[kind]), (n, 1) if kind == "vector" else n)
     columns.update({
         "timestamp": (frame_index / fps).astype(np.float32), "frame_index": frame_index,
         "episode_index": np.full(n, rows.episode_index, np.int64), "index": np.arange(start, start + n, dtype=np.int64),
@@ -284,6 +286,24 @@ def episode_stats(columns: dict[str, np.ndarray], rows: EpisodeRows, features: d
     if IMAGE_KEY in features:
         stats[IMAGE_KEY] = rows.image_histogram.stats()
     return {key: stats[key] for key in features if features[key]["dtype"] != "string"}
+
+
+_FACT_DTYPE = {"int": "int64", "float": "float32", "vector": "float32", "string": "string"}
+
+
+def fact_kind(key: str, value: Any) -> str:
+    """How an episode fact is stored: ``int`` (int64), ``float`` (float32), ``vector`` (float32 of its length: a
+    list of numbers, e.g. a drawn light colour) or ``string`` (text, and the JSON lists of :data:`JSON_COLUMNS`)."""
+    if key in JSON_COLUMNS:
+        return "string"
+    if isinstance(value, int):
+        return "int"
+    if isinstance(value, float):
+        return "float"
+    if isinstance(value, list | tuple) and value and all(isinstance(v, int | float) and not isinstance(v, bool)
+                                                         for v in value):
+        return "vector"
+    return "string"
 
 
 def episode_fact_text(key: str, value: Any) -> str:

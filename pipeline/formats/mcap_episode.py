@@ -50,12 +50,17 @@ OBJECT_FRAMES = ("left_object", "right_object")
 LIBRARY = f"pvae-pipeline {__version__}"
 
 _STRING_MSGDEF = "string data"
-_EPISODE_SCHEMA = {
-    "title": "pvae.EpisodeRecord",
-    "type": "object",
-    "description": "One recorded episode of the PVAE tabletop study (see pipeline/episode.py).",
-    "properties": {name: {} for name in EpisodeRecord.__dataclass_fields__},
-}
+
+
+def _episode_schema(record: dict) -> dict:
+    """The JSON schema of the ``/episode`` message: the record's own fields (an episode without randomisation has
+    none of its field, as before it existed)."""
+    return {
+        "title": "pvae.EpisodeRecord",
+        "type": "object",
+        "description": "One recorded episode of the PVAE tabletop study (see pipeline/episode.py).",
+        "properties": {name: {} for name in record},
+    }
 
 
 class EpisodeFileError(PipelineError):
@@ -71,8 +76,8 @@ def write_episode(episode: Episode, path: str | Path) -> None:
 def _write(episode: Episode, stream) -> None:
     writer = Writer(stream, compression=CompressionType.ZSTD)
     writer.start(profile="", library=LIBRARY)
-    channel = _Channels(writer)
     record = episode.record.to_dict()
+    channel = _Channels(writer, record)
     t0 = int(episode.times_ns[0])
     writer.add_metadata("episode", {k: json.dumps(v) if not isinstance(v, str) else v for k, v in record.items()})
     string_encoder = serialize_dynamic("std_msgs/msg/String", _STRING_MSGDEF)["std_msgs/msg/String"]
@@ -97,13 +102,13 @@ def _write(episode: Episode, stream) -> None:
 class _Channels:
     """Registers our schemas and topics on a writer, in a fixed order (deterministic ids)."""
 
-    def __init__(self, writer: Writer) -> None:
+    def __init__(self, writer: Writer, record: dict) -> None:
         def proto_schema(cls) -> int:
             data = build_file_descriptor_set(cls).SerializeToString()
             return writer.register_schema(cls.DESCRIPTOR.full_name, "protobuf", data)
 
         ros_string = writer.register_schema("std_msgs/msg/String", "ros2msg", _STRING_MSGDEF.encode())
-        episode = writer.register_schema("pvae.EpisodeRecord", "jsonschema", json.dumps(_EPISODE_SCHEMA).encode())
+        episode = writer.register_schema("pvae.EpisodeRecord", "jsonschema", json.dumps(_episode_schema(record)).encode())
         image, joints, tf = proto_schema(RawImage), proto_schema(JointStates), proto_schema(FrameTransforms)
         self.robot_description = writer.register_channel(ROBOT_DESCRIPTION_TOPIC, "cdr", ros_string)
         self.episode = writer.register_channel(EPISODE_TOPIC, "json", episode)
@@ -254,6 +259,8 @@ def _record_from_metadata(metadata: dict[str, str]) -> EpisodeRecord:
     fields = EpisodeRecord.__dataclass_fields__
     data = {}
     for name, field in fields.items():
+        if name == "randomisation" and name not in metadata:  # an episode of a dataset without randomisation
+            continue
         raw = metadata[name]
         data[name] = raw if field.type == "str" else json.loads(raw)
     return EpisodeRecord.from_dict(data)

@@ -30,6 +30,7 @@ from pipeline.formats.lerobot import (
     DONE_KEY,
     EPISODE_PREFIX,
     IMAGE_KEY,
+    JSON_COLUMNS,
     PVAE_INFO_PATH,
     REWARD_KEY,
     SUCCESS_KEY,
@@ -528,7 +529,8 @@ class _Walk:
             self.problems.append(f"{name}: episode {episode_index} task_index is not that of its task "
                                  f"{meta['description']!r} in meta/tasks.parquet")
         for key in self.facts:
-            if batch[key].unique().to_pylist() != [_stored(meta.get(key.removeprefix(EPISODE_PREFIX)))]:
+            fact = key.removeprefix(EPISODE_PREFIX)
+            if _distinct(batch[key]) != [_stored(fact, meta.get(fact))]:
                 self.problems.append(f"{name}: episode {episode_index} {key} is not one value throughout")
         if SUCCESS_KEY in self.info["features"]:
             self._outcome(name, episode_index, batch, frame_index, meta["length"])
@@ -566,9 +568,16 @@ class _Walk:
             self.current = None
 
 
-def _stored(value: Any) -> Any:
-    """An episode fact as its frame column holds it."""
-    return json.dumps(value) if isinstance(value, list) else value
+def _stored(key: str, value: Any) -> Any:
+    """An episode fact as its frame column holds it (a list of JSON_COLUMNS as JSON text)."""
+    return json.dumps(value) if key in JSON_COLUMNS else value
+
+
+def _distinct(column: pa.ChunkedArray) -> list:
+    """The distinct values of a column, in order of first appearance (a list of numbers is one value)."""
+    if not pa.types.is_fixed_size_list(column.type):
+        return column.unique().to_pylist()
+    return [list(row) for row in dict.fromkeys(tuple(row) for row in column.to_pylist())]
 
 
 def _check_stats(stats: dict, episodes: list[dict], recomputed: dict[int, dict[str, Stats]],

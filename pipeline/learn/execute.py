@@ -40,10 +40,11 @@ from pathlib import Path
 
 import numpy as np
 
-from pipeline.config import Engine, Params, SimulateConfig
+from pipeline.config import Engine, Params, RandomiseConfig, SimulateConfig
 from pipeline.engines import run_tasks
 from pipeline.interrupts import ignoring_ctrl_c
 from pipeline.learn.data import DataError, EpisodeSet, Normaliser
+from pipeline.sim.randomise import Randomisation
 
 FIRST_FRAME = "first_frame"  # the label of the first-frame protocol beside the description kinds
 CLOSED_LOOP = "closed_loop"  # and of the closed loop
@@ -80,6 +81,7 @@ class DriveTask:
     options: dict  # the environment's reset options: the arrangement and the action the check judges
     objects: tuple[str, str, str]  # how the dataset names and draws its objects: named_by, shape, colour
     shift: tuple[float, float] = (0.0, 0.0)  # every object moved (m) and turned (degrees) beyond the jitter
+    randomise: RandomiseConfig | None = None  # the dataset's domain randomisation, drawn for the fresh scene
 
 
 def closed_loop_label(kind: str = "standard", shift: tuple[float, float] = (0.0, 0.0)) -> str:
@@ -103,7 +105,8 @@ def scene_task(meta: dict, joints: np.ndarray) -> tuple:
         raise DataError(f"episode {meta.get('episode_index')}: no recorded scene (seed and object shapes); "
                         "only simulated datasets can be executed, not an imported corpus")
     objects = tuple((meta[f"{s}_object"], meta[f"{s}_shape"], meta[f"{s}_colour"]) for s in ("left", "right"))
-    return objects, (meta["verb"], meta["side"], meta["speed"]), int(meta["seed"]), np.asarray(joints, np.float64)
+    return (objects, (meta["verb"], meta["side"], meta["speed"]), int(meta["seed"]), np.asarray(joints, np.float64),
+            Randomisation.from_facts(meta))  # the recording's drawn light, table, camera and objects
 
 
 def execute_all(tasks: Iterable[tuple], config: SimulateConfig, workers: int = 1,
@@ -182,11 +185,11 @@ def _drive(task: DriveTask) -> Outcome:
             _features[task.cae] = cae_features(task.cae)
         _driver.clear()
         _driver[task.weights] = Driver.load(task.weights, _features[task.cae], task.lengths)
-    way = (task.objects, task.shift)
+    way = (task.objects, task.shift, task.randomise and task.randomise.model_dump_json())
     if way not in _envs:
         named_by, shape, colour = task.objects
         _envs[way] = TabletopEnv(_config, named_by=named_by, shape=shape, colour=colour, shift_m=task.shift[0],
-                                 yaw_shift_deg=task.shift[1], render_mode=None)
+                                 yaw_shift_deg=task.shift[1], render_mode=None, randomise=task.randomise)
     driven = drive(_driver[task.weights], _envs[way], task.text, task.seed, task.options)
     return Outcome(driven.passed, driven.target_displacement, driven.other_displacement)
 
@@ -196,9 +199,10 @@ def _replay(recorder, task: tuple, render: bool) -> tuple[dict[str, np.ndarray],
     from pipeline.sim.objects import ObjectSpec
     from pipeline.sim.scene import Arrangement
 
-    objects, action, seed, joints = task
+    objects, action, seed, joints, randomisation = task
     arrangement = Arrangement(*(ObjectSpec(*o) for o in objects))
-    frames, check = recorder.replay(arrangement, ActionSpec(*action), seed, joints, render=render)
+    frames, check = recorder.replay(arrangement, ActionSpec(*action), seed, joints, render=render,
+                                    randomisation=randomisation)
     return frames, Outcome(check.passed, round(check.target_displacement, 6), round(check.other_displacement, 6))
 
 
@@ -305,17 +309,18 @@ def _add_drives(plan: ExecutionPlan, params: Params, experiment: str, run, test:
     drives = [(kind, (0.0, 0.0)) for kind in kinds + control] + [("standard", s) for s in shifts if any(s)]
     for kind, shift in drives:
         tasks = drive_tasks(test, run.weights_path(models), cae, lengths, params.execute.closed_loop_per_action,
-                            kind, shift)
+                            kind, shift, params.datasets[params.experiments[experiment].dataset].randomise)
         verdicts = judge.verdicts([t.text for t in tasks], [t.options["arrangement"] for t in tasks])
         for task, verdict in zip(tasks, verdicts, strict=True):
             plan.add(task, (run.method, run.fold, closed_loop_label(kind, shift)), verdict.refused)
 
 
 def drive_tasks(test: EpisodeSet, weights: Path, cae: Path, lengths: dict[int, int], per_action: int,
-                kind: str = "standard", shift: tuple[float, float] = (0.0, 0.0)) -> list[DriveTask]:
+                kind: str = "standard", shift: tuple[float, float] = (0.0, 0.0),
+                randomise: RandomiseConfig | None = None) -> list[DriveTask]:
     """The closed-loop episodes of one run: the first ``per_action`` test patterns of each action (by episode
     index), each commanded by its description of ``kind`` in a fresh scene (the same scenes for every kind and
-    run; ``shift``: moved and turned beyond the training jitter)."""
+    run; ``shift``: moved and turned beyond the training jitter; ``randomise``: the dataset's randomisation)."""
     from pipeline.learn.closed_loop import scene_seed
     from pipeline.learn.evaluate import episode_descriptions
 
@@ -330,7 +335,7 @@ def drive_tasks(test: EpisodeSet, weights: Path, cae: Path, lengths: dict[int, i
         named_by = "colour" if meta["left_object"] == meta["left_colour"] else "shape"
         tasks.append(DriveTask(str(weights), str(cae), lengths, texts[row], scene_seed(int(test.episode_index[row])),
                                {"arrangement": meta["arrangement"], "action": meta["action"]},
-                               (named_by, meta["left_shape"], meta["left_colour"]), shift))
+                               (named_by, meta["left_shape"], meta["left_colour"]), shift, randomise))
     return tasks
 
 

@@ -26,6 +26,9 @@ def simulate(
     speeds: Annotated[str | None, typer.Option(help="speeds to record, e.g. 'fast' or 'slow,fast'")] = None,
     verbs: Annotated[str | None, typer.Option(help="action types, e.g. 'push,pull'")] = None,
     sides: Annotated[str | None, typer.Option(help="target sides, e.g. 'left'")] = None,
+    randomise: Annotated[bool, typer.Option("--randomise", help="randomise the light, table, camera and objects over "
+                                                                "the standard ranges (docs/simulation.md; set "
+                                                                "datasets.<name>.randomise for others)")] = False,
     workers: Annotated[int, typer.Option(min=0, help="parallel processes (0 = one per CPU core; ray: a new local "
                                                      "instance's CPUs)")] = 0,
     engine: Annotated[str | None, typer.Option(help="'local' processes or 'ray' (default simulate.engine)")] = None,
@@ -46,6 +49,10 @@ def simulate(
         nonempty(option, value)
     ws = workspace(ctx, params)
     overrides = _dataset_overrides(dataset, objects, named_by, arrangement, repetitions, seed, speeds, verbs, sides)
+    if randomise:
+        from pipeline.config import RandomiseConfig
+
+        overrides[f"datasets.{dataset}.randomise"] = RandomiseConfig.standard().model_dump(mode="json")
     overrides |= {f"simulate.{key}": value for key, value in (("engine", engine), ("address", address)) if value}
     if not objects:
         ws.params().dataset(dataset)  # a clear error for an unknown dataset name
@@ -84,15 +91,28 @@ def preview(
     ctx: typer.Context,
     dataset: Annotated[str, typer.Argument(help="a dataset of params.yaml")],
     episode: Annotated[int, typer.Option(help="episode index to show")] = 0,
-    frames: Annotated[int, typer.Option(help="frames in the strip")] = 6,
+    frames: Annotated[int, typer.Option(min=1, help="frames in the strip")] = 6,
+    grid: Annotated[int, typer.Option(min=0, help="also the first frames of this many episodes, spread over the "
+                                                  "dataset, as <dataset>_grid.png (0: none)")] = 0,
+    randomise: Annotated[bool, typer.Option("--randomise", help="with the standard randomisation, as "
+                                                                "`pvae simulate --randomise` (files named "
+                                                                "<dataset>_randomised_*.png)")] = False,
     out: Annotated[Path, typer.Option(help="folder for scene.png and strip.png")] = Path("docs"),
     params: ParamsOption = Path("params.yaml"),
 ) -> None:
     """Render one episode's first frame and a strip of its frames as PNG (no files recorded)."""
-    from pipeline.sim.preview import write_preview
+    from pipeline.sim.preview import write_grid, write_preview
 
     config = workspace(ctx, params).params()
-    for path in write_preview(dataset, config.dataset(dataset), config.simulate, episode, frames, out):
+    ds, name = config.dataset(dataset), dataset
+    if randomise:
+        from pipeline.config import RandomiseConfig
+
+        ds, name = ds.model_copy(update={"randomise": RandomiseConfig.standard()}), f"{dataset}_randomised"
+    paths = write_preview(name, ds, config.simulate, episode, frames, out)
+    if grid:
+        paths.append(write_grid(name, ds, config.simulate, grid, out))
+    for path in paths:
         console.print(f"wrote {path}", highlight=False)
 
 

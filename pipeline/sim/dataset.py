@@ -95,6 +95,7 @@ def plan(name: str, config: DatasetConfig) -> list[EpisodeSpec]:
                 dataset=name, episode_index=len(specs), pattern_index=pattern_index, repetition=repetition,
                 named_by=config.named_by, arrangement=arr, action=action,
                 description=language.description(*words), alternatives=tuple(language.alternatives(*words)),
+                randomise=config.randomise,
             ))
     return specs
 

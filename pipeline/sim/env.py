@@ -35,14 +35,15 @@ import numpy as np
 from gymnasium import spaces
 
 from pipeline import language
-from pipeline.config import SimulateConfig
+from pipeline.config import RandomiseConfig, SimulateConfig
 from pipeline.errors import PipelineError
 from pipeline.formats.lerobot import ENV_KEY, IMAGE_KEY, STATE_KEY
 from pipeline.outcome import CheckResult, check_outcome
 from pipeline.schema import ARM_JOINTS, ActionSpec, all_actions
 from pipeline.sim.bullet import pybullet as p
 from pipeline.sim.objects import ObjectSpec
-from pipeline.sim.scene import Arrangement, HeadCamera, Scene, build_scene
+from pipeline.sim.randomise import Randomisation, draw
+from pipeline.sim.scene import TABLE_RGBA, Arrangement, HeadCamera, Scene, build_scene
 
 ENV_ID = "pvae/Tabletop-v0"
 LEROBOT_ENV_ID = "pvae/Tabletop-lerobot-v0"
@@ -80,18 +81,20 @@ class TabletopEnv(gym.Env):
     def __init__(self, config: SimulateConfig | None = None, objects: tuple[str, ...] | None = None,
                  named_by: language.NamedBy = "colour", shape: str = "cube", colour: str = "yellow",
                  max_steps: int | None = None, shift_m: float = 0.0, yaw_shift_deg: float = 0.0,
-                 render_mode: str | None = "rgb_array") -> None:
+                 render_mode: str | None = "rgb_array", randomise: RandomiseConfig | None = None) -> None:
         """``objects``: the words an episode without an arrangement draws from (default three of the paper's), named
         by colour (each a cube of
         ``shape``) or by shape (each of ``colour``), as a dataset's params say; ``shift_m`` / ``yaw_shift_deg``:
         every object moved this far (in a direction drawn per episode) and turned this much (either way) beyond
-        the training jitter, for robustness; ``max_steps``: the truncation (default 1.5 x a SLOWLY episode)."""
+        the training jitter, for robustness; ``max_steps``: the truncation (default 1.5 x a SLOWLY episode);
+        ``randomise``: the light, table, camera and objects drawn per episode, as a dataset's ``randomise``."""
         if render_mode not in (None, "rgb_array"):
             raise TaskError(f"render_mode {render_mode!r}: only 'rgb_array'")
         self.config = config or SimulateConfig()
         self.named_by, self.shape, self.colour = named_by, shape, colour
         self.objects = tuple(objects or DEFAULT_OBJECTS[named_by])
         self.shift_m, self.yaw_shift_deg = float(shift_m), float(yaw_shift_deg)
+        self.randomise = randomise
         self.max_steps = max_steps or round(1.5 * self.config.trajectory.steps_slow)
         self.render_mode = render_mode
         self.client = p.connect(p.DIRECT)
@@ -109,7 +112,8 @@ class TabletopEnv(gym.Env):
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[dict, dict]:
         """A new scene: ``options`` may name the ``arrangement`` ("red+blue") and the ``task`` (a command) or the
         ``action`` ("PULL-RIGHT-FAST"), and ``scene_seed``, a recorded episode's seed, to stand the objects
-        exactly where they stood in that recording; what they leave out is drawn from the episode's seed."""
+        exactly where they stood in that recording (and, with ``randomise``, to draw its light, table, camera and
+        objects); what they leave out is drawn from the episode's seed."""
         super().reset(seed=seed)
         options = options or {}
         rng = np.random.default_rng(int(self.np_random.integers(0, 2**63 - 1)))
@@ -121,7 +125,12 @@ class TabletopEnv(gym.Env):
         target = arrangement.left if self.action.side == "left" else arrangement.right
         self.task = language.description(self.action.verb, target.word, self.action.speed)
         scene_seed = options.get("scene_seed")
-        self.scene = self._build(arrangement, rng if scene_seed is None else np.random.default_rng(int(scene_seed)))
+        randomisation = None
+        if self.randomise is not None and self.randomise.active:  # no draw from rng otherwise: the scenes stay as before
+            seed_drawn = int(rng.integers(0, 2**63 - 1)) if scene_seed is None else int(scene_seed)
+            randomisation = draw(self.randomise, seed_drawn, objects=2, table_rgb=TABLE_RGBA[:3])
+        self.scene = self._build(arrangement, rng if scene_seed is None else np.random.default_rng(int(scene_seed)),
+                                 randomisation)
         self._shift(rng)
         self.camera = HeadCamera(self.scene, self.config.camera)
         self.start = self.scene.object_poses()
@@ -170,8 +179,10 @@ class TabletopEnv(gym.Env):
             return actions[options["action"]]
         return list(actions.values())[int(rng.integers(len(actions)))]
 
-    def _build(self, arrangement: Arrangement, rng: np.random.Generator) -> Scene:
-        scene = build_scene(self.client, arrangement, self.config.scene, rng, self.config.physics.physics_hz)
+    def _build(self, arrangement: Arrangement, rng: np.random.Generator,
+               randomisation: Randomisation | None = None) -> Scene:
+        scene = build_scene(self.client, arrangement, self.config.scene, rng, self.config.physics.physics_hz,
+                            randomisation)
         scene.robot.reset(np.array(self.config.trajectory.home))
         return scene
 

@@ -16,6 +16,7 @@ from pipeline.config import SimulateConfig
 from pipeline.episode import Episode
 from pipeline.sim.bullet import pybullet as p
 from pipeline.sim.objects import ObjectSpec
+from pipeline.sim.randomise import Randomisation
 from pipeline.sim.recorder import EpisodeRecorder
 from pipeline.sim.scene import Arrangement, HeadCamera, build_scene
 
@@ -31,7 +32,7 @@ def object_masks(recorder: EpisodeRecorder, episode: Episode, frames: Sequence[i
     arrangement = Arrangement(*(ObjectSpec(o["word"], o["shape"], o["colour"])
                                 for o in (record.objects["left"], record.objects["right"])))
     scene = build_scene(recorder.client, arrangement, config.scene, np.random.default_rng(record.seed),
-                        config.physics.physics_hz)
+                        config.physics.physics_hz, Randomisation.from_facts(record.randomisation))
     camera = HeadCamera(scene, config.camera)
     masks = np.zeros((len(frames), config.camera.height, config.camera.width), np.uint8)
     images = np.zeros((*masks.shape, 3), np.uint8)

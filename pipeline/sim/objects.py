@@ -127,6 +127,7 @@ class ObjectSpec:
     word: str
     shape: str
     colour: str
+    scale: float = 1.0  # size factor of the shape (domain randomisation)
 
     @classmethod
     def named(cls, word: str, named_by: language.NamedBy, shape: str = "cube", colour: str = "yellow") -> ObjectSpec:
@@ -138,27 +139,35 @@ class ObjectSpec:
     @property
     def half_extents(self) -> tuple[float, float, float]:
         """Half extents of the upright collision box (m)."""
-        return SHAPES[self.shape].half_extents
+        return tuple(h * self.scale for h in SHAPES[self.shape].half_extents)
+
+    def parts(self) -> tuple[Part, ...]:
+        """The visual parts at the object's scale."""
+        if self.scale == 1.0:
+            return SHAPES[self.shape].visual
+        k = self.scale
+        return tuple(Part(part.kind, tuple(v * k for v in part.size), tuple(v * k for v in part.position), part.euler,
+                          part.shade) for part in SHAPES[self.shape].visual)
 
 
 def spawn(client: int, spec: ObjectSpec, xy: tuple[float, float], yaw: float, table_height: float,
           mass: float, friction: float) -> int:
     """Create the object on the table top and return its body id."""
-    shape = SHAPES[spec.shape]
+    parts = spec.parts()
     rgba = COLOUR_RGBA[spec.colour]
-    hx, hy, hz = shape.half_extents
+    hx, hy, hz = spec.half_extents
     # The body's origin is the collision box's centre; visual parts are given from the table top.
     visual = p.createVisualShapeArray(
-        shapeTypes=[_GEOM[part.kind] for part in shape.visual],
-        halfExtents=[part.size if part.kind == "box" else (0, 0, 0) for part in shape.visual],
-        radii=[part.size[0] if part.kind != "box" else 0 for part in shape.visual],
-        lengths=[part.size[1] if part.kind == "cylinder" else 0 for part in shape.visual],
-        rgbaColors=[_shade(rgba, part.shade) for part in shape.visual],
-        visualFramePositions=[(x, y, z - hz) for x, y, z in (part.position for part in shape.visual)],
-        visualFrameOrientations=[p.getQuaternionFromEuler(part.euler) for part in shape.visual],
+        shapeTypes=[_GEOM[part.kind] for part in parts],
+        halfExtents=[part.size if part.kind == "box" else (0, 0, 0) for part in parts],
+        radii=[part.size[0] if part.kind != "box" else 0 for part in parts],
+        lengths=[part.size[1] if part.kind == "cylinder" else 0 for part in parts],
+        rgbaColors=[_shade(rgba, part.shade) for part in parts],
+        visualFramePositions=[(x, y, z - hz) for x, y, z in (part.position for part in parts)],
+        visualFrameOrientations=[p.getQuaternionFromEuler(part.euler) for part in parts],
         physicsClientId=client,
     )
-    collision = p.createCollisionShape(p.GEOM_BOX, halfExtents=shape.half_extents, physicsClientId=client)
+    collision = p.createCollisionShape(p.GEOM_BOX, halfExtents=spec.half_extents, physicsClientId=client)
     body = p.createMultiBody(
         baseMass=mass,
         baseCollisionShapeIndex=collision,

@@ -34,6 +34,28 @@ def write_preview(name: str, dataset: DatasetConfig, sim: SimulateConfig, episod
     return paths
 
 
+def write_grid(name: str, dataset: DatasetConfig, sim: SimulateConfig, count: int, out_dir: str | Path,
+               columns: int = 4) -> Path:
+    """The first frames of ``count`` episodes spread evenly over the dataset (first draws), tiled into
+    ``<name>_grid.png``: how its scenes vary (their objects, and the randomisation where it has one)."""
+    specs = plan(name, dataset)
+    picks = np.linspace(0, len(specs) - 1, min(count, len(specs))).round().astype(int)
+    with EpisodeRecorder(sim) as recorder:
+        firsts = [_pad(recorder.first_frame(specs[i], episode_seed(dataset.seed, int(i), 0)), 4) for i in picks]
+    blank = np.full_like(firsts[0], 255)
+    firsts += [blank] * (-len(firsts) % columns)
+    rows = [np.concatenate(firsts[i:i + columns], axis=1) for i in range(0, len(firsts), columns)]
+    path = Path(out_dir) / f"{name}_grid.png"
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with atomic_path(path) as tmp:
+        Image.fromarray(_upscale(np.concatenate([_pad_below(r, 4) for r in rows], axis=0), 2)).save(tmp, format="PNG")
+    return path
+
+
+def _pad_below(image: np.ndarray, height: int) -> np.ndarray:
+    return np.pad(image, ((0, height), (0, 0), (0, 0)), constant_values=255)
+
+
 def _upscale(image: np.ndarray, factor: int) -> np.ndarray:
     return image.repeat(factor, axis=0).repeat(factor, axis=1)
 

@@ -6,14 +6,15 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from pipeline.config import SimulateConfig
+from pipeline.config import RandomiseConfig, SimulateConfig
 from pipeline.episode import Episode, EpisodeRecord
 from pipeline.outcome import CheckResult, check_outcome
 from pipeline.schema import ARM_JOINTS, ActionSpec, urdf_text
 from pipeline.sim.actions import draw_stroke, fingertip_path
 from pipeline.sim.bullet import pybullet as p
+from pipeline.sim.randomise import Randomisation, draw
 from pipeline.sim.robot import Robot
-from pipeline.sim.scene import Arrangement, HeadCamera, Scene, build_scene
+from pipeline.sim.scene import TABLE_RGBA, Arrangement, HeadCamera, Scene, build_scene
 
 HAND_RADIUS = 0.017  # radius of the fingertip's collision sphere in the URDF
 
@@ -31,6 +32,7 @@ class EpisodeSpec:
     action: ActionSpec
     description: str
     alternatives: tuple[str, ...]
+    randomise: RandomiseConfig | None = None  # the dataset's domain randomisation
 
 
 class EpisodeRecorder:
@@ -57,19 +59,17 @@ class EpisodeRecorder:
         """Simulate ``spec`` with the random draws of ``seed``; the caller decides on a failed check."""
         cfg = self.config
         rng = np.random.default_rng(seed)
-        scene = build_scene(self.client, spec.arrangement, cfg.scene, rng, cfg.physics.physics_hz)
+        scene, camera = self._scene(spec, seed, rng)
         robot = scene.robot
         home = np.array(cfg.trajectory.home)
-        robot.reset(home)
-        camera = HeadCamera(scene, cfg.camera)
         target = 0 if spec.action.side == "left" else 1
         start_poses = scene.object_poses()
-        commands, _ = self.plan(robot, spec, start_poses[target, :2], rng)
+        commands, _ = self.plan(robot, spec, start_poses[target, :2], rng, scene.arrangement)
         robot.reset(home)
         frames = self._execute(scene, camera, commands)
         end_poses = scene.object_poses()
         check = check_outcome(spec.action, start_poses, end_poses, self.config.check)
-        record = self._record(spec, seed, attempt, check, len(commands))
+        record = self._record(spec, seed, attempt, check, len(commands), scene.randomisation)
         episode = Episode(
             record=record, joint_commands=commands, joint_names=list(ARM_JOINTS),
             link_names=[link.name for link in robot.links], link_parents=[link.parent for link in robot.links],
@@ -77,15 +77,30 @@ class EpisodeRecorder:
         )
         return episode, check
 
-    def plan(self, robot: Robot, spec: EpisodeSpec, target_xy: np.ndarray,
-             rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+    def first_frame(self, spec: EpisodeSpec, seed: int) -> np.ndarray:
+        """The camera's view of ``spec``'s scene before the motion, as :meth:`record` draws it (no physics run)."""
+        return self._scene(spec, seed, np.random.default_rng(seed))[1].render()
+
+    def _scene(self, spec: EpisodeSpec, seed: int, rng: np.random.Generator) -> tuple[Scene, HeadCamera]:
+        """The episode's scene (its pose jitter drawn from ``rng``, its randomisation from ``seed``), the arm at
+        home, and its camera."""
+        randomisation = draw(spec.randomise, seed, objects=2, table_rgb=TABLE_RGBA[:3])
+        scene = build_scene(self.client, spec.arrangement, self.config.scene, rng, self.config.physics.physics_hz,
+                            randomisation)
+        scene.robot.reset(np.array(self.config.trajectory.home))
+        return scene, HeadCamera(scene, self.config.camera)
+
+    def plan(self, robot: Robot, spec: EpisodeSpec, target_xy: np.ndarray, rng: np.random.Generator,
+             arrangement: Arrangement | None = None) -> tuple[np.ndarray, np.ndarray]:
         """Joint targets for every step and the fingertip path they follow, shapes (T, 5), (T, 3).
 
         Draws the stroke's Gaussian deviation from ``rng``; IK is solved kinematically along
         the path (each step seeded from the last), starting from the arm's current pose.
+        ``arrangement``: the objects as built (their drawn sizes), by default the spec's.
         """
         cfg = self.config
-        side = spec.arrangement.left if spec.action.side == "left" else spec.arrangement.right
+        arrangement = arrangement or spec.arrangement
+        side = arrangement.left if spec.action.side == "left" else arrangement.right
         stroke = draw_stroke(spec.action, target_xy, side.half_extents, HAND_RADIUS,
                              cfg.scene.table_height, cfg.trajectory, rng)
         home = np.array(cfg.trajectory.home)
@@ -96,15 +111,17 @@ class EpisodeRecorder:
         return commands, path
 
     def replay(self, arrangement: Arrangement, action: ActionSpec, seed: int, commands: np.ndarray,
-               render: bool = False) -> tuple[dict[str, np.ndarray], CheckResult]:
+               render: bool = False, randomisation: Randomisation | None = None
+               ) -> tuple[dict[str, np.ndarray], CheckResult]:
         """Execute joint targets ``commands`` (T, 5) open-loop in the scene recorded with ``seed``.
 
-        The scene is rebuilt from the same random draws, so the objects stand exactly where they
-        stood in the recording; the outcome is judged by the recorder's own check. Physics only
-        unless ``render`` (then the camera frames come back too, for viewing).
+        The scene is rebuilt from the same random draws (and the recording's ``randomisation``), so the objects
+        stand exactly where they stood in the recording; the outcome is judged by the recorder's own check.
+        Physics only unless ``render`` (then the camera frames come back too, for viewing).
         """
         cfg = self.config
-        scene = build_scene(self.client, arrangement, cfg.scene, np.random.default_rng(seed), cfg.physics.physics_hz)
+        scene = build_scene(self.client, arrangement, cfg.scene, np.random.default_rng(seed), cfg.physics.physics_hz,
+                            randomisation)
         scene.robot.reset(np.array(cfg.trajectory.home))
         start = scene.object_poses()
         frames = self._execute(scene, HeadCamera(scene, cfg.camera) if render else None, commands)
@@ -138,7 +155,8 @@ class EpisodeRecorder:
             p.stepSimulation(physicsClientId=scene.client)
         return out
 
-    def _record(self, spec: EpisodeSpec, seed: int, attempt: int, check: CheckResult, steps: int) -> EpisodeRecord:
+    def _record(self, spec: EpisodeSpec, seed: int, attempt: int, check: CheckResult, steps: int,
+                randomisation: Randomisation | None) -> EpisodeRecord:
         arr = spec.arrangement
         return EpisodeRecord(
             dataset=spec.dataset, episode_index=spec.episode_index, pattern_index=spec.pattern_index,
@@ -150,4 +168,5 @@ class EpisodeRecorder:
             num_frames=steps, seed=seed, attempt=attempt,
             target_displacement=round(check.target_displacement, 6),
             other_displacement=round(check.other_displacement, 6), config_hash=self.config_hash,
+            randomisation=randomisation and randomisation.facts(),
         )

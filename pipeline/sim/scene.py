@@ -2,14 +2,18 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import tempfile
+from dataclasses import dataclass, replace
+from pathlib import Path
 
 import numpy as np
+from PIL import Image
 
 from pipeline.config import CameraConfig, SceneConfig
 from pipeline.poses import canonical
 from pipeline.sim.bullet import pybullet as p
 from pipeline.sim.objects import ObjectSpec, spawn
+from pipeline.sim.randomise import LIGHT_DIRECTION, Randomisation, camera_frame, wood_grain
 from pipeline.sim.robot import Robot
 
 TABLE_RGBA = (0.62, 0.45, 0.30, 1.0)
@@ -36,7 +40,8 @@ class Scene:
     client: int
     robot: Robot
     objects: tuple[int, int]  # body ids of (left, right)
-    arrangement: Arrangement
+    arrangement: Arrangement  # at the drawn scale of each object
+    randomisation: Randomisation | None = None  # what the episode drew of the light, table, camera and objects
 
     def object_poses(self) -> np.ndarray:
         """Poses (x, y, z, qx, qy, qz, qw) of the (left, right) objects; shape (2, 7)."""
@@ -45,24 +50,33 @@ class Scene:
 
 
 def build_scene(client: int, arrangement: Arrangement, config: SceneConfig, rng: np.random.Generator,
-                physics_hz: int) -> Scene:
-    """Reset ``client`` and build the scene, drawing each object's position and yaw jitter."""
+                physics_hz: int, randomisation: Randomisation | None = None) -> Scene:
+    """Reset ``client`` and build the scene, drawing each object's position and yaw jitter; ``randomisation``: the
+    episode's drawn table, objects, light and camera (pipeline/sim/randomise.py)."""
+    r = randomisation or Randomisation()
     p.resetSimulation(physicsClientId=client)
     p.setGravity(0, 0, -9.81, physicsClientId=client)
     p.setPhysicsEngineParameter(fixedTimeStep=1.0 / physics_hz, numSolverIterations=50,
                                 deterministicOverlappingPairs=1, physicsClientId=client)
     _static_box(client, (0.0, 0.0, -0.01), (1.5, 1.5, 0.01), FLOOR_RGBA)
     table_half = (0.25, 0.45, 0.02)
-    table = _static_box(client, (0.31, 0.0, config.table_height - table_half[2]), table_half, TABLE_RGBA)
+    table_rgba = TABLE_RGBA if r.table_colour is None else (*r.table_colour, 1.0)
+    table = _static_box(client, (0.31, 0.0, config.table_height - table_half[2]), table_half, table_rgba)
     p.changeDynamics(table, -1, lateralFriction=config.friction, physicsClientId=client)
+    if r.table_texture is not None:
+        _texture(client, table, wood_grain(r.table_texture, table_rgba[:3]))
     robot = Robot(client)
+    specs = [replace(spec, scale=r.object_scale[i]) if r.object_scale else spec
+             for i, spec in enumerate((arrangement.left, arrangement.right))]
     bodies = []
-    for spec, side in ((arrangement.left, 1.0), (arrangement.right, -1.0)):
+    for i, (spec, side) in enumerate(zip(specs, (1.0, -1.0), strict=True)):
         dx, dy = rng.normal(0.0, config.position_std, size=2)
         yaw = np.deg2rad(rng.normal(0.0, config.yaw_std_deg))
         xy = (config.object_x + dx, side * config.object_y + dy)
-        bodies.append(spawn(client, spec, xy, float(yaw), config.table_height, config.object_mass, config.friction))
-    return Scene(client, robot, (bodies[0], bodies[1]), arrangement)
+        mass = config.object_mass if r.object_mass is None else r.object_mass[i]
+        friction = config.friction if r.object_friction is None else r.object_friction[i]
+        bodies.append(spawn(client, spec, xy, float(yaw), config.table_height, mass, friction))
+    return Scene(client, robot, (bodies[0], bodies[1]), Arrangement(*specs), randomisation)
 
 
 class HeadCamera:
@@ -71,7 +85,10 @@ class HeadCamera:
     def __init__(self, scene: Scene, config: CameraConfig) -> None:
         self.client = scene.client
         self.config = config
-        eye, rotation = scene.robot.camera_pose()
+        self.light = {"lightDirection": LIGHT_DIRECTION}
+        if scene.randomisation is not None and scene.randomisation.lights:
+            self.light = scene.randomisation.renderer_light()
+        eye, rotation = camera_frame(*scene.robot.camera_pose(), scene.randomisation)
         forward, up = rotation[:, 0], rotation[:, 2]
         self.view = p.computeViewMatrix(eye.tolist(), (eye + forward).tolist(), up.tolist(), physicsClientId=self.client)
         self.projection = p.computeProjectionMatrixFOV(
@@ -91,10 +108,19 @@ class HeadCamera:
     def _image(self, flags: int) -> tuple[np.ndarray, object]:
         _, _, rgba, _, segmentation = p.getCameraImage(
             self.config.width, self.config.height, self.view, self.projection,
-            shadow=int(self.config.shadows), lightDirection=(0.4, 0.6, 1.0),
-            renderer=p.ER_TINY_RENDERER, flags=flags, physicsClientId=self.client,
+            shadow=int(self.config.shadows), renderer=p.ER_TINY_RENDERER, flags=flags, physicsClientId=self.client,
+            **self.light,
         )
         return np.asarray(rgba, dtype=np.uint8).reshape(self.config.height, self.config.width, 4)[..., :3], segmentation
+
+
+def _texture(client: int, body: int, image: np.ndarray) -> None:
+    """Put ``image`` on ``body`` as its texture (pybullet loads textures from files only)."""
+    with tempfile.TemporaryDirectory(prefix="pvae-texture-") as folder:
+        path = Path(folder) / "texture.png"
+        Image.fromarray(image).save(path)
+        texture = p.loadTexture(str(path), physicsClientId=client)
+    p.changeVisualShape(body, -1, textureUniqueId=texture, rgbaColor=(1.0, 1.0, 1.0, 1.0), physicsClientId=client)
 
 
 def _static_box(client: int, position, half_extents, rgba) -> int:

@@ -1,0 +1,1 @@
+"""The files a new project starts from (``pvae init``): ``params.yaml`` is the study's own, byte for byte (tested)."""
