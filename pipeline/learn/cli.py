@@ -156,23 +156,23 @@ def translate(
 
     ws = workspace(ctx, params)
     config, episodes = stages.load(ws, experiment)
-    from pipeline.learn.translate import translate_text  # loads torch: after the params set its numerics
+    from pipeline.learn.checkpoint import load_member  # loads torch: after the params set its numerics
+    from pipeline.learn.translate import translate_text
 
     weights = _weights(ws, config, experiment, method, fold)
+    member = load_member(weights)  # once: the judge and the translation read the same model
     verdict = stages.judge_command(ws, config, episodes, experiment, method or config.experiment(experiment).methods[0],
-                                   fold, text, scene)
+                                   fold, text, scene, member)
     if as_json:
         typer.echo(json.dumps({**verdict.to_dict(), "scene": scene}))
     if verdict.refused and refuse:
-        from pipeline.learn.checkpoint import sidecar_path
-
-        vocabulary = json.loads(sidecar_path(weights).read_text())["vocabulary"]
+        vocabulary = member[1]["vocabulary"]
         listed = (f"; the vocabulary is: {', '.join(vocabulary[1:])}" if verdict.reading.unreadable
                   and verdict.reading.unreadable.startswith("the word") else "")
         raise fail(f"refused '{text}': {verdict.refused}{listed}; nothing moved", code=1)
     if verdict.refused:
         console.print(f"(--no-refuse: the model would refuse it: {verdict.refused})", highlight=False)
-    generated = translate_text(weights, text, episodes, scene)
+    generated = translate_text(weights, text, episodes, scene, member)
     reading, rule = verdict.reading, verdict.rule
     console.print(f"'{text}' understood as '{generated.understood}' in {scene} ({rule.measure} "
                   f"{reading.measure(rule.measure):.4f}, refused above {rule.threshold:.4f}); "

@@ -388,10 +388,15 @@ def understand(ws: Workspace, experiment: str, methods: list[str] | None = None,
 
 
 def judge_command(ws: Workspace, params: Params, episodes, experiment: str, method: str, fold: int, text: str,
-                  scene: str):
-    """How run (``method``, ``fold``) reads ``text`` in ``scene``, and whether it refuses it (pipeline/learn/understand.py)."""
+                  scene: str, member: tuple | None = None):
+    """How run (``method``, ``fold``) reads ``text`` in ``scene``, and whether it refuses it (pipeline/learn/understand.py);
+    ``member``: the run's (model, sidecar) where they are loaded already."""
     from pipeline.learn.runs import plan_runs
-    from pipeline.learn.understand import command_verdict
+    from pipeline.learn.understand import Judge, command_verdict
 
     run = plan_runs(params, experiment, episodes, [method], [fold])[0]
-    return command_verdict(run.weights_path(ws.models), run, episodes, text, scene, ws.understanding(experiment))
+    record = ws.understanding(experiment)
+    if member is None:
+        return command_verdict(run.weights_path(ws.models), run, episodes, text, scene, record)
+    model, sidecar = member
+    return Judge.of(model, sidecar["vocabulary"], run, episodes, record).verdicts([text], [scene])[0]

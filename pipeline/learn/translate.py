@@ -47,9 +47,10 @@ def describe_episode(weights, episodes: EpisodeSet, episode_index: int) -> tuple
     return decode(words, sidecar["vocabulary"]), episodes.texts[row]
 
 
-def translate_text(weights, text: str, episodes: EpisodeSet, scene: str) -> Generated:
-    """Language→action for a typed command in scene ``left+right``."""
-    model, sidecar = load_member(weights)
+def translate_text(weights, text: str, episodes: EpisodeSet, scene: str, member: tuple | None = None) -> Generated:
+    """Language→action for a typed command in scene ``left+right``; ``member``: the run's (model, sidecar) where
+    they are loaded already (``load_member(weights)``)."""
+    model, sidecar = member or load_member(weights)
     normaliser = normaliser_of(sidecar)
     scene_rows = [i for i, m in enumerate(episodes.meta) if m["arrangement"] == scene]
     if not scene_rows:

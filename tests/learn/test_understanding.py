@@ -89,3 +89,27 @@ def test_execute_counts_a_refused_command_as_a_refusal_and_moves_nothing(trained
     assert result["recorded"]["success"] == 1.0 and result["recorded"]["refused"] == 0
     assert all(o.refused.startswith("not understood: distance") for o, t in zip(outcomes, plan.tasks, strict=True)
                if isinstance(t, Refusal))
+
+
+def test_translate_judges_and_translates_with_the_model_it_loaded_once(trained, monkeypatch):
+    from pipeline.learn import stages, translate, understand
+    from pipeline.workspace import Workspace
+    from tests.learn.common import EXPERIMENT
+
+    root = trained.root
+    ws = Workspace(data=root / "data", models=root / "models", reports=root / "reports", params_file=root / "params.yaml")
+    weights = trained.run("pvae", 0).weights_path(trained.models)
+    text, scene = "pull blue slowly", "red+blue"
+    before = stages.judge_command(ws, trained.params, trained.episodes, EXPERIMENT, "pvae", 0, text, scene)
+    generated = translate.translate_text(weights, text, trained.episodes, scene)
+    member = load_member(weights)
+
+    def no_second_load(path):
+        raise AssertionError(f"{path} loaded again")
+
+    monkeypatch.setattr(translate, "load_member", no_second_load)
+    monkeypatch.setattr(understand, "load_member", no_second_load)
+    after = stages.judge_command(ws, trained.params, trained.episodes, EXPERIMENT, "pvae", 0, text, scene, member)
+    again = translate.translate_text(weights, text, trained.episodes, scene, member)
+    assert after.to_dict() == before.to_dict()
+    assert again.understood == generated.understood and (again.joints == generated.joints).all()
