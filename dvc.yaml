@@ -4,7 +4,7 @@ stages:
     foreach: ${datasets}
     do:
       cmd: pvae --timing simulate-${key} simulate ${key}
-      # pipeline/config.py is left out on purpose: every knob is set in params.yaml (tracked
+      # pipeline/config/ is left out on purpose: every knob is set in params.yaml (tracked
       # below), so adding a section for a later stage must not re-simulate.
       deps:  # the recorder's modules (the environment, the masks and the preview do not make recordings)
         - pipeline/sim/assets

@@ -1,4 +1,4 @@
-# Every knob of the pipeline, validated on load by pipeline/config.py (unknown keys are errors).
+# Every knob of the pipeline, validated on load by pipeline/config/ (unknown keys are errors).
 
 # portable: the CAEs and models come out the same bytes on every x86-64 machine with AVX2 + FMA,
 # whatever its CPU and core count; native: each library's fastest kernels for this CPU, its own bytes
