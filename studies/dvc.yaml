@@ -32,6 +32,7 @@ stages:
       - pipeline/vision/held_out.py
       - pipeline/vision/probe.py
       - pipeline/sim/masks.py
+      - pipeline/sim/randomise.py
       - pipeline/sim/scene.py
       - pipeline/threads.py
       - pipeline/numerics.py
@@ -265,6 +266,7 @@ stages:
       - pipeline/vision/held_out.py
       - pipeline/vision/probe.py
       - pipeline/sim/masks.py
+      - pipeline/sim/randomise.py
       - pipeline/sim/scene.py
       - pipeline/threads.py
       - pipeline/numerics.py

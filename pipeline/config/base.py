@@ -5,10 +5,10 @@ from __future__ import annotations
 import hashlib
 import json
 from pathlib import Path
-from typing import Annotated, Any, Literal
+from typing import Annotated, Any, ClassVar, Literal
 
 import yaml
-from pydantic import BaseModel, ConfigDict, Field, ValidationError
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_serializer
 
 from pipeline.errors import PipelineError
 
@@ -22,6 +22,18 @@ class Strict(BaseModel):
 
     # strict: "160" is not a width and "no" is not a boolean (an int is still a float)
     model_config = ConfigDict(extra="forbid", frozen=True, strict=True)
+    ADDED: ClassVar[dict[str, Any]] = {}
+    """Settings added after outputs were made with this section, each with the value that means "as before it
+    existed": left out of the section's dumps while they hold it, so those outputs keep their manifests and config
+    hashes (``fingerprint``)."""
+
+    @model_serializer(mode="wrap")
+    def _without_added_defaults(self, handler: Any) -> Any:
+        data = handler(self)
+        for key, before in self.ADDED.items():
+            if isinstance(data, dict) and key in data and data[key] == before:
+                del data[key]
+        return data
 
 
 class _UniqueKeyLoader(yaml.SafeLoader):

@@ -2,9 +2,9 @@
 
 from __future__ import annotations
 
-from typing import Any, Literal
+from typing import Any, ClassVar, Literal
 
-from pydantic import Field, ValidationInfo, field_validator, model_serializer, model_validator
+from pydantic import Field, ValidationInfo, field_validator, model_validator
 
 from pipeline import language
 from pipeline.config.base import Engine, Range, Strict
@@ -173,14 +173,7 @@ class DatasetConfig(Strict):
     seed: int = Field(0, ge=0, description="base seed of the dataset's random draws")
     randomise: RandomiseConfig | None = Field(None, description="domain randomisation of the scenes (null: none)")
 
-    @model_serializer(mode="wrap")
-    def _without_randomise_off(self, handler: Any) -> dict[str, Any]:
-        # randomise came after the first recordings: left out while it is off, a dataset's manifest and config hash
-        # stay those of the recordings made before it existed
-        data = handler(self)
-        if data.get("randomise") is None:
-            data.pop("randomise", None)
-        return data
+    ADDED: ClassVar[dict[str, Any]] = {"randomise": None}  # came after the first recordings (Strict.ADDED)
 
     @field_validator("groups")
     @classmethod
