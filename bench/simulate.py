@@ -18,6 +18,7 @@ from __future__ import annotations
 import argparse
 import tempfile
 import time
+from dataclasses import replace
 from pathlib import Path
 
 from pipeline.config import DatasetConfig, RandomiseConfig, SimulateConfig, load_params
@@ -33,14 +34,14 @@ def renderer_fps(sim: SimulateConfig, specs, frames: int, egl: bool = False) -> 
     """getCameraImage alone, in the scene of the first episode: frames/s, and the sha256 of every frame rendered
     (one value when it renders the same bytes every time). ``egl``: pybullet's EGL renderer instead of TinyRenderer."""
     import hashlib
-    import pkgutil
+    from importlib.util import find_spec
 
     import numpy as np
     import pybullet as p
 
     client = p.connect(p.DIRECT)
     if egl:
-        p.loadPlugin(pkgutil.get_loader("eglRenderer").get_filename(), "_eglRendererPlugin", physicsClientId=client)
+        p.loadPlugin(find_spec("eglRenderer").origin, "_eglRendererPlugin", physicsClientId=client)
     scene = build_scene(client, specs[0].arrangement, sim.scene, np.random.default_rng(0), sim.physics.physics_hz)
     scene.robot.reset(np.array(sim.trajectory.home))
     camera = HeadCamera(scene, sim.camera)
@@ -128,11 +129,10 @@ def main() -> None:
     total = sum(sim.trajectory.steps(s.action.speed) for s in specs)
     print(f"colours dataset  : {len(specs)} episodes, {total} frames; at the 2-worker rate "
           f"{total / (frames / two) / 60:.1f} min (target <= 10 min, re-draws excluded)")
-    randomised = colours.model_copy(update={"randomise": RandomiseConfig.standard()})
     with tempfile.TemporaryDirectory() as tmp:
         plain = recorder_fps(sim, mixed, colours.seed, Path(tmp))
-        varied = recorder_fps(sim, [s.__class__(**{**s.__dict__, "randomise": randomised.randomise}) for s in mixed],
-                              colours.seed, Path(tmp))
+        varied = recorder_fps(sim, [replace(s, randomise=RandomiseConfig.standard()) for s in mixed], colours.seed,
+                              Path(tmp))
     print(f"randomised       : {varied:8.1f} frames/s, without {plain:.1f} ({varied / plain:.2f}; target >= 0.90)")
 
     tiny, tiny_digests = renderer_fps(sim, specs, 300)

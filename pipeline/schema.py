@@ -26,6 +26,13 @@ def urdf_text() -> str:
     return (resources.files("pipeline.sim") / "assets" / "nico.urdf").read_text()
 
 
+RANDOMISATION_FACTS: tuple[str, ...] = (
+    "light_direction", "light_intensity", "light_colour", "table_colour", "table_texture", "camera_position",
+    "camera_rotation", "object_scale", "object_mass", "object_friction",
+)
+"""What a randomised episode drew of its scene (``pipeline.sim.randomise.Randomisation``'s fields), as its record and
+its dataset's ``pvae.*`` columns name them."""
+
 VERB_ORDER: tuple[Verb, ...] = ("push", "pull", "slide")
 SIDE_ORDER: tuple[Side, ...] = ("left", "right")
 SPEED_ORDER: tuple[Speed, ...] = ("slow", "fast")

@@ -31,4 +31,10 @@ def write_starter(folder: Path) -> Path:
             os.link(written, path)
         except FileExistsError:
             raise UsageError(f"{path}: already exists; `pvae init` never writes over a file") from None
+        except OSError:  # a file system without hard links: created only where none is, then written
+            try:
+                with open(path, "x") as stream:
+                    stream.write(starter_params())
+            except FileExistsError:
+                raise UsageError(f"{path}: already exists; `pvae init` never writes over a file") from None
     return path

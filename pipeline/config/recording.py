@@ -113,11 +113,10 @@ class SimulateConfig(Strict):
     check: CheckConfig = CheckConfig()
 
 
-
-
 class RandomiseConfig(Strict):
     """Domain randomisation of a dataset's scenes: each setting a range an episode draws from uniformly (by its seed,
     pipeline/sim/randomise.py); left out (null), that part of the scene is the same in every episode."""
+
 
     light_direction_deg: float | None = Field(None, ge=0, le=80, description="the light turned from its default "
                                               "direction by up to this in azimuth and in elevation (degrees)")
@@ -154,8 +153,13 @@ class RandomiseConfig(Strict):
 
     @property
     def active(self) -> bool:
-        """Whether any part of the scene is randomised."""
-        return any(getattr(self, name) not in (None, False) for name in type(self).model_fields)
+        """Whether it changes any part of the scene: a texture, a range, or a turn, shift or shade above 0."""
+        return any(value is True or isinstance(value, list) or (isinstance(value, float) and value > 0)
+                   for value in (getattr(self, name) for name in type(self).model_fields))
+
+
+# every setting left out of the dumps while off: one added later keeps the config hash of the datasets made before it
+RandomiseConfig.ADDED = {name: False if name == "table_texture" else None for name in RandomiseConfig.model_fields}
 
 
 class DatasetConfig(Strict):
@@ -174,6 +178,11 @@ class DatasetConfig(Strict):
     randomise: RandomiseConfig | None = Field(None, description="domain randomisation of the scenes (null: none)")
 
     ADDED: ClassVar[dict[str, Any]] = {"randomise": None}  # came after the first recordings (Strict.ADDED)
+
+    @field_validator("randomise")
+    @classmethod
+    def _randomise_only_what_varies(cls, value: RandomiseConfig | None) -> RandomiseConfig | None:
+        return value if value is not None and value.active else None  # `randomise: {}` records what none does
 
     @field_validator("groups")
     @classmethod

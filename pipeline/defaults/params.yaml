@@ -62,7 +62,7 @@ datasets:
     repetitions: 6
     seed: 2
   # A dataset of your own (docs/simulation.md, "Make your own dataset"): uncomment and rename, then
-  # `pvae simulate mine`. Every dataset here is also a stage of `dvc repro`.
+  # `pvae simulate mine`. In the pipeline's repository every dataset here is also a stage of `dvc repro`.
   # mine:
   #   named_by: colour
   #   groups: [[red, green, blue, yellow]]

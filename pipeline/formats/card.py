@@ -10,6 +10,8 @@ from typing import Literal
 import yaml
 
 from pipeline import __version__
+from pipeline.formats.lerobot import EPISODE_PREFIX
+from pipeline.schema import RANDOMISATION_FACTS
 
 PublishFormat = Literal["parquet", "arrow"]
 DATA_FILES = "data/*/*.parquet"  # the frames; meta/ holds Parquet files too, which are not frames
@@ -55,6 +57,9 @@ def dataset_card(info: dict, pvae: dict, repo_id: str | None = None, data_files:
     if "next.success" in info["features"]:
         env_line += (",\n  `next.success` (the recording's outcome check passes once the frame's command is carried "
                      "out), `next.reward` (1.0 there, else 0.0), `next.done` (the episode's last frame)")
+    drawn = [key for key in info["features"] if key.removeprefix(EPISODE_PREFIX) in RANDOMISATION_FACTS]
+    randomised = ("; in this randomised dataset also what each episode drew of the scene: "
+                  + ", ".join(f"`{key}`" for key in drawn)) if drawn else ""
     body = f"""
 # PVAE tabletop dataset: `{pvae['dataset']}`
 
@@ -68,7 +73,7 @@ egocentric head camera records, for language learning with paired variational au
 - per episode: the task (the canonical description, `verb object speed`, in `meta/tasks.parquet`),
   per-episode statistics (`meta/episodes/`); and, as `pvae.*` columns of every frame, the
   arrangement, the action (e.g. PUSH-LEFT-SLOWLY), all 8 alternative descriptions with synonyms
-  (`pvae.alternatives`, JSON) and the seed
+  (`pvae.alternatives`, JSON) and the seed{randomised}
 - vocabulary (index order): {', '.join(pvae['vocabulary'])}
 
 ## Layout

@@ -311,8 +311,8 @@ def episode_fact_text(key: str, value: Any) -> str:
     if key in JSON_COLUMNS:
         return json.dumps(list(value))
     if not isinstance(value, str):
-        raise DatasetWriteError(f"episode fact {key!r} is a {type(value).__name__}; expected an int, a string or one of "
-                         f"{', '.join(JSON_COLUMNS)}")
+        raise DatasetWriteError(f"episode fact {key!r} is a {type(value).__name__}; expected an int, a float, a list of "
+                                f"numbers, a string or one of {', '.join(JSON_COLUMNS)}")
     return value
 
 

@@ -307,12 +307,27 @@ def _add_drives(plan: ExecutionPlan, params: Params, experiment: str, run, test:
               if experiment in params.execute.robustness.experiments]
     control = [OTHER_COMMAND] if params.execute.closed_loop_control else []
     drives = [(kind, (0.0, 0.0)) for kind in kinds + control] + [("standard", s) for s in shifts if any(s)]
+    randomise = _scene_randomise(params, experiment, test)
     for kind, shift in drives:
         tasks = drive_tasks(test, run.weights_path(models), cae, lengths, params.execute.closed_loop_per_action,
-                            kind, shift, params.datasets[params.experiments[experiment].dataset].randomise)
+                            kind, shift, randomise)
         verdicts = judge.verdicts([t.text for t in tasks], [t.options["arrangement"] for t in tasks])
         for task, verdict in zip(tasks, verdicts, strict=True):
             plan.add(task, (run.method, run.fold, closed_loop_label(kind, shift)), verdict.refused)
+
+
+def _scene_randomise(params: Params, experiment: str, episodes: EpisodeSet) -> RandomiseConfig | None:
+    """How the closed loop's fresh scenes are randomised: as the params define the experiment's dataset, which must
+    agree with how its episodes were recorded (with a randomisation, or without)."""
+    name = params.experiment(experiment).dataset
+    defined = params.datasets.get(name)
+    randomise = defined.randomise if defined else None
+    recorded = any(Randomisation.from_facts(meta) is not None for meta in episodes.meta)
+    if recorded != (randomise is not None):
+        raise DataError(f"datasets.{name}.randomise: {'set' if randomise else 'not set'} in the params, but the "
+                        f"dataset's episodes were recorded {'without' if randomise else 'with'} randomisation; the "
+                        "closed loop draws its fresh scenes by the params: make them agree")
+    return randomise
 
 
 def drive_tasks(test: EpisodeSet, weights: Path, cae: Path, lengths: dict[int, int], per_action: int,

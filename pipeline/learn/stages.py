@@ -391,12 +391,10 @@ def judge_command(ws: Workspace, params: Params, episodes, experiment: str, meth
                   scene: str, member: tuple | None = None):
     """How run (``method``, ``fold``) reads ``text`` in ``scene``, and whether it refuses it (pipeline/learn/understand.py);
     ``member``: the run's (model, sidecar) where they are loaded already."""
+    from pipeline.learn.checkpoint import load_member
     from pipeline.learn.runs import plan_runs
-    from pipeline.learn.understand import Judge, command_verdict
+    from pipeline.learn.understand import Judge
 
     run = plan_runs(params, experiment, episodes, [method], [fold])[0]
-    record = ws.understanding(experiment)
-    if member is None:
-        return command_verdict(run.weights_path(ws.models), run, episodes, text, scene, record)
-    model, sidecar = member
-    return Judge.of(model, sidecar["vocabulary"], run, episodes, record).verdicts([text], [scene])[0]
+    model, sidecar = member or load_member(run.weights_path(ws.models))
+    return Judge.of(model, sidecar["vocabulary"], run, episodes, ws.understanding(experiment)).verdicts([text], [scene])[0]

@@ -187,12 +187,6 @@ class Judge:
                 for r, scene in zip(readings, scenes, strict=True)]
 
 
-def command_verdict(weights: Path, run: Run, episodes: EpisodeSet, text: str, scene: str,
-                    record: Path | None = None) -> Verdict:
-    """Read ``text`` with the run and judge it by the run's rule and by the scene (:class:`Judge`)."""
-    return Judge.load(weights, run, episodes, record).verdicts([text], [scene])[0]
-
-
 def _stored_rule(record: Path | None, run: Run) -> Rule | None:
     if record is None or not record.is_file():
         return None

@@ -33,17 +33,18 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
+from pydantic import ValidationError
 
 from pipeline import language
-from pipeline.config import RandomiseConfig, SimulateConfig
+from pipeline.config import ConfigError, RandomiseConfig, SimulateConfig, validation_message
 from pipeline.errors import PipelineError
 from pipeline.formats.lerobot import ENV_KEY, IMAGE_KEY, STATE_KEY
 from pipeline.outcome import CheckResult, check_outcome
 from pipeline.schema import ARM_JOINTS, ActionSpec, all_actions
 from pipeline.sim.bullet import pybullet as p
 from pipeline.sim.objects import ObjectSpec
-from pipeline.sim.randomise import Randomisation, draw
-from pipeline.sim.scene import TABLE_RGBA, Arrangement, HeadCamera, Scene, build_scene
+from pipeline.sim.randomise import Randomisation
+from pipeline.sim.scene import Arrangement, HeadCamera, Scene, build_scene, scene_randomisation
 
 ENV_ID = "pvae/Tabletop-v0"
 LEROBOT_ENV_ID = "pvae/Tabletop-lerobot-v0"
@@ -81,7 +82,7 @@ class TabletopEnv(gym.Env):
     def __init__(self, config: SimulateConfig | None = None, objects: tuple[str, ...] | None = None,
                  named_by: language.NamedBy = "colour", shape: str = "cube", colour: str = "yellow",
                  max_steps: int | None = None, shift_m: float = 0.0, yaw_shift_deg: float = 0.0,
-                 render_mode: str | None = "rgb_array", randomise: RandomiseConfig | None = None) -> None:
+                 render_mode: str | None = "rgb_array", randomise: RandomiseConfig | dict | None = None) -> None:
         """``objects``: the words an episode without an arrangement draws from (default three of the paper's), named
         by colour (each a cube of
         ``shape``) or by shape (each of ``colour``), as a dataset's params say; ``shift_m`` / ``yaw_shift_deg``:
@@ -94,7 +95,7 @@ class TabletopEnv(gym.Env):
         self.named_by, self.shape, self.colour = named_by, shape, colour
         self.objects = tuple(objects or DEFAULT_OBJECTS[named_by])
         self.shift_m, self.yaw_shift_deg = float(shift_m), float(yaw_shift_deg)
-        self.randomise = randomise
+        self.randomise = _randomise(randomise)
         self.max_steps = max_steps or round(1.5 * self.config.trajectory.steps_slow)
         self.render_mode = render_mode
         self.client = p.connect(p.DIRECT)
@@ -128,7 +129,7 @@ class TabletopEnv(gym.Env):
         randomisation = None
         if self.randomise is not None and self.randomise.active:  # no draw from rng otherwise: the scenes stay as before
             seed_drawn = int(rng.integers(0, 2**63 - 1)) if scene_seed is None else int(scene_seed)
-            randomisation = draw(self.randomise, seed_drawn, objects=2, table_rgb=TABLE_RGBA[:3])
+            randomisation = scene_randomisation(self.randomise, seed_drawn)
         self.scene = self._build(arrangement, rng if scene_seed is None else np.random.default_rng(int(scene_seed)),
                                  randomisation)
         self._shift(rng)
@@ -207,6 +208,16 @@ class TabletopEnv(gym.Env):
         return {"is_success": check.passed, "target_displacement": check.target_displacement,
                 "other_displacement": check.other_displacement, "task": self.task, "action": self.action.name,
                 "arrangement": self.scene.arrangement.name, "joint_names": list(ARM_JOINTS)}
+
+
+def _randomise(value: RandomiseConfig | dict | None) -> RandomiseConfig | None:
+    """A dataset's ``randomise``, given as its model or as the params' mapping (``gym.make(..., randomise={...})``)."""
+    if value is None or isinstance(value, RandomiseConfig):
+        return value
+    try:
+        return RandomiseConfig.model_validate(value)
+    except ValidationError as err:
+        raise ConfigError(validation_message(err, "randomise")) from None
 
 
 class LeRobotObservations(gym.ObservationWrapper):

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -12,9 +12,9 @@ from pipeline.outcome import CheckResult, check_outcome
 from pipeline.schema import ARM_JOINTS, ActionSpec, urdf_text
 from pipeline.sim.actions import draw_stroke, fingertip_path
 from pipeline.sim.bullet import pybullet as p
-from pipeline.sim.randomise import Randomisation, draw
+from pipeline.sim.randomise import Randomisation
 from pipeline.sim.robot import Robot
-from pipeline.sim.scene import TABLE_RGBA, Arrangement, HeadCamera, Scene, build_scene
+from pipeline.sim.scene import Arrangement, HeadCamera, Scene, build_scene, scene_randomisation
 
 HAND_RADIUS = 0.017  # radius of the fingertip's collision sphere in the URDF
 
@@ -64,7 +64,7 @@ class EpisodeRecorder:
         home = np.array(cfg.trajectory.home)
         target = 0 if spec.action.side == "left" else 1
         start_poses = scene.object_poses()
-        commands, _ = self.plan(robot, spec, start_poses[target, :2], rng, scene.arrangement)
+        commands, _ = self.plan(robot, replace(spec, arrangement=scene.arrangement), start_poses[target, :2], rng)  # as built
         robot.reset(home)
         frames = self._execute(scene, camera, commands)
         end_poses = scene.object_poses()
@@ -84,23 +84,21 @@ class EpisodeRecorder:
     def _scene(self, spec: EpisodeSpec, seed: int, rng: np.random.Generator) -> tuple[Scene, HeadCamera]:
         """The episode's scene (its pose jitter drawn from ``rng``, its randomisation from ``seed``), the arm at
         home, and its camera."""
-        randomisation = draw(spec.randomise, seed, objects=2, table_rgb=TABLE_RGBA[:3])
+        randomisation = scene_randomisation(spec.randomise, seed)
         scene = build_scene(self.client, spec.arrangement, self.config.scene, rng, self.config.physics.physics_hz,
                             randomisation)
         scene.robot.reset(np.array(self.config.trajectory.home))
         return scene, HeadCamera(scene, self.config.camera)
 
-    def plan(self, robot: Robot, spec: EpisodeSpec, target_xy: np.ndarray, rng: np.random.Generator,
-             arrangement: Arrangement | None = None) -> tuple[np.ndarray, np.ndarray]:
+    def plan(self, robot: Robot, spec: EpisodeSpec, target_xy: np.ndarray,
+             rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
         """Joint targets for every step and the fingertip path they follow, shapes (T, 5), (T, 3).
 
         Draws the stroke's Gaussian deviation from ``rng``; IK is solved kinematically along
         the path (each step seeded from the last), starting from the arm's current pose.
-        ``arrangement``: the objects as built (their drawn sizes), by default the spec's.
         """
         cfg = self.config
-        arrangement = arrangement or spec.arrangement
-        side = arrangement.left if spec.action.side == "left" else arrangement.right
+        side = spec.arrangement.left if spec.action.side == "left" else spec.arrangement.right
         stroke = draw_stroke(spec.action, target_xy, side.half_extents, HAND_RADIUS,
                              cfg.scene.table_height, cfg.trajectory, rng)
         home = np.array(cfg.trajectory.home)

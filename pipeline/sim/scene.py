@@ -9,11 +9,11 @@ from pathlib import Path
 import numpy as np
 from PIL import Image
 
-from pipeline.config import CameraConfig, SceneConfig
+from pipeline.config import CameraConfig, RandomiseConfig, SceneConfig
 from pipeline.poses import canonical
 from pipeline.sim.bullet import pybullet as p
 from pipeline.sim.objects import ObjectSpec, spawn
-from pipeline.sim.randomise import LIGHT_DIRECTION, Randomisation, camera_frame, wood_grain
+from pipeline.sim.randomise import Randomisation, camera_frame, draw, wood_grain
 from pipeline.sim.robot import Robot
 
 TABLE_RGBA = (0.62, 0.45, 0.30, 1.0)
@@ -79,15 +79,19 @@ def build_scene(client: int, arrangement: Arrangement, config: SceneConfig, rng:
     return Scene(client, robot, (bodies[0], bodies[1]), Arrangement(*specs), randomisation)
 
 
+def scene_randomisation(config: RandomiseConfig | None, seed: int) -> Randomisation | None:
+    """What the episode drawn with ``seed`` randomises of this scene (its two objects, its table), by ``config``."""
+    return draw(config, seed, objects=2, table_rgb=TABLE_RGBA[:3])
+
+
 class HeadCamera:
     """Renders the egocentric view from the robot's ``head_camera`` link with TinyRenderer (headless)."""
 
     def __init__(self, scene: Scene, config: CameraConfig) -> None:
         self.client = scene.client
         self.config = config
-        self.light = {"lightDirection": LIGHT_DIRECTION}
-        if scene.randomisation is not None and scene.randomisation.lights:
-            self.light = scene.randomisation.renderer_light()
+        # every light setting, always: pybullet keeps the last ones given on the client across resetSimulation
+        self.light = (scene.randomisation or Randomisation()).renderer_light()
         eye, rotation = camera_frame(*scene.robot.camera_pose(), scene.randomisation)
         forward, up = rotation[:, 0], rotation[:, 2]
         self.view = p.computeViewMatrix(eye.tolist(), (eye + forward).tolist(), up.tolist(), physicsClientId=self.client)

@@ -111,6 +111,7 @@ def from_dataset(root: str | Path, episode_index: int) -> ViewEpisode:
         "arrangement": meta["arrangement"], "dataset": dataset, "episode_index": episode_index,
         "objects": {"left": {"word": meta["left_object"], "shape": meta["left_shape"], "colour": meta["left_colour"]},
                     "right": {"word": meta["right_object"], "shape": meta["right_shape"], "colour": meta["right_colour"]}},
+        "randomisation": {"object_scale": meta["object_scale"]} if meta.get("object_scale") is not None else None,
     }
     return ViewEpisode(
         images=images,
@@ -219,10 +220,12 @@ def record_comparison(executed: ViewEpisode, recorded: ViewEpisode, save: str | 
 
 
 def _object_looks(record: dict[str, Any]) -> tuple[list, list]:
+    """Half extents and colours of the (left, right) objects, at the sizes the episode drew (its randomisation)."""
+    scales = (record.get("randomisation") or {}).get("object_scale") or (1.0, 1.0)
     sizes, colours = [], []
-    for side in ("left", "right"):
+    for side, scale in zip(("left", "right"), scales, strict=True):
         obj = record["objects"][side]
-        sizes.append(SHAPES[obj["shape"]].half_extents)
+        sizes.append(tuple(h * scale for h in SHAPES[obj["shape"]].half_extents))
         colours.append([int(255 * c) for c in COLOUR_RGBA[obj["colour"]]])
     return sizes, colours
 

@@ -92,7 +92,7 @@ def test_execute_counts_a_refused_command_as_a_refusal_and_moves_nothing(trained
 
 
 def test_translate_judges_and_translates_with_the_model_it_loaded_once(trained, monkeypatch):
-    from pipeline.learn import stages, translate, understand
+    from pipeline.learn import checkpoint, stages, translate, understand
     from pipeline.workspace import Workspace
     from tests.learn.common import EXPERIMENT
 
@@ -107,8 +107,8 @@ def test_translate_judges_and_translates_with_the_model_it_loaded_once(trained, 
     def no_second_load(path):
         raise AssertionError(f"{path} loaded again")
 
-    monkeypatch.setattr(translate, "load_member", no_second_load)
-    monkeypatch.setattr(understand, "load_member", no_second_load)
+    for module in (checkpoint, translate, understand):
+        monkeypatch.setattr(module, "load_member", no_second_load)
     after = stages.judge_command(ws, trained.params, trained.episodes, EXPERIMENT, "pvae", 0, text, scene, member)
     again = translate.translate_text(weights, text, trained.episodes, scene, member)
     assert after.to_dict() == before.to_dict()

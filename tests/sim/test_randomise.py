@@ -127,3 +127,72 @@ def test_a_bad_range_is_one_error_naming_its_key(key, value, says):
     raw["datasets"]["colours"]["randomise"] = {key: value}
     with pytest.raises(ConfigError, match=f"datasets.colours.{says}".replace("[", r"\[").replace("]", r"\]")):
         parse_params(raw)
+
+
+def test_a_randomised_light_does_not_stay_on_the_client_for_the_next_scene(randomised):
+    config, _, _ = randomised
+    plain = plan("small", small_dataset_config(verbs=["push"]))[0]
+    with EpisodeRecorder(SimulateConfig()) as fresh:
+        before = fresh.first_frame(plain, 5)
+    with EpisodeRecorder(SimulateConfig()) as recorder:
+        recorder.first_frame(plan("randomised", config)[0], 5)  # light of another direction, colour and strength
+        assert np.array_equal(recorder.first_frame(plain, 5), before)
+
+
+def test_a_randomise_that_varies_nothing_is_none_and_keeps_the_config_hash():
+    from pipeline.config import fingerprint
+
+    plain = small_dataset_config()
+    for empty in ({}, {"light_colour": 0.0}, {"object_scale": None, "table_texture": False}):
+        config = small_dataset_config(randomise=empty)
+        assert config.randomise is None and fingerprint(SimulateConfig(), config) == fingerprint(SimulateConfig(), plain)
+    light = small_dataset_config(randomise={"light_colour": 0.1})
+    assert light.model_dump()["randomise"] == {"light_colour": 0.1}  # the settings left off are not in its hash
+
+
+def test_the_shared_names_of_the_drawn_facts_are_the_randomisations_fields():
+    from pipeline.schema import RANDOMISATION_FACTS
+
+    assert RANDOMISATION_FACTS == tuple(Randomisation.__dataclass_fields__)
+
+
+@pytest.mark.parametrize("facts", [{"object_scale": [1.0]}, {"light_direction": [0.0, 1.0]}, {"table_texture": "x"},
+                                   {"light_intensity": [1.0]}])
+def test_a_damaged_recorded_randomisation_is_one_error_naming_the_setting(facts):
+    from pipeline.sim.randomise import RandomisationError
+
+    with pytest.raises(RandomisationError, match=f"randomisation.{next(iter(facts))}: "):
+        Randomisation.from_facts(facts)
+
+
+def test_the_environment_takes_the_params_mapping_and_names_a_bad_key():
+    env = TabletopEnv(SimulateConfig(), randomise={"light_colour": 0.2}, render_mode=None)
+    try:
+        assert env.randomise == RandomiseConfig(light_colour=0.2)
+    finally:
+        env.close()
+    with pytest.raises(ConfigError, match="randomise.lights: unknown key"):
+        TabletopEnv(SimulateConfig(), randomise={"lights": 1.0})
+
+
+def test_the_card_names_the_drawn_columns(randomised):
+    _, _, root = randomised
+    card = (root / "README.md").read_text()
+    assert "randomised dataset also what each episode drew" in card and "`pvae.object_scale`" in card
+
+
+def test_the_closed_loop_refuses_params_that_disagree_with_the_recording():
+    from types import SimpleNamespace
+
+    from pipeline.learn.data import DataError
+    from pipeline.learn.execute import _scene_randomise
+
+    raw = read_yaml(REPO / "params.yaml")
+    params = parse_params(raw)
+    recorded = SimpleNamespace(meta=[{"seed": 1, "light_colour": [0.9, 0.9, 0.9]}])
+    with pytest.raises(DataError, match="datasets.colours.randomise: not set in the params, but the dataset's "
+                                        "episodes were recorded with randomisation"):
+        _scene_randomise(params, "exp1a", recorded)
+    assert _scene_randomise(params, "exp1a", SimpleNamespace(meta=[{"seed": 1}])) is None
+    raw["datasets"]["colours"]["randomise"] = {"light_colour": 0.1}
+    assert _scene_randomise(parse_params(raw), "exp1a", recorded) == RandomiseConfig(light_colour=0.1)
