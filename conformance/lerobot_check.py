@@ -364,6 +364,7 @@ def check_eval(root: Path, work: Path) -> dict:
 
 @step("lerobot-edit-dataset split / delete_episodes / merge keep stats, tasks and our columns")
 def check_edits(root: Path, work: Path) -> None:
+    import torch
     from lerobot.datasets import LeRobotDataset
 
     edit = BIN / "lerobot-edit-dataset"
@@ -385,11 +386,12 @@ def check_edits(root: Path, work: Path) -> None:
             a, b = edited.meta.episodes[new], original.meta.episodes[old]
             frame, source = edited[a["dataset_from_index"]], original[b["dataset_from_index"]]
             assert frame["task"] == source["task"] and isinstance(frame["task"], str), name
-            for key in (k for k in original.meta.features if k.startswith("pvae.")):
-                assert frame[key] == source[key] if isinstance(source[key], str) else frame[key].item() == source[key].item()
+            for key in (k for k in original.meta.features if k.startswith("pvae.")):  # the drawn vectors too
+                same = frame[key] == source[key] if isinstance(source[key], str) else torch.equal(frame[key], source[key])
+                assert same, (name, key)
         rows = _episode_rows(work / name)
         for new, old in enumerate(episodes):  # each kept episode keeps its statistics, quantiles included
-            for column in (c for c in original_rows[old] if c.startswith("stats/observation.")):
+            for column in (c for c in original_rows[old] if c.startswith(("stats/observation.", "stats/pvae."))):
                 np.testing.assert_allclose(rows[new][column], original_rows[old][column], err_msg=f"{name} {column}")
         _check_stats_aggregate(work / name, [original_rows[e] for e in episodes])
 
