@@ -4,7 +4,7 @@ stages:
     foreach: ${datasets}
     do:
       cmd: pvae --timing simulate-${key} simulate ${key}
-      # pipeline/config.py is left out on purpose: every knob is set in params.yaml (tracked
+      # pipeline/config/ is left out on purpose: every knob is set in params.yaml (tracked
       # below), so adding a section for a later stage must not re-simulate.
       deps:  # the recorder's modules (the environment, the masks and the preview do not make recordings)
         - pipeline/sim/assets
@@ -13,6 +13,7 @@ stages:
         - pipeline/sim/cli.py
         - pipeline/sim/dataset.py
         - pipeline/sim/objects.py
+        - pipeline/sim/randomise.py
         - pipeline/sim/recorder.py
         - pipeline/sim/robot.py
         - pipeline/sim/scene.py
@@ -66,6 +67,7 @@ stages:
       - pipeline/vision/held_out.py
       - pipeline/vision/probe.py
       - pipeline/sim/masks.py
+      - pipeline/sim/randomise.py  # a randomised dataset's masks: the recording's drawn scene
       - pipeline/sim/scene.py
       - pipeline/threads.py
       - pipeline/numerics.py

@@ -80,10 +80,11 @@ def sh(*args: str, cwd: Path | None = None) -> str:
 
 @step("our pipeline made a dataset (pvae simulate + convert + validate)")
 def make_dataset(work: Path) -> tuple[Path, Path]:
-    """The dataset with PNG frames and the same episodes with the camera as video (``pvae convert --video``)."""
+    """The dataset with PNG frames and the same episodes with the camera as video (``pvae convert --video``);
+    randomised, so LeRobot reads, writes and edits the drawn settings' float columns too."""
     raw, root, video = work / "raw", work / "colours", work / "colours-video"
     sh(BIN / "pvae", "simulate", "colours", "--arrangement", "red+blue", "--arrangement", "green+red",
-       "--speeds", "fast", "--repetitions", "1", "--workers", "2", "--out", raw)
+       "--speeds", "fast", "--repetitions", "1", "--workers", "2", "--randomise", "--out", raw)
     for out, option in ((root, "--no-video"), (video, "--video")):
         sh(BIN / "pvae", "convert", "colours", "--raw", raw, "--out", out, "--workers", "2", option)
         sh(BIN / "pvae", "validate", out, "--raw", raw)
@@ -363,6 +364,7 @@ def check_eval(root: Path, work: Path) -> dict:
 
 @step("lerobot-edit-dataset split / delete_episodes / merge keep stats, tasks and our columns")
 def check_edits(root: Path, work: Path) -> None:
+    import torch
     from lerobot.datasets import LeRobotDataset
 
     edit = BIN / "lerobot-edit-dataset"
@@ -384,11 +386,12 @@ def check_edits(root: Path, work: Path) -> None:
             a, b = edited.meta.episodes[new], original.meta.episodes[old]
             frame, source = edited[a["dataset_from_index"]], original[b["dataset_from_index"]]
             assert frame["task"] == source["task"] and isinstance(frame["task"], str), name
-            for key in (k for k in original.meta.features if k.startswith("pvae.")):
-                assert frame[key] == source[key] if isinstance(source[key], str) else frame[key].item() == source[key].item()
+            for key in (k for k in original.meta.features if k.startswith("pvae.")):  # the drawn vectors too
+                same = frame[key] == source[key] if isinstance(source[key], str) else torch.equal(frame[key], source[key])
+                assert same, (name, key)
         rows = _episode_rows(work / name)
         for new, old in enumerate(episodes):  # each kept episode keeps its statistics, quantiles included
-            for column in (c for c in original_rows[old] if c.startswith("stats/observation.")):
+            for column in (c for c in original_rows[old] if c.startswith(("stats/observation.", "stats/pvae."))):
                 np.testing.assert_allclose(rows[new][column], original_rows[old][column], err_msg=f"{name} {column}")
         _check_stats_aggregate(work / name, [original_rows[e] for e in episodes])
 
