@@ -24,7 +24,10 @@ simulate:
   scene:
     table_height: 0.34
     object_x: 0.22         # objects' nominal distance in front of the robot (m)
-    object_y: 0.08         # offset of each object from the midline (m)
+    object_y: 0.08         # offset of each of two objects from the midline (m)
+    rows:                  # nominal y of each object of a row of 3 and of 4, left to right (m; in reach and in view)
+      3: [0.12, 0.0, -0.12]
+      4: [0.165, 0.055, -0.055, -0.165]
     position_std: 0.004    # scene randomisation: Gaussian jitter of object x, y (m)
     yaw_std_deg: 4.0       # ... and of object yaw (degrees)
     object_mass: 0.05

@@ -17,9 +17,9 @@ class EpisodeRecord:
     pattern_index: int
     repetition: int
     named_by: str
-    left: str  # object word of the left object
-    right: str
-    objects: dict[str, dict[str, str]]  # side -> {"word", "shape", "colour"}
+    left: str  # object word of the object on the robot's far left
+    right: str  # ... on its far right
+    objects: dict[str, dict[str, str]]  # position (left, ..., right) -> {"word", "shape", "colour"}, left to right
     action: str  # e.g. PUSH-LEFT-SLOWLY
     verb: str
     side: str
@@ -37,8 +37,8 @@ class EpisodeRecord:
 
     @property
     def arrangement(self) -> str:
-        """``left+right``, e.g. ``red+blue``."""
-        return f"{self.left}+{self.right}"
+        """The objects' words left to right joined by ``+``, e.g. ``red+blue``."""
+        return "+".join(o["word"] for o in self.objects.values())
 
     def to_dict(self) -> dict[str, Any]:
         """A JSON-ready dict (the field order is stable); ``randomisation`` only where the episode has one, so an
@@ -65,7 +65,7 @@ class Episode:
     joint_velocities: np.ndarray  # (T, 5) measured velocities (rad/s)
     joint_commands: np.ndarray  # (T, 5) position targets sent after frame t (rad)
     link_poses: np.ndarray  # (T, L, 7) world poses of the robot links (x, y, z, qx, qy, qz, qw)
-    object_poses: np.ndarray  # (T, 2, 7) world poses of the (left, right) objects
+    object_poses: np.ndarray  # (T, N, 7) world poses of the objects, left to right
     joint_names: list[str] = field(default_factory=list)
     link_names: list[str] = field(default_factory=list)
     link_parents: list[str | None] = field(default_factory=list)

@@ -22,12 +22,13 @@ class CheckResult:
 
 
 def check_outcome(action: ActionSpec, start: np.ndarray, end: np.ndarray, check: CheckConfig) -> CheckResult:
-    """Judge object poses (left, right) before and after: the target moved along the action's direction
-    by at least ``check.min_displacement`` and the other object by less than ``check.max_other_displacement``."""
-    target = 0 if action.side == "left" else 1
+    """Judge object poses (left to right) before and after: the target moved along the action's direction by at
+    least ``check.min_displacement`` and every other object by less than ``check.max_other_displacement`` (the
+    largest of their displacements is the one kept)."""
+    target = action.target(len(start))
     moved = end[:, :2] - start[:, :2]
     along = float(moved[target] @ action.direction)
-    other = float(np.linalg.norm(end[1 - target, :3] - start[1 - target, :3]))
+    other = max(float(np.linalg.norm(end[i, :3] - start[i, :3])) for i in range(len(start)) if i != target)
     passed = along >= check.min_displacement and other <= check.max_other_displacement
     return CheckResult(along, other, passed)
 

@@ -9,7 +9,7 @@ from itertools import product
 
 import numpy as np
 
-from pipeline.config import Side, Speed, Verb
+from pipeline.config import POSITIONS, Side, Speed, Verb
 from pipeline.language import SPEED_OF
 
 ARM_JOINTS: tuple[str, ...] = ("l_shoulder_z", "l_shoulder_y", "l_arm_x", "l_elbow_y", "l_wrist_z")
@@ -56,13 +56,21 @@ class ActionSpec:
         """Unit vector (x, y) in which the target object must move.
 
         PUSH moves it away from the robot (+x), PULL towards it (-x), SLIDE sideways, outwards
-        (the left object further left, the right object further right), never into the other.
+        (the left object further left, the right object further right), never into the other; in a row of
+        more, an object of the left half (and the middle one) slides left, one of the right half right.
         """
         if self.verb == "push":
             return np.array([1.0, 0.0])
         if self.verb == "pull":
             return np.array([-1.0, 0.0])
-        return np.array([0.0, 1.0 if self.side == "left" else -1.0])
+        return np.array([0.0, 1.0 if self.side in SLIDES_LEFT else -1.0])
+
+    def target(self, objects: int) -> int:
+        """Which of ``objects`` objects in a row (0: the robot's left) the action moves."""
+        return POSITIONS[objects].index(self.side)
+
+
+SLIDES_LEFT = frozenset({"left", "centre-left", "middle"})
 
 
 def all_actions(verbs=VERB_ORDER, sides=SIDE_ORDER, speeds=SPEED_ORDER) -> list[ActionSpec]:

@@ -122,10 +122,13 @@ def _differences(code, written, path: str) -> list[str]:
 
 def test_every_code_default_is_the_value_in_params_yaml():
     """A params file that leaves a key out runs the study's value: no second set of defaults in the code."""
+    import json
+
     import yaml
 
     from pipeline.config import Params
+    from pipeline.config.base import EVERY_FIELD
 
-    written = yaml.safe_load((REPO / "params.yaml").read_text())
-    defaults = Params().model_dump(mode="json")
+    written = json.loads(json.dumps(yaml.safe_load((REPO / "params.yaml").read_text())))  # keys as JSON's: text
+    defaults = Params().model_dump(mode="json", context={EVERY_FIELD: True})
     assert [d for s in SECTIONS for d in _differences(defaults[s], written.get(s), s)] == []

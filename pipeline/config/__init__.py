@@ -44,6 +44,7 @@ from pipeline.config.learning import (  # noqa: F401 (re-exported: pipeline.conf
 )
 from pipeline.config.recording import (  # noqa: F401 (re-exported: pipeline.config is the import path)
     EPISODES_PER_SHARD,
+    POSITIONS,
     CameraConfig,
     CheckConfig,
     ConvertConfig,

@@ -8,13 +8,16 @@ from pathlib import Path
 from typing import Annotated, Any, ClassVar, Literal
 
 import yaml
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_serializer
+from pydantic import BaseModel, ConfigDict, Field, SerializationInfo, ValidationError, model_serializer
 
 from pipeline.errors import PipelineError
 
 
 class ConfigError(PipelineError):
     """A problem with the params, with the key (or file) it is about in the message."""
+
+
+EVERY_FIELD = "every_field"  # a dump context that keeps Strict.ADDED's fields: ``context={EVERY_FIELD: True}``
 
 
 class Strict(BaseModel):
@@ -28,12 +31,18 @@ class Strict(BaseModel):
     hashes (``fingerprint``)."""
 
     @model_serializer(mode="wrap")
-    def _without_added_defaults(self, handler: Any) -> Any:
+    def _without_added_defaults(self, handler: Any, info: SerializationInfo) -> Any:
         data = handler(self)
-        for key, before in self.ADDED.items():
-            if isinstance(data, dict) and key in data and data[key] == before:
+        if (info.context or {}).get(EVERY_FIELD):  # every field, as written in params.yaml (the defaults' test)
+            return data
+        for key, before in self.ADDED.items():  # compared as JSON: a dump in JSON mode has text keys
+            if isinstance(data, dict) and key in data and _as_json(data[key]) == _as_json(before):
                 del data[key]
         return data
+
+
+def _as_json(value: Any) -> str:
+    return json.dumps(value, sort_keys=True, default=str)
 
 
 class _UniqueKeyLoader(yaml.SafeLoader):

@@ -11,7 +11,15 @@ from pipeline.config.base import Engine, Range, Strict
 
 Speed = Literal["slow", "fast"]
 Verb = Literal["push", "pull", "slide"]
-Side = Literal["left", "right"]
+Side = Literal["left", "centre-left", "middle", "centre-right", "right"]
+
+POSITIONS: dict[int, tuple[str, ...]] = {
+    2: ("left", "right"),
+    3: ("left", "middle", "right"),
+    4: ("left", "centre-left", "centre-right", "right"),
+}
+"""The position words of the objects in a row of each size, from the robot's left to its right (the action's side)."""
+_NUMBER = {2: "two", 3: "three", 4: "four"}
 
 
 class CameraConfig(Strict):
@@ -48,11 +56,32 @@ class PhysicsConfig(Strict):
 
 
 class SceneConfig(Strict):
-    """The table and the two objects' nominal poses and their randomisation."""
+    """The table and the objects' nominal poses and their randomisation."""
 
     table_height: float = Field(0.34, gt=0, description="height of the table top (m)")
-    object_x: float = Field(0.22, gt=0, description="nominal distance of both objects in front of the robot (m)")
-    object_y: float = Field(0.08, gt=0, description="nominal offset of each object from the midline (m)")
+    object_x: float = Field(0.22, gt=0, description="nominal distance of the objects in front of the robot (m)")
+    object_y: float = Field(0.08, gt=0, description="nominal offset of each of two objects from the midline (m)")
+    rows: dict[int, list[float]] = Field({3: [0.12, 0.0, -0.12], 4: [0.165, 0.055, -0.055, -0.165]},
+                                         description="nominal y of each object of a row of 3 and of 4, left to right "
+                                                     "(m; within the left arm's reach, docs/simulation.md)")
+
+    ADDED: ClassVar[dict[str, Any]] = {"rows": {3: [0.12, 0.0, -0.12], 4: [0.165, 0.055, -0.055, -0.165]}}
+
+    @field_validator("rows")
+    @classmethod
+    def _rows(cls, rows: dict[int, list[float]]) -> dict[int, list[float]]:
+        for count, ys in rows.items():
+            if count not in POSITIONS or count == 2 or len(ys) != count or ys != sorted(ys, reverse=True):
+                raise ValueError(f"row {count}: {count} y values from left to right (decreasing), for 3 or 4 objects")
+        return rows
+
+    def object_ys(self, count: int) -> list[float]:
+        """Nominal y of each of ``count`` objects, left to right."""
+        if count == 2:
+            return [self.object_y, -self.object_y]
+        if count not in self.rows:
+            raise ValueError(f"simulate.scene.rows: no row of {count} objects")
+        return list(self.rows[count])
     position_std: float = Field(0.004, ge=0, description="std of the Gaussian jitter of object x and y (m)")
     yaw_std_deg: float = Field(4.0, ge=0, description="std of the Gaussian jitter of object yaw (degrees)")
     object_mass: float = Field(0.05, gt=0, description="mass of each object (kg)")
@@ -166,18 +195,31 @@ class DatasetConfig(Strict):
     """One dataset: which objects, how they are grouped and arranged, and how often each pattern is recorded."""
 
     named_by: language.NamedBy = Field("colour", description="whether descriptions name objects by colour or by shape")
-    groups: list[list[str]] = Field(description="object groups; arrangements pair different objects within a group")
-    arrangements: list[str] | None = Field(None, description="explicit 'left+right' arrangements instead of all pairs of each group")
+    groups: list[list[str]] = Field(description="object groups; an arrangement is different objects of one group "
+                                    "in a row")
+    objects_per_scene: int = Field(2, ge=2, le=max(POSITIONS), description="objects on the table in every scene, in "
+                                   "a row from the robot's left to its right (docs/simulation.md)")
+    arrangements: list[str] | None = Field(None, description="explicit arrangements ('left+right', or 'a+b+c' left to "
+                                           "right) instead of every ordered choice of each group")
     colour: str = Field("yellow", description="colour of every object when named by shape")
     shape: str = Field("cube", description="shape of every object when named by colour")
     verbs: list[Verb] = Field(["push", "pull", "slide"], min_length=1, description="action types to record")
-    sides: list[Side] = Field(["left", "right"], min_length=1, description="target objects to record")
+    sides: list[Side] = Field(["left", "right"], min_length=1, description="target objects to record, by position "
+                              "(with more than 2 objects every position unless given)")
     speeds: list[Speed] = Field(["slow", "fast"], min_length=1, description="speeds to record")
     repetitions: int = Field(6, ge=1, description="recordings of each pattern")
     seed: int = Field(0, ge=0, description="base seed of the dataset's random draws")
     randomise: RandomiseConfig | None = Field(None, description="domain randomisation of the scenes (null: none)")
 
-    ADDED: ClassVar[dict[str, Any]] = {"randomise": None}  # came after the first recordings (Strict.ADDED)
+    ADDED: ClassVar[dict[str, Any]] = {"randomise": None, "objects_per_scene": 2}  # after the first recordings
+
+    @model_validator(mode="before")
+    @classmethod
+    def _every_position_by_default(cls, data: Any) -> Any:
+        count = data.get("objects_per_scene", 2) if isinstance(data, dict) else 2
+        if isinstance(data, dict) and "sides" not in data and isinstance(count, int) and count in POSITIONS:
+            data = {**data, "sides": list(POSITIONS[count])}
+        return data
 
     @field_validator("randomise")
     @classmethod
@@ -209,11 +251,19 @@ class DatasetConfig(Strict):
         if fixed not in known:
             raise ValueError(f"unknown {fixed_kind} {fixed!r}; known: {', '.join(sorted(known))}")
         for arrangement in self.arrangements or []:
-            left, sep, right = arrangement.partition("+")
-            if not sep or left == right or not {left, right} <= set(self.object_words):
-                raise ValueError(
-                    f"arrangement {arrangement!r} must be 'left+right', two different objects of the groups"
-                )
+            words = arrangement.split("+")
+            if len(words) != self.objects_per_scene or len(set(words)) != len(words) or not set(words) <= set(
+                    self.object_words):
+                raise ValueError(f"arrangement {arrangement!r} must be {self.objects_per_scene} different objects of "
+                                 "the groups joined by '+', from left to right")
+        for i, group in enumerate(self.groups):
+            if len(group) < self.objects_per_scene:
+                raise ValueError(f"groups: group {i} needs at least {_NUMBER[self.objects_per_scene]} objects, one per "
+                                 f"place in the row of objects_per_scene (got {group})")
+        wrong = [side for side in self.sides if side not in POSITIONS[self.objects_per_scene]]
+        if wrong:
+            raise ValueError(f"sides: {wrong[0]!r} is no position of {self.objects_per_scene} objects "
+                             f"({', '.join(POSITIONS[self.objects_per_scene])})")
         return self
 
     @property

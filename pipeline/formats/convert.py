@@ -94,6 +94,7 @@ def convert_dataset(raw_dir: str | Path, out_dir: str | Path, config: ConvertCon
         name=manifest["dataset"], named_by=manifest["named_by"], objects=manifest["objects"],
         vocabulary=manifest["vocabulary"], fps=first.record.fps if first else 20,
         image_shape=tuple(first.images.shape[1:]) if first else (120, 160, 3), video=config.video,
+        objects_per_scene=manifest["dataset_config"].get("objects_per_scene", 2),
         extra={"source": str(raw), "source_config_hash": manifest["config_hash"],
                "manifest_episodes": manifest["num_episodes"]},
     )
@@ -286,12 +287,14 @@ def episode_metadata(record: dict[str, Any]) -> dict[str, Any]:
     The objects' initial poses are not repeated here: they are the first frame's
     ``observation.environment_state``."""
     objects = record["objects"]
+    inner = {f"{side}_{key}": o[fact] for side, o in objects.items() if side not in ("left", "right")
+             for key, fact in (("object", "word"), ("shape", "shape"), ("colour", "colour"))}  # a row of 3 or 4
     return {
         "pattern_index": record["pattern_index"], "repetition": record["repetition"],
-        "arrangement": f"{record['left']}+{record['right']}", "left_object": record["left"],
+        "arrangement": "+".join(o["word"] for o in objects.values()), "left_object": record["left"],
         "right_object": record["right"], "left_shape": objects["left"]["shape"],
         "left_colour": objects["left"]["colour"], "right_shape": objects["right"]["shape"],
-        "right_colour": objects["right"]["colour"], "action": record["action"], "verb": record["verb"],
+        "right_colour": objects["right"]["colour"], **inner, "action": record["action"], "verb": record["verb"],
         "side": record["side"], "speed": record["speed"], "description": record["description"],
         "alternatives": list(record["alternatives"]), "seed": record["seed"],
         **(record.get("randomisation") or {}),  # the drawn light, table, camera and objects (pipeline/sim/randomise.py)

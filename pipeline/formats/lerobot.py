@@ -43,7 +43,7 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 from PIL import Image
 
-from pipeline.config import ConvertConfig
+from pipeline.config import POSITIONS, ConvertConfig
 from pipeline.errors import PipelineError
 from pipeline.files import atomic_folder
 from pipeline.formats.checksums import checksums_of, sealed
@@ -65,8 +65,15 @@ REWARD_KEY, DONE_KEY, SUCCESS_KEY = "next.reward", "next.done", "next.success"  
 INDEX_KEYS = ("timestamp", "frame_index", "episode_index", "index", "task_index")
 EPISODE_PREFIX = "pvae."  # per-frame features that hold an episode's own facts
 JSON_COLUMNS = ("alternatives",)  # episode facts that are lists, stored as JSON text
-OBJECT_POSE_NAMES = [f"{side}_object.{axis}" for side in ("left", "right")
-                     for axis in ("x", "y", "z", "qx", "qy", "qz", "qw")]
+POSE_AXES = ("x", "y", "z", "qx", "qy", "qz", "qw")
+
+
+def object_pose_names(count: int = 2) -> list[str]:
+    """The names of ``observation.environment_state``: each object's pose, left to right (``left_object.x``, ...)."""
+    return [f"{side}_object.{axis}" for side in POSITIONS[count] for axis in POSE_AXES]
+
+
+OBJECT_POSE_NAMES = object_pose_names(2)
 
 
 @dataclass(frozen=True)
@@ -80,6 +87,7 @@ class DatasetSpec:
     fps: int
     image_shape: tuple[int, int, int] | None = (120, 160, 3)  # None: no camera (an imported corpus)
     environment: bool = True  # object poses per frame
+    objects_per_scene: int = 2  # how many poses each frame's environment state holds
     outcome: bool = True  # next.reward / next.done / next.success per frame (the recorder's check)
     video: bool = False  # the camera as AV1 video files (pipeline/formats/video.py), not PNG in the frame rows
     extra: dict[str, Any] = field(default_factory=dict)  # more keys for meta/pvae.json
@@ -96,7 +104,8 @@ class DatasetSpec:
         out[STATE_KEY] = {"dtype": "float32", "shape": [len(ARM_JOINTS)], "names": list(ARM_JOINTS)}
         out[ACTION_KEY] = {"dtype": "float32", "shape": [len(ARM_JOINTS)], "names": list(ARM_JOINTS)}
         if self.environment:
-            out[ENV_KEY] = {"dtype": "float32", "shape": [len(OBJECT_POSE_NAMES)], "names": OBJECT_POSE_NAMES}
+            names = object_pose_names(self.objects_per_scene)
+            out[ENV_KEY] = {"dtype": "float32", "shape": [len(names)], "names": names}
         if self.outcome:
             out[REWARD_KEY] = scalar("float32")
             out[DONE_KEY] = scalar("bool")
@@ -121,7 +130,7 @@ class EpisodeRows:
     metadata: dict[str, Any]  # the episode's facts (ints, strings, the alternatives); "description" is the task
     images: list[bytes] | None = None  # PNG per frame
     video: np.ndarray | None = None  # or the frames as yuv420p (T, H * 3 / 2, W), for a dataset of videos
-    environment: np.ndarray | None = None  # (T, 14) float32
+    environment: np.ndarray | None = None  # (T, 7 N) float32
     success: np.ndarray | None = None  # (T,) bool: the check passes once the frame's command is carried out
     image_histogram: ImageHistogram = field(default_factory=ImageHistogram)  # of the frames LeRobot samples
     source_bytes: int = 0

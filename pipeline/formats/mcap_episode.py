@@ -34,6 +34,7 @@ from mcap_protobuf.schema import build_file_descriptor_set
 from mcap_ros2._dynamic import generate_dynamic, serialize_dynamic
 
 from pipeline import __version__
+from pipeline.config import POSITIONS
 from pipeline.episode import Episode, EpisodeRecord
 from pipeline.errors import PipelineError
 from pipeline.files import atomic_path
@@ -46,7 +47,15 @@ TF_TOPIC = "/tf"
 ROBOT_DESCRIPTION_TOPIC = "/robot_description"
 EPISODE_TOPIC = "/episode"
 CAMERA_FRAME = "head_camera"
-OBJECT_FRAMES = ("left_object", "right_object")
+
+
+def object_frames(count: int) -> tuple[str, ...]:
+    """The TF frames of a row of ``count`` objects, left to right: ``left_object``, ..., ``right_object``."""
+    return tuple(f"{side}_object" for side in POSITIONS[count])
+
+
+OBJECT_FRAMES = object_frames(2)
+ANY_OBJECT_FRAME = frozenset(frame for count in POSITIONS for frame in object_frames(count))
 LIBRARY = f"pvae-pipeline {__version__}"
 
 _STRING_MSGDEF = "string data"
@@ -142,7 +151,8 @@ def _frame_transforms(stamp: Timestamp, episode: Episode, local: np.ndarray, obj
         _transform(stamp, parent or "world", name, pose)
         for name, parent, pose in zip(episode.link_names, episode.link_parents, local, strict=True)
     ]
-    transforms += [_transform(stamp, "world", frame, pose) for frame, pose in zip(OBJECT_FRAMES, objects, strict=True)]
+    transforms += [_transform(stamp, "world", frame, pose)
+                   for frame, pose in zip(object_frames(len(objects)), objects, strict=True)]
     return FrameTransforms(transforms=transforms)
 
 
@@ -240,13 +250,16 @@ def _read(path: Path) -> Episode:
 def _poses_from_tf(tfs: list[FrameTransforms]):
     """World poses of links and objects per frame, composed back from the parent -> child tree."""
     first = tfs[0].transforms
-    robot = [tf for tf in first if tf.child_frame_id not in OBJECT_FRAMES]
+    robot = [tf for tf in first if tf.child_frame_id not in ANY_OBJECT_FRAME]
     link_names = [tf.child_frame_id for tf in robot]
     link_parents: list[str | None] = [None if tf.parent_frame_id == "world" else tf.parent_frame_id for tf in robot]
     raw = np.array([[(tf.translation.x, tf.translation.y, tf.translation.z,
                       tf.rotation.x, tf.rotation.y, tf.rotation.z, tf.rotation.w) for tf in m.transforms] for m in tfs])
-    objects = [i for i, tf in enumerate(first) if tf.child_frame_id in OBJECT_FRAMES]
-    object_order = [OBJECT_FRAMES.index(first[i].child_frame_id) for i in objects]
+    objects = [i for i, tf in enumerate(first) if tf.child_frame_id in ANY_OBJECT_FRAME]
+    frames = object_frames(len(objects)) if len(objects) in POSITIONS else ()
+    if sorted(first[i].child_frame_id for i in objects) != sorted(frames):
+        raise ValueError(f"object frames {[first[i].child_frame_id for i in objects]} are not those of a row")
+    object_order = [frames.index(first[i].child_frame_id) for i in objects]
     object_poses = raw[:, objects][:, np.argsort(object_order)]
     link_poses = raw[:, : len(robot)].copy()
     for i, parent in enumerate(link_parents):  # parents come before their children

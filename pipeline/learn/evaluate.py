@@ -93,7 +93,7 @@ def episode_descriptions(episodes: EpisodeSet, kind: str = "standard") -> list[s
     choice = description_choice(episodes)
     out = []
     for texts, c, meta in zip(episodes.texts, choice, episodes.meta, strict=True):
-        target = meta["left_object" if meta["side"] == "left" else "right_object"]
+        target = meta[f"{meta['side']}_object"]
         shape = meta.get(f"{meta['side']}_shape")
         out.append(phrase(kind, texts[c], shape if shape and shape != target else None))
     return out
@@ -246,8 +246,7 @@ def evaluate_run(weights, episodes: EpisodeSet) -> tuple[dict, dict[str, np.ndar
                        "episode_index": subset.episode_index,
                        **{key: np.array([m[key] for m in subset.meta]) for key in ("verb", "side", "speed")},
                        "action_name": np.array([m["action"] for m in subset.meta]),
-                       "object": np.array([m["left_object" if m["side"] == "left" else "right_object"]
-                                           for m in subset.meta])}
+                       "object": np.array([m[f"{m['side']}_object"] for m in subset.meta])}
     return metrics, latents
 
 

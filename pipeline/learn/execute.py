@@ -40,7 +40,7 @@ from pathlib import Path
 
 import numpy as np
 
-from pipeline.config import Engine, Params, RandomiseConfig, SimulateConfig
+from pipeline.config import POSITIONS, Engine, Params, RandomiseConfig, SimulateConfig
 from pipeline.engines import run_tasks
 from pipeline.interrupts import ignoring_ctrl_c
 from pipeline.learn.data import DataError, EpisodeSet, Normaliser
@@ -104,9 +104,10 @@ def scene_task(meta: dict, joints: np.ndarray) -> tuple:
     if meta.get("seed") is None or meta.get("left_shape") is None:
         raise DataError(f"episode {meta.get('episode_index')}: no recorded scene (seed and object shapes); "
                         "only simulated datasets can be executed, not an imported corpus")
-    objects = tuple((meta[f"{s}_object"], meta[f"{s}_shape"], meta[f"{s}_colour"]) for s in ("left", "right"))
+    sides = POSITIONS[len(meta["arrangement"].split("+"))]
+    objects = tuple((meta[f"{s}_object"], meta[f"{s}_shape"], meta[f"{s}_colour"]) for s in sides)
     return (objects, (meta["verb"], meta["side"], meta["speed"]), int(meta["seed"]), np.asarray(joints, np.float64),
-            Randomisation.from_facts(meta))  # the recording's drawn light, table, camera and objects
+            Randomisation.from_facts(meta, len(sides)))  # the recording's drawn light, table, camera and objects
 
 
 def execute_all(tasks: Iterable[tuple], config: SimulateConfig, workers: int = 1,
@@ -185,11 +186,13 @@ def _drive(task: DriveTask) -> Outcome:
             _features[task.cae] = cae_features(task.cae)
         _driver.clear()
         _driver[task.weights] = Driver.load(task.weights, _features[task.cae], task.lengths)
-    way = (task.objects, task.shift, task.randomise and task.randomise.model_dump_json())
+    count = len(task.options["arrangement"].split("+"))
+    way = (task.objects, task.shift, task.randomise and task.randomise.model_dump_json(), count)
     if way not in _envs:
         named_by, shape, colour = task.objects
         _envs[way] = TabletopEnv(_config, named_by=named_by, shape=shape, colour=colour, shift_m=task.shift[0],
-                                 yaw_shift_deg=task.shift[1], render_mode=None, randomise=task.randomise)
+                                 yaw_shift_deg=task.shift[1], render_mode=None, randomise=task.randomise,
+                                 objects_per_scene=count)
     driven = drive(_driver[task.weights], _envs[way], task.text, task.seed, task.options)
     return Outcome(driven.passed, driven.target_displacement, driven.other_displacement)
 

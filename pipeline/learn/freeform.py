@@ -113,7 +113,7 @@ def positives(scenes: list[str], named_by: language.NamedBy, per_kind: int, seed
         pairs = cycle(product(scenes, actions))
         for _ in range(per_kind):
             scene, (verb, side, speed) = next(pairs)
-            obj = scene.split("+")[SIDE_ORDER.index(side)]
+            obj = scene.split("+")[0 if side == "left" else -1]  # the far left or far right object of its row
             meaning = language.description(verb, obj, speed)
             out.append(Command(_positive(kind, verb, side, speed, obj, named_by, rng), scene, kind, meaning))
     return out

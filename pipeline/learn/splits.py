@@ -41,14 +41,14 @@ class Split:
 
 
 def select_objects(episodes: EpisodeSet, objects: list[str] | None) -> EpisodeSet:
-    """Only the episodes whose two objects are both in ``objects`` (None: all)."""
+    """Only the episodes whose objects are all in ``objects`` (None: all)."""
     if not objects:
         return episodes
-    present = {m["left_object"] for m in episodes.meta} | {m["right_object"] for m in episodes.meta}
+    present = {word for m in episodes.meta for word in m["arrangement"].split("+")}
     missing = sorted(set(objects) - present)
     if missing:
         raise SplitError(f"objects {missing} do not occur in dataset '{episodes.dataset}' (it has {sorted(present)})")
-    keep = [i for i, m in enumerate(episodes.meta) if {m["left_object"], m["right_object"]} <= set(objects)]
+    keep = [i for i, m in enumerate(episodes.meta) if set(m["arrangement"].split("+")) <= set(objects)]
     return episodes.subset(np.array(keep))
 
 

@@ -20,7 +20,9 @@ def simulate(
     dataset: Annotated[str, typer.Argument(help="dataset name: one of params.yaml's datasets, or a new one with --objects")],
     objects: Annotated[list[str] | None, typer.Option("--objects", help="a group of objects, comma-separated (repeat for more groups), e.g. --objects red,green,blue")] = None,
     named_by: Annotated[str | None, typer.Option(help="name objects by 'colour' or 'shape' (inferred from --objects)")] = None,
-    arrangement: Annotated[list[str] | None, typer.Option("--arrangement", help="record only this 'left+right' arrangement (repeatable)")] = None,
+    objects_per_scene: Annotated[int | None, typer.Option("--objects-per-scene", help="objects on the table in a row, "
+                                                                                    "2 to 4 (default 2)")] = None,
+    arrangement: Annotated[list[str] | None, typer.Option("--arrangement", help="record only this arrangement, its words left to right joined by '+' (repeatable)")] = None,
     repetitions: Annotated[int | None, typer.Option(help="recordings of each pattern")] = None,
     seed: Annotated[int | None, typer.Option(help="base seed of the dataset")] = None,
     speeds: Annotated[str | None, typer.Option(help="speeds to record, e.g. 'fast' or 'slow,fast'")] = None,
@@ -49,6 +51,8 @@ def simulate(
         nonempty(option, value)
     ws = workspace(ctx, params)
     overrides = _dataset_overrides(dataset, objects, named_by, arrangement, repetitions, seed, speeds, verbs, sides)
+    if objects_per_scene is not None:
+        overrides[f"datasets.{dataset}.objects_per_scene"] = objects_per_scene
     if randomise:
         from pipeline.config import RandomiseConfig
 
@@ -89,7 +93,10 @@ def simulate(
 
 def preview(
     ctx: typer.Context,
-    dataset: Annotated[str, typer.Argument(help="a dataset of params.yaml")],
+    dataset: Annotated[str, typer.Argument(help="a dataset of params.yaml, or a new one with --objects")],
+    objects: Annotated[list[str] | None, typer.Option("--objects", help="a group of objects, comma-separated, as "
+                                                                        "`pvae simulate --objects`")] = None,
+    objects_per_scene: Annotated[int | None, typer.Option("--objects-per-scene", help="objects in the row, 2 to 4")] = None,
     episode: Annotated[int, typer.Option(help="episode index to show")] = 0,
     frames: Annotated[int, typer.Option(min=1, help="frames in the strip")] = 6,
     grid: Annotated[int, typer.Option(min=0, help="also the first frames of this many episodes, spread over the "
@@ -103,7 +110,10 @@ def preview(
     """Render one episode's first frame and a strip of its frames as PNG (no files recorded)."""
     from pipeline.sim.preview import write_grid, write_preview
 
-    config = workspace(ctx, params).params()
+    overrides = _dataset_overrides(dataset, objects, None, None, None, None, None, None, None)
+    if objects_per_scene is not None:
+        overrides[f"datasets.{dataset}.objects_per_scene"] = objects_per_scene
+    config = workspace(ctx, params).params(overrides)
     ds, name = config.dataset(dataset), dataset
     if randomise:
         from pipeline.config import RandomiseConfig

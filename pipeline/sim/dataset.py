@@ -12,6 +12,7 @@ from __future__ import annotations
 import json
 from collections.abc import Callable
 from dataclasses import dataclass
+from itertools import permutations
 from pathlib import Path
 from typing import Any
 
@@ -66,14 +67,20 @@ def group_arrangements(group: list[str]) -> list[tuple[str, str]]:
     return pairs
 
 
+def group_rows(group: list[str], count: int) -> list[tuple[str, ...]]:
+    """Every row of ``count`` different objects of a group, left to right: the original corpus's pairs for two
+    (:func:`group_arrangements`), every ordered choice in ``itertools.permutations`` order for more."""
+    return group_arrangements(group) if count == 2 else list(permutations(group, count))
+
+
 def arrangements(config: DatasetConfig) -> list[Arrangement]:
-    """The dataset's arrangements: explicit ones, or every group's pairs, group by group."""
+    """The dataset's arrangements: explicit ones, or every group's rows, group by group."""
     if config.arrangements:
-        pairs = [tuple(a.split("+")) for a in config.arrangements]
+        rows = [tuple(a.split("+")) for a in config.arrangements]
     else:
-        pairs = [pair for group in config.groups for pair in group_arrangements(group)]
+        rows = [row for group in config.groups for row in group_rows(group, config.objects_per_scene)]
     make = lambda word: ObjectSpec.named(word, config.named_by, shape=config.shape, colour=config.colour)  # noqa: E731
-    return [Arrangement(make(left), make(right)) for left, right in pairs]
+    return [Arrangement(*(make(word) for word in row)) for row in rows]
 
 
 def plan(name: str, config: DatasetConfig) -> list[EpisodeSpec]:
@@ -89,7 +96,7 @@ def plan(name: str, config: DatasetConfig) -> list[EpisodeSpec]:
     specs = []
     for repetition in range(config.repetitions):
         for pattern_index, (arr, action) in enumerate(patterns):
-            target = arr.left if action.side == "left" else arr.right
+            target = arr.at(action.side)
             words = (action.verb, target.word, action.speed)
             specs.append(EpisodeSpec(
                 dataset=name, episode_index=len(specs), pattern_index=pattern_index, repetition=repetition,

@@ -1,13 +1,13 @@
 """The tabletop as a Gymnasium environment: the recorder's robot, physics, camera and outcome check.
 
-Each episode builds the recorded datasets' scene (two objects on the table, jittered as
-``simulate.scene`` draws them) with the arm at home; a step sends five joint targets to the arm's
+Each episode builds the recorded datasets' scene (a row of objects on the table, two unless
+``objects_per_scene`` says more, jittered as ``simulate.scene`` draws them) with the arm at home; a step sends five joint targets to the arm's
 position controllers and simulates one recorded frame's worth of physics. Observations are named as
 in our LeRobot datasets::
 
     observation.images.head         (120, 160, 3) uint8, the egocentric camera
     observation.state               (5,) float32, the measured joint angles (rad)
-    observation.environment_state   (14,) float32, the left and right object's pose (x, y, z, qx, qy, qz, qw)
+    observation.environment_state   (7 N,) float32, each object's pose (x, y, z, qx, qy, qz, qw), left to right
     task                            the command, e.g. "push red slowly"
 
 The episode terminates when the recorder's check passes (the named object moved at least
@@ -36,7 +36,7 @@ from gymnasium import spaces
 from pydantic import ValidationError
 
 from pipeline import language
-from pipeline.config import ConfigError, RandomiseConfig, SimulateConfig, validation_message
+from pipeline.config import POSITIONS, ConfigError, RandomiseConfig, SimulateConfig, validation_message
 from pipeline.errors import PipelineError
 from pipeline.formats.lerobot import ENV_KEY, IMAGE_KEY, STATE_KEY
 from pipeline.outcome import CheckResult, check_outcome
@@ -50,7 +50,9 @@ ENV_ID = "pvae/Tabletop-v0"
 LEROBOT_ENV_ID = "pvae/Tabletop-lerobot-v0"
 TASK_KEY = "task"
 TASK_CHARSET = frozenset(string.ascii_lowercase + string.digits + "- ")
-DEFAULT_OBJECTS = {"colour": ("red", "green", "blue"), "shape": ("car", "duck", "cup")}  # drawn from by default
+_NUMBER = {2: "two", 3: "three", 4: "four"}
+DEFAULT_OBJECTS = {"colour": ("red", "green", "blue", "yellow"), "shape": ("car", "duck", "cup", "house")}
+"""What an episode without an arrangement draws from: the first three words, or as many as the row holds."""
 
 
 class TaskError(PipelineError):
@@ -61,7 +63,7 @@ def parse_task(text: str, arrangement: Arrangement, named_by: language.NamedBy) 
     """The action a command asks for in ``arrangement``: verb, object and speed, each by its word or synonym."""
     verbs = {**{v: v for v in language.VERBS}, **{s: v for v, s in language.VERBS.items()}}
     speeds = {"slowly": "slow", "fast": "fast", language.SPEEDS["slowly"]: "slow", language.SPEEDS["fast"]: "fast"}
-    objects = {o.word: o.word for o in (arrangement.left, arrangement.right)}
+    objects = {o.word: o.word for o in arrangement.objects}
     synonyms = language.object_synonyms(named_by)
     objects |= {synonyms[w]: w for w in list(objects) if w in synonyms}
     words = text.split()
@@ -70,8 +72,8 @@ def parse_task(text: str, arrangement: Arrangement, named_by: language.NamedBy) 
     for word, known, what in zip(words, (verbs, objects, speeds), ("verb", "object in the scene", "speed"), strict=True):
         if word not in known:
             raise TaskError(f"task {text!r}: {word!r} is no {what} ({', '.join(sorted(known))})")
-    side = "left" if objects[words[1]] == arrangement.left.word else "right"
-    return ActionSpec(verbs[words[0]], side, speeds[words[2]])
+    named = [o.word for o in arrangement.objects].index(objects[words[1]])
+    return ActionSpec(verbs[words[0]], POSITIONS[len(arrangement.objects)][named], speeds[words[2]])
 
 
 class TabletopEnv(gym.Env):
@@ -82,29 +84,35 @@ class TabletopEnv(gym.Env):
     def __init__(self, config: SimulateConfig | None = None, objects: tuple[str, ...] | None = None,
                  named_by: language.NamedBy = "colour", shape: str = "cube", colour: str = "yellow",
                  max_steps: int | None = None, shift_m: float = 0.0, yaw_shift_deg: float = 0.0,
-                 render_mode: str | None = "rgb_array", randomise: RandomiseConfig | dict | None = None) -> None:
+                 render_mode: str | None = "rgb_array", randomise: RandomiseConfig | dict | None = None,
+                 objects_per_scene: int = 2) -> None:
         """``objects``: the words an episode without an arrangement draws from (default three of the paper's), named
         by colour (each a cube of
         ``shape``) or by shape (each of ``colour``), as a dataset's params say; ``shift_m`` / ``yaw_shift_deg``:
         every object moved this far (in a direction drawn per episode) and turned this much (either way) beyond
         the training jitter, for robustness; ``max_steps``: the truncation (default 1.5 x a SLOWLY episode);
-        ``randomise``: the light, table, camera and objects drawn per episode, as a dataset's ``randomise``."""
+        ``randomise``: the light, table, camera and objects drawn per episode, as a dataset's ``randomise``;
+        ``objects_per_scene``: how many objects stand in the row (2 to 4; ``objects`` must offer as many)."""
         if render_mode not in (None, "rgb_array"):
             raise TaskError(f"render_mode {render_mode!r}: only 'rgb_array'")
         self.config = config or SimulateConfig()
         self.named_by, self.shape, self.colour = named_by, shape, colour
-        self.objects = tuple(objects or DEFAULT_OBJECTS[named_by])
+        self.objects = tuple(objects or DEFAULT_OBJECTS[named_by][:max(3, objects_per_scene)])
+        if objects_per_scene not in POSITIONS or len(self.objects) < objects_per_scene:
+            raise TaskError(f"objects_per_scene {objects_per_scene}: 2 to {max(POSITIONS)}, and at most the "
+                            f"{len(self.objects)} objects offered ({', '.join(self.objects)})")
+        self.count = objects_per_scene
         self.shift_m, self.yaw_shift_deg = float(shift_m), float(yaw_shift_deg)
         self.randomise = _randomise(randomise)
         self.max_steps = max_steps or round(1.5 * self.config.trajectory.steps_slow)
         self.render_mode = render_mode
         self.client = p.connect(p.DIRECT)
         cam = self.config.camera
-        scene = self._build(self._arrangement(self.objects[:2]), np.random.default_rng(0))
+        scene = self._build(self._arrangement(self.objects[:self.count]), np.random.default_rng(0))
         self.observation_space = spaces.Dict({
             IMAGE_KEY: spaces.Box(0, 255, (cam.height, cam.width, 3), np.uint8),
             STATE_KEY: spaces.Box(-np.inf, np.inf, (len(ARM_JOINTS),), np.float32),  # measured: may pass a limit
-            ENV_KEY: spaces.Box(-np.inf, np.inf, (14,), np.float32),
+            ENV_KEY: spaces.Box(-np.inf, np.inf, (7 * self.count,), np.float32),
             TASK_KEY: spaces.Text(64, charset=TASK_CHARSET),
         })
         self.action_space = spaces.Box(scene.robot.lower.astype(np.float32), scene.robot.upper.astype(np.float32))
@@ -121,15 +129,15 @@ class TabletopEnv(gym.Env):
         if "arrangement" in options:
             arrangement = self._arrangement(tuple(str(options["arrangement"]).split("+")))
         else:
-            arrangement = self._arrangement(tuple(str(w) for w in rng.choice(self.objects, 2, replace=False)))
+            arrangement = self._arrangement(tuple(str(w) for w in rng.choice(self.objects, self.count, replace=False)))
         self.action = self._action(options, arrangement, rng)
-        target = arrangement.left if self.action.side == "left" else arrangement.right
+        target = arrangement.at(self.action.side)
         self.task = language.description(self.action.verb, target.word, self.action.speed)
         scene_seed = options.get("scene_seed")
         randomisation = None
         if self.randomise is not None and self.randomise.active:  # no draw from rng otherwise: the scenes stay as before
             seed_drawn = int(rng.integers(0, 2**63 - 1)) if scene_seed is None else int(scene_seed)
-            randomisation = scene_randomisation(self.randomise, seed_drawn)
+            randomisation = scene_randomisation(self.randomise, seed_drawn, self.count)
         self.scene = self._build(arrangement, rng if scene_seed is None else np.random.default_rng(int(scene_seed)),
                                  randomisation)
         self._shift(rng)
@@ -164,16 +172,15 @@ class TabletopEnv(gym.Env):
 
     def _arrangement(self, words: tuple[str, ...]) -> Arrangement:
         known = language.object_synonyms(self.named_by)
-        if len(words) != 2 or words[0] == words[1] or not all(w in known for w in words):
-            raise TaskError(f"arrangement {'+'.join(map(str, words))!r}: two different {self.named_by} words "
+        if len(words) != self.count or len(set(words)) != len(words) or not all(w in known for w in words):
+            raise TaskError(f"arrangement {'+'.join(map(str, words))!r}: {_NUMBER[self.count]} different {self.named_by} words "
                             f"joined by '+' ({', '.join(sorted(known))})")
-        left, right = (ObjectSpec.named(str(w), self.named_by, shape=self.shape, colour=self.colour) for w in words)
-        return Arrangement(left, right)
+        return Arrangement(*(ObjectSpec.named(str(w), self.named_by, shape=self.shape, colour=self.colour) for w in words))
 
     def _action(self, options: dict[str, Any], arrangement: Arrangement, rng: np.random.Generator) -> ActionSpec:
         if "task" in options:
             return parse_task(str(options["task"]), arrangement, self.named_by)
-        actions = {a.name: a for a in all_actions()}
+        actions = {a.name: a for a in all_actions(sides=POSITIONS[self.count])}
         if "action" in options:
             if options["action"] not in actions:
                 raise TaskError(f"action {options['action']!r}: not one of {', '.join(actions)}")

@@ -20,19 +20,21 @@ from pipeline.sim.randomise import Randomisation
 from pipeline.sim.recorder import EpisodeRecorder
 from pipeline.sim.scene import Arrangement, HeadCamera, build_scene
 
-BACKGROUND, LEFT, RIGHT = 0, 1, 2  # the labels of a mask: anything else, the left object, the right object
+BACKGROUND, LEFT, RIGHT = 0, 1, 2  # the labels of a mask: anything else, the left object, the right object (of two)
+# in a row of more, object i (from the left) is label i + 1
 
 
 def object_masks(recorder: EpisodeRecorder, episode: Episode, frames: Sequence[int]
                  ) -> tuple[np.ndarray, np.ndarray]:
-    """(masks (F, H, W) uint8 of :data:`LEFT` / :data:`RIGHT` / :data:`BACKGROUND`, the re-rendered images
-    (F, H, W, 3)) of ``frames`` of ``episode``, rendered in ``recorder``'s pybullet client."""
+    """(masks (F, H, W) uint8 of :data:`BACKGROUND` and each object's label (:data:`LEFT` / :data:`RIGHT` of two;
+    object i from the left is i + 1), the re-rendered images (F, H, W, 3)) of ``frames`` of ``episode``, rendered in
+    ``recorder``'s pybullet client."""
     config: SimulateConfig = recorder.config
     record = episode.record
-    arrangement = Arrangement(*(ObjectSpec(o["word"], o["shape"], o["colour"])
-                                for o in (record.objects["left"], record.objects["right"])))
+    arrangement = Arrangement(*(ObjectSpec(o["word"], o["shape"], o["colour"]) for o in record.objects.values()))
     scene = build_scene(recorder.client, arrangement, config.scene, np.random.default_rng(record.seed),
-                        config.physics.physics_hz, Randomisation.from_facts(record.randomisation))
+                        config.physics.physics_hz,
+                        Randomisation.from_facts(record.randomisation, len(arrangement.objects)))
     camera = HeadCamera(scene, config.camera)
     masks = np.zeros((len(frames), config.camera.height, config.camera.width), np.uint8)
     images = np.zeros((*masks.shape, 3), np.uint8)
@@ -41,6 +43,6 @@ def object_masks(recorder: EpisodeRecorder, episode: Episode, frames: Sequence[i
         for body, pose in zip(scene.objects, episode.object_poses[t], strict=True):
             p.resetBasePositionAndOrientation(body, pose[:3].tolist(), pose[3:].tolist(), physicsClientId=scene.client)
         images[i], bodies = camera.render_segmented()
-        masks[i][bodies == scene.objects[0]] = LEFT
-        masks[i][bodies == scene.objects[1]] = RIGHT
+        for label, body in enumerate(scene.objects, start=LEFT):
+            masks[i][bodies == body] = label
     return masks, images

@@ -6,7 +6,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from pipeline.config import RandomiseConfig, SimulateConfig
+from pipeline.config import POSITIONS, RandomiseConfig, SimulateConfig
 from pipeline.episode import Episode, EpisodeRecord
 from pipeline.outcome import CheckResult, check_outcome
 from pipeline.schema import ARM_JOINTS, ActionSpec, urdf_text
@@ -62,7 +62,7 @@ class EpisodeRecorder:
         scene, camera = self._scene(spec, seed, rng)
         robot = scene.robot
         home = np.array(cfg.trajectory.home)
-        target = 0 if spec.action.side == "left" else 1
+        target = spec.action.target(len(spec.arrangement.objects))
         start_poses = scene.object_poses()
         commands, _ = self.plan(robot, replace(spec, arrangement=scene.arrangement), start_poses[target, :2], rng)  # as built
         robot.reset(home)
@@ -84,7 +84,7 @@ class EpisodeRecorder:
     def _scene(self, spec: EpisodeSpec, seed: int, rng: np.random.Generator) -> tuple[Scene, HeadCamera]:
         """The episode's scene (its pose jitter drawn from ``rng``, its randomisation from ``seed``), the arm at
         home, and its camera."""
-        randomisation = scene_randomisation(spec.randomise, seed)
+        randomisation = scene_randomisation(spec.randomise, seed, len(spec.arrangement.objects))
         scene = build_scene(self.client, spec.arrangement, self.config.scene, rng, self.config.physics.physics_hz,
                             randomisation)
         scene.robot.reset(np.array(self.config.trajectory.home))
@@ -98,7 +98,7 @@ class EpisodeRecorder:
         the path (each step seeded from the last), starting from the arm's current pose.
         """
         cfg = self.config
-        side = spec.arrangement.left if spec.action.side == "left" else spec.arrangement.right
+        side = spec.arrangement.at(spec.action.side)
         stroke = draw_stroke(spec.action, target_xy, side.half_extents, HAND_RADIUS,
                              cfg.scene.table_height, cfg.trajectory, rng)
         home = np.array(cfg.trajectory.home)
@@ -136,7 +136,7 @@ class EpisodeRecorder:
             "joint_positions": np.empty((steps, len(ARM_JOINTS))),
             "joint_velocities": np.empty((steps, len(ARM_JOINTS))),
             "link_poses": np.empty((steps, len(scene.robot.links), 7)),
-            "object_poses": np.empty((steps, 2, 7)),
+            "object_poses": np.empty((steps, len(scene.objects), 7)),
         }
         if camera is not None:
             out["images"] = np.empty((steps, cam.height, cam.width, 3), np.uint8)
@@ -160,7 +160,7 @@ class EpisodeRecorder:
             dataset=spec.dataset, episode_index=spec.episode_index, pattern_index=spec.pattern_index,
             repetition=spec.repetition, named_by=spec.named_by, left=arr.left.word, right=arr.right.word,
             objects={side: {"word": o.word, "shape": o.shape, "colour": o.colour}
-                     for side, o in (("left", arr.left), ("right", arr.right))},
+                     for side, o in zip(POSITIONS[len(arr.objects)], arr.objects, strict=True)},
             action=spec.action.name, verb=spec.action.verb, side=spec.action.side, speed=spec.action.speed,
             description=spec.description, alternatives=list(spec.alternatives), fps=self.config.physics.fps,
             num_frames=steps, seed=seed, attempt=attempt,

@@ -1,4 +1,4 @@
-"""The tabletop scene: table, robot and two objects with randomised poses, and the head camera."""
+"""The tabletop scene: table, robot and a row of objects with randomised poses, and the head camera."""
 
 from __future__ import annotations
 
@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 from PIL import Image
 
-from pipeline.config import CameraConfig, RandomiseConfig, SceneConfig
+from pipeline.config import POSITIONS, CameraConfig, RandomiseConfig, SceneConfig
 from pipeline.poses import canonical
 from pipeline.sim.bullet import pybullet as p
 from pipeline.sim.objects import ObjectSpec, spawn
@@ -20,17 +20,33 @@ TABLE_RGBA = (0.62, 0.45, 0.30, 1.0)
 FLOOR_RGBA = (0.55, 0.55, 0.58, 1.0)
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, init=False)
 class Arrangement:
-    """Which object stands left and which right of the robot's midline (from the robot's view)."""
+    """The objects in a row on the table, from the robot's left to its right: ``Arrangement(red, blue)``."""
 
-    left: ObjectSpec
-    right: ObjectSpec
+    objects: tuple[ObjectSpec, ...]
+
+    def __init__(self, *objects: ObjectSpec) -> None:
+        object.__setattr__(self, "objects", tuple(objects))
+
+    @property
+    def left(self) -> ObjectSpec:
+        """The object on the robot's far left."""
+        return self.objects[0]
+
+    @property
+    def right(self) -> ObjectSpec:
+        """The object on the robot's far right."""
+        return self.objects[-1]
 
     @property
     def name(self) -> str:
-        """``left+right``, e.g. ``red+blue``, as in the original corpus."""
-        return f"{self.left.word}+{self.right.word}"
+        """The words left to right joined by ``+``: ``red+blue`` (as in the original corpus), ``red+green+blue``."""
+        return "+".join(spec.word for spec in self.objects)
+
+    def at(self, side: str) -> ObjectSpec:
+        """The object at position ``side`` (``left``, ``middle``, ...; pipeline.config.POSITIONS)."""
+        return self.objects[POSITIONS[len(self.objects)].index(side)]
 
 
 @dataclass
@@ -39,12 +55,12 @@ class Scene:
 
     client: int
     robot: Robot
-    objects: tuple[int, int]  # body ids of (left, right)
+    objects: tuple[int, ...]  # body ids, left to right
     arrangement: Arrangement  # at the drawn scale of each object
     randomisation: Randomisation | None = None  # what the episode drew of the light, table, camera and objects
 
     def object_poses(self) -> np.ndarray:
-        """Poses (x, y, z, qx, qy, qz, qw) of the (left, right) objects; shape (2, 7)."""
+        """Poses (x, y, z, qx, qy, qz, qw) of the objects, left to right; shape (N, 7)."""
         poses = [p.getBasePositionAndOrientation(body, physicsClientId=self.client) for body in self.objects]
         return canonical(np.array([(*pos, *quat) for pos, quat in poses]))
 
@@ -67,21 +83,21 @@ def build_scene(client: int, arrangement: Arrangement, config: SceneConfig, rng:
         _texture(client, table, wood_grain(r.table_texture, table_rgba[:3]))
     robot = Robot(client)
     specs = [replace(spec, scale=r.object_scale[i]) if r.object_scale else spec
-             for i, spec in enumerate((arrangement.left, arrangement.right))]
+             for i, spec in enumerate(arrangement.objects)]
     bodies = []
-    for i, (spec, side) in enumerate(zip(specs, (1.0, -1.0), strict=True)):
+    for i, (spec, y) in enumerate(zip(specs, config.object_ys(len(specs)), strict=True)):
         dx, dy = rng.normal(0.0, config.position_std, size=2)
         yaw = np.deg2rad(rng.normal(0.0, config.yaw_std_deg))
-        xy = (config.object_x + dx, side * config.object_y + dy)
+        xy = (config.object_x + dx, y + dy)
         mass = config.object_mass if r.object_mass is None else r.object_mass[i]
         friction = config.friction if r.object_friction is None else r.object_friction[i]
         bodies.append(spawn(client, spec, xy, float(yaw), config.table_height, mass, friction))
-    return Scene(client, robot, (bodies[0], bodies[1]), Arrangement(*specs), randomisation)
+    return Scene(client, robot, tuple(bodies), Arrangement(*specs), randomisation)
 
 
-def scene_randomisation(config: RandomiseConfig | None, seed: int) -> Randomisation | None:
-    """What the episode drawn with ``seed`` randomises of this scene (its two objects, its table), by ``config``."""
-    return draw(config, seed, objects=2, table_rgb=TABLE_RGBA[:3])
+def scene_randomisation(config: RandomiseConfig | None, seed: int, objects: int = 2) -> Randomisation | None:
+    """What the episode drawn with ``seed`` randomises of a scene of ``objects`` objects and the table, by ``config``."""
+    return draw(config, seed, objects=objects, table_rgb=TABLE_RGBA[:3])
 
 
 class HeadCamera:

@@ -13,6 +13,7 @@ from typing import Any
 import numpy as np
 import pyarrow.parquet as pq
 
+from pipeline.config import POSITIONS
 from pipeline.errors import PipelineError
 from pipeline.schema import ARM_JOINTS, urdf_path
 from pipeline.sim.objects import COLOUR_RGBA, SHAPES
@@ -40,7 +41,7 @@ class ViewEpisode:
     images: np.ndarray  # (T, H, W, 3) uint8
     joint_positions: np.ndarray  # (T, 5)
     joint_commands: np.ndarray  # (T, 5)
-    object_poses: np.ndarray  # (T, 2, 7)
+    object_poses: np.ndarray  # (T, N, 7), left to right
     record: dict[str, Any]
     fps: int
 
@@ -109,15 +110,15 @@ def from_dataset(root: str | Path, episode_index: int) -> ViewEpisode:
     record = {
         "description": meta["description"], "alternatives": meta["alternatives"], "action": meta["action"],
         "arrangement": meta["arrangement"], "dataset": dataset, "episode_index": episode_index,
-        "objects": {"left": {"word": meta["left_object"], "shape": meta["left_shape"], "colour": meta["left_colour"]},
-                    "right": {"word": meta["right_object"], "shape": meta["right_shape"], "colour": meta["right_colour"]}},
+        "objects": {side: {"word": meta[f"{side}_object"], "shape": meta[f"{side}_shape"], "colour": meta[f"{side}_colour"]}
+                    for side in POSITIONS[len(meta["arrangement"].split("+"))]},
         "randomisation": {"object_scale": meta["object_scale"]} if meta.get("object_scale") is not None else None,
     }
     return ViewEpisode(
         images=images,
         joint_positions=np.array(table[STATE_KEY].to_pylist(), np.float64),
         joint_commands=np.array(table[ACTION_KEY].to_pylist(), np.float64),
-        object_poses=np.array(table[ENV_KEY].to_pylist(), np.float64).reshape(-1, 2, 7),
+        object_poses=np.array(table[ENV_KEY].to_pylist(), np.float64).reshape(len(images), -1, 7),
         record=record, fps=info.fps,
     )
 
@@ -167,8 +168,7 @@ def log_episode(rec, episode: ViewEpisode) -> None:
             rec.log("transforms", joints[name].compute_transform(angle, clamp=False))
         poses = episode.object_poses[t]
         rec.log(OBJECTS, rr.Boxes3D(half_sizes=sizes, centers=poses[:, :3], quaternions=poses[:, 3:],
-                                    colors=colours, labels=[record["objects"]["left"]["word"],
-                                                            record["objects"]["right"]["word"]]))
+                                    colors=colours, labels=[o["word"] for o in record["objects"].values()]))
 
 
 def comparison_blueprint():
@@ -220,11 +220,11 @@ def record_comparison(executed: ViewEpisode, recorded: ViewEpisode, save: str | 
 
 
 def _object_looks(record: dict[str, Any]) -> tuple[list, list]:
-    """Half extents and colours of the (left, right) objects, at the sizes the episode drew (its randomisation)."""
-    scales = (record.get("randomisation") or {}).get("object_scale") or (1.0, 1.0)
+    """Half extents and colours of the objects, left to right, at the sizes the episode drew (its randomisation)."""
+    objects = list(record["objects"].values())
+    scales = (record.get("randomisation") or {}).get("object_scale") or [1.0] * len(objects)
     sizes, colours = [], []
-    for side, scale in zip(("left", "right"), scales, strict=True):
-        obj = record["objects"][side]
+    for obj, scale in zip(objects, scales, strict=True):
         sizes.append(tuple(h * scale for h in SHAPES[obj["shape"]].half_extents))
         colours.append([int(255 * c) for c in COLOUR_RGBA[obj["colour"]]])
     return sizes, colours
