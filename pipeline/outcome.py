@@ -36,7 +36,7 @@ def check_outcome(action: ActionSpec, start: np.ndarray, end: np.ndarray, check:
 def frame_successes(action: ActionSpec, poses: np.ndarray, final: CheckResult, check: CheckConfig) -> np.ndarray:
     """Per frame of an episode, whether the check passes once that frame's command has been carried out.
 
-    ``poses`` (T, 2, 7) are the objects' poses observed at each frame, before its command, so frame t
+    ``poses`` (T, N, 7) are the objects' poses observed at each frame, before its command, so frame t
     is judged on frame t + 1's poses, and the last frame on the recorder's own verdict ``final`` (the
     poses after the settling time). Shape (T,), bool: a dataset's ``next.success``."""
     out = np.empty(len(poses), bool)

@@ -9,7 +9,7 @@ from itertools import product
 
 import numpy as np
 
-from pipeline.config import POSITIONS, Side, Speed, Verb
+from pipeline.config import POSITIONS, Side, Speed, Verb, position_index
 from pipeline.language import SPEED_OF
 
 ARM_JOINTS: tuple[str, ...] = ("l_shoulder_z", "l_shoulder_y", "l_arm_x", "l_elbow_y", "l_wrist_z")
@@ -34,7 +34,7 @@ RANDOMISATION_FACTS: tuple[str, ...] = (
 its dataset's ``pvae.*`` columns name them."""
 
 VERB_ORDER: tuple[Verb, ...] = ("push", "pull", "slide")
-SIDE_ORDER: tuple[Side, ...] = ("left", "right")
+SIDE_ORDER: tuple[Side, ...] = POSITIONS[2]
 SPEED_ORDER: tuple[Speed, ...] = ("slow", "fast")
 
 
@@ -67,7 +67,7 @@ class ActionSpec:
 
     def target(self, objects: int) -> int:
         """Which of ``objects`` objects in a row (0: the robot's left) the action moves."""
-        return POSITIONS[objects].index(self.side)
+        return position_index(self.side, objects)
 
 
 SLIDES_LEFT = frozenset({"left", "centre-left", "middle"})

@@ -44,6 +44,7 @@ from pipeline.config.learning import (  # noqa: F401 (re-exported: pipeline.conf
 )
 from pipeline.config.recording import (  # noqa: F401 (re-exported: pipeline.config is the import path)
     EPISODES_PER_SHARD,
+    NUMBER_WORDS,
     POSITIONS,
     CameraConfig,
     CheckConfig,
@@ -57,6 +58,8 @@ from pipeline.config.recording import (  # noqa: F401 (re-exported: pipeline.con
     Speed,
     TrajectoryConfig,
     Verb,
+    position_index,
+    positions_of,
 )
 
 

@@ -19,7 +19,17 @@ POSITIONS: dict[int, tuple[str, ...]] = {
     4: ("left", "centre-left", "centre-right", "right"),
 }
 """The position words of the objects in a row of each size, from the robot's left to its right (the action's side)."""
-_NUMBER = {2: "two", 3: "three", 4: "four"}
+NUMBER_WORDS = {2: "two", 3: "three", 4: "four"}
+
+
+def position_index(side: str, count: int) -> int:
+    """Where position ``side`` stands in a row of ``count`` objects (0: the robot's far left)."""
+    return POSITIONS[count].index(side)
+
+
+def positions_of(arrangement: str) -> tuple[str, ...]:
+    """The position words of an arrangement's objects (``red+green+blue``: left, middle, right)."""
+    return POSITIONS[len(arrangement.split("+"))]
 
 
 class CameraConfig(Strict):
@@ -70,18 +80,16 @@ class SceneConfig(Strict):
     @field_validator("rows")
     @classmethod
     def _rows(cls, rows: dict[int, list[float]]) -> dict[int, list[float]]:
+        if sorted(rows) != [3, 4]:
+            raise ValueError(f"a row of 3 and a row of 4, no other (got rows of {sorted(rows)})")
         for count, ys in rows.items():
-            if count not in POSITIONS or count == 2 or len(ys) != count or ys != sorted(ys, reverse=True):
-                raise ValueError(f"row {count}: {count} y values from left to right (decreasing), for 3 or 4 objects")
+            if len(ys) != count or any(a <= b for a, b in zip(ys, ys[1:], strict=False)):
+                raise ValueError(f"row {count}: {count} y values from left to right, each less than the one before")
         return rows
 
     def object_ys(self, count: int) -> list[float]:
-        """Nominal y of each of ``count`` objects, left to right."""
-        if count == 2:
-            return [self.object_y, -self.object_y]
-        if count not in self.rows:
-            raise ValueError(f"simulate.scene.rows: no row of {count} objects")
-        return list(self.rows[count])
+        """Nominal y of each of ``count`` objects (2 to 4; the datasets' ``objects_per_scene``), left to right."""
+        return [self.object_y, -self.object_y] if count == 2 else list(self.rows[count])
     position_std: float = Field(0.004, ge=0, description="std of the Gaussian jitter of object x and y (m)")
     yaw_std_deg: float = Field(4.0, ge=0, description="std of the Gaussian jitter of object yaw (degrees)")
     object_mass: float = Field(0.05, gt=0, description="mass of each object (kg)")
@@ -258,7 +266,7 @@ class DatasetConfig(Strict):
                                  "the groups joined by '+', from left to right")
         for i, group in enumerate(self.groups):
             if len(group) < self.objects_per_scene:
-                raise ValueError(f"groups: group {i} needs at least {_NUMBER[self.objects_per_scene]} objects, one per "
+                raise ValueError(f"groups: group {i} needs at least {NUMBER_WORDS[self.objects_per_scene]} objects, one per "
                                  f"place in the row of objects_per_scene (got {group})")
         wrong = [side for side in self.sides if side not in POSITIONS[self.objects_per_scene]]
         if wrong:

@@ -10,6 +10,7 @@ from typing import Literal
 import yaml
 
 from pipeline import __version__
+from pipeline.config import NUMBER_WORDS
 from pipeline.formats.lerobot import EPISODE_PREFIX
 from pipeline.schema import RANDOMISATION_FACTS
 
@@ -53,10 +54,9 @@ def dataset_card(info: dict, pvae: dict, repo_id: str | None = None, data_files:
     frame_columns = (f"`observation.images.head` (egocentric RGB, {'×'.join(map(str, camera['shape']))}{stored}), "
                      if camera else "no camera frames (imported corpus: visual features ship separately), ")
     environment = info["features"].get("observation.environment_state")
-    posed = "the left and right object" if not environment or environment["shape"] == [14] else (
-        f"the {environment['shape'][0] // 7} objects of the row, left to right")
+    count = environment["shape"][0] // 7 if environment else 2
+    posed = "the left and right object" if count == 2 else f"the {NUMBER_WORDS[count]} objects of the row, left to right"
     env_line = f",\n  `observation.environment_state` (poses of {posed})" if environment else ""
-    count = {14: "two", 21: "three", 28: "four"}.get(environment["shape"][0] if environment else 14, "two")
     if "next.success" in info["features"]:
         env_line += (",\n  `next.success` (the recording's outcome check passes once the frame's command is carried "
                      "out), `next.reward` (1.0 there, else 0.0), `next.done` (the episode's last frame)")
@@ -66,7 +66,7 @@ def dataset_card(info: dict, pvae: dict, repo_id: str | None = None, data_files:
     body = f"""
 # PVAE tabletop dataset: `{pvae['dataset']}`
 
-A simulated NICO-like humanoid pushes, pulls and slides one of {count} objects on a table while its
+A simulated NICO-like humanoid pushes, pulls and slides one of {NUMBER_WORDS[count]} objects on a table while its
 egocentric head camera records, for language learning with paired variational autoencoders
 (PVAE / PVAE-BERT). Objects ({pvae['named_by']}s): {objects}.
 

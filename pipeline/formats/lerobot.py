@@ -73,8 +73,6 @@ def object_pose_names(count: int = 2) -> list[str]:
     return [f"{side}_object.{axis}" for side in POSITIONS[count] for axis in POSE_AXES]
 
 
-OBJECT_POSE_NAMES = object_pose_names(2)
-
 
 @dataclass(frozen=True)
 class DatasetSpec:

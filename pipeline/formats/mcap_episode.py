@@ -6,7 +6,7 @@ Topics (times are simulation time, never the wall clock, so files are byte-repro
 - ``/joint_states``        foxglove.JointStates: measured position and velocity of the 5 arm joints
 - ``/joint_commands``      foxglove.JointStates: the position targets sent after each frame
 - ``/tf``                  foxglove.FrameTransforms: parent -> child for every URDF joint,
-                           ``world -> base_link`` and ``world -> left_object / right_object``
+                           ``world -> base_link`` and ``world -> left_object / ... / right_object`` (a frame per position)
 - ``/robot_description``   the URDF as ROS 2 ``std_msgs/msg/String`` (CDR), once
 - ``/episode``             the :class:`~pipeline.episode.EpisodeRecord` as JSON, once; also stored
                            as the MCAP metadata record ``episode``
@@ -54,7 +54,6 @@ def object_frames(count: int) -> tuple[str, ...]:
     return tuple(f"{side}_object" for side in POSITIONS[count])
 
 
-OBJECT_FRAMES = object_frames(2)
 ANY_OBJECT_FRAME = frozenset(frame for count in POSITIONS for frame in object_frames(count))
 LIBRARY = f"pvae-pipeline {__version__}"
 

@@ -200,8 +200,8 @@ def _execute_command(ws: Workspace, config: Params, episodes, generated, view: b
     frames, outcome = execute_one(config.simulate, meta, generated.joints, render=view or save is not None)
     verdict = "success" if outcome.passed else "failure"
     console.print(f"executed in the scene of episode {generated.episode_index} as {meta['action']}: {verdict} "
-                  f"(target moved {100 * outcome.target_displacement:.1f} cm the commanded way, the other object "
-                  f"{1000 * outcome.other_displacement:.1f} mm)", highlight=False)
+                  f"(target moved {100 * outcome.target_displacement:.1f} cm the commanded way, the others "
+                  f"at most {1000 * outcome.other_displacement:.1f} mm)", highlight=False)
     if view or save:
         from pipeline.viz.rerun_view import ViewEpisode, from_dataset, record_comparison
 

@@ -40,7 +40,7 @@ from pathlib import Path
 
 import numpy as np
 
-from pipeline.config import POSITIONS, Engine, Params, RandomiseConfig, SimulateConfig
+from pipeline.config import Engine, Params, RandomiseConfig, SimulateConfig, positions_of
 from pipeline.engines import run_tasks
 from pipeline.interrupts import ignoring_ctrl_c
 from pipeline.learn.data import DataError, EpisodeSet, Normaliser
@@ -104,7 +104,7 @@ def scene_task(meta: dict, joints: np.ndarray) -> tuple:
     if meta.get("seed") is None or meta.get("left_shape") is None:
         raise DataError(f"episode {meta.get('episode_index')}: no recorded scene (seed and object shapes); "
                         "only simulated datasets can be executed, not an imported corpus")
-    sides = POSITIONS[len(meta["arrangement"].split("+"))]
+    sides = positions_of(meta["arrangement"])
     objects = tuple((meta[f"{s}_object"], meta[f"{s}_shape"], meta[f"{s}_colour"]) for s in sides)
     return (objects, (meta["verb"], meta["side"], meta["speed"]), int(meta["seed"]), np.asarray(joints, np.float64),
             Randomisation.from_facts(meta, len(sides)))  # the recording's drawn light, table, camera and objects
@@ -186,7 +186,7 @@ def _drive(task: DriveTask) -> Outcome:
             _features[task.cae] = cae_features(task.cae)
         _driver.clear()
         _driver[task.weights] = Driver.load(task.weights, _features[task.cae], task.lengths)
-    count = len(task.options["arrangement"].split("+"))
+    count = len(positions_of(task.options["arrangement"]))
     way = (task.objects, task.shift, task.randomise and task.randomise.model_dump_json(), count)
     if way not in _envs:
         named_by, shape, colour = task.objects
@@ -325,7 +325,8 @@ def _scene_randomise(params: Params, experiment: str, episodes: EpisodeSet) -> R
     name = params.experiment(experiment).dataset
     defined = params.datasets.get(name)
     randomise = defined.randomise if defined else None
-    recorded = any(Randomisation.from_facts(meta) is not None for meta in episodes.meta)
+    recorded = any(Randomisation.from_facts(meta, len(positions_of(meta["arrangement"]))) is not None
+                   for meta in episodes.meta)
     if recorded != (randomise is not None):
         raise DataError(f"datasets.{name}.randomise: {'set' if randomise else 'not set'} in the params, but the "
                         f"dataset's episodes were recorded {'without' if randomise else 'with'} randomisation; the "
@@ -368,7 +369,7 @@ def other_commands(episodes: EpisodeSet) -> list[str]:
     verbs = tuple(v for v in VERB_ORDER if v in present)
     out = []
     for index, meta in zip(episodes.episode_index, episodes.meta, strict=True):
-        others = [a for a in all_actions(verbs=verbs, speeds=(meta["speed"],))
+        others = [a for a in all_actions(verbs=verbs, sides=positions_of(meta["arrangement"]), speeds=(meta["speed"],))
                   if (a.verb, a.side) != (meta["verb"], meta["side"])]
         other = others[int(np.random.default_rng([OTHER_SEED, int(index)]).integers(len(others)))]
         out.append(description(other.verb, meta[f"{other.side}_object"], other.speed))

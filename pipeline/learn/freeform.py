@@ -9,6 +9,7 @@ slowly`` in ``red+blue``), and one kind of variation from the study's ``verb obj
     new_verb        a verb phrase outside the study's words      "shove red away slowly"
     new_adverb      a speed phrase outside them                  "push red in a hurry"
     by_position     the object named by where it stands          "push the one on the left slowly"
+                    (the far left or far right one: in a row of three or four the commands name those two)
     colour_shape    the object by colour and shape               "push the red cube slowly"
     politeness      a polite frame outside the Table 5 ones      "would you kindly push red slowly"
     word_order      the words in another order                   "red: push it, slowly"
@@ -54,7 +55,7 @@ NEW_ADVERBS: dict[str, tuple[str, ...]] = {
     "slow": ("gently", "carefully", "at a crawl", "without rushing", "leisurely"),
     "fast": ("in a hurry", "rapidly", "swiftly", "at full speed", "briskly"),
 }
-POSITIONS: dict[str, tuple[str, ...]] = {
+POSITION_PHRASES: dict[str, tuple[str, ...]] = {
     "left": ("the one on the left", "the left one", "the object on your left", "the leftmost object"),
     "right": ("the one on the right", "the right one", "the object on your right", "the rightmost object"),
 }
@@ -98,7 +99,7 @@ class Command:
 def benchmark_words() -> set[str]:
     """Every word of the benchmark's own lists, but the function words and placeholders."""
     texts = [*(p for phrases in NEW_VERBS.values() for p in phrases), *(p for ps in NEW_ADVERBS.values() for p in ps),
-             *(p for ps in POSITIONS.values() for p in ps), *POLITE_FRAMES, *UNKNOWN_OBJECTS, *NEGATIONS,
+             *(p for ps in POSITION_PHRASES.values() for p in ps), *POLITE_FRAMES, *UNKNOWN_OBJECTS, *NEGATIONS,
              *OTHER_TASKS, *NONSENSE, *SYLLABLES]
     words = {w.strip(",.:!'?") for text in texts for w in text.replace("{", " {").split()}
     return {w for w in words if w and not w.startswith("{") and w not in FUNCTION_WORDS}
@@ -181,7 +182,7 @@ def _positive(kind: str, verb: str, side: str, speed: str, obj: str, named_by: l
     if kind == "new_adverb":
         return f"{verb} {obj} {pick(NEW_ADVERBS[speed])}"
     if kind == "by_position":
-        return f"{verb} {pick(POSITIONS[side])} {adverb}"
+        return f"{verb} {pick(POSITION_PHRASES[side])} {adverb}"
     if kind == "colour_shape":
         return f"{verb} the {obj} {'cube' if named_by == 'colour' else 'toy'} {adverb}"
     if kind == "politeness":
@@ -194,7 +195,7 @@ def _positive(kind: str, verb: str, side: str, speed: str, obj: str, named_by: l
         return pick(PUNCTUATION).format(v=verb, o=obj, s=adverb)
     if kind == "typo":
         return _with_typo(plain, rng)
-    return f"{pick(NEW_VERBS[verb]).format(o=pick(POSITIONS[side]))} {pick(NEW_ADVERBS[speed])}"
+    return f"{pick(NEW_VERBS[verb]).format(o=pick(POSITION_PHRASES[side]))} {pick(NEW_ADVERBS[speed])}"
 
 
 def _with_typo(text: str, rng: np.random.Generator) -> str:

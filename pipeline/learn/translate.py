@@ -48,8 +48,8 @@ def describe_episode(weights, episodes: EpisodeSet, episode_index: int) -> tuple
 
 
 def translate_text(weights, text: str, episodes: EpisodeSet, scene: str, member: tuple | None = None) -> Generated:
-    """Language→action for a typed command in scene ``left+right``; ``member``: the run's (model, sidecar) where
-    they are loaded already (``load_member(weights)``)."""
+    """Language→action for a typed command in scene ``left+right`` (or a row, ``a+b+c``); ``member``: the run's
+    (model, sidecar) where they are loaded already (``load_member(weights)``)."""
     model, sidecar = member or load_member(weights)
     normaliser = normaliser_of(sidecar)
     scene_rows = [i for i, m in enumerate(episodes.meta) if m["arrangement"] == scene]

@@ -82,8 +82,8 @@ def judge(command: freeform.Command, reading: Reading, rule: Rule) -> tuple[bool
 
 
 def refusal(reading: Reading, rule: Rule, scene: str) -> str | None:
-    """Why a reading is refused in ``scene`` ('left+right'): by the rule, or because the object it decoded is
-    not on the table; None when it is accepted."""
+    """Why a reading is refused in ``scene`` ('left+right', or a row's words left to right): by the rule, or
+    because the object it decoded is not on the table; None when it is accepted."""
     refused = rule.refuses(reading)
     words = canonical(reading.understood).split()
     if refused is None and (len(words) != 3 or words[1] not in scene.split("+")):
@@ -180,7 +180,7 @@ class Judge:
         return cls(model, vocabulary, reference, stored, str(record))
 
     def verdicts(self, texts: list[str], scenes: list[str]) -> list[Verdict]:
-        """Each command read and judged by the rule and by its scene ('left+right'): a command whose decoded
+        """Each command read and judged by the rule and by its scene (its words left to right): a command whose decoded
         object is not on the table is refused too."""
         readings = read(self.model, self.vocabulary, texts, self.reference)
         return [Verdict(r, self.rule, self.rule_from, refusal(r, self.rule, scene))

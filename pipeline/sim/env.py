@@ -36,7 +36,7 @@ from gymnasium import spaces
 from pydantic import ValidationError
 
 from pipeline import language
-from pipeline.config import POSITIONS, ConfigError, RandomiseConfig, SimulateConfig, validation_message
+from pipeline.config import NUMBER_WORDS, POSITIONS, ConfigError, RandomiseConfig, SimulateConfig, validation_message
 from pipeline.errors import PipelineError
 from pipeline.formats.lerobot import ENV_KEY, IMAGE_KEY, STATE_KEY
 from pipeline.outcome import CheckResult, check_outcome
@@ -50,7 +50,6 @@ ENV_ID = "pvae/Tabletop-v0"
 LEROBOT_ENV_ID = "pvae/Tabletop-lerobot-v0"
 TASK_KEY = "task"
 TASK_CHARSET = frozenset(string.ascii_lowercase + string.digits + "- ")
-_NUMBER = {2: "two", 3: "three", 4: "four"}
 DEFAULT_OBJECTS = {"colour": ("red", "green", "blue", "yellow"), "shape": ("car", "duck", "cup", "house")}
 """What an episode without an arrangement draws from: the first three words, or as many as the row holds."""
 
@@ -97,8 +96,10 @@ class TabletopEnv(gym.Env):
             raise TaskError(f"render_mode {render_mode!r}: only 'rgb_array'")
         self.config = config or SimulateConfig()
         self.named_by, self.shape, self.colour = named_by, shape, colour
+        if not isinstance(objects_per_scene, int) or objects_per_scene not in POSITIONS:
+            raise TaskError(f"objects_per_scene {objects_per_scene!r}: a whole number from 2 to {max(POSITIONS)}")
         self.objects = tuple(objects or DEFAULT_OBJECTS[named_by][:max(3, objects_per_scene)])
-        if objects_per_scene not in POSITIONS or len(self.objects) < objects_per_scene:
+        if len(self.objects) < objects_per_scene:
             raise TaskError(f"objects_per_scene {objects_per_scene}: 2 to {max(POSITIONS)}, and at most the "
                             f"{len(self.objects)} objects offered ({', '.join(self.objects)})")
         self.count = objects_per_scene
@@ -173,7 +174,7 @@ class TabletopEnv(gym.Env):
     def _arrangement(self, words: tuple[str, ...]) -> Arrangement:
         known = language.object_synonyms(self.named_by)
         if len(words) != self.count or len(set(words)) != len(words) or not all(w in known for w in words):
-            raise TaskError(f"arrangement {'+'.join(map(str, words))!r}: {_NUMBER[self.count]} different {self.named_by} words "
+            raise TaskError(f"arrangement {'+'.join(map(str, words))!r}: {NUMBER_WORDS[self.count]} different {self.named_by} words "
                             f"joined by '+' ({', '.join(sorted(known))})")
         return Arrangement(*(ObjectSpec.named(str(w), self.named_by, shape=self.shape, colour=self.colour) for w in words))
 

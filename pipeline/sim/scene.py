@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 from PIL import Image
 
-from pipeline.config import POSITIONS, CameraConfig, RandomiseConfig, SceneConfig
+from pipeline.config import CameraConfig, RandomiseConfig, SceneConfig, position_index
 from pipeline.poses import canonical
 from pipeline.sim.bullet import pybullet as p
 from pipeline.sim.objects import ObjectSpec, spawn
@@ -46,7 +46,7 @@ class Arrangement:
 
     def at(self, side: str) -> ObjectSpec:
         """The object at position ``side`` (``left``, ``middle``, ...; pipeline.config.POSITIONS)."""
-        return self.objects[POSITIONS[len(self.objects)].index(side)]
+        return self.objects[position_index(side, len(self.objects))]
 
 
 @dataclass

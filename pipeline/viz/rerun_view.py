@@ -13,7 +13,7 @@ from typing import Any
 import numpy as np
 import pyarrow.parquet as pq
 
-from pipeline.config import POSITIONS
+from pipeline.config import positions_of
 from pipeline.errors import PipelineError
 from pipeline.schema import ARM_JOINTS, urdf_path
 from pipeline.sim.objects import COLOUR_RGBA, SHAPES
@@ -111,7 +111,7 @@ def from_dataset(root: str | Path, episode_index: int) -> ViewEpisode:
         "description": meta["description"], "alternatives": meta["alternatives"], "action": meta["action"],
         "arrangement": meta["arrangement"], "dataset": dataset, "episode_index": episode_index,
         "objects": {side: {"word": meta[f"{side}_object"], "shape": meta[f"{side}_shape"], "colour": meta[f"{side}_colour"]}
-                    for side in POSITIONS[len(meta["arrangement"].split("+"))]},
+                    for side in positions_of(meta["arrangement"])},
         "randomisation": {"object_scale": meta["object_scale"]} if meta.get("object_scale") is not None else None,
     }
     return ViewEpisode(

@@ -117,3 +117,46 @@ def test_a_row_that_cannot_be_is_one_error_naming_its_key(dataset, says):
     raw["datasets"]["colours"].update(dataset)
     with pytest.raises(ConfigError, match=f"datasets\\.colours{says}"):
         parse_params(raw)
+
+
+@pytest.mark.parametrize(("rows", "says"), [
+    ({4: [0.165, 0.055, -0.055, -0.165]}, "a row of 3 and a row of 4, no other"),
+    ({3: [0.1, 0.1, -0.1], 4: [0.165, 0.055, -0.055, -0.165]}, "row 3: 3 y values from left to right, each less"),
+])
+def test_the_rows_of_the_scene_are_both_there_and_in_order(rows, says):
+    raw = read_yaml(REPO / "params.yaml")
+    raw["simulate"]["scene"]["rows"] = rows
+    with pytest.raises(ConfigError, match=f"simulate.scene.rows: {says}"):
+        parse_params(raw)
+
+
+def test_the_environment_names_a_row_it_cannot_stage():
+    from pipeline.sim.env import TaskError
+
+    for count in ("3", 5):
+        with pytest.raises(TaskError, match="objects_per_scene .*: a whole number from 2 to 4"):
+            TabletopEnv(SimulateConfig(), objects_per_scene=count)
+
+
+def test_the_control_command_may_name_every_object_of_the_row(row):
+    from types import SimpleNamespace
+
+    from pipeline.learn.execute import other_commands
+
+    count, _, root, _ = row
+    metas = read_episodes(root)
+    episodes = SimpleNamespace(meta=metas, episode_index=np.array([m["episode_index"] for m in metas]))
+    commands = other_commands(episodes)
+    assert {c.split()[1] for c in commands} == set(ROWS[count].split("+"))  # inner objects too
+    assert all(c != m["description"] for c, m in zip(commands, metas, strict=True))
+
+
+def test_the_closed_loop_reads_a_randomised_rows_draws_for_every_object():
+    from types import SimpleNamespace
+
+    from pipeline.learn.execute import _scene_randomise
+
+    raw = read_yaml(REPO / "params.yaml")
+    raw["datasets"]["colours"]["randomise"] = {"object_scale": [0.9, 1.1]}
+    recorded = SimpleNamespace(meta=[{"arrangement": "red+green+blue", "object_scale": [0.95, 1.0, 1.05]}])
+    assert _scene_randomise(parse_params(raw), "exp1a", recorded).object_scale == [0.9, 1.1]

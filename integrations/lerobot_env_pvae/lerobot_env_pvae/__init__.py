@@ -37,6 +37,7 @@ class PvaeTabletopEnv(EnvConfig):
     fps: int = SimulateConfig().physics.fps
     episode_length: int = round(1.5 * SimulateConfig().trajectory.steps_slow)
     named_by: str = "colour"  # objects named by colour (cubes) or by shape, as the dataset's were
+    objects_per_scene: int = 2  # objects in the row, as the dataset's episodes had (2 to 4)
     params: str | None = None  # a params.yaml whose simulate settings to use (None: the study's)
     render_mode: str = "rgb_array"
     features: dict[str, PolicyFeature] = field(default_factory=lambda: {
@@ -59,4 +60,4 @@ class PvaeTabletopEnv(EnvConfig):
     @property
     def gym_kwargs(self) -> dict:
         return {"params": self.params, "named_by": self.named_by, "max_steps": self.episode_length,
-                "render_mode": self.render_mode}
+                "render_mode": self.render_mode, "objects_per_scene": self.objects_per_scene}
