@@ -189,10 +189,10 @@ def test_the_closed_loop_refuses_params_that_disagree_with_the_recording():
 
     raw = read_yaml(REPO / "params.yaml")
     params = parse_params(raw)
-    recorded = SimpleNamespace(meta=[{"seed": 1, "light_colour": [0.9, 0.9, 0.9]}])
+    recorded = SimpleNamespace(meta=[{"seed": 1, "arrangement": "red+blue", "light_colour": [0.9, 0.9, 0.9]}])
     with pytest.raises(DataError, match="datasets.colours.randomise: not set in the params, but the dataset's "
                                         "episodes were recorded with randomisation"):
         _scene_randomise(params, "exp1a", recorded)
-    assert _scene_randomise(params, "exp1a", SimpleNamespace(meta=[{"seed": 1}])) is None
+    assert _scene_randomise(params, "exp1a", SimpleNamespace(meta=[{"seed": 1, "arrangement": "red+blue"}])) is None
     raw["datasets"]["colours"]["randomise"] = {"light_colour": 0.1}
     assert _scene_randomise(parse_params(raw), "exp1a", recorded) == RandomiseConfig(light_colour=0.1)
