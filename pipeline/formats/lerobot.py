@@ -110,8 +110,8 @@ class DatasetSpec:
             out[SUCCESS_KEY] = scalar("bool")
         for key, value in episode_facts.items():
             if key != "description":  # the description is the episode's task
-                out[EPISODE_PREFIX + key] = {**scalar(_FACT_DTYPE[fact_kind(key, value)]),
-                                             **({"shape": [len(value)]} if fact_kind(key, value) == "vector" else {})}
+                kind = fact_kind(key, value)
+                out[EPISODE_PREFIX + key] = {**scalar(_FACT_DTYPE[kind]), **({"shape": [len(value)]} if kind == "vector" else {})}
         out["timestamp"] = scalar("float32")
         for key in INDEX_KEYS[1:]:
             out[key] = scalar("int64")

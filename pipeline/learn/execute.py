@@ -44,6 +44,7 @@ from pipeline.config import Engine, Params, RandomiseConfig, SimulateConfig, pos
 from pipeline.engines import run_tasks
 from pipeline.interrupts import ignoring_ctrl_c
 from pipeline.learn.data import DataError, EpisodeSet, Normaliser
+from pipeline.schema import RANDOMISATION_FACTS
 from pipeline.sim.randomise import Randomisation
 
 FIRST_FRAME = "first_frame"  # the label of the first-frame protocol beside the description kinds
@@ -325,8 +326,7 @@ def _scene_randomise(params: Params, experiment: str, episodes: EpisodeSet) -> R
     name = params.experiment(experiment).dataset
     defined = params.datasets.get(name)
     randomise = defined.randomise if defined else None
-    recorded = any(Randomisation.from_facts(meta, len(positions_of(meta["arrangement"]))) is not None
-                   for meta in episodes.meta)
+    recorded = any(meta.get(key) is not None for meta in episodes.meta for key in RANDOMISATION_FACTS)
     if recorded != (randomise is not None):
         raise DataError(f"datasets.{name}.randomise: {'set' if randomise else 'not set'} in the params, but the "
                         f"dataset's episodes were recorded {'without' if randomise else 'with'} randomisation; the "

@@ -50,13 +50,8 @@ def simulate(
                           *(("--arrangement", a) for a in arrangement or [])):
         nonempty(option, value)
     ws = workspace(ctx, params)
-    overrides = _dataset_overrides(dataset, objects, named_by, arrangement, repetitions, seed, speeds, verbs, sides)
-    if objects_per_scene is not None:
-        overrides[f"datasets.{dataset}.objects_per_scene"] = objects_per_scene
-    if randomise:
-        from pipeline.config import RandomiseConfig
-
-        overrides[f"datasets.{dataset}.randomise"] = RandomiseConfig.standard().model_dump(mode="json")
+    overrides = _dataset_overrides(dataset, objects, named_by, arrangement, repetitions, seed, speeds, verbs, sides,
+                                   objects_per_scene, randomise)
     overrides |= {f"simulate.{key}": value for key, value in (("engine", engine), ("address", address)) if value}
     if not objects:
         ws.params().dataset(dataset)  # a clear error for an unknown dataset name
@@ -110,15 +105,10 @@ def preview(
     """Render one episode's first frame and a strip of its frames as PNG (no files recorded)."""
     from pipeline.sim.preview import write_grid, write_preview
 
-    overrides = _dataset_overrides(dataset, objects, None, None, None, None, None, None, None)
-    if objects_per_scene is not None:
-        overrides[f"datasets.{dataset}.objects_per_scene"] = objects_per_scene
+    overrides = _dataset_overrides(dataset, objects, None, None, None, None, None, None, None, objects_per_scene,
+                                   randomise)
     config = workspace(ctx, params).params(overrides)
-    ds, name = config.dataset(dataset), dataset
-    if randomise:
-        from pipeline.config import RandomiseConfig
-
-        ds, name = ds.model_copy(update={"randomise": RandomiseConfig.standard()}), f"{dataset}_randomised"
+    ds, name = config.dataset(dataset), f"{dataset}_randomised" if randomise else dataset
     paths = write_preview(name, ds, config.simulate, episode, frames, out)
     if grid:
         paths.append(write_grid(name, ds, config.simulate, grid, out))
@@ -132,9 +122,14 @@ def _split(values: list[str] | None) -> list[str] | None:
     return [v.strip() for value in values for v in value.split(",") if v.strip()]
 
 
-def _dataset_overrides(dataset, objects, named_by, arrangement, repetitions, seed, speeds, verbs, sides) -> dict:
+def _dataset_overrides(dataset, objects, named_by, arrangement, repetitions, seed, speeds, verbs, sides,
+                       objects_per_scene=None, randomise=False) -> dict:
     key = f"datasets.{dataset}"
     overrides: dict = {}
+    if randomise:  # every part of the scene over the standard ranges
+        from pipeline.config import RandomiseConfig
+
+        overrides[f"{key}.randomise"] = RandomiseConfig.standard().model_dump(mode="json")
     if objects:
         groups = [_split([group]) for group in objects]
         overrides[f"{key}.groups"] = groups
@@ -144,7 +139,7 @@ def _dataset_overrides(dataset, objects, named_by, arrangement, repetitions, see
     for field, value in {
         "named_by": named_by, "arrangements": _split(arrangement), "repetitions": repetitions, "seed": seed,
         "speeds": _split([speeds] if speeds else None), "verbs": _split([verbs] if verbs else None),
-        "sides": _split([sides] if sides else None),
+        "sides": _split([sides] if sides else None), "objects_per_scene": objects_per_scene,
     }.items():
         if value is not None:
             overrides[f"{key}.{field}"] = value

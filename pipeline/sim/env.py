@@ -100,8 +100,8 @@ class TabletopEnv(gym.Env):
             raise TaskError(f"objects_per_scene {objects_per_scene!r}: a whole number from 2 to {max(POSITIONS)}")
         self.objects = tuple(objects or DEFAULT_OBJECTS[named_by][:max(3, objects_per_scene)])
         if len(self.objects) < objects_per_scene:
-            raise TaskError(f"objects_per_scene {objects_per_scene}: 2 to {max(POSITIONS)}, and at most the "
-                            f"{len(self.objects)} objects offered ({', '.join(self.objects)})")
+            raise TaskError(f"objects_per_scene {objects_per_scene}: more than the {len(self.objects)} objects "
+                            f"offered ({', '.join(self.objects)})")
         self.count = objects_per_scene
         self.shift_m, self.yaw_shift_deg = float(shift_m), float(yaw_shift_deg)
         self.randomise = _randomise(randomise)

@@ -101,9 +101,11 @@ def draw(config: RandomiseConfig | None, seed: int, objects: int, table_rgb: Vec
     if config is None or not config.active:
         return None
 
+    def stream(name: str) -> np.random.Generator:
+        return np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(1, STREAMS[name])))
+
     def uniform(name: str, low: float, high: float, size: int) -> list[float]:
-        rng = np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(1, STREAMS[name])))
-        return [float(v) for v in rng.uniform(low, high, size)]
+        return [float(v) for v in stream(name).uniform(low, high, size)]
 
     out: dict[str, Any] = {}
     if config.light_direction_deg is not None:
@@ -117,8 +119,7 @@ def draw(config: RandomiseConfig | None, seed: int, objects: int, table_rgb: Vec
         shifts = uniform("table_colour", -1, 1, 3)
         out["table_colour"] = [min(max(c + v * config.table_colour, 0.0), 1.0) for c, v in zip(table_rgb, shifts, strict=True)]
     if config.table_texture:
-        out["table_texture"] = int(np.random.default_rng(np.random.SeedSequence(
-            seed, spawn_key=(1, STREAMS["table_texture"]))).integers(2**31))
+        out["table_texture"] = int(stream("table_texture").integers(2**31))
     if config.camera_position_m is not None:
         out["camera_position"] = [v * config.camera_position_m for v in uniform("camera_position_m", -1, 1, 3)]
     if config.camera_rotation_deg is not None:
