@@ -21,7 +21,7 @@ from collections.abc import Callable, Iterable, Iterator
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from typing import Any, get_args
 
-from pipeline import numerics
+from pipeline import numerics, registry
 from pipeline.config import Engine
 from pipeline.errors import PipelineError
 from pipeline.interrupts import ignoring_ctrl_c
@@ -59,12 +59,25 @@ def run_tasks(fn: Callable[..., Any], tasks: Iterable[tuple], *, engine: Engine 
     tasks = list(tasks)
     if not tasks:
         return
+    init, initargs = declaring(init, initargs)
     if engine == "local":
         yield from _local(fn, tasks, max(workers, 1), init, initargs)
     elif engine == "ray":
         yield from _ray(fn, tasks, workers, address, init, initargs, describe, cpus)
     else:
         raise EngineError(f"engine {engine!r}: choose one of {', '.join(ENGINES)}")
+
+
+def declaring(init: Callable[..., None] | None, initargs: tuple) -> tuple[Callable[..., None], tuple]:
+    """A worker initialiser that first declares this process's registry entries (a project's verbs, colours and
+    shapes, ``pipeline.registry``), then runs ``init(*initargs)``: a spawned process inherits no module state."""
+    return _declare_then_init, (registry.declared(), init, initargs)
+
+
+def _declare_then_init(declared: dict, init: Callable[..., None] | None, initargs: tuple) -> None:
+    registry.declare(**declared)
+    if init is not None:
+        init(*initargs)
 
 
 def _local(fn, tasks: list[tuple], workers: int, init, initargs: tuple) -> Iterator[Any]:

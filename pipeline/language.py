@@ -5,13 +5,15 @@ synonym, so every description has 2**3 = 8 alternatives. Alternative ``k`` takes
 the verb when bit 0 of ``k`` is set, of the object word for bit 1 and of the speed for bit 2, the
 order of the original corpus (alternative 0 is the canonical description).
 
-The vocabulary order is defined here and nowhere else; datasets export it.
+The words themselves are the registry's (``pipeline.registry``: built-in, and a project's own); the vocabulary
+order is defined here and nowhere else, and datasets export it.
 """
 
 from __future__ import annotations
 
 from typing import Literal
 
+from pipeline import registry
 from pipeline.errors import PipelineError
 
 NamedBy = Literal["colour", "shape"]
@@ -19,43 +21,17 @@ NamedBy = Literal["colour", "shape"]
 BOS_EOS = "<BOS/EOS>"
 """Begin and end of sentence share one token, index 0."""
 
-VERBS: dict[str, str] = {"push": "move-up", "pull": "move-down", "slide": "move-sideways"}
-"""Action verb -> its synonym. Verbs are the action types PUSH, PULL, SLIDE."""
+VERBS: dict[str, str] = registry.SYNONYMS["verbs"]
+"""Action verb -> its synonym: the built-in PUSH, PULL, SLIDE, then the project's (``pipeline.registry``)."""
 
-SPEEDS: dict[str, str] = {"slowly": "unhurriedly", "fast": "quickly"}
+SPEEDS: dict[str, str] = registry.SPEEDS
 """Speed adverb -> its synonym."""
 
-COLOURS: dict[str, str] = {
-    # The paper's six cube colours (Table 2).
-    "red": "scarlet",
-    "green": "harlequin",
-    "blue": "azure",
-    "yellow": "blonde",
-    "cyan": "greenish-blue",
-    "violet": "purple",
-    # Further colours for new datasets.
-    "orange": "amber",
-    "pink": "rose",
-    "white": "ivory",
-    "black": "ebony",
-    "brown": "chocolate",
-    "grey": "silver",
-}
-"""Colour word -> its synonym, for datasets whose objects are named by colour."""
+COLOURS: dict[str, str] = registry.SYNONYMS["colours"]
+"""Colour word -> its synonym, for datasets whose objects are named by colour (the paper's six first)."""
 
-SHAPES: dict[str, str] = {
-    # The paper's six toys (Experiment 1c).
-    "car": "automobile",
-    "duck": "waterbird",
-    "cup": "mug",
-    "glass": "drinking-container",
-    "house": "home",
-    "lego": "brick",
-    # Further shapes for new datasets.
-    "cube": "block",
-    "can": "tin",
-}
-"""Shape word -> its synonym, for datasets whose objects are named by shape."""
+SHAPES: dict[str, str] = registry.SYNONYMS["shapes"]
+"""Shape word -> its synonym, for datasets whose objects are named by shape (the paper's six toys first)."""
 
 PAPER_COLOUR_VOCABULARY: tuple[str, ...] = (
     BOS_EOS, "azure", "blonde", "blue", "cyan", "fast", "green", "greenish-blue", "harlequin",
@@ -106,10 +82,11 @@ def alternatives(verb: str, object_word: str, speed: str) -> list[str]:
     return out
 
 
-def vocabulary(object_words: list[str], named_by: NamedBy) -> list[str]:
-    """The token list (index order) of a dataset whose objects are ``object_words``.
+def vocabulary(object_words: list[str], named_by: NamedBy, verbs: list[str] | None = None) -> list[str]:
+    """The token list (index order) of a dataset whose objects are ``object_words`` and whose actions use ``verbs``
+    (besides the built-in three, which every vocabulary holds).
 
-    A dataset that uses only the paper's colours (shapes) gets the paper's 23-token vocabulary
+    A dataset that uses only the paper's colours (shapes) and verbs gets the paper's 23-token vocabulary
     verbatim, so its one-hot indices match the original corpus; any other gets ``<BOS/EOS>`` and
     then all of its words sorted.
     """
@@ -120,9 +97,14 @@ def vocabulary(object_words: list[str], named_by: NamedBy) -> list[str]:
             raise UnknownWordError(
                 f"unknown {named_by} {word!r}; known {named_by}s: {', '.join(sorted(table))}"
             )
-    if set(object_words) <= set(paper):
+    verbs = [v for v in dict.fromkeys(verbs or []) if not registry.is_built_in("verbs", v)]
+    for verb in verbs:
+        if verb not in VERBS:
+            raise UnknownWordError(f"unknown verb {verb!r}; known: {', '.join(VERBS)}")
+    if set(object_words) <= set(paper) and not verbs:
         return list(paper)
-    words = {*VERBS, *VERBS.values(), *SPEEDS, *SPEEDS.values()}
+    words = {*SPEEDS, *SPEEDS.values()}
+    words |= {word for v in VERBS if registry.is_built_in("verbs", v) or v in verbs for word in (v, VERBS[v])}
     words |= {*object_words, *(table[w] for w in object_words)}
     return [BOS_EOS, *sorted(words)]
 

@@ -1,5 +1,6 @@
 """What the simulator, the file formats and the viewers all speak of: the robot's joints and
-description, and the 12 actions. Below both ``sim`` and ``formats``; imports no simulator."""
+description, and the actions (the study's 12, and a project's verbs, ``pipeline.registry``). Below both ``sim``
+and ``formats``; imports no simulator."""
 
 from __future__ import annotations
 
@@ -9,6 +10,7 @@ from itertools import product
 
 import numpy as np
 
+from pipeline import registry
 from pipeline.config import POSITIONS, Side, Speed, Verb, position_index
 from pipeline.language import SPEED_OF
 
@@ -33,7 +35,8 @@ RANDOMISATION_FACTS: tuple[str, ...] = (
 """What a randomised episode drew of its scene (``pipeline.sim.randomise.Randomisation``'s fields), as its record and
 its dataset's ``pvae.*`` columns name them."""
 
-VERB_ORDER: tuple[Verb, ...] = ("push", "pull", "slide")
+VERB_ORDER: tuple[Verb, ...] = tuple(v for v in registry.VERBS if registry.is_built_in("verbs", v))
+"""The built-in verbs, in the original corpus's order (a project's own follow them in ``registry.VERBS``)."""
 SIDE_ORDER: tuple[Side, ...] = POSITIONS[2]
 SPEED_ORDER: tuple[Speed, ...] = ("slow", "fast")
 
@@ -53,17 +56,18 @@ class ActionSpec:
 
     @property
     def direction(self) -> np.ndarray:
-        """Unit vector (x, y) in which the target object must move.
+        """Unit vector (x, y) in which the target object must move: the verb's direction (``pipeline.registry``).
 
-        PUSH moves it away from the robot (+x), PULL towards it (-x), SLIDE sideways, outwards
-        (the left object further left, the right object further right), never into the other; in a row of
-        more, an object of the left half (and the middle one) slides left, one of the right half right.
+        Away from the robot is +x (PUSH), towards it -x (PULL), left +y. Outwards (SLIDE) is away from the row's
+        middle: the left object further left, the right one further right, never into the other; in a row of
+        more, an object of the left half (and the middle one) goes left, one of the right half right. Inwards is
+        the opposite.
         """
-        if self.verb == "push":
-            return np.array([1.0, 0.0])
-        if self.verb == "pull":
-            return np.array([-1.0, 0.0])
-        return np.array([0.0, 1.0 if self.side in SLIDES_LEFT else -1.0])
+        motion = registry.VERBS[self.verb].direction
+        if motion in _FIXED:
+            return np.array(_FIXED[motion])
+        outwards = 1.0 if self.side in SLIDES_LEFT else -1.0
+        return np.array([0.0, outwards if motion == "outwards" else -outwards])
 
     def target(self, objects: int) -> int:
         """Which of ``objects`` objects in a row (0: the robot's left) the action moves."""
@@ -71,8 +75,11 @@ class ActionSpec:
 
 
 SLIDES_LEFT = frozenset({"left", "centre-left", "middle"})
+_FIXED = {"away": (1.0, 0.0), "towards": (-1.0, 0.0), "left": (0.0, 1.0), "right": (0.0, -1.0)}
 
 
-def all_actions(verbs=VERB_ORDER, sides=SIDE_ORDER, speeds=SPEED_ORDER) -> list[ActionSpec]:
-    """Actions in the original corpus's order: speed, then side, then verb."""
-    return [ActionSpec(v, s, sp) for sp, s, v in product(speeds, sides, verbs)]
+def all_actions(verbs=None, sides=SIDE_ORDER, speeds=SPEED_ORDER) -> list[ActionSpec]:
+    """Actions in the original corpus's order: speed, then side, then verb (``verbs`` None: every verb of the
+    registry, the built-in ones first)."""
+    return [ActionSpec(v, s, sp) for sp, s, v in product(speeds, sides, tuple(registry.VERBS) if verbs is None
+                                                          else verbs)]

@@ -1,5 +1,6 @@
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from pipeline import language
@@ -62,7 +63,19 @@ def test_six_colour_patterns_match_the_original_corpus_order():
 
 
 def test_every_object_word_can_be_built_in_the_simulator():
-    from pipeline.sim.objects import COLOUR_RGBA, SHAPES
+    """Every colour and shape word of the registry is an object the simulator makes, as large as its box says."""
+    from pipeline import registry
+    from pipeline.sim.bullet import pybullet as p
+    from pipeline.sim.objects import ObjectSpec, spawn
 
-    assert set(COLOUR_RGBA) == set(language.COLOURS)
-    assert set(SHAPES) == set(language.SHAPES)
+    assert list(language.COLOURS) == list(registry.COLOURS) and list(language.SHAPES) == list(registry.SHAPES)
+    client = p.connect(p.DIRECT)
+    try:
+        for shape, colour in zip(registry.SHAPES, [*registry.COLOURS] * 2, strict=False):
+            spec = ObjectSpec(shape, shape, colour)
+            body = spawn(client, spec, (0.2, 0.0), 0.0, 0.0, mass=0.05, friction=0.5)
+            low, high = p.getAABB(body, physicsClientId=client)
+            assert np.allclose([(h - lo) / 2 for lo, h in zip(low, high, strict=True)], spec.half_extents, atol=2e-3)
+    finally:
+        p.disconnect(client)
+

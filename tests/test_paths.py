@@ -7,6 +7,7 @@ import re
 from fnmatch import fnmatch
 from pathlib import Path
 
+import pytest
 import yaml
 
 from pipeline import paths
@@ -51,9 +52,10 @@ def test_every_output_dvc_declares_is_a_template_of_pipeline_paths():
     assert [path for path in declared if not _known(path)] == []
 
 
-def test_the_corpus_pipeline_writes_the_same_layout_in_its_own_folder():
-    """corpus/dvc.yaml runs in corpus/: its outputs are the templates below that folder."""
-    declared = _declared("corpus/dvc.yaml")
+@pytest.mark.parametrize("pipeline", ["corpus/dvc.yaml", "scenes/dvc.yaml"])
+def test_the_side_pipelines_write_the_same_layout_in_their_own_folders(pipeline):
+    """corpus/dvc.yaml runs in corpus/, scenes/dvc.yaml in scenes/: their outputs are the templates below."""
+    declared = _declared(pipeline)
     assert len(declared) > 5
     assert [path for path in declared if not _known(path)] == []
 

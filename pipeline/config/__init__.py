@@ -13,10 +13,11 @@ whole file and its loading, and every name is imported from here (``from pipelin
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Any, Literal
+from typing import Any, ClassVar, Literal
 
 from pydantic import Field, ValidationError, model_validator
 
+from pipeline import registry
 from pipeline.config.base import (  # noqa: F401 (re-exported: pipeline.config is the import path)
     RUNTIME_FIELDS,
     ConfigError,
@@ -66,6 +67,12 @@ from pipeline.config.recording import (  # noqa: F401 (re-exported: pipeline.con
 class Params(Strict):
     """The whole ``params.yaml``."""
 
+    verbs: dict[str, registry.VerbSpec] = Field(default_factory=dict, description="verbs of the project's own, "
+                                                "besides push, pull and slide: each by its motion and its synonym "
+                                                "(pipeline/registry.py, docs/simulation.md)")
+    colours: dict[str, registry.ColourSpec] = Field(default_factory=dict, description="colours of the project's own")
+    shapes: dict[str, registry.ShapeSpec] = Field(default_factory=dict, description="shapes of the project's own: "
+                                                  "pybullet primitives, or a URDF file")
     numerics: Literal["portable", "native"] = Field(
         "portable", description="portable: the same bytes on every x86-64-v3 machine, whatever its CPU and core "
         "count (pipeline/numerics.py); native: each library's fastest path for this CPU")
@@ -87,6 +94,21 @@ class Params(Strict):
                                   "own (studies/dvc.yaml: studies/<name>/); Table 3 pools them with the main study")
     studies: list[str] = Field(default_factory=list, description="profiles run as other configurations of the "
                                "study on the main study's CAE features (studies/dvc.yaml: studies/<name>/)")
+
+    ADDED: ClassVar[dict[str, Any]] = {table: {} for table in registry.TABLES}
+
+    @model_validator(mode="before")
+    @classmethod
+    def _declare(cls, data: Any) -> Any:
+        """The project's verbs, colours and shapes join the registry before any dataset is checked against it."""
+        if isinstance(data, dict):
+            tables = {table: data.get(table) for table in registry.TABLES}
+            if all(isinstance(t, dict | None) for t in tables.values()):  # else the fields' own error names it
+                try:
+                    registry.declare(**tables)
+                except registry.RegistryError as err:
+                    raise ValueError(str(err)) from None
+        return data
 
     @model_validator(mode="after")
     def _fold_cae_folds(self) -> Params:

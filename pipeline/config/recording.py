@@ -6,11 +6,11 @@ from typing import Any, ClassVar, Literal
 
 from pydantic import Field, ValidationInfo, field_validator, model_validator
 
-from pipeline import language
+from pipeline import language, registry
 from pipeline.config.base import Engine, Range, Strict
 
 Speed = Literal["slow", "fast"]
-Verb = Literal["push", "pull", "slide"]
+Verb = str  # a verb of the registry: the built-in push, pull and slide, or one the params declare (pipeline/registry.py)
 Side = Literal["left", "centre-left", "middle", "centre-right", "right"]
 
 POSITIONS: dict[int, tuple[str, ...]] = {
@@ -211,7 +211,8 @@ class DatasetConfig(Strict):
                                            "right) instead of every ordered choice of each group")
     colour: str = Field("yellow", description="colour of every object when named by shape")
     shape: str = Field("cube", description="shape of every object when named by colour")
-    verbs: list[Verb] = Field(["push", "pull", "slide"], min_length=1, description="action types to record")
+    verbs: list[Verb] = Field(["push", "pull", "slide"], min_length=1, description="action types to record: verbs "
+                              "of the registry (built-in, or declared in the params' verbs section)")
     sides: list[Side] = Field(["left", "right"], min_length=1, description="target objects to record, by position "
                               "(with more than 2 objects every position unless given)")
     speeds: list[Speed] = Field(["slow", "fast"], min_length=1, description="speeds to record")
@@ -234,6 +235,17 @@ class DatasetConfig(Strict):
     def _randomise_only_what_varies(cls, value: RandomiseConfig | None) -> RandomiseConfig | None:
         return value if value is not None and value.active else None  # `randomise: {}` records what none does
 
+    @field_validator("verbs")
+    @classmethod
+    def _known_verbs(cls, verbs: list[str]) -> list[str]:
+        for verb in verbs:
+            if verb not in registry.VERBS:
+                raise ValueError(f"unknown verb {verb!r}; known: {', '.join(registry.VERBS)} (a new one is declared "
+                                 "in the params' verbs section)")
+        if len(set(verbs)) != len(verbs):
+            raise ValueError(f"a verb is given twice ({verbs})")
+        return verbs
+
     @field_validator("groups")
     @classmethod
     def _groups(cls, groups: list[list[str]], info: ValidationInfo) -> list[list[str]]:
@@ -248,7 +260,8 @@ class DatasetConfig(Strict):
                 raise ValueError(f"group {i} names an object twice ({group})")
             for word in group:
                 if word not in known:
-                    raise ValueError(f"unknown {named_by} {word!r}; known: {', '.join(sorted(known))}")
+                    raise ValueError(f"unknown {named_by} {word!r}; known: {', '.join(sorted(known))} (a new one "
+                                     f"is declared in the params' {named_by}s section)")
         return groups
 
     @model_validator(mode="after")
@@ -257,7 +270,8 @@ class DatasetConfig(Strict):
             ("shape", self.shape, language.SHAPES) if self.named_by == "colour" else ("colour", self.colour, language.COLOURS)
         )
         if fixed not in known:
-            raise ValueError(f"unknown {fixed_kind} {fixed!r}; known: {', '.join(sorted(known))}")
+            raise ValueError(f"unknown {fixed_kind} {fixed!r}; known: {', '.join(sorted(known))} (a new one is "
+                             f"declared in the params' {fixed_kind}s section)")
         for arrangement in self.arrangements or []:
             words = arrangement.split("+")
             if len(words) != self.objects_per_scene or len(set(words)) != len(words) or not set(words) <= set(

@@ -232,7 +232,11 @@ def _read_ahead(paths: list[Path], config: ConvertConfig, workers: int, config_h
     window = 2 * workers
     with ignoring_ctrl_c():  # the processes start on the first submits
         # spawned, not forked: forking a process that runs threads (the progress bar's) can deadlock the child
-        pool = ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("spawn"))
+        from pipeline.engines import declaring
+
+        init, initargs = declaring(None, ())  # the project's verbs: next.success is judged along their directions
+        pool = ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("spawn"), initializer=init,
+                                   initargs=initargs)
         pending = [pool.submit(episode_rows, path, config, check, config_hash, first + i)
                    for i, path in enumerate(paths[:window])]
     with pool:

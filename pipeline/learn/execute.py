@@ -41,7 +41,7 @@ from pathlib import Path
 import numpy as np
 
 from pipeline.config import Engine, Params, RandomiseConfig, SimulateConfig, positions_of
-from pipeline.engines import run_tasks
+from pipeline.engines import declaring, run_tasks
 from pipeline.interrupts import ignoring_ctrl_c
 from pipeline.learn.data import DataError, EpisodeSet, Normaliser
 from pipeline.schema import RANDOMISATION_FACTS
@@ -136,7 +136,7 @@ def _run(tasks: list[tuple], config: SimulateConfig, workers: int) -> Iterator[O
         yield from map(_execute, tasks)
         return
     with ignoring_ctrl_c():
-        pool = mp.get_context("spawn").Pool(workers, initializer=_init, initargs=(config,))
+        pool = mp.get_context("spawn").Pool(workers, *declaring(_init, (config,)))
     with pool:
         yield from pool.imap(_execute, tasks, chunksize=8)
 
@@ -362,11 +362,12 @@ def other_commands(episodes: EpisodeSet) -> list[str]:
     """For each episode, the standard command of another action in its scene: the same speed, another verb or the
     other object (drawn per episode index, among the episodes' verbs). Judged as the episode's own action, a
     motion that follows it fails; one that ignores the command passes as often as with the right words."""
+    from pipeline import registry
     from pipeline.language import description
-    from pipeline.schema import VERB_ORDER, all_actions
+    from pipeline.schema import all_actions
 
     present = {m["verb"] for m in episodes.meta}
-    verbs = tuple(v for v in VERB_ORDER if v in present)
+    verbs = tuple(v for v in registry.VERBS if v in present)
     out = []
     for index, meta in zip(episodes.episode_index, episodes.meta, strict=True):
         others = [a for a in all_actions(verbs=verbs, sides=positions_of(meta["arrangement"]), speeds=(meta["speed"],))

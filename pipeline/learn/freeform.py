@@ -105,10 +105,12 @@ def benchmark_words() -> set[str]:
     return {w for w in words if w and not w.startswith("{") and w not in FUNCTION_WORDS}
 
 
-def positives(scenes: list[str], named_by: language.NamedBy, per_kind: int, seed: int = 0) -> list[Command]:
-    """``per_kind`` commands of each variation kind, over the scenes and the 12 actions in turn."""
+def positives(scenes: list[str], named_by: language.NamedBy, per_kind: int, seed: int = 0,
+              verbs: tuple[str, ...] = VERB_ORDER) -> list[Command]:
+    """``per_kind`` commands of each variation kind, over the scenes and the actions of ``verbs`` (built-in ones:
+    the benchmark's word lists are theirs; all three, the 12 actions) in turn."""
     rng = np.random.default_rng([seed, 0])
-    actions = list(product(VERB_ORDER, SIDE_ORDER, SPEED_ORDER))
+    actions = list(product([v for v in VERB_ORDER if v in verbs], SIDE_ORDER, SPEED_ORDER))
     out = []
     for kind in POSITIVE_KINDS:
         pairs = cycle(product(scenes, actions))

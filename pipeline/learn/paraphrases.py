@@ -31,9 +31,11 @@ _CANONICAL = {w: c for table in (language.VERBS, language.SPEEDS) for c, s in ta
 def paraphrase(description: str, verb: int | None, speed: int | None, frame: int | None) -> str:
     """``description`` (verb object speed, in the study's words or their synonyms) with its verb said as phrase
     ``verb`` of :data:`VERB_PHRASES`, its speed as phrase ``speed`` of :data:`SPEED_PHRASES` and inside frame
-    ``frame`` of :data:`FRAMES`; None keeps that part as it is."""
+    ``frame`` of :data:`FRAMES`; None keeps that part as it is, and so does a verb with no phrases here (a
+    project's own, ``pipeline.registry``)."""
     v, o, s = description.split()
-    head = VERB_PHRASES[_CANONICAL[v]][verb].format(o=o) if verb is not None else f"{v} {o}"
+    phrases = VERB_PHRASES.get(_CANONICAL.get(v, v))
+    head = phrases[verb].format(o=o) if verb is not None and phrases else f"{v} {o}"
     said = f"{head} {SPEED_PHRASES[_CANONICAL[s]][speed] if speed is not None else s}"
     return FRAMES[frame].format(c=said) if frame is not None else said
 

@@ -33,13 +33,12 @@ VALIDATION_COMMANDS = 200  # of each sign
 PER_KIND, PER_REASON = 36, 72  # 360 benchmark commands of each sign (fewer negatives where the scenes hold fewer)
 CURVE_POINTS = 41
 
-CANONICAL = {synonym: word for table in (language.VERBS, language.SPEEDS, language.COLOURS, language.SHAPES)
-             for word, synonym in table.items()}
-
-
 def canonical(text: str) -> str:
-    """A decoded description with every synonym replaced by its canonical word."""
-    return " ".join(CANONICAL.get(w, w) for w in text.split())
+    """A decoded description with every synonym replaced by its canonical word (the registry's words, a
+    project's own included)."""
+    words = {synonym: word for table in (language.VERBS, language.SPEEDS, language.COLOURS, language.SHAPES)
+             for word, synonym in table.items()}
+    return " ".join(words.get(w, w) for w in text.split())
 
 
 def understand_run(weights: Path, run: Run, episodes: EpisodeSet, seed: int = 0) -> dict[str, Any]:
@@ -51,7 +50,8 @@ def understand_run(weights: Path, run: Run, episodes: EpisodeSet, seed: int = 0)
     on_tables = {w for m in episodes.meta for w in m["arrangement"].split("+")}
     named_by = "colour" if next(iter(on_tables)) in language.COLOURS else "shape"
     objects = [w for w in vocabulary if w in language.object_synonyms(named_by)]  # the dataset's, as it names them
-    pos = freeform.positives(scenes, named_by, PER_KIND, seed)
+    recorded = tuple(dict.fromkeys(m["verb"] for m in episodes.meta))
+    pos = freeform.positives(scenes, named_by, PER_KIND, seed, recorded)
     neg = freeform.negatives(scenes, objects, min(PER_REASON, freeform.capacity(scenes, objects)), seed)
     pos_readings = read(model, vocabulary, [c.text for c in pos], reference)
     neg_readings = read(model, vocabulary, [c.text for c in neg], reference)

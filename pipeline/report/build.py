@@ -12,7 +12,7 @@ import numpy as np
 from pipeline import paths
 from pipeline.config import Params, SceneConfig
 from pipeline.files import atomic_text
-from pipeline.report import closed_loop, figures, summary, tables, understanding
+from pipeline.report import closed_loop, figures, scenes, summary, tables, understanding
 from pipeline.report.paper import METHOD_TITLES
 from pipeline.report.study import FOLD_CAE, ReportError, Study, cae_draws
 from pipeline.workspace import Workspace
@@ -109,6 +109,8 @@ def render_markdown(study: Study, images: dict[str, str]) -> str:
         *_understanding_sections(study, images),
         "## The authors' corpus",
         _corpus_section(study),
+        "## Scenes beyond the paper: more objects, randomised worlds",
+        scenes.render(study.scenes),
         "## Figure 4: language→action (PVAE-BERT and PVAE, Experiment 2, fold 0)",
         _image(images, "figure4"),
         "## Figure 5: latent space (joint PCA of the language and action latents of the test items)",

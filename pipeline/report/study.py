@@ -12,6 +12,7 @@ from pipeline import paths
 from pipeline.config import Params, parse_params
 from pipeline.errors import PipelineError
 from pipeline.profiles import apply_profile, load_profile
+from pipeline.report.scenes import scene_rows
 from pipeline.timing import read_timings
 
 EXPERIMENTS_1 = ("exp1a", "exp1b", "exp1c")
@@ -62,6 +63,7 @@ class Study:
     left_out: dict[str, str] = field(default_factory=dict)  # study -> why the report leaves it out
     corpus_left_out: dict[str, str] = field(default_factory=dict)  # corpus experiment -> why it is left out
     understanding: dict[str, dict] = field(default_factory=dict)  # experiment -> reports/understanding/<exp>.json
+    scenes: list = field(default_factory=list)  # the scaling experiment's rows (pipeline.report.scenes.SceneRow)
 
 
 def load_study(params: dict, params_text: str, root: Path = Path("."), reports: Path | None = None,
@@ -87,7 +89,7 @@ def load_study(params: dict, params_text: str, root: Path = Path("."), reports: 
                  code_version(root), experiments, steps, precision, params.get("numerics", "portable"),
                  corpus_metrics(params, root), selection_records(experiments, reports),
                  *variant_metrics(params, root), fold_cae=ablation, left_out={FOLD_CAE: why} if why else {},
-                 understanding=understanding_records(params, root, reports))
+                 understanding=understanding_records(params, root, reports), scenes=scene_rows(root))
 
 
 def selection_records(experiments: dict, reports: Path) -> dict[str, dict]:

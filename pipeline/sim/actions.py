@@ -1,6 +1,6 @@
-"""The 12 actions and their Cartesian primitives: PUSH / PULL / SLIDE x LEFT / RIGHT x SLOWLY / FAST.
+"""The actions' Cartesian primitives: PUSH / PULL / SLIDE x LEFT / RIGHT x SLOWLY / FAST, and a project's verbs.
 
-Each action has a start point and an end point relative to its target object (the hand waits just
+Each verb is declared by its motion (``pipeline.registry``: direction, travel, the stroke's timing). Each action has a start point and an end point relative to its target object (the hand waits just
 off the object's near face and travels through it); every repetition draws a Gaussian deviation
 around both. The hand reaches the start through a hover point above it, so it never sweeps
 through an object on its way in.
@@ -12,6 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from pipeline import registry
 from pipeline.config import TrajectoryConfig
 from pipeline.schema import ActionSpec
 
@@ -30,9 +31,10 @@ def draw_stroke(action: ActionSpec, target_xy: np.ndarray, half_extents: tuple[f
                 rng: np.random.Generator) -> Stroke:
     """Start and end points for ``action`` on an object at ``target_xy``, with Gaussian deviation."""
     d = action.direction
+    travel = registry.VERBS[action.verb].travel or config.travel
     reach = abs(d[0]) * half_extents[0] + abs(d[1]) * half_extents[1] + hand_radius
     start_xy = target_xy - d * (reach + config.contact_gap)
-    end_xy = start_xy + d * (config.contact_gap + config.travel)
+    end_xy = start_xy + d * (config.contact_gap + travel)
     z = table_height + config.push_height
     start = np.array([*start_xy, z]) + rng.normal(0.0, config.waypoint_std, 3) * (1, 1, 0.5)
     end = np.array([*end_xy, z]) + rng.normal(0.0, config.waypoint_std, 3) * (1, 1, 0.5)
@@ -40,11 +42,13 @@ def draw_stroke(action: ActionSpec, target_xy: np.ndarray, half_extents: tuple[f
     return Stroke(hover=hover, start=start, end=end)
 
 
-def fingertip_path(stroke: Stroke, home: np.ndarray, steps: int, config: TrajectoryConfig) -> np.ndarray:
+def fingertip_path(stroke: Stroke, home: np.ndarray, steps: int, config: TrajectoryConfig,
+                   profile: registry.Profile = "min_jerk") -> np.ndarray:
     """Fingertip targets for the ``steps`` commands of an episode, shape (steps, 3).
 
     Command t aims at the path point at time (t + 1) / steps: home -> hover -> start -> end, each
-    segment with smooth (minimum-jerk) timing, then holding still at the end.
+    segment with smooth (minimum-jerk) timing, the stroke (start -> end) with the verb's ``profile``,
+    then holding still at the end.
     """
     knots = np.cumsum([0.0, config.approach_fraction, config.descend_fraction, config.stroke_fraction])
     points = np.stack([home, stroke.hover, stroke.start, stroke.end])
@@ -56,7 +60,8 @@ def fingertip_path(stroke: Stroke, home: np.ndarray, steps: int, config: Traject
             out[i] = points[-1]
             continue
         u = (si - knots[seg]) / (knots[seg + 1] - knots[seg])
-        out[i] = points[seg] + _min_jerk(u) * (points[seg + 1] - points[seg])
+        timing = u if seg == 2 and profile == "constant" else _min_jerk(u)
+        out[i] = points[seg] + timing * (points[seg + 1] - points[seg])
     return out
 
 

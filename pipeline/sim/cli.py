@@ -42,8 +42,7 @@ def simulate(
     params: ParamsOption = Path("params.yaml"),
 ) -> None:
     """Record a dataset of MCAP episodes (resumes an interrupted run)."""
-    from pipeline.config import fingerprint
-    from pipeline.sim.dataset import check_settings, plan, simulate_dataset
+    from pipeline.sim.dataset import check_settings, dataset_hash, plan, simulate_dataset
 
     for option, value in (("--speeds", speeds), ("--verbs", verbs), ("--sides", sides), ("--named-by", named_by),
                           ("--engine", engine), ("--address", address), *(("--objects", o) for o in objects or []),
@@ -60,7 +59,7 @@ def simulate(
     workers = workers or os.cpu_count() or 1
     start = time.perf_counter()
     with claimed(out or ws.raw(dataset), RAW) as real:
-        check_settings(real, fingerprint(config.simulate, ds), overwrite)  # refused before any progress is drawn
+        check_settings(real, dataset_hash(config.simulate, ds), overwrite)  # refused before any progress is drawn
         with Progress(TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(),
                       TextColumn("{task.fields[status]}"), TimeElapsedColumn(), TimeRemainingColumn(),
                       console=console) as bar:

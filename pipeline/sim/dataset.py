@@ -17,8 +17,9 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from pydantic import BaseModel
 
-from pipeline import language
+from pipeline import language, registry
 from pipeline.config import DatasetConfig, SimulateConfig, fingerprint
 from pipeline.engines import Engine, run_tasks
 from pipeline.errors import PipelineError
@@ -133,7 +134,7 @@ def simulate_dataset(name: str, dataset: DatasetConfig, sim: SimulateConfig, out
     """
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    config_hash = fingerprint(sim, dataset)
+    config_hash = dataset_hash(sim, dataset)
     check_settings(out, config_hash, overwrite)
     specs = plan(name, dataset)
     done = _reusable(out, specs, config_hash)
@@ -157,6 +158,25 @@ def simulate_dataset(name: str, dataset: DatasetConfig, sim: SimulateConfig, out
         recorded=len(todo), skipped=len(done), redraws=sum(r["redraws"] for r in results.values()),
         frames=sum(r["num_frames"] for r in results.values()), manifest=manifest,
     )
+
+
+def dataset_hash(sim: SimulateConfig, dataset: DatasetConfig) -> str:
+    """The config hash of a recording: its settings, and the project's verbs, colours and shapes it uses (their
+    URDF files' bytes included), so a changed motion or mesh is another recording; built-in words add nothing."""
+    used = declared_entries(dataset)
+    return fingerprint(sim, dataset, *([_Declared(entries=used)] if used else []))
+
+
+def declared_entries(dataset: DatasetConfig) -> dict[str, dict[str, Any]]:
+    """The project's own (not built-in) verbs, colours and shapes that ``dataset`` records."""
+    words = dataset.object_words
+    colours = words if dataset.named_by == "colour" else [dataset.colour]
+    shapes = words if dataset.named_by == "shape" else [dataset.shape]
+    return registry.declared_used(dataset.verbs, colours, shapes)
+
+
+class _Declared(BaseModel):
+    entries: dict[str, dict[str, Any]]
 
 
 def check_settings(out: Path, config_hash: str, overwrite: bool = False) -> None:
@@ -276,12 +296,13 @@ def _write_manifest(out: Path, name: str, dataset: DatasetConfig, sim: SimulateC
         "config_hash": config_hash,
         "named_by": dataset.named_by,
         "objects": dataset.object_words,
-        "vocabulary": language.vocabulary(dataset.object_words, dataset.named_by),
+        "vocabulary": language.vocabulary(dataset.object_words, dataset.named_by, dataset.verbs),
         "num_episodes": len(episodes),
         "num_frames": sum(e["num_frames"] for e in episodes),
         "num_patterns": len({e["pattern_index"] for e in episodes}),
         "total_redraws": sum(e["redraws"] for e in episodes),
         "dataset_config": dataset.model_dump(mode="json"),
+        **({"declared": used} if (used := declared_entries(dataset)) else {}),  # the project's words it records
         "check": check_record(sim.check),  # what the converter judges each frame's next.success by
         "episodes": episodes,
     }

@@ -1,123 +1,22 @@
-"""The objects on the table: colours and compound-primitive shapes.
+"""The objects on the table: a shape of the registry in a colour of the registry.
 
-Every shape is built from pybullet primitives (boxes, cylinders, spheres), so scenes need no
-mesh files and render quickly. Each shape has a visual model (what the camera sees) and a
-collision model that stays upright when pushed (a toy duck must slide, not roll). Shapes are
-sized like NICO's toys: a few centimetres, about 4 cm tall.
+A shape is built from pybullet primitives (boxes, cylinders, spheres), so scenes need no mesh files and render
+quickly, or loaded from a URDF file (``pipeline.registry.ShapeSpec``). A primitive shape has a visual model (what
+the camera sees) and a collision box that stays upright when pushed (a toy duck must slide, not roll); a URDF's
+own collision model moves it. The built-in shapes are sized like NICO's toys: a few centimetres, about 4 cm tall.
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
+from functools import cache
 
-from pipeline import language
+from pipeline import language, registry
+from pipeline.registry import Part
 from pipeline.sim.bullet import pybullet as p
 
 RGBA = tuple[float, float, float, float]
-
-COLOUR_RGBA: dict[str, RGBA] = {
-    "red": (0.85, 0.10, 0.10, 1.0),
-    "green": (0.10, 0.70, 0.15, 1.0),
-    "blue": (0.10, 0.20, 0.85, 1.0),
-    "yellow": (0.95, 0.85, 0.10, 1.0),
-    "cyan": (0.10, 0.80, 0.85, 1.0),
-    "violet": (0.55, 0.15, 0.80, 1.0),
-    "orange": (0.95, 0.50, 0.05, 1.0),
-    "pink": (0.95, 0.45, 0.65, 1.0),
-    "white": (0.95, 0.95, 0.95, 1.0),
-    "black": (0.08, 0.08, 0.08, 1.0),
-    "brown": (0.45, 0.25, 0.10, 1.0),
-    "grey": (0.50, 0.50, 0.50, 1.0),
-}
-
-
-@dataclass(frozen=True)
-class Part:
-    """One primitive of a shape, placed in the object's frame (origin on the table, z up)."""
-
-    kind: str  # "box" (size = half extents), "cylinder" (radius, height), "sphere" (radius,)
-    size: tuple[float, ...]
-    position: tuple[float, float, float]
-    euler: tuple[float, float, float] = (0.0, 0.0, 0.0)
-    shade: float = 1.0  # multiplies the object's colour, to give parts contrast
-
-
-@dataclass(frozen=True)
-class Shape:
-    """A toy: visual parts and an upright collision box (half extents) resting on the table."""
-
-    visual: tuple[Part, ...]
-    half_extents: tuple[float, float, float]
-
-
-def _box(hx: float, hy: float, hz: float, x: float = 0.0, y: float = 0.0, z: float = 0.0, **kw) -> Part:
-    return Part("box", (hx, hy, hz), (x, y, z), **kw)
-
-
-def _cyl(r: float, h: float, x: float = 0.0, y: float = 0.0, z: float = 0.0, **kw) -> Part:
-    return Part("cylinder", (r, h), (x, y, z), **kw)
-
-
-def _ball(r: float, x: float = 0.0, y: float = 0.0, z: float = 0.0, **kw) -> Part:
-    return Part("sphere", (r,), (x, y, z), **kw)
-
-
-_AXLE_X = (0.0, 1.5708, 0.0)  # a cylinder turned onto its side, axle along x
-
-SHAPES: dict[str, Shape] = {
-    "cube": Shape((_box(0.02, 0.02, 0.02, z=0.02),), (0.02, 0.02, 0.02)),
-    "car": Shape(  # broadside to the camera: its length runs left-right
-        (
-            _box(0.018, 0.030, 0.009, z=0.017),
-            _box(0.016, 0.016, 0.008, y=-0.003, z=0.034, shade=0.8),
-            *(_cyl(0.008, 0.006, x=sx * 0.019, y=sy * 0.018, z=0.008, euler=_AXLE_X, shade=0.35)
-              for sx in (-1, 1) for sy in (-1, 1)),
-        ),
-        (0.022, 0.030, 0.021),
-    ),
-    "duck": Shape(
-        (
-            _ball(0.019, z=0.019),
-            _ball(0.012, x=0.010, z=0.043),
-            _box(0.007, 0.005, 0.003, x=0.024, z=0.042, shade=0.6),
-            _box(0.008, 0.004, 0.004, x=-0.020, z=0.026),
-        ),
-        (0.020, 0.019, 0.027),
-    ),
-    "cup": Shape(
-        (
-            _cyl(0.019, 0.036, z=0.018),
-            _cyl(0.016, 0.002, z=0.0365, shade=0.5),
-            _box(0.004, 0.003, 0.012, y=-0.023, z=0.020),
-        ),
-        (0.019, 0.026, 0.018),
-    ),
-    "glass": Shape(
-        (
-            _cyl(0.013, 0.004, z=0.002),
-            _cyl(0.004, 0.018, z=0.013),
-            _cyl(0.016, 0.030, z=0.037, shade=0.85),
-        ),
-        (0.016, 0.016, 0.026),
-    ),
-    "house": Shape(
-        (
-            _box(0.020, 0.020, 0.016, z=0.016),
-            _box(0.0142, 0.023, 0.0142, z=0.032, euler=(0.0, 0.7854, 0.0), shade=0.55),  # ridge left-right
-            _box(0.001, 0.006, 0.010, x=-0.0205, z=0.010, shade=0.4),  # door, facing the robot
-        ),
-        (0.021, 0.023, 0.022),
-    ),
-    "lego": Shape(
-        (
-            _box(0.031, 0.016, 0.012, z=0.012),
-            *(_cyl(0.0048, 0.006, x=-0.0235 + 0.0157 * i, y=sy * 0.0079, z=0.027)
-              for i in range(4) for sy in (-1, 1)),
-        ),
-        (0.031, 0.016, 0.015),
-    ),
-    "can": Shape((_cyl(0.018, 0.045, z=0.0225), _cyl(0.0182, 0.003, z=0.044, shade=0.6)), (0.018, 0.018, 0.0225)),
-}
 
 
 @dataclass(frozen=True)
@@ -138,23 +37,37 @@ class ObjectSpec:
 
     @property
     def half_extents(self) -> tuple[float, float, float]:
-        """Half extents of the upright collision box (m)."""
-        return tuple(h * self.scale for h in SHAPES[self.shape].half_extents)
+        """Half extents of the upright collision box, or of a URDF's bounding box, at rest (m)."""
+        shape = registry.SHAPES[self.shape]
+        if shape.urdf is not None:
+            return tuple(h * self.scale for h in _urdf_box(str(shape.urdf_file), shape.scale)[0])
+        return tuple(h * self.scale for h in shape.collision)
 
     def parts(self) -> tuple[Part, ...]:
-        """The visual parts at the object's scale."""
+        """The visual parts of a primitive shape at the object's scale."""
+        visual = tuple(registry.SHAPES[self.shape].parts)
         if self.scale == 1.0:
-            return SHAPES[self.shape].visual
+            return visual
         k = self.scale
-        return tuple(Part(part.kind, tuple(v * k for v in part.size), tuple(v * k for v in part.position), part.euler,
-                          part.shade) for part in SHAPES[self.shape].visual)
+        return tuple(part.model_copy(update={part.kind: [v * k for v in part.size], "at": [v * k for v in part.at]})
+                     for part in visual)
 
 
 def spawn(client: int, spec: ObjectSpec, xy: tuple[float, float], yaw: float, table_height: float,
           mass: float, friction: float) -> int:
     """Create the object on the table top and return its body id."""
+    rgba = registry.COLOURS[spec.colour].rgba
+    if registry.SHAPES[spec.shape].urdf is not None:
+        body = _spawn_urdf(client, spec, xy, yaw, table_height, mass, rgba)
+    else:
+        body = _spawn_parts(client, spec, xy, yaw, table_height, mass, rgba)
+    p.changeDynamics(body, -1, lateralFriction=friction, spinningFriction=0.001, physicsClientId=client)
+    return body
+
+
+def _spawn_parts(client: int, spec: ObjectSpec, xy: tuple[float, float], yaw: float, table_height: float,
+                 mass: float, rgba: RGBA) -> int:
     parts = spec.parts()
-    rgba = COLOUR_RGBA[spec.colour]
     hx, hy, hz = spec.half_extents
     # The body's origin is the collision box's centre; visual parts are given from the table top.
     visual = p.createVisualShapeArray(
@@ -163,12 +76,12 @@ def spawn(client: int, spec: ObjectSpec, xy: tuple[float, float], yaw: float, ta
         radii=[part.size[0] if part.kind != "box" else 0 for part in parts],
         lengths=[part.size[1] if part.kind == "cylinder" else 0 for part in parts],
         rgbaColors=[_shade(rgba, part.shade) for part in parts],
-        visualFramePositions=[(x, y, z - hz) for x, y, z in (part.position for part in parts)],
+        visualFramePositions=[(x, y, z - hz) for x, y, z in (part.at for part in parts)],
         visualFrameOrientations=[p.getQuaternionFromEuler(part.euler) for part in parts],
         physicsClientId=client,
     )
     collision = p.createCollisionShape(p.GEOM_BOX, halfExtents=spec.half_extents, physicsClientId=client)
-    body = p.createMultiBody(
+    return p.createMultiBody(
         baseMass=mass,
         baseCollisionShapeIndex=collision,
         baseVisualShapeIndex=visual,
@@ -176,8 +89,36 @@ def spawn(client: int, spec: ObjectSpec, xy: tuple[float, float], yaw: float, ta
         baseOrientation=p.getQuaternionFromEuler((0.0, 0.0, yaw)),
         physicsClientId=client,
     )
-    p.changeDynamics(body, -1, lateralFriction=friction, spinningFriction=0.001, physicsClientId=client)
+
+
+def _spawn_urdf(client: int, spec: ObjectSpec, xy: tuple[float, float], yaw: float, table_height: float,
+                mass: float, rgba: RGBA) -> int:
+    """A URDF shape, its bounding box centred on ``xy`` and resting on the table, in the object's colour."""
+    shape = registry.SHAPES[spec.shape]
+    _, (cx, cy, bottom) = _urdf_box(str(shape.urdf_file), shape.scale)
+    k = spec.scale
+    c, s = math.cos(yaw), math.sin(yaw)  # the origin's offset from the box's centre turns with the object
+    position = (xy[0] - k * (c * cx - s * cy), xy[1] - k * (s * cx + c * cy), table_height - k * bottom)
+    body = p.loadURDF(str(shape.urdf_file), basePosition=position, baseOrientation=p.getQuaternionFromEuler(
+        (0.0, 0.0, yaw)), globalScaling=shape.scale * k, physicsClientId=client)
+    p.changeDynamics(body, -1, mass=mass, physicsClientId=client)
+    for link in range(-1, p.getNumJoints(body, physicsClientId=client)):
+        p.changeVisualShape(body, link, rgbaColor=rgba, physicsClientId=client)
     return body
+
+
+@cache
+def _urdf_box(urdf: str, scale: float) -> tuple[tuple[float, float, float], tuple[float, float, float]]:
+    """A URDF's half extents at ``scale``, and where its origin sits from the box: the box centre's x, y and its
+    bottom's z, each relative to the origin (measured once per file in a client of its own)."""
+    client = p.connect(p.DIRECT)
+    try:
+        body = p.loadURDF(urdf, globalScaling=scale, physicsClientId=client)
+        low, high = p.getAABB(body, physicsClientId=client)
+    finally:
+        p.disconnect(client)
+    half = tuple((h - lo) / 2 for lo, h in zip(low, high, strict=True))
+    return half, ((low[0] + high[0]) / 2, (low[1] + high[1]) / 2, low[2])
 
 
 _GEOM = {"box": p.GEOM_BOX, "cylinder": p.GEOM_CYLINDER, "sphere": p.GEOM_SPHERE}

@@ -6,6 +6,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
+from pipeline import registry
 from pipeline.config import POSITIONS, RandomiseConfig, SimulateConfig
 from pipeline.episode import Episode, EpisodeRecord
 from pipeline.outcome import CheckResult, check_outcome
@@ -102,7 +103,8 @@ class EpisodeRecorder:
         stroke = draw_stroke(spec.action, target_xy, side.half_extents, HAND_RADIUS,
                              cfg.scene.table_height, cfg.trajectory, rng)
         home = np.array(cfg.trajectory.home)
-        path = fingertip_path(stroke, robot.fingertip(), cfg.trajectory.steps(spec.action.speed), cfg.trajectory)
+        path = fingertip_path(stroke, robot.fingertip(), cfg.trajectory.steps(spec.action.speed), cfg.trajectory,
+                              registry.VERBS[spec.action.verb].profile)
         commands = np.empty((len(path), len(ARM_JOINTS)))
         for t, point in enumerate(path):
             commands[t] = robot.solve_ik(point, home)

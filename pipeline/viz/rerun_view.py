@@ -13,10 +13,11 @@ from typing import Any
 import numpy as np
 import pyarrow.parquet as pq
 
+from pipeline import registry
 from pipeline.config import positions_of
 from pipeline.errors import PipelineError
 from pipeline.schema import ARM_JOINTS, urdf_path
-from pipeline.sim.objects import COLOUR_RGBA, SHAPES
+from pipeline.sim.objects import ObjectSpec
 
 CAMERA = "camera/head"
 RECORDED_CAMERA = "camera/recorded"
@@ -225,8 +226,8 @@ def _object_looks(record: dict[str, Any]) -> tuple[list, list]:
     scales = (record.get("randomisation") or {}).get("object_scale") or [1.0] * len(objects)
     sizes, colours = [], []
     for obj, scale in zip(objects, scales, strict=True):
-        sizes.append(tuple(h * scale for h in SHAPES[obj["shape"]].half_extents))
-        colours.append([int(255 * c) for c in COLOUR_RGBA[obj["colour"]]])
+        sizes.append(ObjectSpec(obj["word"], obj["shape"], obj["colour"], scale).half_extents)
+        colours.append([int(255 * c) for c in registry.COLOURS[obj["colour"]].rgba])
     return sizes, colours
 
 
