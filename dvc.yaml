@@ -22,10 +22,15 @@ stages:
         - pipeline/language.py
         - pipeline/outcome.py  # the check every episode must pass; its thresholds go into the manifest
         - pipeline/poses.py
+        - pipeline/registry.py  # the verbs' motions, the colours and shapes (the built-in ones: the yaml below)
+        - pipeline/defaults/registry.yaml
         - pipeline/schema.py
       params:
         - simulate
         - datasets.${key}
+        - verbs  # a project's own (the study declares none)
+        - colours
+        - shapes
       outs:
         - data/raw/${key}
       metrics:
@@ -43,7 +48,9 @@ stages:
         - pipeline/formats/lerobot.py
         - pipeline/formats/stats.py
         - pipeline/formats/mcap_episode.py
-        - pipeline/outcome.py  # next.success per frame
+        - pipeline/outcome.py  # next.success per frame, along the verb's direction
+        - pipeline/registry.py
+        - pipeline/defaults/registry.yaml
         - pipeline/schema.py
       params:
         - convert
