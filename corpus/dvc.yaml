@@ -1,6 +1,6 @@
-# The study on the authors' released corpus (docs/experiments.md, "The authors' corpus"): the real
-# NICO's joints, their CAE's visual features and their descriptions, read from a clone of their public
-# repository that is never committed:
+# The study on the authors' released corpus (docs/experiments.md, "The authors' corpus"): the joints
+# of NICO in their Blender simulation, their CAE's visual features and their descriptions, read from a clone of
+# their public repository that is never committed:
 #
 #   git clone https://github.com/oo222bs/PVAE-BERT corpus/PVAE-BERT
 #   dvc repro corpus/dvc.yaml
