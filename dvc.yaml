@@ -28,7 +28,7 @@ stages:
       params:
         - simulate
         - datasets.${key}
-        - verbs  # a project's own (the study declares none)
+        - verbs  # a project's own (the study declares none): declaring one re-records every dataset, the safe side
         - colours
         - shapes
       outs:

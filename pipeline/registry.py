@@ -39,7 +39,7 @@ class RegistryError(PipelineError):
 
 
 class _Entry(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True)
+    model_config = ConfigDict(extra="forbid", frozen=True, strict=True)  # as the params: "0.03" is no distance
 
     synonym: str = Field(description="the word's one synonym (alternatives 1-7 of a description use it)")
 
@@ -81,7 +81,7 @@ class ColourSpec(_Entry):
 class Part(BaseModel):
     """One pybullet primitive of a shape, placed from the table top (x forward, y left, z up; m)."""
 
-    model_config = ConfigDict(extra="forbid", frozen=True)
+    model_config = ConfigDict(extra="forbid", frozen=True, strict=True)
 
     box: list[float] | None = Field(None, min_length=3, max_length=3, description="half extents")
     cylinder: list[float] | None = Field(None, min_length=2, max_length=2, description="radius and height")
@@ -114,8 +114,9 @@ class ShapeSpec(_Entry):
     parts: list[Part] | None = Field(None, min_length=1, description="the primitives the camera sees")
     collision: list[float] | None = Field(None, min_length=3, max_length=3, description="half extents of the "
                                           "upright box that moves it (m)")
-    urdf: str | None = Field(None, description="a URDF file: relative to the project folder, or "
-                             f"'{PYBULLET_DATA}...' for one that pybullet ships; its own collision model moves it")
+    urdf: str | None = Field(None, description="a URDF file of one link: relative to the folder the command runs "
+                             f"in (the project's), or '{PYBULLET_DATA}...' for one that pybullet ships; its own "
+                             "collision model moves it")
     scale: float = Field(1.0, gt=0, le=10, description="a URDF's size factor (its globalScaling)")
 
     @model_validator(mode="after")
@@ -124,8 +125,8 @@ class ShapeSpec(_Entry):
             raise ValueError("a shape needs either a urdf file, or parts and collision")
         if self.urdf is not None and (self.parts is not None or self.collision is not None):
             raise ValueError("a shape is a urdf file or parts and collision, not both")
-        if self.urdf is not None and not self.urdf_file.is_file():
-            raise ValueError(f"urdf: no such file {self.urdf_file}")
+        if self.urdf is not None:
+            _check_urdf(self.urdf_file)
         return self
 
     @property
@@ -146,12 +147,13 @@ class ShapeSpec(_Entry):
 
 SPECS: dict[str, type[_Entry]] = {"verbs": VerbSpec, "colours": ColourSpec, "shapes": ShapeSpec}
 
-VERBS: dict[str, VerbSpec] = {}
-COLOURS: dict[str, ColourSpec] = {}
-SHAPES: dict[str, ShapeSpec] = {}
+VERB_SPECS: dict[str, VerbSpec] = {}
+COLOUR_SPECS: dict[str, ColourSpec] = {}
+SHAPE_SPECS: dict[str, ShapeSpec] = {}
 SPEEDS: dict[str, str] = {}
-"""The live tables: the built-in entries, then the project's, in the order declared."""
-_TABLES: dict[str, dict[str, Any]] = {"verbs": VERBS, "colours": COLOURS, "shapes": SHAPES}
+"""The live tables of specs: the built-in entries, then the project's, in the order declared (``language``'s
+``VERBS``, ``COLOURS`` and ``SHAPES`` are their words' synonyms, :data:`SYNONYMS`)."""
+_TABLES: dict[str, dict[str, Any]] = {"verbs": VERB_SPECS, "colours": COLOUR_SPECS, "shapes": SHAPE_SPECS}
 
 SYNONYMS: dict[str, dict[str, str]] = {name: {} for name in TABLES}
 """Each table's word -> synonym, kept with the table (``pipeline.language``'s word tables are these)."""
@@ -161,10 +163,11 @@ _BUILT_IN: dict[str, frozenset[str]] = {}
 
 def declare(verbs: Mapping[str, Any] | None = None, colours: Mapping[str, Any] | None = None,
             shapes: Mapping[str, Any] | None = None, *, section: str = "") -> None:
-    """Add a project's entries (specs or their params mappings); one that is already there as given is kept."""
+    """Add a project's entries (specs or their params mappings); one that is already there as given is kept. All
+    are checked before any is added, so a refused declaration adds nothing."""
     checked = {name: _checked(name, dict(table or {}), section) for name, table in
                (("verbs", verbs), ("colours", colours), ("shapes", shapes))}
-    taken = _words_taken()
+    taken, new = _words_taken(), []
     for table, entries in checked.items():
         for word, spec in entries.items():
             if _TABLES[table].get(word) == spec:
@@ -178,8 +181,24 @@ def declare(verbs: Mapping[str, Any] | None = None, colours: Mapping[str, Any] |
                     raise RegistryError(f"{where}: {token!r} is already a word of {taken[token]}; every word and "
                                         "synonym names one thing")
             taken |= {word: f"{table}.{word}", spec.synonym: f"{table}.{word}"}
-            _TABLES[table][word] = spec
-            SYNONYMS[table][word] = spec.synonym
+            new.append((table, word, spec))
+    for table, word, spec in new:
+        _TABLES[table][word] = spec
+        SYNONYMS[table][word] = spec.synonym
+
+
+def declare_recorded(entries: Mapping[str, Mapping[str, Any]] | None, source: str) -> None:
+    """Declare what a recording lists as its declared entries (a manifest's or dataset's ``declared``): so a process
+    that has not loaded the project's params (the viewer) reads it, and one that has (the converter) is refused if
+    the params now declare those words otherwise than they were recorded."""
+    if not entries:
+        return
+    tables = {table: {word: {k: v for k, v in spec.items() if k != "files" and v is not None}
+                      for word, spec in (entries.get(table) or {}).items()} for table in TABLES}
+    try:
+        declare(**tables)
+    except RegistryError as err:
+        raise RegistryError(f"{source}: recorded with other verbs, colours or shapes than declared here ({err})") from None
 
 
 def declared() -> dict[str, dict[str, dict[str, Any]]]:
@@ -252,13 +271,30 @@ def _token(word: str) -> str:
     return word
 
 
+def _check_urdf(path: Path) -> None:
+    """A URDF of one link whose every named file is there: else one line naming the file."""
+    import xml.etree.ElementTree as ET
+
+    try:
+        root = ET.parse(path).getroot()
+    except FileNotFoundError:
+        raise ValueError(f"urdf: no such file {path}") from None
+    except (OSError, ET.ParseError) as err:
+        raise ValueError(f"urdf: {path} is not a readable URDF ({err})") from None
+    links = root.findall("link")
+    if len(links) != 1:
+        raise ValueError(f"urdf: {path} has {len(links)} links; a shape is one rigid body (one link)")
+    for name in sorted({element.get("filename") for element in root.iter() if element.get("filename")}):
+        if not (path.parent / name).is_file():
+            raise ValueError(f"urdf: {path} names {name!r}, which is not there (a path relative to the URDF's folder)")
+
+
 @cache
 def _files_digest(urdf: str) -> str:
     path = Path(urdf)
     digest = hashlib.sha256(path.read_bytes())
     for name in sorted(set(re.findall(r'filename="([^"]+)"', path.read_text()))):
-        named = path.parent / name
-        digest.update(name.encode() + (named.read_bytes() if named.is_file() else b"<missing>"))
+        digest.update(name.encode() + (path.parent / name).read_bytes())  # every one is there: _check_urdf
     return digest.hexdigest()[:16]
 
 

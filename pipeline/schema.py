@@ -35,8 +35,8 @@ RANDOMISATION_FACTS: tuple[str, ...] = (
 """What a randomised episode drew of its scene (``pipeline.sim.randomise.Randomisation``'s fields), as its record and
 its dataset's ``pvae.*`` columns name them."""
 
-VERB_ORDER: tuple[Verb, ...] = tuple(v for v in registry.VERBS if registry.is_built_in("verbs", v))
-"""The built-in verbs, in the original corpus's order (a project's own follow them in ``registry.VERBS``)."""
+VERB_ORDER: tuple[Verb, ...] = tuple(v for v in registry.VERB_SPECS if registry.is_built_in("verbs", v))
+"""The built-in verbs, in the original corpus's order (a project's own follow them in ``registry.VERB_SPECS``)."""
 SIDE_ORDER: tuple[Side, ...] = POSITIONS[2]
 SPEED_ORDER: tuple[Speed, ...] = ("slow", "fast")
 
@@ -63,7 +63,7 @@ class ActionSpec:
         more, an object of the left half (and the middle one) goes left, one of the right half right. Inwards is
         the opposite.
         """
-        motion = registry.VERBS[self.verb].direction
+        motion = registry.VERB_SPECS[self.verb].direction
         if motion in _FIXED:
             return np.array(_FIXED[motion])
         outwards = 1.0 if self.side in SLIDES_LEFT else -1.0
@@ -81,5 +81,5 @@ _FIXED = {"away": (1.0, 0.0), "towards": (-1.0, 0.0), "left": (0.0, 1.0), "right
 def all_actions(verbs=None, sides=SIDE_ORDER, speeds=SPEED_ORDER) -> list[ActionSpec]:
     """Actions in the original corpus's order: speed, then side, then verb (``verbs`` None: every verb of the
     registry, the built-in ones first)."""
-    return [ActionSpec(v, s, sp) for sp, s, v in product(speeds, sides, tuple(registry.VERBS) if verbs is None
+    return [ActionSpec(v, s, sp) for sp, s, v in product(speeds, sides, tuple(registry.VERB_SPECS) if verbs is None
                                                           else verbs)]

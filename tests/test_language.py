@@ -68,10 +68,10 @@ def test_every_object_word_can_be_built_in_the_simulator():
     from pipeline.sim.bullet import pybullet as p
     from pipeline.sim.objects import ObjectSpec, spawn
 
-    assert list(language.COLOURS) == list(registry.COLOURS) and list(language.SHAPES) == list(registry.SHAPES)
+    assert list(language.COLOURS) == list(registry.COLOUR_SPECS) and list(language.SHAPES) == list(registry.SHAPE_SPECS)
     client = p.connect(p.DIRECT)
     try:
-        for shape, colour in zip(registry.SHAPES, [*registry.COLOURS] * 2, strict=False):
+        for shape, colour in zip(registry.SHAPE_SPECS, [*registry.COLOUR_SPECS] * 2, strict=False):
             spec = ObjectSpec(shape, shape, colour)
             body = spawn(client, spec, (0.2, 0.0), 0.0, 0.0, mass=0.05, friction=0.5)
             low, high = p.getAABB(body, physicsClientId=client)

@@ -239,8 +239,8 @@ class DatasetConfig(Strict):
     @classmethod
     def _known_verbs(cls, verbs: list[str]) -> list[str]:
         for verb in verbs:
-            if verb not in registry.VERBS:
-                raise ValueError(f"unknown verb {verb!r}; known: {', '.join(registry.VERBS)} (a new one is declared "
+            if verb not in registry.VERB_SPECS:
+                raise ValueError(f"unknown verb {verb!r}; known: {', '.join(registry.VERB_SPECS)} (a new one is declared "
                                  "in the params' verbs section)")
         if len(set(verbs)) != len(verbs):
             raise ValueError(f"a verb is given twice ({verbs})")

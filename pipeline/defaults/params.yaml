@@ -8,7 +8,7 @@ numerics: portable
 # A project's own verbs, colours and shapes, besides the built-in ones (pipeline/defaults/registry.yaml: push,
 # pull, slide; the paper's colours and toys and a few more), each with its one synonym (docs/simulation.md,
 # "New verbs and objects"). For example:
-#   verbs:  {nudge: {synonym: poke, direction: away, travel: 0.03, profile: constant}}
+#   verbs:  {tap: {synonym: prod, direction: away, travel: 0.03, profile: constant}}
 #   colours: {teal: {synonym: turquoise, rgb: [0.0, 0.5, 0.5]}}
 #   shapes: {teddy: {synonym: bear, urdf: pybullet_data/teddy_vhacd.urdf, scale: 0.45}}
 verbs: {}

@@ -84,6 +84,7 @@ def convert_dataset(raw_dir: str | Path, out_dir: str | Path, config: ConvertCon
     if not listed:
         raise ConversionError(f"{raw / 'manifest.json'}: lists no episodes")
     _check_unlisted(raw, manifest)
+    _declare_recorded(raw, manifest)
     part = shard.episodes(len(listed)) if shard else range(len(listed))
     paths = [raw / listed[i]["file"] for i in part]
     try:
@@ -96,7 +97,8 @@ def convert_dataset(raw_dir: str | Path, out_dir: str | Path, config: ConvertCon
         image_shape=tuple(first.images.shape[1:]) if first else (120, 160, 3), video=config.video,
         objects_per_scene=manifest["dataset_config"].get("objects_per_scene", 2),
         extra={"source": str(raw), "source_config_hash": manifest["config_hash"],
-               "manifest_episodes": manifest["num_episodes"]},
+               "manifest_episodes": manifest["num_episodes"],
+               **({"declared": manifest["declared"]} if manifest.get("declared") else {})},  # the project's words
     )
     if shard:
         spec.extra[SHARD_KEY] = shard_record(shard, part.start, len(part), config)
@@ -191,6 +193,17 @@ def _check_manifest_shape(path: Path, manifest: Any) -> None:
     if manifest["num_episodes"] != len(manifest["episodes"]):
         raise ConversionError(f"{path}: num_episodes is {manifest['num_episodes']} but {len(manifest['episodes'])} "
                               "episodes are listed; run `pvae simulate` for this folder again")
+
+
+def _declare_recorded(raw: Path, manifest: dict[str, Any]) -> None:
+    """The project's verbs, colours and shapes as recorded: next.success is judged along the recorded verbs'
+    directions, and params that now declare them otherwise are refused."""
+    from pipeline import registry
+
+    try:
+        registry.declare_recorded(manifest.get("declared"), str(raw / "manifest.json"))
+    except registry.RegistryError as err:
+        raise ConversionError(str(err)) from None
 
 
 def manifest_check(raw: Path, manifest: dict[str, Any]) -> CheckConfig:

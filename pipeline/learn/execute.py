@@ -367,7 +367,7 @@ def other_commands(episodes: EpisodeSet) -> list[str]:
     from pipeline.schema import all_actions
 
     present = {m["verb"] for m in episodes.meta}
-    verbs = tuple(v for v in registry.VERBS if v in present)
+    verbs = tuple(v for v in registry.VERB_SPECS if v in present)
     out = []
     for index, meta in zip(episodes.episode_index, episodes.meta, strict=True):
         others = [a for a in all_actions(verbs=verbs, sides=positions_of(meta["arrangement"]), speeds=(meta["speed"],))

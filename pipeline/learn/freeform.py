@@ -111,7 +111,9 @@ def positives(scenes: list[str], named_by: language.NamedBy, per_kind: int, seed
     the benchmark's word lists are theirs; all three, the 12 actions) in turn."""
     rng = np.random.default_rng([seed, 0])
     actions = list(product([v for v in VERB_ORDER if v in verbs], SIDE_ORDER, SPEED_ORDER))
-    out = []
+    out: list[Command] = []
+    if not actions:  # a dataset of a project's own verbs alone: the benchmark's phrases are of none of them
+        return out
     for kind in POSITIVE_KINDS:
         pairs = cycle(product(scenes, actions))
         for _ in range(per_kind):

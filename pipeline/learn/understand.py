@@ -22,6 +22,7 @@ from typing import Any
 import numpy as np
 
 from pipeline import language
+from pipeline.errors import PipelineError
 from pipeline.learn import freeform
 from pipeline.learn.checkpoint import load_member
 from pipeline.learn.data import EpisodeSet
@@ -41,10 +42,19 @@ def canonical(text: str) -> str:
     return " ".join(words.get(w, w) for w in text.split())
 
 
+class BenchmarkWordError(PipelineError):
+    """A dataset word that is also a word of the free-form benchmark, which must be words no model read."""
+
+
 def understand_run(weights: Path, run: Run, episodes: EpisodeSet, seed: int = 0) -> dict[str, Any]:
     """The run's rule (chosen on validation), its benchmark results and the trade-off over thresholds."""
     model, sidecar = load_member(weights)
     vocabulary = sidecar["vocabulary"]
+    clash = sorted(set(vocabulary) & freeform.benchmark_words())
+    if clash:
+        raise BenchmarkWordError(f"{weights}: its vocabulary's {clash[0]!r} is a word of the free-form benchmark, "
+                                 "whose words no model may read: declare that verb, colour or shape under another "
+                                 "word (pipeline/learn/freeform.py lists them)")
     reference, rule, balanced = choose_run_rule(model, vocabulary, run, episodes, seed)
     scenes = sorted({episodes.meta[i]["arrangement"] for i in run.split.test})
     on_tables = {w for m in episodes.meta for w in m["arrangement"].split("+")}
@@ -53,7 +63,7 @@ def understand_run(weights: Path, run: Run, episodes: EpisodeSet, seed: int = 0)
     recorded = tuple(dict.fromkeys(m["verb"] for m in episodes.meta))
     pos = freeform.positives(scenes, named_by, PER_KIND, seed, recorded)
     neg = freeform.negatives(scenes, objects, min(PER_REASON, freeform.capacity(scenes, objects)), seed)
-    pos_readings = read(model, vocabulary, [c.text for c in pos], reference)
+    pos_readings = read(model, vocabulary, [c.text for c in pos], reference) if pos else []  # no built-in verb
     neg_readings = read(model, vocabulary, [c.text for c in neg], reference)
     return {
         "rule": {"measure": rule.measure, "threshold": rule.threshold, "validation_balanced_accuracy": balanced},
@@ -121,7 +131,7 @@ def _curve(pos: list[freeform.Command], pos_readings: list[Reading], neg: list[f
     """Right positives and refused negatives as the threshold of ``measure`` moves (the benchmark's trade-off)."""
     values = np.array([r.measure(measure) for r in [*pos_readings, *neg_readings]])
     finite = values[np.isfinite(values)]
-    if not len(finite):
+    if not len(finite) or not pos:  # no positives (no built-in verb recorded): no trade-off to draw
         return []
     out = []
     for threshold in np.unique(np.quantile(finite, np.linspace(0, 1, CURVE_POINTS))):

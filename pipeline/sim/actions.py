@@ -31,7 +31,7 @@ def draw_stroke(action: ActionSpec, target_xy: np.ndarray, half_extents: tuple[f
                 rng: np.random.Generator) -> Stroke:
     """Start and end points for ``action`` on an object at ``target_xy``, with Gaussian deviation."""
     d = action.direction
-    travel = registry.VERBS[action.verb].travel or config.travel
+    travel = registry.VERB_SPECS[action.verb].travel or config.travel
     reach = abs(d[0]) * half_extents[0] + abs(d[1]) * half_extents[1] + hand_radius
     start_xy = target_xy - d * (reach + config.contact_gap)
     end_xy = start_xy + d * (config.contact_gap + travel)

@@ -49,11 +49,12 @@ def simulate(
                           *(("--arrangement", a) for a in arrangement or [])):
         nonempty(option, value)
     ws = workspace(ctx, params)
+    declared = ws.params()  # first: it declares the project's shapes, by which --objects tells how they are named
     overrides = _dataset_overrides(dataset, objects, named_by, arrangement, repetitions, seed, speeds, verbs, sides,
                                    objects_per_scene, randomise)
     overrides |= {f"simulate.{key}": value for key, value in (("engine", engine), ("address", address)) if value}
     if not objects:
-        ws.params().dataset(dataset)  # a clear error for an unknown dataset name
+        declared.dataset(dataset)  # a clear error for an unknown dataset name
     config = ws.params(overrides)
     ds = config.dataset(dataset)
     workers = workers or os.cpu_count() or 1
@@ -104,9 +105,11 @@ def preview(
     """Render one episode's first frame and a strip of its frames as PNG (no files recorded)."""
     from pipeline.sim.preview import write_grid, write_preview
 
+    ws = workspace(ctx, params)
+    ws.params()  # first: it declares the project's shapes, by which --objects tells how they are named
     overrides = _dataset_overrides(dataset, objects, None, None, None, None, None, None, None, objects_per_scene,
                                    randomise)
-    config = workspace(ctx, params).params(overrides)
+    config = ws.params(overrides)
     ds, name = config.dataset(dataset), f"{dataset}_randomised" if randomise else dataset
     paths = write_preview(name, ds, config.simulate, episode, frames, out)
     if grid:

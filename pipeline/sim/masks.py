@@ -14,7 +14,6 @@ import numpy as np
 
 from pipeline.config import SimulateConfig
 from pipeline.episode import Episode
-from pipeline.sim.bullet import pybullet as p
 from pipeline.sim.objects import ObjectSpec
 from pipeline.sim.randomise import Randomisation
 from pipeline.sim.recorder import EpisodeRecorder
@@ -40,8 +39,8 @@ def object_masks(recorder: EpisodeRecorder, episode: Episode, frames: Sequence[i
     images = np.zeros((*masks.shape, 3), np.uint8)
     for i, t in enumerate(frames):
         scene.robot.reset(episode.joint_positions[t])
-        for body, pose in zip(scene.objects, episode.object_poses[t], strict=True):
-            p.resetBasePositionAndOrientation(body, pose[:3].tolist(), pose[3:].tolist(), physicsClientId=scene.client)
+        for index, pose in enumerate(episode.object_poses[t]):
+            scene.place_object(index, pose)
         images[i], bodies = camera.render_segmented()
         for label, body in enumerate(scene.objects, start=LEFT):
             masks[i][bodies == body] = label

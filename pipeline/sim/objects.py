@@ -13,6 +13,7 @@ from dataclasses import dataclass
 from functools import cache
 
 from pipeline import language, registry
+from pipeline.errors import PipelineError
 from pipeline.registry import Part
 from pipeline.sim.bullet import pybullet as p
 
@@ -38,14 +39,24 @@ class ObjectSpec:
     @property
     def half_extents(self) -> tuple[float, float, float]:
         """Half extents of the upright collision box, or of a URDF's bounding box, at rest (m)."""
-        shape = registry.SHAPES[self.shape]
+        shape = registry.SHAPE_SPECS[self.shape]
         if shape.urdf is not None:
-            return tuple(h * self.scale for h in _urdf_box(str(shape.urdf_file), shape.scale)[0])
+            return self._urdf().half
         return tuple(h * self.scale for h in shape.collision)
+
+    @property
+    def centre_offset(self) -> tuple[float, float, float] | None:
+        """Where a URDF's bounding box centre sits from the position pybullet reports for it (its base's centre of
+        mass), in the body's frame; None for a primitive shape, whose box centre is that position."""
+        return self._urdf().centre if registry.SHAPE_SPECS[self.shape].urdf is not None else None
+
+    def _urdf(self) -> UrdfBox:
+        shape = registry.SHAPE_SPECS[self.shape]
+        return _urdf_box(str(shape.urdf_file), shape.scale * self.scale)
 
     def parts(self) -> tuple[Part, ...]:
         """The visual parts of a primitive shape at the object's scale."""
-        visual = tuple(registry.SHAPES[self.shape].parts)
+        visual = tuple(registry.SHAPE_SPECS[self.shape].parts)
         if self.scale == 1.0:
             return visual
         k = self.scale
@@ -56,8 +67,8 @@ class ObjectSpec:
 def spawn(client: int, spec: ObjectSpec, xy: tuple[float, float], yaw: float, table_height: float,
           mass: float, friction: float) -> int:
     """Create the object on the table top and return its body id."""
-    rgba = registry.COLOURS[spec.colour].rgba
-    if registry.SHAPES[spec.shape].urdf is not None:
+    rgba = registry.COLOUR_SPECS[spec.colour].rgba
+    if registry.SHAPE_SPECS[spec.shape].urdf is not None:
         body = _spawn_urdf(client, spec, xy, yaw, table_height, mass, rgba)
     else:
         body = _spawn_parts(client, spec, xy, yaw, table_height, mass, rgba)
@@ -94,31 +105,47 @@ def _spawn_parts(client: int, spec: ObjectSpec, xy: tuple[float, float], yaw: fl
 def _spawn_urdf(client: int, spec: ObjectSpec, xy: tuple[float, float], yaw: float, table_height: float,
                 mass: float, rgba: RGBA) -> int:
     """A URDF shape, its bounding box centred on ``xy`` and resting on the table, in the object's colour."""
-    shape = registry.SHAPES[spec.shape]
-    _, (cx, cy, bottom) = _urdf_box(str(shape.urdf_file), shape.scale)
-    k = spec.scale
+    shape = registry.SHAPE_SPECS[spec.shape]
+    cx, cy, bottom = spec._urdf().origin
     c, s = math.cos(yaw), math.sin(yaw)  # the origin's offset from the box's centre turns with the object
-    position = (xy[0] - k * (c * cx - s * cy), xy[1] - k * (s * cx + c * cy), table_height - k * bottom)
+    position = (xy[0] - (c * cx - s * cy), xy[1] - (s * cx + c * cy), table_height - bottom)
     body = p.loadURDF(str(shape.urdf_file), basePosition=position, baseOrientation=p.getQuaternionFromEuler(
-        (0.0, 0.0, yaw)), globalScaling=shape.scale * k, physicsClientId=client)
+        (0.0, 0.0, yaw)), globalScaling=shape.scale * spec.scale, physicsClientId=client)
     p.changeDynamics(body, -1, mass=mass, physicsClientId=client)
     for link in range(-1, p.getNumJoints(body, physicsClientId=client)):
         p.changeVisualShape(body, link, rgbaColor=rgba, physicsClientId=client)
     return body
 
 
+class ShapeError(PipelineError):
+    """A shape's URDF file that pybullet cannot load (the file and pybullet's reason named)."""
+
+
+@dataclass(frozen=True)
+class UrdfBox:
+    """A URDF measured at one scale, at rest at the origin (m)."""
+
+    half: tuple[float, float, float]  # half extents of its bounding box
+    origin: tuple[float, float, float]  # the box centre's x, y and the box bottom's z, from the URDF's origin
+    centre: tuple[float, float, float]  # the box centre from the base's centre of mass (what pybullet reports)
+
+
 @cache
-def _urdf_box(urdf: str, scale: float) -> tuple[tuple[float, float, float], tuple[float, float, float]]:
-    """A URDF's half extents at ``scale``, and where its origin sits from the box: the box centre's x, y and its
-    bottom's z, each relative to the origin (measured once per file in a client of its own)."""
+def _urdf_box(urdf: str, scale: float) -> UrdfBox:
+    """Measured once per file and scale, in a client of its own (Bullet's collision margin does not scale, so
+    each scale is measured, not scaled)."""
     client = p.connect(p.DIRECT)
     try:
         body = p.loadURDF(urdf, globalScaling=scale, physicsClientId=client)
         low, high = p.getAABB(body, physicsClientId=client)
+        mass_centre, _ = p.getBasePositionAndOrientation(body, physicsClientId=client)
+    except p.error as err:
+        raise ShapeError(f"{urdf}: pybullet cannot load it ({str(err).strip().splitlines()[0]})") from None
     finally:
         p.disconnect(client)
-    half = tuple((h - lo) / 2 for lo, h in zip(low, high, strict=True))
-    return half, ((low[0] + high[0]) / 2, (low[1] + high[1]) / 2, low[2])
+    centre = tuple((lo + h) / 2 for lo, h in zip(low, high, strict=True))
+    return UrdfBox(tuple((h - lo) / 2 for lo, h in zip(low, high, strict=True)), (centre[0], centre[1], low[2]),
+                   tuple(c - m for c, m in zip(centre, mass_centre, strict=True)))
 
 
 _GEOM = {"box": p.GEOM_BOX, "cylinder": p.GEOM_CYLINDER, "sphere": p.GEOM_SPHERE}

@@ -104,7 +104,7 @@ class EpisodeRecorder:
                              cfg.scene.table_height, cfg.trajectory, rng)
         home = np.array(cfg.trajectory.home)
         path = fingertip_path(stroke, robot.fingertip(), cfg.trajectory.steps(spec.action.speed), cfg.trajectory,
-                              registry.VERBS[spec.action.verb].profile)
+                              registry.VERB_SPECS[spec.action.verb].profile)
         commands = np.empty((len(path), len(ARM_JOINTS)))
         for t, point in enumerate(path):
             commands[t] = robot.solve_ik(point, home)

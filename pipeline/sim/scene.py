@@ -60,9 +60,22 @@ class Scene:
     randomisation: Randomisation | None = None  # what the episode drew of the light, table, camera and objects
 
     def object_poses(self) -> np.ndarray:
-        """Poses (x, y, z, qx, qy, qz, qw) of the objects, left to right; shape (N, 7)."""
-        poses = [p.getBasePositionAndOrientation(body, physicsClientId=self.client) for body in self.objects]
-        return canonical(np.array([(*pos, *quat) for pos, quat in poses]))
+        """Poses (x, y, z, qx, qy, qz, qw) of the objects' box centres, left to right; shape (N, 7)."""
+        poses = []
+        for body, spec in zip(self.objects, self.arrangement.objects, strict=True):
+            position, orientation = p.getBasePositionAndOrientation(body, physicsClientId=self.client)
+            if spec.centre_offset is not None:  # a URDF: pybullet reports its centre of mass, not its box's centre
+                position, _ = p.multiplyTransforms(position, orientation, spec.centre_offset, (0, 0, 0, 1))
+            poses.append((*position, *orientation))
+        return canonical(np.array(poses))
+
+    def place_object(self, index: int, pose: np.ndarray) -> None:
+        """Stand object ``index`` (0: the far left) at ``pose``, a box centre's as :meth:`object_poses` gives."""
+        position, orientation = pose[:3].tolist(), pose[3:].tolist()
+        offset = self.arrangement.objects[index].centre_offset
+        if offset is not None:
+            position, _ = p.multiplyTransforms(position, orientation, [-v for v in offset], (0, 0, 0, 1))
+        p.resetBasePositionAndOrientation(self.objects[index], position, orientation, physicsClientId=self.client)
 
 
 def build_scene(client: int, arrangement: Arrangement, config: SceneConfig, rng: np.random.Generator,

@@ -6,6 +6,7 @@ package's URDF with ``rerun.urdf.UrdfTree`` and animated from the recorded joint
 
 from __future__ import annotations
 
+import json
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -56,6 +57,9 @@ def from_mcap(path: str | Path) -> ViewEpisode:
     """An episode from its MCAP log."""
     from pipeline.formats.mcap_episode import read_episode
 
+    manifest = Path(path).parent / "manifest.json"  # a project's own words, as its recording declared them
+    if manifest.is_file():
+        registry.declare_recorded(json.loads(manifest.read_text()).get("declared"), str(manifest))
     episode = read_episode(path)
     record = episode.record.to_dict()
     return ViewEpisode(episode.images, episode.joint_positions, episode.joint_commands,
@@ -84,7 +88,9 @@ def from_dataset(root: str | Path, episode_index: int) -> ViewEpisode:
         raise DatasetReadError(root / INFO_PATH, problem.removeprefix(f"{INFO_PATH}: "))
     if IMAGE_KEY not in info.features:
         raise ViewError(f"{root}: has no camera frames to show (an imported corpus)")
-    dataset = read_pvae_info(root).get("dataset")
+    pvae_info = read_pvae_info(root)
+    registry.declare_recorded(pvae_info.get("declared"), str(root / "meta" / "pvae.json"))
+    dataset = pvae_info.get("dataset")
     episodes = read_episodes(root)
     rows = [e for e in episodes if e["episode_index"] == episode_index]
     if not rows:
@@ -227,7 +233,7 @@ def _object_looks(record: dict[str, Any]) -> tuple[list, list]:
     sizes, colours = [], []
     for obj, scale in zip(objects, scales, strict=True):
         sizes.append(ObjectSpec(obj["word"], obj["shape"], obj["colour"], scale).half_extents)
-        colours.append([int(255 * c) for c in registry.COLOURS[obj["colour"]].rgba])
+        colours.append([int(255 * c) for c in registry.COLOUR_SPECS[obj["colour"]].rgba])
     return sizes, colours
 
 
