@@ -43,6 +43,7 @@ RESULTS = "results/{experiment}.json"  # the headline numbers of evaluate: the D
 EXECUTION_RESULTS = "results/{experiment}-execution.json"  # and of execute
 TIMINGS = "timings"  # one {name}.json per step (`pvae --timing NAME`)
 REPORT = "report.md"
+SCENES_REPORT = "scenes.md"  # the scaling experiment's table (scenes/dvc.yaml: pvae scenes-report)
 FIGURES = "figures"
 
 

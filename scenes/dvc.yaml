@@ -5,8 +5,8 @@
 #   dvc repro scenes/dvc.yaml
 #
 # Commands run in scenes/, with scenes/params.yaml: every output lands under scenes/{data,models,reports} and
-# nothing of the main pipeline depends on it. `pvae report` (the main pipeline's) reads scenes/reports where
-# they exist: after this pipeline, `dvc repro -f -s report`.
+# nothing of the main pipeline depends on it. Its table is scenes/reports/scenes.md (the last stage); `pvae
+# report` (the main pipeline's) reads scenes/reports too: after this pipeline, `dvc repro -f -s report`.
 stages:
   simulate:
     foreach: ${datasets}
@@ -188,3 +188,12 @@ stages:
             cache: false
         - reports/timings/execute-${key}.json:
             cache: false
+
+  report:
+    cmd: pvae scenes-report
+    deps:
+      - reports/results  # every experiment's evaluate and execute results
+      - ../pipeline/report/scenes.py
+    outs:
+      - reports/scenes.md:
+          cache: false

@@ -17,7 +17,7 @@ TEMPLATES = {  # each template under its top folder (paths.DATA, paths.MODELS, p
     "data": [paths.RAW, paths.DATASET, paths.FEATURES, paths.PUBLISH],
     "models": [paths.CAE_WEIGHTS, paths.EXPERIMENT_MODELS, paths.RUN_WEIGHTS],
     "reports": [paths.CAE_REPORTS, paths.TRAIN_CURVES, paths.METRICS, paths.LATENTS, paths.EXECUTION, paths.UNDERSTANDING, paths.RESULTS, paths.EXECUTION_RESULTS, paths.TIMINGS,
-                paths.REPORT, paths.FIGURES],
+                paths.REPORT, paths.SCENES_REPORT, paths.FIGURES],
 }
 
 

@@ -16,6 +16,7 @@ from pipeline.report import scenes
 REPO = Path(__file__).resolve().parents[1]
 DVC = Path(sys.executable).with_name("dvc")
 STAGES = ("simulate", "convert", "cae_train", "cae_extract", "train", "evaluate", "understand", "execute")
+PVAE = Path(sys.executable).with_name("pvae")
 
 
 def test_dvc_reads_a_stage_of_every_step_for_every_scene():
@@ -23,7 +24,7 @@ def test_dvc_reads_a_stage_of_every_step_for_every_scene():
                             check=True).stdout
     names = {line.split()[0].split(":", 1)[1] for line in listed.splitlines() if line.strip()}
     params = load_params(REPO / "scenes" / "params.yaml")
-    assert names == {f"{stage}@{name}" for stage in STAGES for name in params.datasets}
+    assert names == {f"{stage}@{name}" for stage in STAGES for name in params.datasets} | {"report"}
 
 
 def test_the_scenes_differ_in_the_rows_length_and_the_randomisation_alone():
@@ -44,7 +45,7 @@ def _copy_params(root: Path) -> None:
 
 def test_the_section_says_how_to_run_the_pipeline_where_it_has_not_run(tmp_path):
     _copy_params(tmp_path)
-    rows = scenes.scene_rows(tmp_path)
+    rows = scenes.scene_rows(tmp_path / "scenes")
     assert len(rows) == 6 and "Not run in this checkout: `dvc repro scenes/dvc.yaml`" in scenes.render(rows)
     assert scenes.scene_rows(tmp_path / "elsewhere") == [] and "Not part" in scenes.render([])
 
@@ -62,9 +63,13 @@ def test_the_section_tables_each_row_and_method_from_the_results(tmp_path):
     ):
         path.parent.mkdir(parents=True, exist_ok=True)
         path.write_text(json.dumps(content))
-    text = scenes.render(scenes.scene_rows(tmp_path))
+    text = scenes.render(scenes.scene_rows(tmp_path / "scenes"))
     rows = [line for line in text.splitlines() if line.startswith("| 4 | yes |")]
     assert len(rows) == 2
     assert "| 576 | PVAE + channel-separated CAE | 87.5 ± 12.5 % | 87.5 ± 0.0 % | – | 50.0 ± 25.0 % | 12.5 ± 0.0 % | 99.0 % |" \
         in rows[1]
     assert "25.0 ± 12.5 %" in rows[0] and "Not yet run: two, three, four, two-randomised, three-randomised" in text
+
+    done = subprocess.run([str(PVAE), "scenes-report"], cwd=tmp_path / "scenes", capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr
+    assert text in (reports / "scenes.md").read_text()  # the pipeline's own table is the report's section

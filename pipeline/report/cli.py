@@ -68,7 +68,16 @@ def summary(ctx: typer.Context, params: ParamsOption = Path("params.yaml"),
         raise typer.Exit(1)
 
 
+def scenes_report() -> None:
+    """Render the scaling experiment's table into reports/scenes.md, from params.yaml and reports/ of this folder
+    (scenes/, where scenes/dvc.yaml runs it; the main report's section is the same text)."""
+    from pipeline.report.scenes import write_table
+
+    console.print(f"wrote {write_table()}", highlight=False)
+
+
 def register(app: typer.Typer) -> None:
     """Add the report commands to the ``pvae`` app."""
     app.command(rich_help_panel="Report")(report)
     app.command(rich_help_panel="Report")(summary)
+    app.command("scenes-report", rich_help_panel="Report")(scenes_report)

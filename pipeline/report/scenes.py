@@ -1,7 +1,9 @@
-"""The report's section on the scaling experiment (scenes/dvc.yaml): each row length, randomisation off and on.
+"""The scaling experiment's table (scenes/dvc.yaml): each row length, randomisation off and on.
 
 It reads what ``dvc repro scenes/dvc.yaml`` wrote under ``scenes/reports`` and the settings of
-``scenes/params.yaml``; where that pipeline has not run, the section says how to run it.
+``scenes/params.yaml``; where that pipeline has not run, it says how to run it. The main report's section
+"Scenes beyond the paper" and ``scenes/reports/scenes.md`` (``pvae scenes-report``, that pipeline's last stage)
+are the same text.
 """
 
 from __future__ import annotations
@@ -29,16 +31,17 @@ class SceneRow:
     execution: dict = field(default_factory=dict)  # reports/results/<exp>-execution.json (execute)
 
 
-def scene_rows(root: Path = Path(".")) -> list[SceneRow]:
-    """Every experiment of scenes/params.yaml with what its stages wrote (empty where that file is absent)."""
+def scene_rows(folder: Path = SCENES) -> list[SceneRow]:
+    """Every experiment of ``folder``'s params.yaml (the scaling experiment's folder) with what its stages wrote
+    under ``folder``/reports (empty where there is no such params file)."""
     from pipeline.config import load_params
     from pipeline.sim.dataset import plan
 
-    params_file = root / SCENES / "params.yaml"
+    params_file = folder / "params.yaml"
     if not params_file.exists():
         return []
     params = load_params(params_file)
-    reports = root / SCENES / paths.REPORTS
+    reports = folder / paths.REPORTS
     rows = []
     for name, experiment in params.experiments.items():
         dataset = params.dataset(experiment.dataset)
@@ -82,6 +85,16 @@ def render(rows: list[SceneRow]) -> str:
     if missing:
         lines += ["", f"Not yet run: {', '.join(missing)} (`{RUN}`)."]
     return "\n".join(lines)
+
+
+def write_table(folder: Path = Path(".")) -> Path:
+    """``folder``/reports/scenes.md: the table, as the main report's section has it."""
+    from pipeline.files import atomic_text
+
+    path = folder / paths.REPORTS / paths.SCENES_REPORT
+    path.parent.mkdir(parents=True, exist_ok=True)
+    atomic_text(path, f"# Scenes beyond the paper: more objects, randomised worlds\n\n{render(scene_rows(folder))}\n")
+    return path
 
 
 def _cell(entry: dict, key: str) -> str:

@@ -12,7 +12,7 @@ from pipeline import paths
 from pipeline.config import Params, parse_params
 from pipeline.errors import PipelineError
 from pipeline.profiles import apply_profile, load_profile
-from pipeline.report.scenes import scene_rows
+from pipeline.report.scenes import SCENES, scene_rows
 from pipeline.timing import read_timings
 
 EXPERIMENTS_1 = ("exp1a", "exp1b", "exp1c")
@@ -89,7 +89,7 @@ def load_study(params: dict, params_text: str, root: Path = Path("."), reports: 
                  code_version(root), experiments, steps, precision, params.get("numerics", "portable"),
                  corpus_metrics(params, root), selection_records(experiments, reports),
                  *variant_metrics(params, root), fold_cae=ablation, left_out={FOLD_CAE: why} if why else {},
-                 understanding=understanding_records(params, root, reports), scenes=scene_rows(root))
+                 understanding=understanding_records(params, root, reports), scenes=scene_rows(root / SCENES))
 
 
 def selection_records(experiments: dict, reports: Path) -> dict[str, dict]:
