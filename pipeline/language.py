@@ -1,9 +1,11 @@
 """The study's language: words, synonyms, descriptions and vocabularies.
 
-A description is ``verb object speed`` (e.g. ``push red slowly``). Each of the three words has one
-synonym, so every description has 2**3 = 8 alternatives. Alternative ``k`` takes the synonym of
-the verb when bit 0 of ``k`` is set, of the object word for bit 1 and of the speed for bit 2, the
-order of the original corpus (alternative 0 is the canonical description).
+A description is ``verb object speed`` (e.g. ``push red slowly``). The object is named by its colour, by its
+shape, or by both (``push red cup fast``: a dataset whose objects differ in colour and in shape, where either word
+alone could name two of them). Each word has one synonym, and an object named by both takes both synonyms at
+once, so every description has 2**3 = 8 alternatives. Alternative ``k`` takes the synonym of the verb when bit 0
+of ``k`` is set, of the object for bit 1 and of the speed for bit 2, the order of the original corpus
+(alternative 0 is the canonical description).
 
 The words themselves are the registry's (``pipeline.registry``: built-in, and a project's own); the vocabulary
 order is defined here and nowhere else, and datasets export it.
@@ -16,7 +18,7 @@ from typing import Literal
 from pipeline import registry
 from pipeline.errors import PipelineError
 
-NamedBy = Literal["colour", "shape"]
+NamedBy = Literal["colour", "shape", "both"]
 
 BOS_EOS = "<BOS/EOS>"
 """Begin and end of sentence share one token, index 0."""
@@ -56,12 +58,40 @@ class UnknownWordError(PipelineError):
 
 
 def object_synonyms(named_by: NamedBy) -> dict[str, str]:
-    """The object words (and their synonyms) for objects named by colour or by shape."""
+    """The object names (and their synonyms) for objects named by colour, by shape, or by both (``red cup`` ->
+    ``scarlet mug``: every colour with every shape)."""
+    if named_by == "both":
+        return {f"{c} {s}": f"{COLOURS[c]} {SHAPES[s]}" for c in COLOURS for s in SHAPES}
     return COLOURS if named_by == "colour" else SHAPES
 
 
+def object_parts(name: str, named_by: NamedBy, shape: str = "cube", colour: str = "yellow") -> tuple[str, str]:
+    """(colour, shape) of the object a name stands for: ``red`` -> a red ``shape``, ``duck`` -> a ``colour``
+    duck, ``red cup`` -> a red cup."""
+    if named_by == "both":
+        colour, _, shape = name.partition(" ")
+        return colour, shape
+    return (name, shape) if named_by == "colour" else (colour, name)
+
+
+def object_words(name: str) -> list[str]:
+    """The words of an object's name: one, or a colour and a shape."""
+    return name.split()
+
+
+def parse(text: str) -> tuple[str, str, str] | None:
+    """(verb, object, adverb) of a description of three words or four (an object named by colour and shape);
+    None for any other length."""
+    words = text.split()
+    if len(words) not in (3, 4):
+        return None
+    return words[0], " ".join(words[1:-1]), words[-1]
+
+
 def synonym(word: str) -> str:
-    """The synonym of any verb, object word or speed adverb."""
+    """The synonym of any verb, object name (of one word or two) or speed adverb."""
+    if " " in word:
+        return " ".join(synonym(w) for w in word.split())
     for table in (VERBS, COLOURS, SHAPES, SPEEDS):
         if word in table:
             return table[word]
@@ -83,7 +113,8 @@ def alternatives(verb: str, object_word: str, speed: str) -> list[str]:
 
 
 def vocabulary(object_words: list[str], named_by: NamedBy, verbs: list[str] | None = None) -> list[str]:
-    """The token list (index order) of a dataset whose objects are ``object_words`` and whose actions use ``verbs``
+    """The token list (index order) of a dataset whose objects are ``object_words`` (names of one word or two) and
+    whose actions use ``verbs``
     (besides the built-in three, which every vocabulary holds).
 
     A dataset that uses only the paper's colours (shapes) and verbs gets the paper's 23-token vocabulary
@@ -105,14 +136,14 @@ def vocabulary(object_words: list[str], named_by: NamedBy, verbs: list[str] | No
         return list(paper)
     words = {*SPEEDS, *SPEEDS.values()}
     words |= {word for v in VERBS if registry.is_built_in("verbs", v) or v in verbs for word in (v, VERBS[v])}
-    words |= {*object_words, *(table[w] for w in object_words)}
+    words |= {w for name in object_words for w in (*name.split(), *table[name].split())}
     return [BOS_EOS, *sorted(words)]
 
 
 def _words(verb: str, object_word: str, speed: str) -> tuple[str, str, str]:
     if verb not in VERBS:
         raise UnknownWordError(f"unknown verb {verb!r}; known: {', '.join(VERBS)}")
-    if object_word not in COLOURS and object_word not in SHAPES:
+    if not all(w in COLOURS or w in SHAPES for w in object_word.split()) or len(object_word.split()) not in (1, 2):
         raise UnknownWordError(f"unknown object word {object_word!r}")
     adverb = SPEED_OF.get(speed, speed)
     if adverb not in SPEEDS:

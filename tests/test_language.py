@@ -79,3 +79,32 @@ def test_every_object_word_can_be_built_in_the_simulator():
     finally:
         p.disconnect(client)
 
+
+
+def test_an_object_named_by_colour_and_shape_takes_both_synonyms_at_once():
+    alts = language.alternatives("push", "red cup", "fast")
+    assert len(set(alts)) == 8 and alts[0] == "push red cup fast"
+    assert alts[2] == "push scarlet mug fast" and alts[7] == "move-up scarlet mug quickly"
+    assert language.parse(alts[3]) == ("move-up", "scarlet mug", "fast")
+    assert language.parse("push red fast") == ("push", "red", "fast") and language.parse("push red") is None
+    vocab = language.vocabulary(["red cup", "blue car"], "both")
+    assert {"red", "scarlet", "cup", "mug", "blue", "azure", "car", "automobile"} <= set(vocab)
+    assert "red cup" not in vocab and vocab[1:] == sorted(vocab[1:])
+
+
+def test_a_dataset_named_by_both_records_each_object_in_its_colour_and_shape():
+    dataset = DatasetConfig(named_by="both", groups=[["red cup", "red car", "blue cup"]], speeds=["fast"],
+                            repetitions=1)
+    specs = plan("mixed", dataset)
+    assert len(specs) == 6 * 6  # 6 ordered pairs, 3 verbs x 2 sides
+    objects = {o.word: (o.colour, o.shape) for s in specs for o in s.arrangement.objects}
+    assert objects == {"red cup": ("red", "cup"), "red car": ("red", "car"), "blue cup": ("blue", "cup")}
+    pulled = next(s for s in specs if s.arrangement.name == "red cup+red car" and s.action.name == "PULL-RIGHT-FAST")
+    assert pulled.description == "pull red car fast"  # "red" alone would name both
+
+
+@pytest.mark.parametrize("group, word", [(["red", "blue cup"], "'red'"), (["red teapot", "blue cup"], "'red teapot'"),
+                                         (["red cup cup", "blue cup"], "'red cup cup'")])
+def test_an_object_named_by_both_must_be_a_colour_and_a_shape(group, word):
+    with pytest.raises(ValueError, match=f"unknown object {word}: named by both, an object is a colour and a shape"):
+        DatasetConfig(named_by="both", groups=[group])

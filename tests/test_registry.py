@@ -50,7 +50,9 @@ def test_a_verb_and_a_urdf_shape_from_params_alone_go_through_every_stage(tmp_pa
     assert len(by_verb["TAP"]) == len(by_verb["PUSH"]) == 24
     assert np.mean(by_verb["TAP"]) < np.mean(by_verb["PUSH"]) - 0.01  # its 3 cm stroke against push's 5 cm
     tasks = set(pq.read_table(project / "data" / "lerobot" / "toys" / "meta" / "tasks.parquet").to_pandas().index)
-    assert "tap teacup fast" in tasks and "push teacup fast" in tasks
+    assert {"tap red teacup fast", "push yellow teacup fast", "tap yellow duck fast"} <= tasks  # colour and shape
+    sidecar = json.loads((project / "models" / "toys" / "pvae-cs" / "fold-0.json").read_text())
+    assert sidecar["model"]["words"] == 6  # BOS, verb, colour, shape, speed, EOS
     results = json.loads((project / "reports" / "results" / "toys.json").read_text())
     assert "pvae-cs" in results
     execution = json.loads((project / "reports" / "execution" / "toys.json").read_text())

@@ -199,10 +199,23 @@ class RandomiseConfig(Strict):
 RandomiseConfig.ADDED = {name: False if name == "table_texture" else None for name in RandomiseConfig.model_fields}
 
 
+def _unknown_object(name: str, named_by: language.NamedBy) -> str:
+    """The line for an object name outside the registry: which word, and where a new one is declared."""
+    if named_by == "both":
+        colour, _, shape = name.partition(" ")
+        if " " in shape or colour not in language.COLOURS or shape not in language.SHAPES:
+            return (f"unknown object {name!r}: named by both, an object is a colour and a shape ('red cup'; colours: "
+                    f"{', '.join(sorted(language.COLOURS))}; shapes: {', '.join(sorted(language.SHAPES))})")
+    known = language.object_synonyms(named_by)
+    return f"unknown {named_by} {name!r}; known: {', '.join(sorted(known))} (a new one is declared in the params' " \
+           f"{named_by}s section)"
+
+
 class DatasetConfig(Strict):
     """One dataset: which objects, how they are grouped and arranged, and how often each pattern is recorded."""
 
-    named_by: language.NamedBy = Field("colour", description="whether descriptions name objects by colour or by shape")
+    named_by: language.NamedBy = Field("colour", description="whether descriptions name objects by colour, by shape, or "
+                                       "by both ('red cup': objects that differ in colour and in shape)")
     groups: list[list[str]] = Field(description="object groups; an arrangement is different objects of one group "
                                     "in a row")
     objects_per_scene: int = Field(2, ge=2, le=max(POSITIONS), description="objects on the table in every scene, in "
@@ -260,8 +273,7 @@ class DatasetConfig(Strict):
                 raise ValueError(f"group {i} names an object twice ({group})")
             for word in group:
                 if word not in known:
-                    raise ValueError(f"unknown {named_by} {word!r}; known: {', '.join(sorted(known))} (a new one "
-                                     f"is declared in the params' {named_by}s section)")
+                    raise ValueError(_unknown_object(word, named_by))
         return groups
 
     @model_validator(mode="after")
@@ -269,7 +281,7 @@ class DatasetConfig(Strict):
         fixed_kind, fixed, known = (
             ("shape", self.shape, language.SHAPES) if self.named_by == "colour" else ("colour", self.colour, language.COLOURS)
         )
-        if fixed not in known:
+        if self.named_by != "both" and fixed not in known:
             raise ValueError(f"unknown {fixed_kind} {fixed!r}; known: {', '.join(sorted(known))} (a new one is "
                              f"declared in the params' {fixed_kind}s section)")
         for arrangement in self.arrangements or []:

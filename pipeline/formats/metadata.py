@@ -183,7 +183,7 @@ class ShardRecord(_Schema):
 
 class _Record(_Schema):
     dataset: Name
-    named_by: Literal["colour", "shape"]
+    named_by: Literal["colour", "shape", "both"]
     objects: Words
     vocabulary: Words
     data_files: PositiveInt
@@ -192,12 +192,19 @@ class _Record(_Schema):
     record_sha256: Sha256  # DIGEST_KEY: of this record's other fields (checksums.record_digest)
 
 
+def _is_declared(value: Any) -> bool:
+    return isinstance(value, dict) and value != {} and set(value) <= {"verbs", "colours", "shapes"} and all(
+        isinstance(entries, dict) and all(isinstance(e, dict) for e in entries.values()) for entries in value.values())
+
+
 class ConvertedRecord(_Record):
     """``meta/pvae.json`` of a dataset of ``pvae convert`` (or ``pvae merge-shards``)."""
 
     source_config_hash: ConfigHash
     manifest_episodes: PositiveInt
     shard: ShardRecord | None = None
+    declared: Annotated[Any, _rule("an object of the project's own verbs, colours and shapes (pipeline.registry)",
+                                   lambda v: v is None or _is_declared(v))] = None
 
 
 class ImportedRecord(_Record):

@@ -2,7 +2,8 @@
 
 Everything one run needs lives in an :class:`EpisodeSet`: joint angles (N, T, 5) in the dataset's
 units, visual features per kind (N, T, D), lengths, the 8 alternatives of each description as
-word indices (N, 8, 5) and text, and the pattern table. :class:`Normaliser` maps joints to
+word indices (N, 8, L) and text, and the pattern table (L = 5: BOS, verb, object, speed, EOS; 6 where objects are
+named by colour and shape). :class:`Normaliser` maps joints to
 [-1, 1] (min-max, the study's scaling) and standardises vision — with statistics from the
 training episodes' valid frames only, never from test episodes or padding.
 """
@@ -16,6 +17,7 @@ from pathlib import Path
 import numpy as np
 import pyarrow.parquet as pq
 
+from pipeline import language
 from pipeline.errors import PipelineError
 from pipeline.formats.features import read_features
 from pipeline.formats.lerobot import data_files, read_episodes
@@ -37,11 +39,12 @@ class EpisodeSet:
     joints: np.ndarray  # (N, T, J) float32, zero past each length
     vision: dict[str, np.ndarray]  # kind -> (N, T, D) float32
     lengths: np.ndarray  # (N,) int64
-    tokens: np.ndarray  # (N, 8, 5) int64: BOS, verb, object, speed, EOS of each alternative
+    tokens: np.ndarray  # (N, 8, L) int64: BOS, verb, object (one word or two), speed, EOS of each alternative
     texts: list[list[str]]  # the 8 alternatives of each episode's description
     episode_index: np.ndarray  # (N,)
     pattern_index: np.ndarray  # (N,)
     meta: list[dict] = field(default_factory=list)  # per-episode metadata (arrangement, action, ...)
+    named_by: language.NamedBy = "colour"  # how its descriptions name the objects
 
     def __len__(self) -> int:
         return len(self.lengths)
@@ -52,7 +55,7 @@ class EpisodeSet:
         return EpisodeSet(self.dataset, self.vocabulary, self.joint_names, self.joints[rows],
                           {k: v[rows] for k, v in self.vision.items()}, self.lengths[rows], self.tokens[rows],
                           [self.texts[r] for r in rows], self.episode_index[rows], self.pattern_index[rows],
-                          [self.meta[r] for r in rows])
+                          [self.meta[r] for r in rows], self.named_by)
 
     @property
     def mask(self) -> np.ndarray:
@@ -76,17 +79,18 @@ def load_episodes(root: str | Path, features: dict[str, str | Path]) -> EpisodeS
         joint_names=list(info["features"][STATE_KEY]["names"]), joints=joints, vision=vision, lengths=lengths,
         tokens=tokens, texts=[list(m["alternatives"]) for m in meta],
         episode_index=np.array([m["episode_index"] for m in meta]),
-        pattern_index=np.array([m["pattern_index"] for m in meta]), meta=meta,
+        pattern_index=np.array([m["pattern_index"] for m in meta]), meta=meta, named_by=pvae.get("named_by", "colour"),
     )
 
 
 def encode(text: str, vocabulary: list[str], where: str | Path = "description") -> list[int]:
-    """Word indices of a 3-word description, framed by BOS and EOS (index 0)."""
+    """Word indices of a description (verb, object of one word or two, speed), framed by BOS and EOS (index 0)."""
     words = text.split()
     index = {w: i for i, w in enumerate(vocabulary)}
     unknown = [w for w in words if w not in index]
-    if unknown or len(words) != 3:
-        problem = f"unknown word {unknown[0]!r}" if unknown else f"needs 3 words (verb, object, speed), got {len(words)}"
+    if unknown or language.parse(text) is None:
+        problem = f"unknown word {unknown[0]!r}" if unknown else \
+            f"needs a verb, an object (one word or two) and a speed, got {len(words)} words"
         raise DataError(f"{where}: description {text!r}: {problem}; the vocabulary is: {', '.join(vocabulary[1:])}")
     return [0, *(index[w] for w in words), 0]
 

@@ -95,7 +95,7 @@ def episode_descriptions(episodes: EpisodeSet, kind: str = "standard") -> list[s
     for texts, c, meta in zip(episodes.texts, choice, episodes.meta, strict=True):
         target = meta[f"{meta['side']}_object"]
         shape = meta.get(f"{meta['side']}_shape")
-        out.append(phrase(kind, texts[c], shape if shape and shape != target else None))
+        out.append(phrase(kind, texts[c], shape if shape and shape not in target.split() else None))
     return out
 
 
@@ -186,11 +186,12 @@ def wrong_words(generated: np.ndarray, episodes: EpisodeSet) -> dict[str, int]:
     A sentence with two wrong words counts under both; a correct one is its own nearest alternative,
     so it counts nowhere.
     """
-    alternatives = episodes.tokens[:, :, 1:]  # (N, 8, 4)
+    alternatives = episodes.tokens[:, :, 1:]  # (N, 8, L - 1)
     hits = generated[:, None, :] == alternatives
-    nearest = alternatives[np.arange(len(generated)), hits.sum(-1).argmax(-1)]  # (N, 4)
-    wrong = generated != nearest
-    return {slot: int(n) for slot, n in zip(SLOTS, wrong.sum(0), strict=True)}
+    nearest = alternatives[np.arange(len(generated)), hits.sum(-1).argmax(-1)]  # (N, L - 1)
+    wrong = generated != nearest  # the object's slot: its one word, or either of its colour and shape
+    by_slot = (wrong[:, 0], wrong[:, 1:-2].any(1), wrong[:, -2], wrong[:, -1])
+    return {slot: int(n.sum()) for slot, n in zip(SLOTS, by_slot, strict=True)}
 
 
 def joint_errors(predicted: np.ndarray, episodes: EpisodeSet, normaliser: Normaliser) -> dict:

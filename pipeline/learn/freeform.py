@@ -187,8 +187,9 @@ def _positive(kind: str, verb: str, side: str, speed: str, obj: str, named_by: l
         return f"{verb} {obj} {pick(NEW_ADVERBS[speed])}"
     if kind == "by_position":
         return f"{verb} {pick(POSITION_PHRASES[side])} {adverb}"
-    if kind == "colour_shape":
-        return f"{verb} the {obj} {'cube' if named_by == 'colour' else 'toy'} {adverb}"
+    if kind == "colour_shape":  # an object named by colour and shape is said with its article
+        noun = {"colour": " cube", "shape": " toy"}.get(named_by, "")
+        return f"{verb} the {obj}{noun} {adverb}"
     if kind == "politeness":
         return pick(POLITE_FRAMES).format(c=plain)
     if kind == "word_order":

@@ -33,7 +33,7 @@ def paraphrase(description: str, verb: int | None, speed: int | None, frame: int
     ``verb`` of :data:`VERB_PHRASES`, its speed as phrase ``speed`` of :data:`SPEED_PHRASES` and inside frame
     ``frame`` of :data:`FRAMES`; None keeps that part as it is, and so does a verb with no phrases here (a
     project's own, ``pipeline.registry``)."""
-    v, o, s = description.split()
+    v, o, s = language.parse(description)
     phrases = VERB_PHRASES.get(_CANONICAL.get(v, v))
     head = phrases[verb].format(o=o) if verb is not None and phrases else f"{v} {o}"
     said = f"{head} {SPEED_PHRASES[_CANONICAL[s]][speed] if speed is not None else s}"

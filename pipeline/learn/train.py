@@ -55,11 +55,13 @@ class TrainResult:
     weights: list[Path]
 
 
-def model_config(params: Params, vocabulary: int, vision: int, method: MethodConfig | None = None) -> PVAEConfig:
-    """PVAE sizes from the params and the data's vocabulary and feature sizes, with ``method``'s own
-    settings (its alpha, its reading order) where it has them."""
+def model_config(params: Params, vocabulary: int, vision: int, method: MethodConfig | None = None,
+                 words: int = 5) -> PVAEConfig:
+    """PVAE sizes from the params and the data's vocabulary, feature and description sizes (``words``: tokens
+    per description, BOS and EOS included), with ``method``'s own settings (its alpha, its reading order) where it
+    has them."""
     model = method.model_settings(params.model) if method else params.model
-    return PVAEConfig(vocabulary=vocabulary, vision=vision, **model.model_dump())
+    return PVAEConfig(vocabulary=vocabulary, vision=vision, words=words, **model.model_dump())
 
 
 def group_runs(runs: list[Run], ensemble: bool) -> list[list[Run]]:
@@ -90,7 +92,7 @@ class EnsembleTrainer:
         self.runs, self.episodes, self.params, self.device = runs, episodes, params, device
         vision = episodes.vision[runs[0].features].shape[-1]
         # one config per member: they share every setting but those a member sets alone (group_runs)
-        self.configs = [model_config(params, len(episodes.vocabulary), vision, r.config) for r in runs]
+        self.configs = [model_config(params, len(episodes.vocabulary), vision, r.config, episodes.tokens.shape[-1]) for r in runs]
         self.config = self.configs[0]
         self.bert = params.bert if runs[0].uses_bert else None
         kernels.install_products()  # portable numerics: the products in an order fixed by their shapes

@@ -57,9 +57,11 @@ def understand_run(weights: Path, run: Run, episodes: EpisodeSet, seed: int = 0)
                                  "word (pipeline/learn/freeform.py lists them)")
     reference, rule, balanced = choose_run_rule(model, vocabulary, run, episodes, seed)
     scenes = sorted({episodes.meta[i]["arrangement"] for i in run.split.test})
-    on_tables = {w for m in episodes.meta for w in m["arrangement"].split("+")}
-    named_by = "colour" if next(iter(on_tables)) in language.COLOURS else "shape"
-    objects = [w for w in vocabulary if w in language.object_synonyms(named_by)]  # the dataset's, as it names them
+    named_by = episodes.named_by
+    if named_by == "both":  # names of two words: the dataset's objects as its rows name them
+        objects = sorted({w for m in episodes.meta for w in m["arrangement"].split("+")})
+    else:  # the dataset's, in its vocabulary's order
+        objects = [w for w in vocabulary if w in language.object_synonyms(named_by)]
     recorded = tuple(dict.fromkeys(m["verb"] for m in episodes.meta))
     pos = freeform.positives(scenes, named_by, PER_KIND, seed, recorded)
     neg = freeform.negatives(scenes, objects, min(PER_REASON, freeform.capacity(scenes, objects)), seed)
@@ -95,8 +97,8 @@ def refusal(reading: Reading, rule: Rule, scene: str) -> str | None:
     """Why a reading is refused in ``scene`` ('left+right', or a row's words left to right): by the rule, or
     because the object it decoded is not on the table; None when it is accepted."""
     refused = rule.refuses(reading)
-    words = canonical(reading.understood).split()
-    if refused is None and (len(words) != 3 or words[1] not in scene.split("+")):
+    words = language.parse(canonical(reading.understood))
+    if refused is None and (words is None or words[1] not in scene.split("+")):
         refused = f"'{reading.understood}' is not an action in scene {scene}"
     return refused
 

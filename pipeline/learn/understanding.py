@@ -22,6 +22,7 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
+from pipeline import language
 from pipeline.learn.data import decode, encode
 from pipeline.nets.pvae import PairedAutoencoders
 
@@ -120,14 +121,17 @@ def choose_rule(positives: list[Reading], negatives: list[Reading]) -> tuple[Rul
 
 
 def _unreadable(model: PairedAutoencoders, text: str, vocabulary: list[str]) -> str | None:
-    """Why the LSTM word encoder cannot read ``text`` (a word outside its vocabulary, or not three words)."""
+    """Why the LSTM word encoder cannot read ``text`` (a word outside its vocabulary, or not as many words as its
+    descriptions: verb, object, speed, with an object named by colour and shape in two)."""
     if hasattr(model.language_encoder, "tokenize"):
         return None  # BERT's word pieces read any text
     words = text.lower().split()
     unknown = next((w for w in words if w not in vocabulary), None)
     if unknown:
         return f"the word {unknown!r}"
-    return None if len(words) == 3 else f"a command of {len(words)} words (not verb, object, speed)"
+    expected = model.config.words - 2
+    return None if len(words) == expected else \
+        f"a command of {len(words)} words (not verb, object, speed{' in ' + str(expected) if expected != 3 else ''})"
 
 
 def tokens(model: PairedAutoencoders, texts: list[str], vocabulary: list[str]):
@@ -159,7 +163,7 @@ def validation_commands(descriptions: list[str], count: int, seed: int = 0) -> t
         positives.append(frame.replace("{C}", text.upper()).replace("{c}", text))
     negatives = []
     for i in range(count):
-        verb, obj, adverb = descriptions[int(rng.integers(len(descriptions)))].split()
+        verb, obj, adverb = language.parse(descriptions[int(rng.integers(len(descriptions)))])
         kind = i % 4
         if kind == 0:
             negatives.append(f"{verb} the {rng.choice(VALIDATION_UNKNOWN)} {adverb}")

@@ -12,6 +12,7 @@ LSTM encoder can read only the kinds made of vocabulary words (:func:`readable`)
 
 from __future__ import annotations
 
+from pipeline import language
 from pipeline.errors import PipelineError
 
 
@@ -60,14 +61,15 @@ def template_words() -> set[str]:
 
 
 def phrase(kind: str, description: str, shape: str | None = None) -> str:
-    """``description`` (verb object speed) said as ``kind``; ``shape`` is the noun for colour words."""
+    """``description`` (verb object speed) said as ``kind``; ``shape`` is the noun for colour words (None where the
+    object's name holds it)."""
     try:
         template = KINDS[kind]
     except KeyError:
         raise VariantError(f"unknown description kind {kind!r}; known: {', '.join(KINDS)}") from None
-    words = description.split()
-    if len(words) != 3:
-        raise VariantError(f"description {description!r}: needs 3 words (verb, object, speed)")
+    words = language.parse(description)
+    if words is None:
+        raise VariantError(f"description {description!r}: needs a verb, an object (one word or two) and a speed")
     verb, obj, speed = words
     noun = f"{obj} {shape}" if shape else obj
     return template.format(verb=verb, object=obj, speed=speed, noun=noun)

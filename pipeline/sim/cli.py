@@ -19,7 +19,7 @@ def simulate(
     ctx: typer.Context,
     dataset: Annotated[str, typer.Argument(help="dataset name: one of params.yaml's datasets, or a new one with --objects")],
     objects: Annotated[list[str] | None, typer.Option("--objects", help="a group of objects, comma-separated (repeat for more groups), e.g. --objects red,green,blue")] = None,
-    named_by: Annotated[str | None, typer.Option(help="name objects by 'colour' or 'shape' (inferred from --objects)")] = None,
+    named_by: Annotated[str | None, typer.Option(help="name objects by 'colour', 'shape' or 'both' (inferred from --objects: 'red cup,blue car' is both)")] = None,
     objects_per_scene: Annotated[int | None, typer.Option("--objects-per-scene", help="objects on the table in a row, "
                                                                                     "2 to 4 (default 2)")] = None,
     arrangement: Annotated[list[str] | None, typer.Option("--arrangement", help="record only this arrangement, its words left to right joined by '+' (repeatable)")] = None,
@@ -137,7 +137,8 @@ def _dataset_overrides(dataset, objects, named_by, arrangement, repetitions, see
         overrides[f"{key}.groups"] = groups
         if named_by is None:
             words = {w for g in groups for w in g}
-            named_by = "shape" if words and words <= set(language.SHAPES) else "colour"
+            named_by = "both" if words and all(" " in w for w in words) else \
+                "shape" if words and words <= set(language.SHAPES) else "colour"
     for field, value in {
         "named_by": named_by, "arrangements": _split(arrangement), "repetitions": repetitions, "seed": seed,
         "speeds": _split([speeds] if speeds else None), "verbs": _split([verbs] if verbs else None),

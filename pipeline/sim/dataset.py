@@ -169,9 +169,8 @@ def dataset_hash(sim: SimulateConfig, dataset: DatasetConfig) -> str:
 
 def declared_entries(dataset: DatasetConfig) -> dict[str, dict[str, Any]]:
     """The project's own (not built-in) verbs, colours and shapes that ``dataset`` records."""
-    words = dataset.object_words
-    colours = words if dataset.named_by == "colour" else [dataset.colour]
-    shapes = words if dataset.named_by == "shape" else [dataset.shape]
+    parts = [language.object_parts(w, dataset.named_by, dataset.shape, dataset.colour) for w in dataset.object_words]
+    colours, shapes = list(dict.fromkeys(c for c, _ in parts)), list(dict.fromkeys(s for _, s in parts))
     return registry.declared_used(dataset.verbs, colours, shapes)
 
 

@@ -50,7 +50,8 @@ ENV_ID = "pvae/Tabletop-v0"
 LEROBOT_ENV_ID = "pvae/Tabletop-lerobot-v0"
 TASK_KEY = "task"
 TASK_CHARSET = frozenset(string.ascii_lowercase + string.digits + "- ")
-DEFAULT_OBJECTS = {"colour": ("red", "green", "blue", "yellow"), "shape": ("car", "duck", "cup", "house")}
+DEFAULT_OBJECTS = {"colour": ("red", "green", "blue", "yellow"), "shape": ("car", "duck", "cup", "house"),
+                   "both": ("red cup", "blue cup", "red car", "blue car")}
 """What an episode without an arrangement draws from: the first three words, or as many as the row holds."""
 
 
@@ -65,9 +66,10 @@ def parse_task(text: str, arrangement: Arrangement, named_by: language.NamedBy) 
     objects = {o.word: o.word for o in arrangement.objects}
     synonyms = language.object_synonyms(named_by)
     objects |= {synonyms[w]: w for w in list(objects) if w in synonyms}
-    words = text.split()
-    if len(words) != 3:
-        raise TaskError(f"task {text!r}: expected three words, a verb, an object and a speed (e.g. 'push red slowly')")
+    words = language.parse(text)
+    if words is None:
+        raise TaskError(f"task {text!r}: expected a verb, an object and a speed (e.g. 'push red slowly', or 'push "
+                        "red cup fast' where objects are named by colour and shape)")
     for word, known, what in zip(words, (verbs, objects, speeds), ("verb", "object in the scene", "speed"), strict=True):
         if word not in known:
             raise TaskError(f"task {text!r}: {word!r} is no {what} ({', '.join(sorted(known))})")
@@ -86,8 +88,8 @@ class TabletopEnv(gym.Env):
                  render_mode: str | None = "rgb_array", randomise: RandomiseConfig | dict | None = None,
                  objects_per_scene: int = 2) -> None:
         """``objects``: the words an episode without an arrangement draws from (default three of the paper's), named
-        by colour (each a cube of
-        ``shape``) or by shape (each of ``colour``), as a dataset's params say; ``shift_m`` / ``yaw_shift_deg``:
+        by colour (each a cube of ``shape``), by shape (each of ``colour``) or by both ("red cup"), as a dataset's
+        params say; ``shift_m`` / ``yaw_shift_deg``:
         every object moved this far (in a direction drawn per episode) and turned this much (either way) beyond
         the training jitter, for robustness; ``max_steps``: the truncation (default 1.5 x a SLOWLY episode);
         ``randomise``: the light, table, camera and objects drawn per episode, as a dataset's ``randomise``;

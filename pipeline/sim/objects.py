@@ -31,10 +31,9 @@ class ObjectSpec:
 
     @classmethod
     def named(cls, word: str, named_by: language.NamedBy, shape: str = "cube", colour: str = "yellow") -> ObjectSpec:
-        """The object a description word stands for (``red`` -> red cube, ``duck`` -> yellow duck)."""
-        if named_by == "colour":
-            return cls(word=word, shape=shape, colour=word)
-        return cls(word=word, shape=word, colour=colour)
+        """The object a description's name stands for (``red`` -> red cube, ``duck`` -> yellow duck, ``red cup``)."""
+        colour, shape = language.object_parts(word, named_by, shape=shape, colour=colour)
+        return cls(word=word, shape=shape, colour=colour)
 
     @property
     def half_extents(self) -> tuple[float, float, float]:

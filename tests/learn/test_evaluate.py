@@ -90,3 +90,14 @@ def test_the_first_frame_protocol_reads_no_frame_of_the_motion(trained):
     held = before.lengths_first_frame
     assert all(np.all(before.joints_first_frame[i, held[i]:] == before.joints_first_frame[i, held[i] - 1])
                for i in range(len(held)))
+
+
+def test_an_object_named_by_colour_and_shape_is_one_slot_wrong_when_either_word_is():
+    # 3 red / 4 scarlet, 7 cup / 8 mug: the object's two words take their synonyms together
+    named = np.array([[[0, v, c, h, s, 0] for s in (5, 6) for c, h in ((3, 7), (4, 8)) for v in (1, 2)]])
+    episodes = SimpleNamespace(tokens=np.repeat(named, 3, 0))
+    generated = np.array([[1, 4, 8, 5, 0],   # push scarlet mug slowly: correct
+                          [1, 3, 9, 5, 0],   # the shape wrong
+                          [1, 9, 9, 6, 0]])  # both object words wrong
+    assert sentence_correct(generated, episodes).tolist() == [True, False, False]
+    assert wrong_words(generated, episodes) == {"verb": 0, "object": 2, "speed": 0, "eos": 0}

@@ -40,7 +40,7 @@ def test_only_vocabulary_kinds_are_readable_by_the_word_encoder():
 def test_bad_input_names_the_problem():
     with pytest.raises(VariantError, match="unknown description kind 'shouted'; known: standard"):
         phrase("shouted", "push red fast")
-    with pytest.raises(VariantError, match="'push red': needs 3 words"):
+    with pytest.raises(VariantError, match="'push red': needs a verb, an object"):
         phrase("standard", "push red")
 
 

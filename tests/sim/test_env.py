@@ -84,7 +84,7 @@ def test_the_same_seed_draws_the_same_scene_and_a_shift_moves_every_object_by_it
     ({"arrangement": "red+red"}, "arrangement 'red+red': two different colour words"),
     ({"arrangement": "red+blue", "task": "push green slowly"}, "'green' is no object in the scene"),
     ({"arrangement": "red+blue", "task": "shove red slowly"}, "'shove' is no verb"),
-    ({"arrangement": "red+blue", "task": "push red"}, "expected three words"),
+    ({"arrangement": "red+blue", "task": "push red"}, "expected a verb, an object and a speed"),
     ({"action": "PUSH-UP-FAST"}, "action 'PUSH-UP-FAST': not one of"),
 ])
 def test_a_task_the_scene_cannot_stage_is_one_clear_error(options, message):
@@ -99,6 +99,17 @@ def test_the_toys_are_staged_by_their_shape_words():
     _, info = env.reset(seed=0, options={"task": "push automobile fast", "arrangement": "car+cup"})
     assert info["action"] == "PUSH-LEFT-FAST" and env.unwrapped.scene.arrangement.left.shape == "car"
     assert env.reset(seed=1)[1]["arrangement"].split("+")[0] in ("car", "duck", "cup")
+    env.close()
+
+
+def test_objects_named_by_colour_and_shape_are_staged_and_commanded_by_both_words():
+    env = TabletopEnv(named_by="both")
+    _, info = env.reset(seed=0, options={"task": "move-down scarlet automobile fast", "arrangement": "red cup+red car"})
+    right = env.unwrapped.scene.arrangement.right
+    assert info["action"] == "PULL-RIGHT-FAST" and info["task"] == "pull red car fast"
+    assert (right.colour, right.shape) == ("red", "car")
+    with pytest.raises(TaskError, match="'red' is no object in the scene"):
+        env.reset(seed=0, options={"task": "push red fast", "arrangement": "red cup+red car"})
     env.close()
 
 

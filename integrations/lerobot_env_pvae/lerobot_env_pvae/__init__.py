@@ -36,7 +36,7 @@ class PvaeTabletopEnv(EnvConfig):
     task: str | None = "Tabletop-lerobot-v0"
     fps: int = SimulateConfig().physics.fps
     episode_length: int = round(1.5 * SimulateConfig().trajectory.steps_slow)
-    named_by: str = "colour"  # objects named by colour (cubes) or by shape, as the dataset's were
+    named_by: str = "colour"  # objects named by colour (cubes), by shape or by both, as the dataset's were
     objects_per_scene: int = 2  # objects in the row, as the dataset's episodes had (2 to 4)
     params: str | None = None  # a params.yaml whose simulate settings to use (None: the study's)
     render_mode: str = "rgb_array"
