@@ -9,6 +9,9 @@
    on the same episodes                                                     target >= 0.90
 5. pybullet's EGL renderer (Mesa's llvmpipe, software) vs TinyRenderer at the camera's size: frames/s,
    and whether it renders the same bytes again, in this process and in a second one.
+6. the cost of an episode against the objects on the table (2, 3, 4 in a row; the same number of fast
+   episodes each): seconds per episode and the ratio to two objects, and the episodes of a whole dataset
+   of four colours at each count (one recording of every pattern).
 
 Usage: python bench/simulate.py [--episodes 48] [--full]
 """
@@ -101,6 +104,21 @@ def dataset_seconds(name: str, dataset: DatasetConfig, sim: SimulateConfig, work
         return time.perf_counter() - start, summary.frames
 
 
+def per_object_count(sim: SimulateConfig, episodes: int = 12, rounds: int = 3) -> dict[int, tuple[float, int]]:
+    """Objects in the row -> (seconds per episode of the whole recorder, the fastest of ``rounds`` taken in turn so
+    that a busy neighbour weighs on every count alike; episodes in a dataset of four colours)."""
+    plans = {count: plan("rows", DatasetConfig(groups=[["red", "green", "blue", "yellow"]], objects_per_scene=count,
+                                               speeds=["fast"], repetitions=1)) for count in (2, 3, 4)}
+    best = dict.fromkeys(plans, float("inf"))
+    for _ in range(rounds):
+        for count, specs in plans.items():
+            with tempfile.TemporaryDirectory() as tmp:
+                start = time.perf_counter()
+                recorder_fps(sim, specs[:episodes], 0, Path(tmp))
+                best[count] = min(best[count], (time.perf_counter() - start) / episodes)
+    return {count: (best[count], len(specs)) for count, specs in plans.items()}
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--episodes", type=int, default=48, help="episodes in the worker comparison (multiple of 24)")
@@ -141,6 +159,10 @@ def main() -> None:
     print(f"EGL (llvmpipe)   : {egl:8.1f} frames/s, TinyRenderer {tiny:.1f} ({egl / tiny:.2f}x); the same bytes every "
           f"frame: EGL {len(egl_digests) == 1}, TinyRenderer {len(tiny_digests) == 1}; EGL in a second process: "
           f"{again == egl_digests}; EGL's image is TinyRenderer's: {egl_digests == tiny_digests}")
+    rows = per_object_count(sim)
+    for count, (seconds, total) in rows.items():
+        print(f"{count} objects        : {seconds * 1000:8.0f} ms an episode ({seconds / rows[2][0]:.2f}x two's); "
+              f"{total} episodes in a dataset of four colours")
     if args.full:
         seconds, _ = dataset_seconds("colours", colours, sim, workers=2)
         print(f"colours, measured: {seconds / 60:8.1f} min with 2 workers")
