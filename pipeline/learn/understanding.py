@@ -130,8 +130,10 @@ def _unreadable(model: PairedAutoencoders, text: str, vocabulary: list[str]) -> 
     if unknown:
         return f"the word {unknown!r}"
     expected = model.config.words - 2
-    return None if len(words) == expected else \
-        f"a command of {len(words)} words (not verb, object, speed{' in ' + str(expected) if expected != 3 else ''})"
+    if len(words) == expected:
+        return None
+    said = "verb, object, speed" if expected == 3 else f"the model reads {expected}: verb, colour, shape, speed"
+    return f"a command of {len(words)} words ({'not ' if expected == 3 else ''}{said})"
 
 
 def tokens(model: PairedAutoencoders, texts: list[str], vocabulary: list[str]):

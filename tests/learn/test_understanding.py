@@ -113,3 +113,15 @@ def test_translate_judges_and_translates_with_the_model_it_loaded_once(trained, 
     again = translate.translate_text(weights, text, trained.episodes, scene, member)
     assert after.to_dict() == before.to_dict()
     assert again.understood == generated.understood and (again.joints == generated.joints).all()
+
+
+def test_the_word_encoder_reads_as_many_words_as_its_descriptions_held():
+    from types import SimpleNamespace
+
+    vocabulary = ["<BOS/EOS>", "push", "red", "cup", "fast"]
+    named_by_both = SimpleNamespace(config=SimpleNamespace(words=6), language_encoder=object())
+    assert u._unreadable(named_by_both, "push red cup fast", vocabulary) is None
+    assert u._unreadable(named_by_both, "push red fast", vocabulary) == \
+        "a command of 3 words (the model reads 4: verb, colour, shape, speed)"
+    by_colour = SimpleNamespace(config=SimpleNamespace(words=5), language_encoder=object())
+    assert u._unreadable(by_colour, "push red cup fast", vocabulary) == "a command of 4 words (not verb, object, speed)"
