@@ -108,3 +108,12 @@ def test_a_dataset_named_by_both_records_each_object_in_its_colour_and_shape():
 def test_an_object_named_by_both_must_be_a_colour_and_a_shape(group, word):
     with pytest.raises(ValueError, match=f"unknown object {word}: named by both, an object is a colour and a shape"):
         DatasetConfig(named_by="both", groups=[group])
+
+
+@pytest.mark.parametrize("objects, named_by", [(["red,blue"], "colour"), (["car,duck"], "shape"),
+                                               (["red cup,red car"], "both")])
+def test_simulate_infers_how_objects_are_named_from_their_names(objects, named_by):
+    from pipeline.sim.cli import _dataset_overrides
+
+    overrides = _dataset_overrides("x", objects, None, None, None, None, None, None, None, None, False)
+    assert overrides["datasets.x.named_by"] == named_by
