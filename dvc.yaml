@@ -44,8 +44,12 @@ stages:
       deps:
         - data/raw/${key}
         - pipeline/formats/card.py
+        - pipeline/formats/checksums.py
         - pipeline/formats/convert.py
         - pipeline/formats/lerobot.py
+        - pipeline/formats/png.py
+        - pipeline/formats/video.py
+        - pipeline/formats/writer.py
         - pipeline/formats/stats.py
         - pipeline/formats/mcap_episode.py
         - pipeline/outcome.py  # next.success per frame, along the verb's direction

@@ -23,6 +23,8 @@ stages:
         - ../pipeline/formats/corpus.py
         - ../pipeline/formats/corpus_index
         - ../pipeline/formats/lerobot.py
+        - ../pipeline/formats/png.py
+        - ../pipeline/formats/writer.py
         - ../pipeline/formats/features.py
       params:
         - ../params.yaml:

@@ -11,7 +11,7 @@ import yaml
 
 from pipeline import __version__
 from pipeline.config import NUMBER_WORDS
-from pipeline.formats.lerobot import EPISODE_PREFIX
+from pipeline.formats.lerobot import EPISODE_PREFIX, frame_schema
 from pipeline.schema import RANDOMISATION_FACTS
 
 PublishFormat = Literal["parquet", "arrow"]
@@ -34,7 +34,6 @@ def dataset_card(info: dict, pvae: dict, repo_id: str | None = None, data_files:
     folder itself; with a repo id, the Hub's (``pvae publish``)."""
     from datasets import Features
 
-    from pipeline.formats.lerobot import frame_schema  # lerobot.py writes this card: imported when called
 
     frames = info["total_frames"]
     header = {

@@ -23,11 +23,13 @@ import numpy as np
 
 from pipeline.config import CheckConfig, ConvertConfig, Engine
 from pipeline.errors import PipelineError
-from pipeline.formats.lerobot import DatasetSpec, EpisodeRows, WriteSummary, encode_png, write_dataset
+from pipeline.formats.lerobot import DatasetSpec, EpisodeRows
 from pipeline.formats.mcap_episode import EpisodeFileError, read_episode
+from pipeline.formats.png import encode_png
 from pipeline.formats.shards import SHARD_KEY, Shard, ShardError, merge_shards, read_shard, shard_record, shards_folder
 from pipeline.formats.stats import sample_indices
 from pipeline.formats.video import rgb_to_yuv420p
+from pipeline.formats.writer import WriteSummary, write_dataset
 from pipeline.interrupts import ignoring_ctrl_c
 from pipeline.outcome import frame_successes, recorded_outcome
 from pipeline.schema import ActionSpec

@@ -29,7 +29,8 @@ from pipeline import language
 from pipeline.config import ConvertConfig
 from pipeline.errors import PipelineError
 from pipeline.formats.features import FeatureTable, write_features
-from pipeline.formats.lerobot import DatasetSpec, EpisodeRows, WriteSummary, write_dataset
+from pipeline.formats.lerobot import DatasetSpec, EpisodeRows
+from pipeline.formats.writer import WriteSummary, write_dataset
 from pipeline.schema import ActionSpec
 
 MODALITIES = ("behavior", "vision", "language")

@@ -29,16 +29,14 @@ from pipeline.files import atomic_folder
 from pipeline.formats.checksums import WRITTEN_KEYS
 from pipeline.formats.lerobot import (
     PVAE_INFO_PATH,
-    DatasetOutput,
     DatasetReadError,
     DatasetSpec,
-    WriteSummary,
-    closed_on_failure,
     data_files,
     episode_files,
     read_pvae_info,
 )
 from pipeline.formats.stats import STAT_KEYS, Stats, vector_stats
+from pipeline.formats.writer import DatasetOutput, WriteSummary, closed_on_failure
 
 SHARD_KEY = "shard"  # the key of meta/pvae.json that makes a dataset a shard
 RENUMBERED = ("episode_index", "index", "task_index")  # the columns a merge rewrites

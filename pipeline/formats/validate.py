@@ -6,8 +6,7 @@ and frame counts against the manifest; index continuity (``index``, ``frame_inde
 what LeRobot needs of a language dataset (the task text as the index of ``meta/tasks.parquet``,
 every frame's ``task_index`` naming its episode's task, per-episode ``stats/<feature>/<stat>``
 columns with quantiles); the per-episode statistics against statistics recomputed from the frames,
-and ``stats.json`` against their aggregate. Data files are read one row group at a time; memory
-holds one episode.
+and ``stats.json`` against their aggregate (the frames' walk: ``pipeline.formats.validate_frames``).
 """
 
 from __future__ import annotations
@@ -27,17 +26,10 @@ from pipeline.formats.checksums import file_sha256, record_digest
 from pipeline.formats.convert import load_manifest
 from pipeline.formats.lerobot import (
     CODEBASE_VERSION,
-    DONE_KEY,
-    EPISODE_PREFIX,
-    IMAGE_KEY,
-    JSON_COLUMNS,
     PVAE_INFO_PATH,
-    REWARD_KEY,
-    SUCCESS_KEY,
     DatasetReadError,
     checksummed_files,
     data_files,
-    decode_png,
     episode_files,
     frame_schema,
     read_episodes,
@@ -54,40 +46,15 @@ from pipeline.formats.metadata import (
     read_record,
 )
 from pipeline.formats.metadata import Stats as StatsSchema
-from pipeline.formats.stats import STAT_KEYS, ImageHistogram, Stats, StatsAggregate, sample_indices, vector_stats
+from pipeline.formats.problems import Problems
+from pipeline.formats.stats import STAT_KEYS
+from pipeline.formats.validate_frames import check_frames, check_listed_files, check_stats
 from pipeline.formats.video import video_problems
 
 EPISODE_COLUMNS = ("episode_index", "tasks", "length", "data/chunk_index", "data/file_index", "dataset_from_index",
                    "dataset_to_index", "meta/episodes/chunk_index", "meta/episodes/file_index")
 INTEGER_COLUMNS = tuple(c for c in EPISODE_COLUMNS if c != "tasks")
 CHANGED = "content differs from the checksum recorded when it was written (a byte changed since)"
-
-
-class _Problems(list):
-    """Problems found so far; validation stops early once there are ``limit`` of them. ``where``: the file
-    being checked, named if it cannot be checked at all."""
-
-    def __init__(self, limit: int) -> None:
-        super().__init__()
-        self.limit = limit
-        self.where = "meta/episodes"
-
-    def append(self, problem: str) -> None:
-        """One line, however many the message of a library it quotes has (pyarrow's thrift errors have three)."""
-        super().append(" ".join(problem.split()))
-
-    def extend(self, problems) -> None:
-        for problem in problems:
-            self.append(problem)
-
-    @property
-    def full(self) -> bool:
-        return len(self) >= self.limit
-
-    def names(self, name: str) -> bool:
-        """Whether a problem already names the file ``name``, or the folder it lies in (``meta/episodes: ...``)."""
-        named = {p.split(":", 1)[0].rstrip("/") for p in self}
-        return name in named or any(name.startswith(f"{n}/") for n in named)
 
 
 @dataclass
@@ -107,14 +74,14 @@ class _Content:
 def validate_dataset(root: str | Path, raw_dir: str | Path | None = None, limit: int = 20) -> list[str]:
     """Problems found in the dataset at ``root`` (an empty list when it is valid), one line each naming the
     file (and the field); never an exception for what the files hold."""
-    problems = _Problems(limit)
+    problems = Problems(limit)
     with np.errstate(all="ignore"), warnings.catch_warnings():  # a damaged file is a problem line, not a warning
         warnings.simplefilter("ignore", RuntimeWarning)
         _validate(Path(root), raw_dir, problems)
     return list(problems)[:limit]
 
 
-def _validate(root: Path, raw_dir: str | Path | None, problems: _Problems) -> None:
+def _validate(root: Path, raw_dir: str | Path | None, problems: Problems) -> None:
     raw_record, record, record_problem = read_record(root)
     raw_info, info_problem = read_json(root, INFO_PATH)
     if info_problem is None:
@@ -164,7 +131,7 @@ def _check_content(root: Path, checksums: dict[str, str]) -> _Content:
 
 
 def _check_dataset(root: Path, raw_dir: str | Path | None, info: dict, stats: dict | None, raw_record: dict | None,
-                   record: ConvertedRecord | ImportedRecord | None, content: _Content, problems: _Problems) -> None:
+                   record: ConvertedRecord | ImportedRecord | None, content: _Content, problems: Problems) -> None:
     """Everything past the metadata's schemas: provenance, counts, the frames, the statistics."""
     if info["codebase_version"] != CODEBASE_VERSION:
         problems.append(f"{INFO_PATH}: codebase_version is {info['codebase_version']!r}, expected {CODEBASE_VERSION!r}")
@@ -188,15 +155,15 @@ def _check_dataset(root: Path, raw_dir: str | Path | None, info: dict, stats: di
         episodes = _read_episodes(root, info, problems)
         if episodes is None:
             return
-        _check_listed_files(root, info, episodes, problems)
+        check_listed_files(root, info, episodes, problems)
         if info.get("video_path"):
             problems.extend(video_problems(root, info, episodes))
         tasks = _check_tasks(root, episodes, problems)
         _check_counts(info, raw_record or {}, episodes, manifest, problems)
-        recomputed = _check_frames(root, info, expected_schema, episodes, tasks, problems)
+        recomputed = check_frames(root, info, expected_schema, episodes, tasks, problems)
         # A frame file changed since it was written is the cause: its statistics are not blamed as well.
         if recomputed is not None and stats is not None and not content.data_changed and not problems.full:
-            _check_stats(stats, episodes, recomputed, problems)
+            check_stats(stats, episodes, recomputed, problems)
     except (KeyError, TypeError, ValueError, IndexError, AttributeError, pa.ArrowException) as err:
         # a file that reads but holds what no writer of the layout writes (a damaged value, a wrong type)
         problems.append(f"{problems.where}: cannot be checked ({type(err).__name__}: {err})")
@@ -206,7 +173,7 @@ def _check_dataset(root: Path, raw_dir: str | Path | None, info: dict, stats: di
             problems.append(f"{PVAE_INFO_PATH}: data_files is {record.data_files}, but data/ holds {found} data file(s)")
 
 
-def _check_provenance(record: ConvertedRecord, manifest: dict, path: Path, problems: _Problems) -> None:
+def _check_provenance(record: ConvertedRecord, manifest: dict, path: Path, problems: Problems) -> None:
     """meta/pvae.json against the manifest of the MCAP folder it says it was converted from."""
     if record.source_config_hash != manifest["config_hash"]:
         problems.append(f"{PVAE_INFO_PATH}: source_config_hash {record.source_config_hash} is not the config_hash "
@@ -235,7 +202,7 @@ def _source(root: Path, source: str) -> Path:
     return project / path
 
 
-def _check_raw(raw: Path, manifest: dict, problems: _Problems) -> None:
+def _check_raw(raw: Path, manifest: dict, problems: Problems) -> None:
     """Every MCAP episode of ``raw`` read with its CRCs checked, and compared with the manifest."""
     listed = {e["file"] for e in manifest["episodes"]}
     for path in sorted(raw.glob("episode_*.mcap")):
@@ -258,7 +225,7 @@ def _check_raw(raw: Path, manifest: dict, problems: _Problems) -> None:
                             f"the manifest lists episode {i}, {entry['num_frames']} frames '{entry['description']}'")
 
 
-def _read_episodes(root: Path, info: dict, problems: _Problems) -> list[dict[str, Any]] | None:
+def _read_episodes(root: Path, info: dict, problems: Problems) -> list[dict[str, Any]] | None:
     """Episode rows: LeRobot's columns, the stats columns as arrays, and our facts from the frames."""
     files = episode_files(root)
     if not files:
@@ -335,7 +302,7 @@ def _relative(root: Path, path: Path) -> str:
         return str(path)
 
 
-def _check_tasks(root: Path, episodes: list[dict], problems: _Problems) -> dict[str, int]:
+def _check_tasks(root: Path, episodes: list[dict], problems: Problems) -> dict[str, int]:
     """task -> task_index of meta/tasks.parquet, with the task text as its pandas index as LeRobot reads it."""
     problems.where = "meta/tasks.parquet"
     path = root / "meta" / "tasks.parquet"
@@ -369,7 +336,7 @@ def _check_tasks(root: Path, episodes: list[dict], problems: _Problems) -> dict[
     return tasks
 
 
-def _check_counts(info: dict, pvae: dict, episodes: list[dict], manifest: dict | None, problems: _Problems) -> None:
+def _check_counts(info: dict, pvae: dict, episodes: list[dict], manifest: dict | None, problems: Problems) -> None:
     lengths = [e["length"] for e in episodes]
     if [e["episode_index"] for e in episodes] != list(range(len(episodes))):
         problems.append("meta/episodes: episode_index is not 0, 1, 2, ...")
@@ -403,214 +370,3 @@ def _check_counts(info: dict, pvae: dict, episodes: list[dict], manifest: dict |
             break
 
 
-class _EpisodeFrames:
-    """The frames of the episode being read (an episode may span row groups), and its statistics once complete."""
-
-    def __init__(self, info: dict, episode: dict) -> None:
-        self.episode = episode
-        self.columns: dict[str, list[np.ndarray]] = {}
-        self.histogram = ImageHistogram() if info["features"].get(IMAGE_KEY, {}).get("dtype") == "image" else None
-        self.sampled = set(sample_indices(episode["length"]))
-        self.keys = [k for k, f in info["features"].items() if f["dtype"] not in ("string", "image", "video")]
-
-    def add(self, batch: pa.Table, images: list[np.ndarray], frame_index: np.ndarray) -> None:
-        for key in self.keys:
-            column = batch[key].combine_chunks()
-            n = batch.num_rows
-            values = (column.flatten().to_numpy().reshape(n, -1) if pa.types.is_fixed_size_list(column.type)
-                      else column.to_numpy(zero_copy_only=False))  # bool columns are bit-packed: copied
-            self.columns.setdefault(key, []).append(values)
-        if self.histogram is not None:
-            for image, f in zip(images, frame_index, strict=True):
-                if int(f) in self.sampled:
-                    self.histogram.add(image)
-
-    def stats(self) -> dict[str, Stats]:
-        out = {key: vector_stats(np.concatenate(parts)) for key, parts in self.columns.items()}
-        if self.histogram is not None:
-            out[IMAGE_KEY] = self.histogram.stats()
-        return out
-
-
-def _check_frames(root: Path, info: dict, expected_schema: pa.Schema, episodes: list[dict], tasks: dict[str, int],
-                  problems: _Problems) -> dict[int, dict[str, Stats]] | None:
-    """Walk every data file row group by row group; returns each episode's statistics recomputed."""
-    features = info["features"]
-    files = data_files(root)
-    if not files:
-        problems.append("data/: no data files")
-        return None
-    shape = tuple(features[IMAGE_KEY]["shape"][:2]) if features.get(IMAGE_KEY, {}).get("dtype") == "image" else None
-    by_index = {e["episode_index"]: e for e in episodes}
-    walk = _Walk(info, by_index, tasks, shape, problems)
-    for path in files:
-        name = path.relative_to(root)
-        problems.where = name.as_posix()
-        try:
-            parquet = pq.ParquetFile(path)
-        except (OSError, pa.ArrowException) as err:
-            problems.append(f"{name}: cannot be read ({err})")
-            return None
-        if not parquet.schema_arrow.equals(expected_schema):
-            problems.append(f"{name}: schema differs from the dataset's frame schema")
-            return None
-        for group in range(parquet.num_row_groups):
-            try:
-                batch = parquet.read_row_group(group)
-            except (OSError, pa.ArrowException) as err:
-                problems.append(f"{name}: row group {group} cannot be read ({err})")
-                return None
-            walk.batch(name, batch)
-            if problems.full:
-                return None
-    walk.finish()
-    if walk.index != info["total_frames"]:
-        problems.append(f"data/: {walk.index} frames, info.json says {info['total_frames']}")
-    return walk.recomputed
-
-
-def _check_listed_files(root: Path, info: dict, episodes: list[dict], problems: _Problems) -> None:
-    """Every data file that meta/episodes points to exists (named with the episodes it should hold)."""
-    listed: dict[str, list[int]] = {}
-    problems.where = "meta/episodes"
-    for e in episodes:
-        name = info["data_path"].format(chunk_index=e["data/chunk_index"], file_index=e["data/file_index"])
-        listed.setdefault(name, []).append(e["episode_index"])
-    for name, held in listed.items():
-        if not (root / name).is_file():
-            problems.append(f"{name}: missing (meta/episodes puts episodes {held[0]}-{held[-1]} in it)")
-
-
-class _Walk:
-    """State of the walk over the frames: the next expected ``index`` and the episode being read."""
-
-    def __init__(self, info: dict, episodes: dict[int, dict], tasks: dict[str, int], shape: tuple[int, int] | None,
-                 problems: _Problems) -> None:
-        self.info, self.episodes, self.tasks, self.shape, self.problems = info, episodes, tasks, shape, problems
-        self.facts = [k for k in info["features"] if k.startswith(EPISODE_PREFIX)]
-        self.index = 0
-        self.current: _EpisodeFrames | None = None
-        self.recomputed: dict[int, dict[str, Stats]] = {}
-
-    def batch(self, name: Path, batch: pa.Table) -> None:
-        columns = {key: batch[key].to_numpy() for key in ("index", "frame_index", "episode_index", "task_index", "timestamp")}
-        n = batch.num_rows
-        if not np.array_equal(columns["index"], np.arange(self.index, self.index + n)):
-            self.problems.append(f"{name}: index is not continuous after {self.index} (a frame is missing or repeated)")
-            if n and columns["index"][0] != self.index:  # frames missing before this batch: report the gap once
-                self.index = int(columns["index"][0])
-        images = self._images(name, batch, columns["index"])
-        in_batch = list(dict.fromkeys(columns["episode_index"].tolist()))
-        if len(in_batch) == 1:  # one row group per episode, as the converter writes them
-            self._episode_rows(name, in_batch[0], batch, columns, images)
-        else:  # a file of LeRobot's own tools may hold several episodes in one row group
-            for episode_index in in_batch:
-                rows = columns["episode_index"] == episode_index
-                self._episode_rows(name, episode_index, batch.filter(pa.array(rows)),
-                                   {k: v[rows] for k, v in columns.items()}, [images[i] for i in np.flatnonzero(rows)])
-        self.index += n
-
-    def _episode_rows(self, name: Path, episode_index: int, batch: pa.Table, columns: dict[str, np.ndarray],
-                      images: list[np.ndarray]) -> None:
-        meta = self.episodes.get(episode_index)
-        if meta is None:
-            self.problems.append(f"{name}: frames of episode {episode_index}, which meta/episodes does not list")
-            return
-        if self.current is None or self.current.episode is not meta:
-            self.finish()
-            self.current = _EpisodeFrames(self.info, meta)
-        frame_index = columns["frame_index"]
-        first = columns["index"][0] - meta["dataset_from_index"]
-        if not np.array_equal(frame_index, np.arange(first, first + len(frame_index))):
-            self.problems.append(f"{name}: episode {episode_index} frame_index is not continuous")
-        if not np.allclose(columns["timestamp"], frame_index / self.info["fps"], atol=1e-5):
-            self.problems.append(f"{name}: episode {episode_index} timestamps are not frame_index / fps")
-        if self.tasks and np.any(columns["task_index"] != self.tasks.get(meta["description"], -1)):
-            self.problems.append(f"{name}: episode {episode_index} task_index is not that of its task "
-                                 f"{meta['description']!r} in meta/tasks.parquet")
-        for key in self.facts:
-            fact = key.removeprefix(EPISODE_PREFIX)
-            if _distinct(batch[key]) != [_stored(fact, meta.get(fact))]:
-                self.problems.append(f"{name}: episode {episode_index} {key} is not one value throughout")
-        if SUCCESS_KEY in self.info["features"]:
-            self._outcome(name, episode_index, batch, frame_index, meta["length"])
-        self.current.add(batch, images, frame_index)
-
-    def _outcome(self, name: Path, episode_index: int, batch: pa.Table, frame_index: np.ndarray, length: int) -> None:
-        """``next.done`` on the episode's last frame only; ``next.reward`` 1.0 exactly where ``next.success``."""
-        done = batch[DONE_KEY].to_numpy(zero_copy_only=False)
-        if not np.array_equal(done, frame_index == length - 1):
-            self.problems.append(f"{name}: episode {episode_index} {DONE_KEY} is not true on its last frame alone")
-        success = batch[SUCCESS_KEY].to_numpy(zero_copy_only=False)
-        if not np.array_equal(batch[REWARD_KEY].to_numpy(zero_copy_only=False), success.astype(np.float32)):
-            self.problems.append(f"{name}: episode {episode_index} {REWARD_KEY} is not 1.0 where {SUCCESS_KEY}, else 0.0")
-
-    def _images(self, name: Path, batch: pa.Table, index: np.ndarray) -> list[np.ndarray | None]:
-        if self.shape is None:
-            return [None] * batch.num_rows
-        out = []
-        for i, cell in enumerate(batch[IMAGE_KEY].to_pylist()):
-            try:
-                image = decode_png(cell["bytes"])
-            except Exception as err:  # any decoder failure is a problem to report
-                self.problems.append(f"{name}: image of frame {index[i]} does not decode ({err})")
-                image = None
-            if image is not None and image.shape != (*self.shape, 3):
-                self.problems.append(f"{name}: image of frame {index[i]} is {image.shape}, expected {(*self.shape, 3)}")
-                image = None
-            out.append(image if image is not None else np.zeros((*self.shape, 3), np.uint8))
-        return out
-
-    def finish(self) -> None:
-        """Close the episode being read."""
-        if self.current is not None:
-            self.recomputed[self.current.episode["episode_index"]] = self.current.stats()
-            self.current = None
-
-
-def _stored(key: str, value: Any) -> Any:
-    """An episode fact as its frame column holds it (a list of JSON_COLUMNS as JSON text)."""
-    return json.dumps(value) if key in JSON_COLUMNS else value
-
-
-def _distinct(column: pa.ChunkedArray) -> list:
-    """The distinct values of a column, in order of first appearance (a list of numbers is one value)."""
-    if not pa.types.is_fixed_size_list(column.type):
-        return column.unique().to_pylist()
-    return [list(row) for row in dict.fromkeys(tuple(row) for row in column.to_pylist())]
-
-
-def _check_stats(stats: dict, episodes: list[dict], recomputed: dict[int, dict[str, Stats]],
-                 problems: _Problems) -> None:
-    if len(recomputed) < len(episodes):  # frames of some episodes are missing (reported): nothing to aggregate
-        return
-    aggregates: dict[str, StatsAggregate] = {}
-    for episode in episodes:
-        mine = recomputed.get(episode["episode_index"], {})
-        for key, values in mine.items():
-            aggregates.setdefault(key, StatsAggregate()).add(values)
-            for stat in STAT_KEYS:
-                stored = episode["stats"][f"stats/{key}/{stat}"]
-                if not _close(stored, values[stat]):
-                    problems.append(f"meta/episodes: episode {episode['episode_index']} stats/{key}/{stat} "
-                                    "does not match its frames")
-                    return
-    problems.where = STATS_PATH
-    for key, aggregate in aggregates.items():
-        stored = stats.get(key)
-        if stored is None:
-            problems.append(f"meta/stats.json: no statistics for {key}")
-            continue
-        for stat, value in aggregate.stats().items():
-            if stat not in stored:
-                problems.append(f"meta/stats.json: {key} has no {stat} (LeRobot's QUANTILES normalisation needs q01..q99)")
-            elif not _close(stored[stat], value):
-                problems.append(f"meta/stats.json: {key} {stat} does not match the data")
-
-
-def _close(stored: Any, value: np.ndarray) -> bool:
-    try:
-        stored = np.asarray(stored, np.float64)
-    except ValueError:  # nested lists of ragged shapes
-        return False
-    return stored.size == np.size(value) and np.allclose(stored.ravel(), np.ravel(value), rtol=1e-6, atol=1e-8)

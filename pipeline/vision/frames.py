@@ -10,7 +10,8 @@ import pyarrow.parquet as pq
 import torch
 
 from pipeline.errors import PipelineError
-from pipeline.formats.lerobot import IMAGE_KEY, data_files, decode_png
+from pipeline.formats.lerobot import IMAGE_KEY, data_files
+from pipeline.formats.png import decode_png
 
 
 class FramesError(PipelineError):

@@ -76,11 +76,11 @@ def from_dataset(root: str | Path, episode_index: int) -> ViewEpisode:
         IMAGE_KEY,
         STATE_KEY,
         DatasetReadError,
-        decode_png,
         read_episodes,
         read_pvae_info,
     )
     from pipeline.formats.metadata import INFO_PATH, load_info
+    from pipeline.formats.png import decode_png
 
     root = Path(root)
     info, problem = load_info(root)  # one line naming the file and the field, never a traceback

@@ -14,14 +14,9 @@ import pytest
 from pipeline.config import CheckConfig, ConvertConfig
 from pipeline.formats.checksums import sealed
 from pipeline.formats.convert import ConversionError, convert_dataset
-from pipeline.formats.lerobot import (
-    data_files,
-    dataset_checksums,
-    decode_png,
-    episode_files,
-    read_episodes,
-)
+from pipeline.formats.lerobot import data_files, dataset_checksums, episode_files, read_episodes
 from pipeline.formats.mcap_episode import read_episode
+from pipeline.formats.png import decode_png
 from pipeline.formats.validate import validate_dataset
 from pipeline.outcome import check_outcome
 from pipeline.schema import ActionSpec
