@@ -69,6 +69,7 @@ def test_the_section_tables_each_row_and_method_from_the_results(tmp_path):
     assert "| 576 | PVAE + channel-separated CAE | 87.5 ± 12.5 % | 87.5 ± 0.0 % | – | 50.0 ± 25.0 % | 12.5 ± 0.0 % | 99.0 % |" \
         in rows[1]
     assert "25.0 ± 12.5 %" in rows[0] and "Not yet run: two, three, four, two-randomised, three-randomised" in text
+    assert "The closed loop clears its floor (beyond both spreads) in 1 of 1 cells." in text  # 25 % above 12.5 %
 
     done = subprocess.run([str(PVAE), "scenes-report"], cwd=tmp_path / "scenes", capture_output=True, text=True)
     assert done.returncode == 0, done.stderr

@@ -81,10 +81,26 @@ def render(rows: list[SceneRow]) -> str:
                          f"{_cell(result, 'language_to_language_accuracy')} | {_cell(executed, 'first_frame')} | "
                          f"{_cell(executed, 'closed_loop')} | {_cell(executed, 'closed_loop:other_command')} | "
                          f"{_percent(row.execution.get('recorded_success'))} |")
+    lines += ["", _reading(done, methods)]
     missing = [row.experiment for row in rows if not row.results]
     if missing:
         lines += ["", f"Not yet run: {', '.join(missing)} (`{RUN}`)."]
     return "\n".join(lines)
+
+
+def _reading(done: list[SceneRow], methods: list[str]) -> str:
+    """What the executed columns can tell, counted from the cells: where the closed loop clears its floor by more
+    than their spreads together, and the most the first-frame protocol reaches."""
+    pairs = [(row.execution[m]["closed_loop"], row.execution[m]["closed_loop:other_command"])
+             for row in done for m in methods
+             if m in row.execution and "closed_loop" in row.execution[m] and "closed_loop:other_command" in row.execution[m]]
+    clear = sum(loop["mean"] - loop["std"] > floor["mean"] + floor["std"] for loop, floor in pairs)
+    first = [row.execution[m]["first_frame"]["mean"] for row in done for m in methods
+             if "first_frame" in row.execution.get(m, {})]
+    parts = [f"The closed loop clears its floor (beyond both spreads) in {clear} of {len(pairs)} cells"]
+    if first:
+        parts.append(f"executed from the first frame alone reaches at most {100 * max(first):.1f} %")
+    return "; ".join(parts) + "."
 
 
 def write_table(folder: Path = Path(".")) -> Path:
