@@ -94,7 +94,7 @@ def _reading(done: list[SceneRow], methods: list[str]) -> str:
     pairs = [(row.execution[m]["closed_loop"], row.execution[m]["closed_loop:other_command"])
              for row in done for m in methods
              if m in row.execution and "closed_loop" in row.execution[m] and "closed_loop:other_command" in row.execution[m]]
-    clear = sum(loop["mean"] - loop["std"] > floor["mean"] + floor["std"] for loop, floor in pairs)
+    clear = sum(loop["mean"] - loop["std"] > floor["mean"] + floor["std"] + 1e-9 for loop, floor in pairs)  # a tie is none
     first = [row.execution[m]["first_frame"]["mean"] for row in done for m in methods
              if "first_frame" in row.execution.get(m, {})]
     parts = [f"The closed loop clears its floor (beyond both spreads) in {clear} of {len(pairs)} cells"]
