@@ -74,11 +74,6 @@ def object_parts(name: str, named_by: NamedBy, shape: str = "cube", colour: str 
     return (name, shape) if named_by == "colour" else (colour, name)
 
 
-def object_words(name: str) -> list[str]:
-    """The words of an object's name: one, or a colour and a shape."""
-    return name.split()
-
-
 def parse(text: str) -> tuple[str, str, str] | None:
     """(verb, object, adverb) of a description of three words or four (an object named by colour and shape);
     None for any other length."""

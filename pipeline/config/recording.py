@@ -201,11 +201,9 @@ RandomiseConfig.ADDED = {name: False if name == "table_texture" else None for na
 
 def _unknown_object(name: str, named_by: language.NamedBy) -> str:
     """The line for an object name outside the registry: which word, and where a new one is declared."""
-    if named_by == "both":
-        colour, _, shape = name.partition(" ")
-        if " " in shape or colour not in language.COLOURS or shape not in language.SHAPES:
-            return (f"unknown object {name!r}: named by both, an object is a colour and a shape ('red cup'; colours: "
-                    f"{', '.join(sorted(language.COLOURS))}; shapes: {', '.join(sorted(language.SHAPES))})")
+    if named_by == "both":  # every colour with every shape is known: the name is not one of each
+        return (f"unknown object {name!r}: named by both, an object is a colour and a shape ('red cup'; colours: "
+                f"{', '.join(sorted(language.COLOURS))}; shapes: {', '.join(sorted(language.SHAPES))})")
     known = language.object_synonyms(named_by)
     return f"unknown {named_by} {name!r}; known: {', '.join(sorted(known))} (a new one is declared in the params' " \
            f"{named_by}s section)"
